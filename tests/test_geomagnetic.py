@@ -404,6 +404,64 @@ def test_iterated_premodulation_step_ends_at_the_predicted_biased_point(ybj_mode
     assert abs(big_m - m_true.mean()) > 3.0 * math.sqrt(cov[1, 1])
 
 
+@pytest.mark.parametrize("shape", ["flat", "sincos"])
+def test_sincos_shape_step_ends_at_the_true_mean_cosines(ybj_model, ybj_sample, shape):
+    # The same toy with the zenith shape of the geomagnetic first harmonic,
+    # g1(θ) ∝ sinθ cosθ (docs/geomagnetic.md §4): its fixed point,
+    # ⟨l⟩ = ⟨cosφ⟩⟨sinθ h⟩/⟨h⟩, is the true one to within σ (the model's exact
+    # shape is sinθ cosθ/ε̄(θ); ε̄ varies by < 1 % here), while the flat step
+    # ends at the predicted biased point (test above).
+    l_true, m_true = ybj_sample.l, ybj_sample.m
+    big_l = big_m = 0.0
+    for _ in range(10):
+        l_rec = l_true - l_true.mean() + big_l
+        m_rec = m_true - m_true.mean() + big_m
+        upd = premodulation_update(l_rec, m_rec, shape=shape)
+        big_l += upd.delta_l
+        big_m += upd.delta_m
+        if math.hypot(upd.delta_l, upd.delta_m) < 1e-7:
+            break
+    cov = mean_cosines_covariance(l_rec, m_rec, response=(upd.k_l, upd.k_m), shape=shape)
+    pull_m = pull(big_m, m_true.mean(), math.sqrt(cov[1, 1]))
+    if shape == "sincos":
+        assert abs(pull(big_l, l_true.mean(), math.sqrt(cov[0, 0]))) < 4.0
+        assert abs(pull_m) < 4.0
+    else:
+        assert abs(pull_m) > 4.0
+
+
+@pytest.mark.slow
+def test_calibration_with_the_sincos_shape_is_at_the_floor_on_a_geomagnetic_sky():
+    # End to end on the paper's array with the Yangbajing efficiency (10⁶
+    # showers, seed 4: not chosen; seeds 3-6 give RMS/floor 1.45, 0.80, 1.05,
+    # 0.79 with sincos and 4.5 ± 0.5 with flat). The floor with sincos is
+    # larger (k = 0.15 instead of 0.26 amplifies the noise of the step).
+    from eascal.calibration import CalibrationConfig, calibrate
+    from eascal.geometry import ArrayGeometry
+    from eascal.simulation import SimulationConfig, simulate
+    from eascal.truth import offset_differences
+
+    geometry = ArrayGeometry.square_grid(10, side=40.0)
+    eff = gm.GeomagneticEfficiency.at_site(gm.YANGBAJING, "2026-01-01")
+    sim = simulate(geometry, SimulationConfig(n_events=1_000_000, jitter_ns=1.0, efficiency=eff,
+                                              seed=4))
+    found = {}
+    for shape in ("flat", "sincos"):
+        r = calibrate(sim.hits, geometry,
+                      CalibrationConfig(premodulation="auto", premodulation_shape=shape))
+        _, rms = offset_differences(sim.true_offsets_ns, r.offsets_ns, r.ok)
+        found[shape] = (r, rms)
+    r, rms = found["sincos"]
+    assert r.premodulation["shape"] == "sincos"
+    # The floor's RMS ratio scatters like √(χ²₂/2) (docs/method.md §6): < 2
+    # fails in 2 % of seeds.
+    assert rms < 2.0 * r.floor_ns
+    assert abs(r.premodulation["M"] - sim.m.mean()) < 4 * r.premodulation["sigma_M"]
+    r_flat, rms_flat = found["flat"]
+    assert rms_flat > 3.0 * r_flat.floor_ns
+    assert rms_flat > 2.0 * rms
+
+
 # --------------------------------------------------------------- validation
 @pytest.mark.parametrize("kwargs", [
     dict(b_east=0.0, b_north=0.0, b_up=0.0), dict(eta=1.0), dict(eta=-0.1),

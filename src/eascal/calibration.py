@@ -34,8 +34,9 @@ from .errors import InputError
 from .frame import C_M_PER_NS, angles_from_cosines, wrap_azimuth, wrap_phase
 from .geometry import ArrayGeometry
 from .hits import Hits
-from .reconstruction import (STATUS_NAMES, STATUS_OK, EventSelection, front_arrays,
-                             hit_weights, kernel_arrays, max_hits_per_event)
+from .moments import RESPONSE_SHIFT, SHAPES, DirectionMoments
+from .reconstruction import (STATUS_NAMES, STATUS_OK, EventSelection, front_arrays, kernel_arrays,
+                             max_hits_per_event)
 
 
 #: Smallest residual-width difference the health check acts on, ns (10 ps:
@@ -63,6 +64,10 @@ class CalibrationConfig:
     premodulation : 'none', 'auto' or (L, M)
         Mean true direction cosines assumed by the CP step: zero, inferred
         from the first harmonic (Sec. 3.2), or given.
+    premodulation_shape : 'flat' or 'sincos'
+        Zenith dependence h(θ) of the true first harmonic assumed by 'auto':
+        flat, as the paper (Sec. 3.2), or ∝ sinθ cosθ, as the geomagnetic
+        effect (docs/geomagnetic.md); see :mod:`eascal.moments`.
     tolerance_ns : float
         Stop when no offset changes by more than this in a pass.
     max_passes : int
@@ -92,6 +97,7 @@ class CalibrationConfig:
     """
 
     premodulation: str | tuple = "none"
+    premodulation_shape: str = "flat"
     tolerance_ns: float = 1e-3
     max_passes: int = 50
     min_hits: int = 100
@@ -128,6 +134,8 @@ class CalibrationConfig:
             (self.rate_factor >= 1 and self.width_factor >= 1,
              "rate_factor and width_factor must be >= 1"),
             (isinstance(self.selection, EventSelection), "selection must be an EventSelection"),
+            (self.premodulation_shape in SHAPES,
+             f"premodulation_shape must be one of {', '.join(SHAPES)}"),
         ]
         for ok, message in checks:
             if not ok:
@@ -142,21 +150,37 @@ class CalibrationConfig:
 
 @dataclass(frozen=True, eq=False)
 class PassStatistics:
-    """What one pass over the data measures."""
+    """What one pass over the data measures: per-detector residual sums, the
+    sufficient statistics of the fitted directions, and (in memory only) the
+    per-event status and direction cosines."""
 
-    status: np.ndarray      # per event
-    l: np.ndarray
-    m: np.ndarray
     sum_w: np.ndarray       # per detector
     sum_w2: np.ndarray
     sum_wr: np.ndarray
     sum_wr2: np.ndarray
     count: np.ndarray
     rejected: np.ndarray    # hits rejected by the robust fit, per detector
+    moments: DirectionMoments
+    status: np.ndarray | None = None   # per event
+    l: np.ndarray | None = None
+    m: np.ndarray | None = None
 
     @property
     def ok(self) -> np.ndarray:
         return self.status == STATUS_OK
+
+    def detached(self) -> "PassStatistics":
+        """A copy whose per-event arrays are not the buffers the next pass reuses."""
+        if self.status is None:
+            return self
+        return replace(self, status=self.status.copy(), l=self.l.copy(), m=self.m.copy())
+
+    def merge(self, other: "PassStatistics") -> "PassStatistics":
+        """The statistics of both sets of events (per-event arrays dropped)."""
+        return PassStatistics(self.sum_w + other.sum_w, self.sum_w2 + other.sum_w2,
+                              self.sum_wr + other.sum_wr, self.sum_wr2 + other.sum_wr2,
+                              self.count + other.count, self.rejected + other.rejected,
+                              self.moments.merge(other.moments))
 
     def mean_residual(self) -> np.ndarray:
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -179,10 +203,13 @@ def n_blocks(n_events: int, n_detectors: int) -> int:
 
 
 def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights=None,
-                     out=None, selection: EventSelection = EventSelection()) -> PassStatistics:
+                     out=None, selection: EventSelection = EventSelection(),
+                     shape: str = "flat") -> PassStatistics:
     """Fit all events with times t − Δ̂ and sum the residuals per detector.
 
-    ``out`` may hold (status, l, m) arrays to reuse between passes.
+    ``weights`` are per-hit weights (None: unit weights); ``out`` may hold
+    (status, l, m) arrays to reuse between passes; ``shape`` is the zenith
+    shape of the pre-modulation sums (:mod:`eascal.moments`).
     """
     from .kernels import planefit
 
@@ -206,8 +233,8 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     count = count.sum(axis=0)
     if weights is None:
         sum_w = sum_w2 = count.astype(np.float64)
-    return PassStatistics(status, l, m, sum_w, sum_w2, sum_wr, sum_wr2, count,
-                          rejected.sum(axis=0))
+    return PassStatistics(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected.sum(axis=0),
+                          DirectionMoments.of(status, l, m, shape), status, l, m)
 
 
 @dataclass(frozen=True)
@@ -228,11 +255,6 @@ class PremodulationUpdate:
     mean_inv_sin_theta: float
 
 
-#: Shift of the directions (in direction cosine) over which the response k of
-#: the pre-modulation step is measured; see premodulation_update.
-RESPONSE_SHIFT = 1e-3
-
-
 def first_harmonic_mismatch(l, m) -> tuple[float, float]:
     """(⟨sinθ⟩⟨cosφ⟩ − ⟨l⟩, ⟨sinθ⟩⟨sinφ⟩ − ⟨m⟩): zero for directions whose
     azimuth is independent of their zenith (Eq. 9)."""
@@ -244,9 +266,9 @@ def first_harmonic_mismatch(l, m) -> tuple[float, float]:
             float(mean_sin * (m / s).mean() - m.mean()))
 
 
-def premodulation_update(l, m, shift: float = RESPONSE_SHIFT) -> PremodulationUpdate:
-    """Change of the assumed (L, M) = (⟨l⟩, ⟨m⟩) from directions reconstructed
-    with the current calibration (He et al. 2007, Sec. 3.2).
+def premodulation_step(moments: DirectionMoments) -> PremodulationUpdate:
+    """Change of the assumed (L, M) = (⟨l⟩, ⟨m⟩) from the directions of a
+    pass with the current calibration (He et al. 2007, Sec. 3.2).
 
     If the true azimuth is independent of the zenith, ⟨l⟩ = ⟨sinθ⟩⟨cosφ⟩ and
     ⟨m⟩ = ⟨sinθ⟩⟨sinφ⟩ (Eq. 9 with A1 = 2⟨cosφ⟩ = g1 cosφ1 and
@@ -256,7 +278,9 @@ def premodulation_update(l, m, shift: float = RESPONSE_SHIFT) -> PremodulationUp
     k = 1 − ½⟨sinθ⟩⟨1/sinθ⟩ (Eq. 10-11). The update is ΔL = D/k, likewise for
     M; from L = M = 0 the first one is the paper's g1 = g1'/k with Eq. 9
     (CONVENTIONS §3). Repeating it removes the higher-order remainder; its
-    fixed point, D = 0, does not depend on k.
+    fixed point, D = 0, does not depend on k. With the zenith shape
+    'sincos' the condition is D = ⟨cosφ⟩⟨sinθ h⟩/⟨h⟩ − ⟨l⟩ = 0 instead and
+    k = 1 − ½⟨1/sinθ⟩⟨sinθ h⟩/⟨h⟩ (:mod:`eascal.moments`).
 
     k is measured as the response of D to a shift of all directions by ±δ in
     the direction cosine (what a change of L by ±δ does to the next fit),
@@ -264,42 +288,48 @@ def premodulation_update(l, m, shift: float = RESPONSE_SHIFT) -> PremodulationUp
     unlike the sample mean of 1/sinθ, whose variance is infinite, the finite
     shift bounds what a near-vertical shower (sinθ ≲ δ) contributes, which
     makes k, and with it the step and its error, stable from sample to
-    sample. δ = 1e-3 moves ⟨1/sinθ⟩ of cos⁶θ by ~7δ/3.44 = 0.2 %.
+    sample. δ = RESPONSE_SHIFT = 1e-3 moves ⟨1/sinθ⟩ of cos⁶θ by
+    ~7δ/3.44 = 0.2 %.
     """
-    s = np.hypot(l, m)
-    keep = s > 0
-    l, m, s = l[keep], m[keep], s[keep]
-    mean_sin = float(s.mean())
-    mean_inv = float((1.0 / s).mean())
-    d_l, d_m = first_harmonic_mismatch(l, m)
-    k_l = (first_harmonic_mismatch(l - shift, m)[0] - first_harmonic_mismatch(l + shift, m)[0]) / (2 * shift)
-    k_m = (first_harmonic_mismatch(l, m - shift)[1] - first_harmonic_mismatch(l, m + shift)[1]) / (2 * shift)
-    return PremodulationUpdate(d_l / k_l, d_m / k_m, 1.0 - 0.5 * mean_sin * mean_inv, k_l, k_m,
+    d_l, d_m = moments.mismatch()
+    k_l, k_m = moments.response()
+    mean_sin, mean_inv = moments.mean_sin_theta, moments.mean_inv_sin_theta
+    if moments.shape == "flat":
+        ratio = mean_sin
+    else:
+        _, total, _ = moments._kept()
+        ratio = total[4] / total[5]
+    return PremodulationUpdate(d_l / k_l, d_m / k_m, 1.0 - 0.5 * mean_inv * ratio, k_l, k_m,
                                mean_sin, mean_inv)
 
 
-def mean_cosines_covariance(l, m, response=None) -> np.ndarray:
+def premodulation_update(l, m, shape: str = "flat") -> PremodulationUpdate:
+    """:func:`premodulation_step` of the directions (l, m)."""
+    l = np.asarray(l, dtype=float)
+    return premodulation_step(DirectionMoments.of(np.zeros(l.size, np.int8), l, m, shape))
+
+
+def mean_cosines_covariance(l, m, response=None, shape: str = "flat") -> np.ndarray:
     """Covariance of the error of the CP (a, b) (CONVENTIONS §4).
 
     Without the pre-modulation step (``response`` None) the error of
     a = ⟨l'⟩ − L is that of the sample mean of l: cov(l, m)/N. With it, the
-    error is that of the fixed point of :func:`premodulation_update`,
+    error is that of the fixed point of :func:`premodulation_step`,
     ε = (⟨l⟩ − ⟨sinθ⟩⟨cosφ⟩)/k, whose variance follows by the delta method
     from the influence q_i = l_i − ⟨cosφ⟩ sinθ_i − ⟨sinθ⟩ cosφ_i, with
     ``response`` = (k_l, k_m). This accounts for the correlation between the
     mean of l and the first harmonic, which a propagation of σ(g1') alone
     (CONVENTIONS §4) ignores.
     """
-    n = l.size
+    l = np.asarray(l, dtype=float)
+    moments = DirectionMoments.of(np.zeros(l.size, np.int8), l, m, shape)
+    return _cp_covariance(moments, response)
+
+
+def _cp_covariance(moments: DirectionMoments, response) -> np.ndarray:
     if response is None:
-        return np.cov(np.vstack((l, m))) / n
-    s = np.hypot(l, m)
-    keep = s > 0
-    l, m, s = l[keep], m[keep], s[keep]
-    c, sn = l / s, m / s
-    q = np.vstack((l - c.mean() * s - s.mean() * c, m - sn.mean() * s - s.mean() * sn))
-    scale = 1.0 / np.asarray(response, dtype=float)
-    return np.cov(q) * np.outer(scale, scale) / n
+        return moments.lm_covariance()
+    return moments.fixed_point_covariance(response)
 
 
 @dataclass(frozen=True, eq=False)
@@ -340,8 +370,11 @@ class CalibrationResult:
         Largest offset change of each pass that updated the offsets.
     event_counts : dict
     config : CalibrationConfig
-    l_before, m_before, ok_before, l_after, m_after, ok_after : ndarray
-        Direction cosines of the first and the last pass, for plots.
+    moments_before, moments_after : DirectionMoments
+        Sufficient statistics of the directions of the first and the last pass.
+    l_before, m_before, ok_before, l_after, m_after, ok_after : ndarray or None
+        Direction cosines of the first and the last pass, for plots (None
+        when the passes streamed the data).
     """
 
     geometry: ArrayGeometry
@@ -364,12 +397,14 @@ class CalibrationResult:
     max_change_ns: list
     event_counts: dict
     config: CalibrationConfig
-    l_before: np.ndarray = field(repr=False)
-    m_before: np.ndarray = field(repr=False)
-    ok_before: np.ndarray = field(repr=False)
-    l_after: np.ndarray = field(repr=False)
-    m_after: np.ndarray = field(repr=False)
-    ok_after: np.ndarray = field(repr=False)
+    moments_before: DirectionMoments = field(repr=False)
+    moments_after: DirectionMoments = field(repr=False)
+    l_before: np.ndarray | None = field(default=None, repr=False)
+    m_before: np.ndarray | None = field(default=None, repr=False)
+    ok_before: np.ndarray | None = field(default=None, repr=False)
+    l_after: np.ndarray | None = field(default=None, repr=False)
+    m_after: np.ndarray | None = field(default=None, repr=False)
+    ok_after: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def ok(self) -> np.ndarray:
@@ -423,15 +458,10 @@ class CalibrationResult:
                 "n_hits": self.n_hits, "residual_rms_ns": self.residual_rms_ns,
                 "rejected_hits": self.rejected_hits, "status": self.status}
 
-    def azimuth_histograms(self, bins: int = 72) -> dict:
-        """Reconstructed azimuths of the first and the last pass, histogrammed."""
-        edges = np.linspace(0.0, 2.0 * np.pi, bins + 1)
-        out = {"edges_rad": edges}
-        for name, l, m, ok in (("before", self.l_before, self.m_before, self.ok_before),
-                               ("after", self.l_after, self.m_after, self.ok_after)):
-            phi = wrap_azimuth(np.arctan2(m[ok], l[ok]))
-            out[name] = np.histogram(phi, bins=edges)[0]
-        return out
+    def azimuth_histograms(self) -> dict:
+        """Reconstructed azimuths of the first and the last pass in 72 bins."""
+        return {"edges_rad": np.linspace(0.0, 2.0 * np.pi, self.moments_before.histogram.size + 1),
+                "before": self.moments_before.histogram, "after": self.moments_after.histogram}
 
 
 def high_outliers(values, used, n_sigma, factor, floor):
@@ -444,15 +474,17 @@ def high_outliers(values, used, n_sigma, factor, floor):
     return used & (values > median + n_sigma * spread) & (values > factor * median), median, spread
 
 
-def calibrate(hits: Hits, geometry: ArrayGeometry,
+def calibrate(hits, geometry: ArrayGeometry,
               config: CalibrationConfig = CalibrationConfig(), *,
               progress: bool | None = False) -> CalibrationResult:
     """Find the time offsets of all detectors from shower data.
 
     Parameters
     ----------
-    hits : Hits
-        Measured times (no correction applied).
+    hits : Hits or a pass source
+        Measured times (no correction applied): in memory, or a source of
+        passes over data elsewhere (:mod:`eascal.sources`: a Parquet
+        dataset read in chunks, a Dask cluster).
     geometry : ArrayGeometry
     config : CalibrationConfig
     progress : bool or None
@@ -472,17 +504,18 @@ def calibrate(hits: Hits, geometry: ArrayGeometry,
     ----------
     He et al., Astropart. Phys. 27 (2007) 528, Sec. 3 (Eq. 3, 4, 9-11).
     """
-    from .harmonics import harmonics_of_directions
     from .progress import progress_bar
+    from .sources import as_source
 
-    nd, ne = geometry.n_detectors, hits.n_events
+    source = as_source(hits)
+    nd = geometry.n_detectors
     ref = None
     if config.reference_detector is not None:
         match = np.flatnonzero(geometry.detector_id == config.reference_detector)
         if match.size == 0:
             raise InputError(f"reference detector {config.reference_detector} is not in the geometry")
         ref = int(match[0])
-    weights = None if config.weights is None else hit_weights(hits, config.weights)
+    source.check(geometry, config)
 
     offsets = np.zeros(nd)
     used = np.ones(nd, dtype=bool)
@@ -491,7 +524,6 @@ def calibrate(hits: Hits, geometry: ArrayGeometry,
         big_l, big_m = config.premodulation
     else:
         big_l = big_m = 0.0
-    buffers = (np.empty(ne, dtype=np.int8), np.empty(ne), np.empty(ne))
     first = None
     last = None
     passes = 0
@@ -517,12 +549,12 @@ def calibrate(hits: Hits, geometry: ArrayGeometry,
         while True:
             converged = False
             while passes < config.max_passes:
-                last = calibration_pass(hits, geometry, offsets, used, weights, buffers,
-                                        selection)
+                last = source.run_pass(geometry, offsets, used, config.weights, selection,
+                                       config.premodulation_shape)
                 passes += 1
                 bar.update(1)
                 if first is None:
-                    first = (last.l.copy(), last.m.copy(), last.ok.copy())
+                    first = last.detached()
                     status_det[last.count == 0] = "no_hits"
                     if config.health_sigma is not None and (last.count > 0).sum() >= 3:
                         # Hit rate: counting error √median sets the scale.
@@ -539,11 +571,11 @@ def calibrate(hits: Hits, geometry: ArrayGeometry,
                             offsets[~used] = 0.0
                             _check_reference(ref, used, config, "has a high hit rate")
                             continue
-                if not last.ok.any():
-                    counts = np.bincount(last.status, minlength=len(STATUS_NAMES))
+                n_ok = last.moments.n_ok
+                if n_ok == 0:
+                    counts = last.moments.status_counts
                     why = ", ".join(f"{c} {n}" for n, c in zip(STATUS_NAMES, counts) if c)
                     raise InputError(f"no event passed the fit and the cuts ({why})")
-                n_ok = int(last.ok.sum())
                 if n_ok < config.min_events:
                     raise InputError(f"only {n_ok} events pass the fit and the cuts; at least "
                                      f"{config.min_events} are needed (min_events)")
@@ -562,9 +594,8 @@ def calibrate(hits: Hits, geometry: ArrayGeometry,
                     if not used.any():
                         raise InputError(f"no detector has {config.min_hits} hits or more")
                     continue
-                ok = last.ok
-                a = float(last.l[ok].mean()) - big_l
-                b = float(last.m[ok].mean()) - big_m
+                mean_l, mean_m = last.moments.mean_lm
+                a, b = mean_l - big_l, mean_m - big_m
                 xc, yc = centred_xy()
                 new = offsets + np.where(used, last.mean_residual(), 0.0)
                 new[used] -= (a * xc[used] + b * yc[used]) / C_M_PER_NS
@@ -604,10 +635,9 @@ def calibrate(hits: Hits, geometry: ArrayGeometry,
                               f"{config.max_premodulation_steps} updates", ConvergenceWarning,
                               stacklevel=2)
                 break
-            ok = last.ok
             if not updates:
-                after_cp_step = harmonics_of_directions(last.l[ok], last.m[ok])
-            upd = premodulation_update(last.l[ok], last.m[ok])
+                after_cp_step = last.moments.harmonics()
+            upd = premodulation_step(last.moments)
             updates.append(upd)
             if abs(upd.k) < 0.1:
                 warnings.warn(f"pre-modulation step ill-conditioned: k = 1 − ½⟨sinθ⟩⟨1/sinθ⟩ "
@@ -630,9 +660,8 @@ def calibrate(hits: Hits, geometry: ArrayGeometry,
                       f"of the last pass was {changes[-1] if changes else float('nan'):.3g} ns "
                       f"(tolerance {config.tolerance_ns:g} ns)", ConvergenceWarning, stacklevel=2)
 
-    return _result(geometry, hits, config, offsets, used, status_det, ref, first, last, passes,
-                   converged, changes, big_l, big_m, updates, after_cp_step, health,
-                   harmonics_of_directions)
+    return _result(geometry, config, offsets, used, status_det, ref, first, last, passes,
+                   converged, changes, big_l, big_m, updates, after_cp_step, health)
 
 
 def _check_reference(ref, used, config, why):
@@ -654,14 +683,11 @@ def _wide_residuals(last, used, config):
                                          WIDTH_RESOLUTION_NS))
 
 
-def _result(geometry, hits, config, offsets, used, status_det, ref, first, last, passes,
-            converged, changes, big_l, big_m, updates, after_cp_step, health,
-            harmonics_of_directions):
-    ok = last.ok
-    l_ok, m_ok = last.l[ok], last.m[ok]
+def _result(geometry, config, offsets, used, status_det, ref, first, last, passes,
+            converged, changes, big_l, big_m, updates, after_cp_step, health):
     auto = config.premodulation == "auto"
     response = (updates[-1].k_l, updates[-1].k_m) if (auto and updates) else None
-    cov = mean_cosines_covariance(l_ok, m_ok, response)
+    cov = _cp_covariance(last.moments, response)
 
     # Error terms per detector, positions relative to the gauge's origin.
     if ref is None:
@@ -678,18 +704,17 @@ def _result(geometry, hits, config, offsets, used, status_det, ref, first, last,
     sigma_res = np.sqrt(var_res)
     sigma = np.sqrt(sigma_cp ** 2 + sigma_res ** 2)
 
-    l1, m1, ok1 = first
-    a = float(l1[ok1].mean()) - big_l
-    b = float(m1[ok1].mean()) - big_m
+    mean_l, mean_m = first.moments.mean_lm
+    a, b = mean_l - big_l, mean_m - big_m
     # Error of a = ⟨l'⟩ − L against the true CP ⟨l' − l⟩: that of ⟨l⟩ − L, the
     # sample mean of l alone (L given) or the pre-modulation fixed point.
-    cov1 = cov if (auto and updates) else np.cov(np.vstack((l1[ok1], m1[ok1]))) / ok1.sum()
+    cov1 = cov if (auto and updates) else first.moments.lm_covariance()
     s0 = np.hypot(a, b)
     cp = {"a": a, "b": b, "sigma_a": float(np.sqrt(cov1[0, 0])), "sigma_b": float(np.sqrt(cov1[1, 1])),
           "theta0_rad": float(np.arcsin(min(s0, 1.0))), "phi0_rad": float(wrap_azimuth(np.arctan2(b, a)))}
 
     pm = {"mode": config.premodulation if isinstance(config.premodulation, str) else "given",
-          "L": float(big_l), "M": float(big_m)}
+          "shape": config.premodulation_shape, "L": float(big_l), "M": float(big_m)}
     if auto and updates:
         mean_sin = updates[-1].mean_sin_theta
         pm.update({
@@ -700,8 +725,8 @@ def _result(geometry, hits, config, offsets, used, status_det, ref, first, last,
             "mean_sin_theta": mean_sin,
             "mean_inv_sin_theta": updates[-1].mean_inv_sin_theta, "steps": len(updates)})
 
-    counts = np.bincount(last.status, minlength=len(STATUS_NAMES))
-    event_counts = {"total": hits.n_events, "fitted": int(counts[STATUS_OK])}
+    counts = last.moments.status_counts
+    event_counts = {"total": int(counts.sum()), "fitted": int(counts[STATUS_OK])}
     event_counts.update({f"skipped_{name}": int(c) for name, c in zip(STATUS_NAMES, counts)
                          if name != "ok"})
     off = np.where(used, offsets, np.nan)
@@ -712,9 +737,17 @@ def _result(geometry, hits, config, offsets, used, status_det, ref, first, last,
                                  np.nan),
         rejected_hits=last.rejected.copy(), health=health,
         status=status_det.astype(str), characteristic_plane=cp, premodulation=pm,
-        harmonics_before=harmonics_of_directions(l1[ok1], m1[ok1]),
-        harmonics_after=harmonics_of_directions(l_ok, m_ok),
+        harmonics_before=first.moments.harmonics(),
+        harmonics_after=last.moments.harmonics(),
         harmonics_after_cp_step=after_cp_step, passes=passes, converged=converged,
         max_change_ns=changes, event_counts=event_counts, config=config,
-        l_before=l1, m_before=m1, ok_before=ok1,
-        l_after=last.l.copy(), m_after=last.m.copy(), ok_after=ok.copy())
+        moments_before=first.moments, moments_after=last.moments,
+        **_event_arrays(first, last))
+
+
+def _event_arrays(first, last) -> dict:
+    """Per-event directions of the first and the last pass, when in memory."""
+    if first.l is None or last.l is None:
+        return {}
+    return {"l_before": first.l, "m_before": first.m, "ok_before": first.ok,
+            "l_after": last.l.copy(), "m_after": last.m.copy(), "ok_after": last.ok}

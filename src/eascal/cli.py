@@ -200,6 +200,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--premodulation", type=_premodulation, default="none", metavar="none|auto|L,M",
                    help="mean true direction cosines: zero (none), inferred from the first "
                    "harmonic (auto, Sec. 3.2) or given (default none)")
+    p.add_argument("--premodulation-shape", choices=("flat", "sincos"), default="flat",
+                   help="zenith dependence of the true first harmonic that --premodulation auto "
+                   "assumes: flat (the paper's Sec. 3.2) or sinθ cosθ (geomagnetic; "
+                   "docs/geomagnetic.md) (default flat)")
     p.add_argument("--tolerance", type=float, default=1e-3, metavar="NS",
                    help="stop when no offset changes by more than this (default 1e-3)")
     p.add_argument("--max-passes", type=positive_int, default=50, metavar="N")
@@ -361,7 +365,9 @@ def _calibrate(args) -> None:
     from . import io
     from .calibration import CalibrationConfig, calibrate
 
-    config = CalibrationConfig(premodulation=args.premodulation, tolerance_ns=args.tolerance,
+    config = CalibrationConfig(premodulation=args.premodulation,
+                               premodulation_shape=args.premodulation_shape,
+                               tolerance_ns=args.tolerance,
                                max_passes=args.max_passes, min_hits=args.min_hits,
                                reference_detector=args.reference_detector, weights=args.weights,
                                selection=_selection(args), health_sigma=args.health_sigma,
