@@ -304,7 +304,7 @@ def simulate_pulls(geometry, hit_probability, premodulation, repetitions=R, seed
     """Calibrate ``repetitions`` seeded simulations; return the pulls and the floors."""
     harmonics = PREMODULATION if premodulation == "auto" else ()
     proj = _plane_projector(geometry)
-    out = {"cp": [], "detector": [], "non_plane": [], "floor": []}
+    out = {"cp": [], "detector": [], "non_plane": [], "floor": [], "non_plane_direct": []}
     for rep in range(repetitions):
         seed = seed0 + 10_000 + 1000 * int(10 * hit_probability) + 100 * (premodulation == "auto") + rep
         sim = simulate(geometry, SimulationConfig(
@@ -326,6 +326,14 @@ def simulate_pulls(geometry, hit_probability, premodulation, repetitions=R, seed
         # (c) The part that is not a plane, against the residual term.
         out["non_plane"].append((d - proj @ d) / r.sigma_residual_ns)
         out["floor"].append(r.floor_ns)
+        if hit_probability < 1.0:
+            # The direct solver's covariance, A⁺ B A⁺ (eascal.solver), of the
+            # same run: the same offsets (to the tolerance), exact errors.
+            rd = calibrate(sim.hits, geometry, CalibrationConfig(
+                tolerance_ns=1e-4, premodulation=premodulation, solver="direct"))
+            dd = rd.offsets_ns - sim.true_offsets_ns
+            dd -= dd.mean()
+            out["non_plane_direct"].append((dd - proj @ dd) / rd.sigma_residual_ns)
     return {k: np.array(v) for k, v in out.items()}
 
 
@@ -398,11 +406,17 @@ def test_non_plane_pulls_against_the_residual_term(pull_runs, paper_geometry):
     nu = non_plane_independent_per_run(paper_geometry)
     w = width(runs["non_plane"])
     band = 4 / math.sqrt(2 * nu * R)
+    w_direct = None
     if p == 1.0:
         assert abs(w - 1) < band, (name, w, band)
-    elif abs(w - 1) >= band:
-        pytest.xfail(f"{name}: non-plane pull width {w:.3f} ± {band / 4:.3f}: calibrate's "
-                     f"residual term std(r)/√n is low with partial hits (docs/method.md §6 (a))")
     else:
+        # The direct solver's covariance is right where std(r)/√n is not.
+        w_direct = width(runs["non_plane_direct"])
+        assert abs(w_direct - 1) < band, (name, w_direct, band)
+    if p < 1.0 and abs(w - 1) >= band:
+        pytest.xfail(f"{name}: non-plane pull width {w:.3f} ± {band / 4:.3f}: calibrate's "
+                     f"residual term std(r)/√n is low with partial hits (docs/method.md §6 (a)); "
+                     f"solver='direct': {w_direct:.3f}")
+    elif p < 1.0:
         pytest.fail(f"{name}: width {w:.3f} is now 1 within ±{band:.3f}: the known limit (a) "
                     "of docs/method.md §6 is gone; update this test")

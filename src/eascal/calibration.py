@@ -94,6 +94,13 @@ class CalibrationConfig:
         ``width_factor`` (RMS) times the median. None: no health checks.
     rate_factor, width_factor : float
         See ``health_sigma``.
+    solver : 'iterate', 'cg' or 'direct'
+        The offset update of a pass: the paper's residual step (the mean
+        residual of each detector), or a Gauss-Newton step that solves the
+        normal equations of all events at once, by conjugate gradients
+        (matrix-free, one data pass per iteration) or densely by Cholesky
+        (one pass; a few thousand detectors at most). See :mod:`eascal.solver`.
+        'direct' also gives the covariance of the offsets from the same system.
     """
 
     premodulation: str | tuple = "none"
@@ -109,6 +116,7 @@ class CalibrationConfig:
     health_sigma: float | None = 5.0
     rate_factor: float = 3.0
     width_factor: float = 1.5
+    solver: str = "iterate"
 
     def __post_init__(self):
         pm = self.premodulation
@@ -134,6 +142,8 @@ class CalibrationConfig:
             (self.rate_factor >= 1 and self.width_factor >= 1,
              "rate_factor and width_factor must be >= 1"),
             (isinstance(self.selection, EventSelection), "selection must be an EventSelection"),
+            (self.solver in ("iterate", "cg", "direct"),
+             "solver must be 'iterate', 'cg' or 'direct'"),
             (self.premodulation_shape in SHAPES,
              f"premodulation_shape must be one of {', '.join(SHAPES)}"),
         ]
@@ -476,7 +486,7 @@ def high_outliers(values, used, n_sigma, factor, floor):
 
 def calibrate(hits, geometry: ArrayGeometry,
               config: CalibrationConfig = CalibrationConfig(), *,
-              progress: bool | None = False) -> CalibrationResult:
+              progress: bool | None = False, on_update=None) -> CalibrationResult:
     """Find the time offsets of all detectors from shower data.
 
     Parameters
@@ -489,6 +499,10 @@ def calibrate(hits, geometry: ArrayGeometry,
     config : CalibrationConfig
     progress : bool or None
         Show a progress bar (None: only on a terminal).
+    on_update : callable, optional
+        Called as ``on_update(passes, offsets)`` after every update of the
+        offsets, with the data passes so far and a copy of the offsets (NaN
+        where not calibrated), e.g. to follow the convergence.
 
     Returns
     -------
@@ -532,6 +546,7 @@ def calibrate(hits, geometry: ArrayGeometry,
     updates: list[PremodulationUpdate] = []
     converged = False
     health: list[dict] = []
+    solver_state = {"covariance": None, "diagonal": None, "used": None}
     width_checked = config.health_sigma is None
     # Uncalibrated offsets inflate every χ²: the χ² cut waits for convergence.
     selection = (replace(config.selection, max_chi2_ndf=None)
@@ -597,12 +612,27 @@ def calibrate(hits, geometry: ArrayGeometry,
                 mean_l, mean_m = last.moments.mean_lm
                 a, b = mean_l - big_l, mean_m - big_m
                 xc, yc = centred_xy()
-                new = offsets + np.where(used, last.mean_residual(), 0.0)
+                if config.solver == "iterate":
+                    new = offsets + np.where(used, last.mean_residual(), 0.0)
+                else:
+                    step = _solver_step(source, geometry, offsets, used, selection, config, last,
+                                        solver_state, config.max_passes - passes,
+                                        _follow(on_update, passes, offsets, used, a, b,
+                                                centred_xy, gauge))
+                    passes += step.passes
+                    bar.update(step.passes)
+                    new = offsets + step.delta
+                    # The step moves the fitted directions too: the CP step
+                    # acts on the directions of the new offsets.
+                    a += step.mean_dl
+                    b += step.mean_dm
                 new[used] -= (a * xc[used] + b * yc[used]) / C_M_PER_NS
                 gauge(new)
                 change = float(np.max(np.abs(new[used] - offsets[used])))
                 offsets = new
                 changes.append(change)
+                if on_update is not None:
+                    on_update(passes, np.where(used, offsets, np.nan))
                 bar.set_postfix(change_ns=f"{change:.2g}")
                 if change < config.tolerance_ns:
                     if selection is not config.selection:
@@ -660,8 +690,49 @@ def calibrate(hits, geometry: ArrayGeometry,
                       f"of the last pass was {changes[-1] if changes else float('nan'):.3g} ns "
                       f"(tolerance {config.tolerance_ns:g} ns)", ConvergenceWarning, stacklevel=2)
 
+    covariance = solver_state["covariance"]
+    if covariance is not None and not np.array_equal(solver_state["used"], used):
+        covariance = None
     return _result(geometry, config, offsets, used, status_det, ref, first, last, passes,
-                   converged, changes, big_l, big_m, updates, after_cp_step, health)
+                   converged, changes, big_l, big_m, updates, after_cp_step, health, covariance)
+
+
+def _follow(on_update, passes, offsets, used, a, b, centred_xy, gauge):
+    """on_update for the offsets of each CG iteration (None without on_update)."""
+    if on_update is None:
+        return None
+
+    def report(step):
+        xc, yc = centred_xy()
+        new = offsets + step.delta
+        new[used] -= ((a + step.mean_dl) * xc[used] + (b + step.mean_dm) * yc[used]) / C_M_PER_NS
+        gauge(new)
+        on_update(passes + step.passes, np.where(used, new, np.nan))
+
+    return report
+
+
+def _solver_step(source, geometry, offsets, used, selection, config, last, state, budget,
+                 on_iteration=None):
+    """One Gauss-Newton step of the 'cg' or 'direct' solver (eascal.solver)."""
+    from .solver import cg_step, direct_step
+
+    if config.solver == "cg":
+        return cg_step(source, geometry, offsets, used, config.weights, selection, last.sum_wr,
+                       last.sum_w, config.tolerance_ns, max(budget, 1), on_iteration)
+    # Variance of one time of each detector: E[Σ w r²] = s² diag(A) (the
+    # leverage of the fits removed); before A is known, Σ w r²/Σ w.
+    diagonal = state["diagonal"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if diagonal is None:
+            variance = last.sum_wr2 / last.sum_w
+        else:
+            variance = last.sum_wr2 / diagonal
+    variance = np.where(used & np.isfinite(variance), variance, 0.0)
+    step = direct_step(source, geometry, offsets, used, config.weights, selection, last.sum_wr,
+                       variance)
+    state.update(covariance=step.covariance, diagonal=step.diagonal, used=used.copy())
+    return step
 
 
 def _check_reference(ref, used, config, why):
@@ -684,7 +755,8 @@ def _wide_residuals(last, used, config):
 
 
 def _result(geometry, config, offsets, used, status_det, ref, first, last, passes,
-            converged, changes, big_l, big_m, updates, after_cp_step, health):
+            converged, changes, big_l, big_m, updates, after_cp_step, health,
+            covariance=None):
     auto = config.premodulation == "auto"
     response = (updates[-1].k_l, updates[-1].k_m) if (auto and updates) else None
     cov = _cp_covariance(last.moments, response)
@@ -696,10 +768,21 @@ def _result(geometry, config, offsets, used, status_det, ref, first, last, passe
         xc, yc = geometry.x[ref], geometry.y[ref]
     dx, dy = geometry.x - xc, geometry.y - yc
     var_cp = (cov[0, 0] * dx * dx + 2 * cov[0, 1] * dx * dy + cov[1, 1] * dy * dy) / C_M_PER_NS ** 2
-    var_res = np.where(used, last.residual_term_variance(), np.nan)
-    if ref is not None:
-        var_res = var_res + var_res[ref]
-        var_res[ref] = 0.0
+    if covariance is not None:
+        # The solver's covariance of the non-plane part (mean gauge), moved
+        # to the gauge in use: Δ_j − Δ_ref has variance C_jj − 2 C_jr + C_rr.
+        idx = np.flatnonzero(used)
+        c = covariance
+        if ref is not None:
+            r = int(np.searchsorted(idx, ref))
+            c = c - c[:, [r]] - c[[r], :] + c[r, r]
+        var_res = np.full(geometry.n_detectors, np.nan)
+        var_res[idx] = np.maximum(np.diag(c), 0.0)
+    else:
+        var_res = np.where(used, last.residual_term_variance(), np.nan)
+        if ref is not None:
+            var_res = var_res + var_res[ref]
+            var_res[ref] = 0.0
     sigma_cp = np.where(used, np.sqrt(var_cp), np.nan)
     sigma_res = np.sqrt(var_res)
     sigma = np.sqrt(sigma_cp ** 2 + sigma_res ** 2)

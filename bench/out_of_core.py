@@ -1,0 +1,206 @@
+"""Out-of-core calibration: a dataset far larger than a chunk, streamed each pass.
+
+Usage::
+
+    .venv/bin/python bench/out_of_core.py --hits 1e9      # the 10⁹-hit run (~9 GB on disk)
+    .venv/bin/python bench/out_of_core.py --small         # bounded memory, 10⁶ and 10⁷ hits
+
+The dataset is the paper's Sec. 3.1 scenario (10 × 10 detectors on
+40 × 40 m², every detector hit, 1 ns jitter, one set of true offsets),
+simulated file by file with ``eascal.simulation.simulate`` (seed + file
+number, event ids consecutive across files) and written with
+``eascal.io.write_hits`` as ``part-NNNNN.parquet`` into a temporary
+directory (``--dir`` to choose where), deleted at the end (``--keep`` to
+keep it). Each calibration runs in a fresh process (``--worker``), so that its
+peak RSS (VmHWM) is that of the calibration alone: the numba kernels are
+loaded by a tiny in-memory calibration first, then VmHWM is reset
+(``/proc/self/clear_refs``, bench/measure.py) and ``calibrate(ParquetSource(DIR,
+geometry, chunk_hits=N), geometry, CalibrationConfig())`` timed.
+
+``--small`` calibrates a 10⁶-hit and a 10⁷-hit dataset with the same chunk
+size and checks that the peak RSS above the start grows by less than
+``--tolerance`` (default 25 %) of the larger dataset's hit bytes, i.e. that it
+is set by the chunk, not by the dataset (it prints both and the ratio).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+BENCH_DIR = Path(__file__).resolve().parent
+#: Hits per file of the generated dataset (2·10⁷: 2·10⁵ showers of 100 hits).
+FILE_HITS = 20_000_000
+SEED = 20070101
+
+
+def progress(message: str) -> None:
+    print(f"[out_of_core {time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
+
+
+def generate(directory: Path, n_hits: int, file_hits: int = FILE_HITS,
+             hit_probability: float = 0.8) -> dict:
+    """Write about ``n_hits`` hits of the paper's scenario (each detector hit
+    with ``hit_probability``) into ``directory``."""
+    from eascal import io
+    from eascal.scenarios import paper_config, paper_geometry
+    from eascal.simulation import draw_offsets, simulate
+
+    geometry = paper_geometry()
+    nd = geometry.n_detectors
+    offsets = draw_offsets(nd, 3.0, "gaussian", SEED)
+    per_event = nd * hit_probability
+    events_per_file = max(1, int(file_hits / per_event))
+    n_events = max(1, int(round(n_hits / per_event)))
+    directory.mkdir(parents=True, exist_ok=True)
+    io.write_geometry(geometry, directory.parent / f"{directory.name}-geometry.csv")
+    start = time.perf_counter()
+    written, n_written, k = 0, 0, 0
+    while written < n_events:
+        e = min(events_per_file, n_events - written)
+        sim = simulate(geometry, paper_config(n_events=e, seed=SEED + k,
+                                              hit_probability=hit_probability),
+                       offsets_ns=offsets)
+        hits = replace(sim.hits, event_id=sim.hits.event_id + written, timestamp_ns=None)
+        io.write_hits(hits, geometry, directory / f"part-{k:05d}.parquet")
+        written += e
+        n_written += hits.n_hits
+        k += 1
+        if k % 10 == 0:
+            progress(f"  {n_written / 1e9:.2f}e9 hits written")
+    seconds = time.perf_counter() - start
+    size = sum(p.stat().st_size for p in directory.iterdir())
+    return {"files": k, "events": written, "hits": n_written, "bytes_on_disk": size,
+            "generate_s": seconds, "true_offsets_ns": offsets.tolist()}
+
+
+def worker(directory: str, chunk_hits: int, prefetch: int) -> dict:
+    """In a fresh process: calibrate ``directory`` out of core, print figures."""
+    sys.path.insert(0, str(BENCH_DIR))
+    from measure import memory_status, reset_peak_rss
+
+    from eascal.calibration import CalibrationConfig, calibrate
+    from eascal.scenarios import paper_config, paper_geometry
+    from eascal.simulation import simulate
+    from eascal.sources import ParquetSource
+
+    geometry = paper_geometry()
+    warm = simulate(geometry, paper_config(n_events=2_000))
+    calibrate(warm.hits, geometry, CalibrationConfig())
+    del warm
+    source = ParquetSource(directory, geometry, chunk_hits=chunk_hits, prefetch=prefetch)
+    out = {"rss_start": memory_status()["rss"]}
+    reset_peak_rss()
+    start = time.perf_counter()
+    result = calibrate(source, geometry, CalibrationConfig())
+    out["calibrate_s"] = time.perf_counter() - start
+    out["peak"] = memory_status()["hwm"]
+    out.update(passes=result.passes, converged=result.converged, n_hits=source.n_hits,
+               n_events=source.n_events, chunk_hits=chunk_hits, prefetch=prefetch,
+               offsets_ns=result.offsets_ns.tolist(), floor_ns=result.floor_ns)
+    return out
+
+
+def calibrate_in_subprocess(directory: Path, chunk_hits: int, prefetch: int) -> dict:
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(directory),
+           "--chunk-hits", str(chunk_hits), "--prefetch", str(prefetch)]
+    done = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def rms_true_minus_found(truth, found) -> float:
+    d = np.asarray(truth) - np.asarray(found)
+    d -= d.mean()
+    return float(np.sqrt(np.mean(d ** 2)))
+
+
+def report(gen: dict, run: dict) -> dict:
+    mb = 1 / 2 ** 20
+    extra = run["peak"] - run["rss_start"]
+    row = {"hits": run["n_hits"], "events": run["n_events"], "files": gen["files"],
+           "GB_on_disk": gen["bytes_on_disk"] / 1e9, "generate_s": gen["generate_s"],
+           "chunk_hits": run["chunk_hits"], "prefetch": run["prefetch"],
+           "calibrate_s": run["calibrate_s"], "passes": run["passes"],
+           "s_per_pass": run["calibrate_s"] / run["passes"],
+           "Mhit_per_s": run["n_hits"] * run["passes"] / run["calibrate_s"] / 1e6,
+           "rss_start_MiB": run["rss_start"] * mb, "peak_rss_MiB": run["peak"] * mb,
+           "peak_above_start_MiB": extra * mb,
+           "hit_bytes_in_memory_GiB": run["n_hits"] * 12 / 2 ** 30,
+           "rms_true_minus_found_ns": rms_true_minus_found(gen["true_offsets_ns"],
+                                                           run["offsets_ns"]),
+           "floor_ns": run["floor_ns"], "converged": run["converged"]}
+    print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                   for k, v in row.items()), flush=True)
+    return row
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--hits", type=float, default=1e9, help="hits of the dataset (default 1e9)")
+    p.add_argument("--chunk-hits", type=int, default=None,
+                   help="ParquetSource chunk (default eascal.sources.DEFAULT_CHUNK_HITS; "
+                   "--small: 1e6)")
+    p.add_argument("--prefetch", type=int, default=0, help="ParquetSource prefetch (default 0)")
+    p.add_argument("--hit-probability", type=float, default=0.8,
+                   help="probability that a detector is hit in a shower (default 0.8: partial "
+                   "hits, as in a real array; 1 is the paper's)")
+    p.add_argument("--small", action="store_true",
+                   help="bounded memory check on 2e6 and 1e7 hits")
+    p.add_argument("--tolerance", type=float, default=0.10)
+    p.add_argument("--dir", type=Path, default=None, help="where to write the dataset")
+    p.add_argument("--keep", action="store_true", help="keep the dataset")
+    p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--worker", metavar="DIR", help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.worker:
+        print(json.dumps(worker(args.worker, args.chunk_hits, args.prefetch)))
+        return 0
+
+    from eascal.sources import DEFAULT_CHUNK_HITS
+
+    chunk = args.chunk_hits or (500_000 if args.small else DEFAULT_CHUNK_HITS)
+    base = Path(tempfile.mkdtemp(prefix="eascal-ooc-", dir=args.dir))
+    rows = []
+    try:
+        sizes = [2e6, 1e7] if args.small else [args.hits]
+        for n in sizes:
+            directory = base / f"hits-{n:.0e}"
+            progress(f"generating {n:.0e} hits into {directory}")
+            # Files of 2e6 hits for the small check: several files, many chunks.
+            gen = generate(directory, int(n), FILE_HITS if not args.small else 1_000_000,
+                           args.hit_probability)
+            progress(f"  {gen['files']} files, {gen['bytes_on_disk'] / 1e9:.2f} GB in "
+                     f"{gen['generate_s']:.0f} s; calibrating (chunk_hits={chunk})")
+            rows.append(report(gen, calibrate_in_subprocess(directory, chunk, args.prefetch)))
+            if not args.keep:
+                shutil.rmtree(directory)
+    finally:
+        if not args.keep:
+            shutil.rmtree(base, ignore_errors=True)
+    status = 0
+    if args.small:
+        small, large = rows
+        growth = (large["peak_above_start_MiB"] - small["peak_above_start_MiB"]) * 2 ** 20
+        share = growth / (large["hits"] * 12)
+        ok = share < args.tolerance
+        print(f"peak above start: {small['peak_above_start_MiB']:.0f} MiB at {small['hits']:.0e} "
+              f"hits, {large['peak_above_start_MiB']:.0f} MiB at {large['hits']:.0e} hits: grows "
+              f"by {share:.1%} of the larger dataset's hit bytes "
+              f"({'PASS' if ok else 'FAIL'} < {args.tolerance:.0%})")
+        status = 0 if ok else 1
+    if args.json is not None:
+        args.json.write_text(json.dumps(rows, indent=1))
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

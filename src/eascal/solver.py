@@ -1,0 +1,343 @@
+"""Global least-squares solution of the offsets (``CalibrationConfig(solver=...)``).
+
+The residual step of the paper (CONVENTIONS §3) moves each offset by the mean
+residual of its detector: a Jacobi iteration on the normal equations of all
+events at once. Eliminating each event's (t0, l, m) leaves, for the offsets,
+
+    A Δ = b,   A = Σ_e Pᵀ (W − U G⁻¹ Uᵀ) P,   b = Σ_e Pᵀ W r_e(Δ̂)
+
+(:mod:`eascal.kernels.solver`; r_e the residuals of the fit with the current
+offsets). A is symmetric and positive semi-definite. On a flat array its null
+space is exactly {1, x, y}: the common shift and the Characteristic Plane
+(Eq. 3 seen as linear algebra). With height differences only 1 stays exactly
+null: a plane a x shifts every l by a, which the fit can follow only by also
+changing n = √(1 − l² − m²), and that shows in the times as δn·z. So x and y
+become *nearly* null, with eigenvalues ∝ the height spread² (measured on the
+paper's array with 0.5 m and 2 m RMS heights: 4.6 and 66 against a median
+eigenvalue of 9,700; tests/test_solver.py). z itself is not nearly null for
+this fit, whose n is tied to (l, m): an offset pattern κ z cannot be absorbed
+by any direction (its Rayleigh quotient is that of a generic pattern); it
+would be exactly null for a fit with a free fourth parameter n.
+
+eascal fixes the unobservable or nearly unobservable directions the paper's
+way: the solution is sought in the complement of span{1, x, y} (positions
+about the centroid of the calibrated detectors), the plane is then set by
+the CP condition ⟨l'⟩ = L, ⟨m'⟩ = M (CONVENTIONS §3, with the pre-modulation
+(L, M)) and the mean by the gauge. z is left to the data; should its part
+outside span{1, x, y} be undetermined (Rayleigh quotient below ``NULL_RTOL``
+of A's median diagonal), it joins the gauge directions.
+
+Two solvers:
+
+- ``'cg'``: conjugate gradients on the projected system with the Jacobi
+  preconditioner Σw, matrix-free: one data pass per product A v
+  (:func:`operator_products`). A residual iteration needs of the order of the
+  condition number κ of A passes where the showers light only a patch of
+  the array (KM2A); CG needs of the order of √κ.
+- ``'direct'``: A accumulated dense in one pass (:func:`normal_matrix`,
+  O(n_det²) memory; a few thousand detectors) and solved by Cholesky. It
+  also gives the covariance of the offsets: A⁺ B A⁺, with B the covariance
+  of the residual sums accumulated in the same pass, plus the CP term.
+
+Both are Gauss-Newton steps: the fixed point is where the residual sums of a
+regular pass vanish, as for the residual iteration, and the outer loop of
+:func:`eascal.calibration.calibrate` repeats the step until the offsets stop
+changing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .frame import C_M_PER_NS
+from .geometry import ArrayGeometry
+from .hits import Hits
+from .reconstruction import EventSelection, front_arrays, kernel_arrays, max_hits_per_event
+
+#: Solvers of CalibrationConfig.
+SOLVERS = ("iterate", "cg", "direct")
+#: A direction whose Rayleigh quotient is below this fraction of the median
+#: diagonal of A is treated as unobservable (joins the gauge).
+NULL_RTOL = 1e-9
+#: Memory for the dense blocks of normal_matrix (both matrices, all blocks).
+DENSE_BYTES = 1 << 30
+
+
+@dataclass(frozen=True, eq=False)
+class OperatorProducts:
+    """A v for each vector v (rows of ``product``), the summed change of the
+    fitted (l, m) that each causes (``directions``), the diagonal of A and
+    the number of fitted events. Adds over disjoint sets of events."""
+
+    product: np.ndarray
+    directions: np.ndarray
+    diagonal: np.ndarray
+    n_ok: int
+
+    def merge(self, other: "OperatorProducts") -> "OperatorProducts":
+        return OperatorProducts(self.product + other.product,
+                                self.directions + other.directions,
+                                self.diagonal + other.diagonal, self.n_ok + other.n_ok)
+
+
+@dataclass(frozen=True, eq=False)
+class NormalMatrix:
+    """A and B (see the module docstring), dense, and the fitted events."""
+
+    matrix: np.ndarray
+    covariance: np.ndarray
+    response: np.ndarray    # 2 × n_det: Σ_e (δl_e, δm_e)(v) = response @ v
+    n_ok: int
+
+    def merge(self, other: "NormalMatrix") -> "NormalMatrix":
+        return NormalMatrix(self.matrix + other.matrix, self.covariance + other.covariance,
+                            self.response + other.response, self.n_ok + other.n_ok)
+
+
+def _blocks(n_events: int, per_block_bytes: float, budget: float = 32e6) -> int:
+    """Blocks of partial sums, fixed by the data size alone."""
+    return int(max(1, min(n_events // 1024, max(1, int(budget // per_block_bytes)))))
+
+
+def _kernel_inputs(hits, geometry, offsets, used, weights, selection):
+    x, y, z, off, use = kernel_arrays(geometry, offsets, used)
+    w = np.empty(0) if weights is None else np.ascontiguousarray(weights, dtype=np.float64)
+    charge, cores = front_arrays(hits, selection)
+    return (hits.event_offsets, hits.detector_index, hits.time_ns, w, x, y, z, off, use,
+            selection.kernel_array(), max_hits_per_event(hits), charge, cores)
+
+
+def operator_products(hits: Hits, geometry: ArrayGeometry, offsets, used, weights,
+                      selection: EventSelection, vectors) -> OperatorProducts:
+    """One data pass: fit every event with ``offsets`` and apply A to ``vectors``
+    (k × n_detectors; entries of unused detectors are ignored)."""
+    from .kernels import solver as k
+
+    vectors = np.ascontiguousarray(np.atleast_2d(vectors), dtype=np.float64)
+    nd = geometry.n_detectors
+    nv = vectors.shape[0]
+    nb = _blocks(hits.n_events, 8.0 * nd * (nv + 1))
+    prod = np.zeros((nb, nv, nd))
+    dirs = np.zeros((nb, nv, 2))
+    diag = np.zeros((nb, nd))
+    n_ok = np.zeros(nb, dtype=np.int64)
+    k.apply_operator(*_kernel_inputs(hits, geometry, offsets, used, weights, selection),
+                     vectors, prod, dirs, diag, n_ok)
+    return OperatorProducts(prod.sum(axis=0), dirs.sum(axis=0), diag.sum(axis=0),
+                            int(n_ok.sum()))
+
+
+def normal_matrix(hits: Hits, geometry: ArrayGeometry, offsets, used, weights,
+                  selection: EventSelection, variance) -> NormalMatrix:
+    """One data pass: A and B, dense (n_detectors² each), ``variance`` the
+    variance of one time of each detector (ns²)."""
+    from .kernels import solver as k
+
+    nd = geometry.n_detectors
+    nb = _blocks(hits.n_events, 16.0 * nd * nd, DENSE_BYTES)
+    mat = np.zeros((nb, nd, nd))
+    cov = np.zeros((nb, nd, nd))
+    response = np.zeros((nb, 2, nd))
+    n_ok = np.zeros(nb, dtype=np.int64)
+    var = np.ascontiguousarray(variance, dtype=np.float64)
+    k.accumulate_normal_matrix(*_kernel_inputs(hits, geometry, offsets, used, weights,
+                                               selection), var, mat, cov, response, n_ok)
+    if nb == 1:
+        return NormalMatrix(mat[0], cov[0], response[0], int(n_ok.sum()))
+    return NormalMatrix(mat.sum(axis=0), cov.sum(axis=0), response.sum(axis=0),
+                        int(n_ok.sum()))
+
+
+# ----------------------------------------------------------------- gauge
+def gauge_basis(geometry: ArrayGeometry, used, diagonal=None, apply=None) -> np.ndarray:
+    """Orthonormal basis (n_used × k) of the directions the solvers leave to
+    the gauge and the CP condition: 1, x, y about the centroid of the used
+    detectors, and z when it is not determined (see the module docstring;
+    needs ``apply``, a function v ↦ A v on the used detectors, and A's
+    ``diagonal`` to decide; without them z is not tested)."""
+    xc, yc, zc = geometry.centroid(used)
+    cols = [np.ones(int(used.sum())), geometry.x[used] - xc, geometry.y[used] - yc]
+    q, _ = np.linalg.qr(np.column_stack(cols))
+    z = geometry.z[used] - zc
+    z_perp = z - q @ (q.T @ z)
+    norm = np.linalg.norm(z_perp)
+    if norm > 1e-9 * max(np.linalg.norm(z), 1.0) and apply is not None:
+        z_perp /= norm
+        quotient = float(z_perp @ apply(z_perp))
+        if quotient < NULL_RTOL * float(np.median(diagonal)):
+            q = np.column_stack((q, z_perp))
+    return q
+
+
+def _project(q, v):
+    return v - q @ (q.T @ v)
+
+
+# ----------------------------------------------------------------- solvers
+@dataclass(frozen=True)
+class Step:
+    """A solver step: the change of the offsets (all detectors; 0 where not
+    used), the change of the mean fitted (l, m) it causes, the data passes it
+    took, and (direct only) the covariance of the non-plane part of the
+    offsets of the used detectors."""
+
+    delta: np.ndarray
+    mean_dl: float
+    mean_dm: float
+    passes: int
+    iterations: int
+    covariance: np.ndarray | None = None
+    diagonal: np.ndarray | None = None
+
+
+def coarse_basis(geometry: ArrayGeometry, used, q, degree: int) -> np.ndarray:
+    """Smooth offset patterns for the deflation of :func:`cg_step`: the 2-D
+    polynomials of total degree ≤ ``degree`` in the used detectors' positions
+    (scaled to [−1, 1]), with the gauge directions ``q`` projected out,
+    orthonormal (n_used × k)."""
+    x = geometry.x[used]
+    y = geometry.y[used]
+    u = (x - 0.5 * (x.max() + x.min())) / max(0.5 * (x.max() - x.min()), 1e-9)
+    v = (y - 0.5 * (y.max() + y.min())) / max(0.5 * (y.max() - y.min()), 1e-9)
+    from numpy.polynomial import legendre
+
+    cols = []
+    for total in range(2, degree + 1):
+        for i in range(total + 1):
+            ci = np.zeros(total - i + 1)
+            ci[-1] = 1.0
+            cj = np.zeros(i + 1)
+            cj[-1] = 1.0
+            cols.append(legendre.legval(u, ci) * legendre.legval(v, cj))
+    if not cols:
+        return np.zeros((x.size, 0))
+    z = _project(q, np.column_stack(cols))
+    z, r = np.linalg.qr(z)
+    keep = np.abs(np.diag(r)) > 1e-8 * np.sqrt(x.size)
+    return z[:, keep]
+
+
+def cg_step(source, geometry, offsets, used, weights, selection, b, precondition,
+            tolerance_ns: float, max_iterations: int, on_iteration=None,
+            coarse_degree: int = 6) -> Step:
+    """Projected, Jacobi-preconditioned, deflated conjugate gradients for A δ = b.
+
+    The smooth patterns of :func:`coarse_basis` (the slowest modes of a
+    residual iteration where showers light a patch of the array) are solved
+    exactly on their own subspace — A applied to all of them in one data
+    pass — and deflated from the iteration (Saad, Yeung, Erhel &
+    Guyomarc'h, SIAM J. Sci. Comput. 21 (2000) 1909); ``coarse_degree`` 0 or
+    1 turns that off. Stops when the preconditioned residual P M⁻¹ r, the
+    step a residual iteration would still take, is below ``tolerance_ns``/10
+    everywhere, or after ``max_iterations`` data passes. ``on_iteration``, if
+    given, is called after each product with the :class:`Step` so far.
+    """
+    nd = geometry.n_detectors
+    idx = np.flatnonzero(used)
+    full = np.zeros((1, nd))
+
+    def apply(vectors):
+        vectors = np.atleast_2d(vectors)
+        full = np.zeros((vectors.shape[0], nd))
+        full[:, idx] = vectors
+        out = source.apply_operator(geometry, offsets, used, weights, selection, full)
+        return out.product[:, idx], out.directions, out.n_ok
+
+    q = gauge_basis(geometry, used)
+    m_inv = 1.0 / precondition[idx]
+    threshold = 0.1 * tolerance_ns
+    r = _project(q, b[idx])
+    x = np.zeros(idx.size)
+    dir_x = np.zeros(2)
+    n_ok = 0
+    it = 0
+    passes = 0
+    z = _project(q, m_inv * r)
+    if np.max(np.abs(z)) < threshold or max_iterations < 1:
+        return _cg_result(nd, idx, x, dir_x, n_ok, 0, 0)
+    coarse = coarse_basis(geometry, used, q, coarse_degree) if max_iterations > 1 else None
+    deflate = coarse is not None and coarse.shape[1] > 0
+
+    if deflate:
+        az, dir_z, n_ok = apply(coarse.T)
+        passes += 1
+        az = _project(q, az.T)                  # n_used × k
+        e = coarse.T @ az
+        e = 0.5 * (e + e.T)
+        e_inv = np.linalg.inv(e)
+        y0 = e_inv @ (coarse.T @ r)
+        x += coarse @ y0
+        dir_x += dir_z.T @ y0
+        r -= az @ y0
+        z = _project(q, m_inv * r)
+
+        def remove_coarse(v):
+            return v - coarse @ (e_inv @ (az.T @ v))
+    else:
+        def remove_coarse(v):
+            return v
+
+    p = remove_coarse(z)
+    rz = float(r @ z)
+    while passes < max_iterations and np.max(np.abs(z)) >= threshold:
+        ap, dir_p, n_ok = apply(p)
+        ap = _project(q, ap[0])
+        dir_p = dir_p[0]
+        it += 1
+        passes += 1
+        pap = float(p @ ap)
+        if not pap > 0.0:
+            break
+        alpha = rz / pap
+        x += alpha * p
+        dir_x += alpha * dir_p
+        r -= alpha * ap
+        z = _project(q, m_inv * r)
+        rz_new = float(r @ z)
+        p = remove_coarse(z) + (rz_new / rz) * p
+        rz = rz_new
+        if on_iteration is not None:
+            on_iteration(_cg_result(nd, idx, x, dir_x, n_ok, it, passes))
+    return _cg_result(nd, idx, x, dir_x, n_ok, it, passes)
+
+
+def _cg_result(nd, idx, x, dir_x, n_ok, it, passes) -> Step:
+    delta = np.zeros(nd)
+    delta[idx] = x
+    if n_ok == 0:
+        return Step(delta, 0.0, 0.0, passes, it)
+    return Step(delta, float(dir_x[0] / n_ok), float(dir_x[1] / n_ok), passes, it)
+
+
+def direct_step(source, geometry, offsets, used, weights, selection, b, variance) -> Step:
+    """Dense Cholesky solution of the projected A δ = b, with the covariance
+    A⁺ B A⁺ of the non-plane part of the offsets."""
+    from scipy.linalg import cho_factor, cho_solve
+
+    nd = geometry.n_detectors
+    idx = np.flatnonzero(used)
+    normal = source.normal_matrix(geometry, offsets, used, weights, selection, variance)
+    a = normal.matrix[np.ix_(idx, idx)]
+    diag = np.diag(a)
+    q = gauge_basis(geometry, used, diag, lambda v: a @ v)
+    proj = np.eye(idx.size) - q @ q.T
+    pap = proj @ a @ proj
+    scale = float(np.trace(pap)) / idx.size
+    k_mat = pap + scale * (q @ q.T)
+    factor = cho_factor(k_mat)
+    x = proj @ cho_solve(factor, proj @ b[idx])
+    delta = np.zeros(nd)
+    delta[idx] = x
+    k_inv_p = proj @ cho_solve(factor, proj)
+    bmat = normal.covariance[np.ix_(idx, idx)]
+    cov = k_inv_p @ bmat @ k_inv_p.T
+    dl, dm = normal.response @ delta / max(normal.n_ok, 1)
+    return Step(delta, float(dl), float(dm), 1, 1, cov, np.diag(normal.matrix).copy())
+
+
+def plane_of(geometry, used, a, b):
+    """Offsets −(a x + b y)/c about the centroid of the used detectors."""
+    xc, yc, _ = geometry.centroid(used)
+    return np.where(used, -(a * (geometry.x - xc) + b * (geometry.y - yc)) / C_M_PER_NS, 0.0)
