@@ -36,8 +36,11 @@ from .hits import Hits
 from .reconstruction import hit_weights
 
 #: Default hits per chunk of :class:`ParquetSource`: 4·10⁶ hits hold 48 MB of
-#: hit columns (64 MB with a charge); a pass then peaks at about 0.5 GB over
-#: the interpreter (bench/out_of_core.py). Larger chunks are no faster.
+#: hit columns (80 MB with a charge); a calibration then peaks at ~0.35 GB
+#: above the interpreter whatever the dataset size, 10⁹ hits included
+#: (bench/out_of_core.py: ~100 MB fixed + ~60 B per chunk hit, the reader's
+#: int64 ids and the copies made while cutting chunks). Larger chunks are no
+#: faster on 2 cores.
 DEFAULT_CHUNK_HITS = 4_000_000
 
 
@@ -229,10 +232,10 @@ class ParquetSource:
     :func:`~eascal.calibration.calibration_pass` and merges the statistics in
     chunk order. Memory is bounded by the chunk size, not the dataset:
     about ``chunk_hits`` × 12 B (20 B with a charge) of hit columns for the
-    chunk being fitted, as much for the one being read ahead (``prefetch``),
-    and the reader's buffers (:func:`eascal.io.iter_hits`): with the default
-    4·10⁶ hits a pass peaks at ~0.5 GB above the interpreter whatever the
-    dataset size (bench/out_of_core.py measures it). The input is checked on
+    chunk being fitted, as much for each one read ahead (``prefetch``), and
+    the reader's buffers and copies (:func:`eascal.io.iter_hits`): measured,
+    ~100 MB + ~60 B × ``chunk_hits``, so ~0.35 GB above the interpreter with
+    the default 4·10⁶, whatever the dataset size (bench/out_of_core.py). The input is checked on
     every pass as :func:`eascal.io.read_hits` checks it: bad rows raise the
     same :class:`~eascal.errors.InputError`, naming the file and the row.
 
