@@ -290,3 +290,106 @@ def test_memory_source_is_unchanged(datasets, geometry):
     assert as_source(source) is source
     with pytest.raises(TypeError):
         as_source([1, 2, 3])
+
+
+# =================================================================== CLI
+@pytest.fixture(scope="module")
+def sim_dir(tmp_path_factory):
+    from eascal.cli import main
+
+    out = tmp_path_factory.mktemp("cli") / "sim"
+    assert main(["simulate", "--output", str(out), "--events", "4000", "--jitter", "1",
+                 "--hit-probability", "0.7", "--seed", "4"]) == 0
+    return out
+
+
+def _calibrate_cli(sim_dir, out, *extra):
+    from eascal.cli import main
+
+    return main(["calibrate", str(sim_dir / "hits.parquet"), "--geometry",
+                 str(sim_dir / "geometry.csv"), "--output", str(out / "o.csv"),
+                 "--min-hits", "50", *extra])
+
+
+def _one_line(capsys, *needles):
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err, err
+    for needle in needles:
+        assert needle in err, err
+    return err
+
+
+def test_cli_out_of_core_equals_in_memory(sim_dir, tmp_path, capsys):
+    """Offsets, summary (truth section included) and report of --chunk-hits
+    are those of the in-memory calibration."""
+    import json
+
+    results = {}
+    for name, extra in (("memory", ()), ("streamed", ("--chunk-hits", "20000"))):
+        out = tmp_path / name
+        out.mkdir()
+        assert _calibrate_cli(sim_dir, out, "--summary", str(out / "s.json"), "--report",
+                              str(out / "r.html"), "--truth", str(sim_dir), *extra) == 0
+        assert (out / "r.html").stat().st_size > 0
+        offsets = np.genfromtxt(out / "o.csv", delimiter=",", names=True)
+        results[name] = offsets, json.loads((out / "s.json").read_text())
+    (a, sa), (b, sb) = results["memory"], results["streamed"]
+    np.testing.assert_allclose(a["offset_ns"], b["offset_ns"], rtol=0, atol=TOL_NS)
+    assert sb["inputs"]["source"] == {"kind": "out_of_core", "chunk_hits": 20000}
+    assert (sa["inputs"]["n_events"], sa["inputs"]["n_hits"]) == \
+        (sb["inputs"]["n_events"], sb["inputs"]["n_hits"])
+    ta, tb = sa["truth"], sb["truth"]
+    assert tb["rms_true_minus_found_ns"] == pytest.approx(ta["rms_true_minus_found_ns"],
+                                                          rel=1e-9)
+    # The first pass is fitted with offsets 0 either way: the same angles to
+    # the bit; the last with offsets equal to TOL_NS: the same histogram, the
+    # same median to ~1e-9 relative.
+    a_angles, b_angles = ta["space_angle_deg"], tb["space_angle_deg"]
+    assert b_angles["median_before"] == a_angles["median_before"]
+    assert b_angles["median_after"] == pytest.approx(a_angles["median_after"], rel=1e-9)
+    for key in ("edges", "before", "after"):
+        assert b_angles[key] == a_angles[key], key
+
+
+def test_cli_out_of_core_flag_uses_the_default_chunk(sim_dir, tmp_path, capsys):
+    import json
+
+    from eascal.sources import DEFAULT_CHUNK_HITS
+
+    assert _calibrate_cli(sim_dir, tmp_path, "--out-of-core", "--summary",
+                          str(tmp_path / "s.json")) == 0
+    source = json.loads((tmp_path / "s.json").read_text())["inputs"]["source"]
+    assert source == {"kind": "out_of_core", "chunk_hits": DEFAULT_CHUNK_HITS}
+
+
+@pytest.mark.parametrize("extra, needles", [
+    (("--out-of-core", "--window", "1h", "--events", "E.parquet", "--summary", "s.json"),
+     ("--window and --events need the hits in memory",)),
+    (("--chunk-hits", "1000", "--events", "E.parquet"), ("need the hits in memory",)),
+    (("--chunk-hits", "0"), ("--chunk-hits",)),
+    (("--chunk-hits", "1000", "--partition-hits", "10"), ("need --workers or --scheduler",)),
+    (("--workers", "1", "--scheduler", "tcp://127.0.0.1:1"), ("not allowed with",)),
+    (("--chunk-hits", "1000", "--weights", "charge"),
+     ("hits.parquet", "--weights charge needs a 'charge' column")),
+])
+def test_cli_usage_errors_of_the_sources(sim_dir, tmp_path, capsys, extra, needles):
+    extra = [str(tmp_path / e) if e.endswith((".parquet", ".json")) else e for e in extra]
+    assert _calibrate_cli(sim_dir, tmp_path, *extra) == 2
+    _one_line(capsys, *needles)
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_cli_bad_row_mid_pass_is_exit_2_without_output(sim_dir, tmp_path, capsys):
+    from eascal.cli import main
+
+    table = pq.read_table(sim_dir / "hits.parquet")
+    detector_id = table.column("detector_id").to_numpy().copy()
+    detector_id[150_000] = 999
+    bad = tmp_path / "bad.parquet"
+    pq.write_table(table.set_column(1, "detector_id", pa.array(detector_id)), bad)
+    code = main(["calibrate", str(bad), "--geometry", str(sim_dir / "geometry.csv"), "--output",
+                 str(tmp_path / "o.csv"), "--summary", str(tmp_path / "s.json"),
+                 "--chunk-hits", "20000"])
+    assert code == 2
+    _one_line(capsys, str(bad), "column 'detector_id'", "row 150000", "not in the geometry")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.parquet"]

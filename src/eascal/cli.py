@@ -10,6 +10,7 @@ else.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 import warnings
@@ -83,6 +84,96 @@ def _add_root_input_arguments(p) -> None:
     from .convert import add_root_input_arguments
 
     add_root_input_arguments(p)
+
+
+def _add_source_arguments(p) -> None:
+    """Where the passes of ``calibrate`` read the hits (eascal.sources)."""
+    g = p.add_argument_group("data larger than memory (default: read all hits into memory)")
+    g.add_argument("--out-of-core", action="store_true",
+                   help="read the hits again on every pass, in chunks of whole events: memory "
+                   "bounded by the chunk, not the data (--window, --events need the hits in "
+                   "memory)")
+    g.add_argument("--chunk-hits", type=positive_int, metavar="N",
+                   help="hits per chunk of --out-of-core, --workers, --scheduler (default "
+                   "4000000: ~0.35 GB); implies --out-of-core")
+    where = g.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=positive_int, metavar="N",
+                       help="run the passes on a local Dask cluster of N processes (loopback; "
+                       "needs eascal[dask]); one task per partition, kept in the workers' memory")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the passes on the Dask cluster at ADDRESS (e.g. "
+                       "tcp://host:8786); the workers must read HITS at the same path")
+    g.add_argument("--partition-hits", type=positive_int, metavar="N",
+                   help="with --workers/--scheduler: cut the Parquet files into partitions of "
+                   "about N hits, whole events (default: one partition per file)")
+    g.add_argument("--no-persist", action="store_true",
+                   help="with --workers/--scheduler: read the partitions again on every pass "
+                   "instead of keeping them in the workers' memory")
+
+
+def _streamed(args) -> str | None:
+    """'dask', 'out_of_core' or None (in memory) from the source options."""
+    if args.workers is not None or args.scheduler is not None:
+        return "dask"
+    if args.out_of_core or args.chunk_hits is not None:
+        if args.partition_hits is not None or args.no_persist:
+            raise InputError("--partition-hits and --no-persist need --workers or --scheduler")
+        return "out_of_core"
+    if args.partition_hits is not None or args.no_persist:
+        raise InputError("--partition-hits and --no-persist need --workers or --scheduler")
+    return None
+
+
+@contextlib.contextmanager
+def _open_source(args, geometry, kind):
+    """The pass source of the source options (closes a cluster it starts)."""
+    from .convert import input_layout
+    from .sources import DEFAULT_CHUNK_HITS, ParquetSource
+
+    chunk = args.chunk_hits or DEFAULT_CHUNK_HITS
+    use_charge = args.weights == "charge" or bool(args.front_slope)
+    layout = input_layout(args.hits, args)
+    if kind == "out_of_core":
+        source = ParquetSource(args.hits, geometry, chunk_hits=chunk, use_charge=use_charge,
+                               layout=layout)
+        source.description = {"kind": "out_of_core", "chunk_hits": chunk}
+        _check_source_charge(args, source)
+        yield source
+        return
+    from .distributed import DaskSource, import_distributed, local_client
+
+    distributed = import_distributed()
+    with contextlib.ExitStack() as stack:
+        if args.workers is not None:
+            client = local_client(args.workers)
+            stack.callback(client.cluster.close)
+            where = f"LocalCluster of {args.workers} workers"
+        else:
+            try:
+                client = distributed.Client(args.scheduler, timeout="20s")
+            except (OSError, TimeoutError, ValueError) as err:
+                raise InputError(f"cannot connect to the Dask scheduler at {args.scheduler}: "
+                                 f"{err}") from None
+            where = args.scheduler
+        stack.callback(client.close)
+        source = DaskSource(args.hits, geometry, client=client, chunk_hits=chunk,
+                            partition_hits=args.partition_hits, use_charge=use_charge,
+                            persist=not args.no_persist, layout=layout)
+        stack.callback(source.release)
+        source.description = {"kind": "dask", "cluster": where, "chunk_hits": chunk,
+                              "partitions": len(source.partitions),
+                              "persist": source.persist}
+        _check_source_charge(args, source)
+        yield source
+
+
+def _check_source_charge(args, source) -> None:
+    """The messages of _read_hits for a source that has no charge column."""
+    if args.weights == "charge" and not source.has_charge:
+        raise InputError("--weights charge needs a 'charge' column", file=args.hits)
+    if getattr(args, "core", "centroid") == "ldf" and args.front_slope and not source.has_charge:
+        raise InputError("--core ldf needs a 'charge' column (the particle counts)",
+                         file=args.hits)
 
 
 def _read_hits(args, geometry):
@@ -236,6 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exclude detectors whose hit count or residual RMS is more than S robust "
                    "σ above the array's median (and 3× / 1.5× the median); 'off' keeps all "
                    "(default 5)")
+    _add_source_arguments(p)
     _add_selection_arguments(p)
     _add_root_input_arguments(p)
     p.set_defaults(run=_calibrate)
@@ -363,7 +455,7 @@ def _reconstruct(args) -> None:
 
 def _calibrate(args) -> None:
     from . import io
-    from .calibration import CalibrationConfig, calibrate
+    from .calibration import CalibrationConfig
 
     config = CalibrationConfig(premodulation=args.premodulation,
                                premodulation_shape=args.premodulation_shape,
@@ -374,6 +466,15 @@ def _calibrate(args) -> None:
                                min_events=args.min_events)
     windows = _window_config(args)
     _distinct_outputs(args, ("output", "summary", "report", "windows_output"))
+    streamed = _streamed(args)
+    if streamed is not None:
+        if args.window is not None or args.events is not None:
+            raise InputError("--window and --events need the hits in memory: leave out "
+                             "--out-of-core, --chunk-hits, --workers and --scheduler")
+        geometry = io.read_geometry(args.geometry)
+        with _open_source(args, geometry, streamed) as source:
+            _calibrate_from(args, config, geometry, source, None)
+        return
     geometry = io.read_geometry(args.geometry)
     hits = _read_hits(args, geometry)
     if args.events is not None:
@@ -384,6 +485,16 @@ def _calibrate(args) -> None:
             raise InputError("missing column 'timestamp_ns'", file=args.events)
         hits = attach_timestamps(hits, events["event_id"], events["timestamp_ns"],
                                  file=args.events)
+    _calibrate_from(args, config, geometry, hits, windows)
+
+
+def _calibrate_from(args, config, geometry, hits, windows) -> None:
+    """Calibrate ``hits`` (Hits, or a pass source) and write the outputs."""
+    from . import io
+    from .calibration import calibrate
+    from .hits import Hits
+
+    in_memory = isinstance(hits, Hits)
     t = time.perf_counter()
     result = calibrate(hits, geometry, config, progress=None)
     windowed = None
@@ -397,7 +508,8 @@ def _calibrate(args) -> None:
     summary["inputs"] = {"hits": str(args.hits), "geometry": str(args.geometry),
                          "events": None if args.events is None else str(args.events),
                          "n_events": hits.n_events, "n_hits": hits.n_hits,
-                         "n_detectors": geometry.n_detectors}
+                         "n_detectors": geometry.n_detectors,
+                         "source": ({"kind": "memory"} if in_memory else hits.description)}
     if windowed is not None:
         summary["windows"] = windowed.summary()
     if args.truth is not None:
@@ -454,6 +566,14 @@ def _truth(directory: Path, geometry, hits, result) -> dict:
     for column in ("l", "m", "n"):
         if column not in events:
             raise InputError(f"missing column '{column}'", file=events_file)
+    if result.l_before is None:
+        # Streamed passes keep no per-event directions: one more read fits
+        # every event with the arguments of the first and the last pass.
+        from .truth import truth_section_of_chunks
+
+        chunks = hits.directions((hits.first_pass, hits.last_pass))
+        return truth_section_of_chunks(result, chunks, true_offsets, events["event_id"],
+                                       events["l"], events["m"], events["n"], file=events_file)
     return truth_section(result, hits.event_id, true_offsets, events["event_id"], events["l"],
                          events["m"], events["n"], file=events_file)
 

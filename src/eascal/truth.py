@@ -4,7 +4,8 @@
   the calibrated detectors (the gauge is unobservable), and their RMS.
 - :func:`truth_section`: the ``truth`` section of the summary JSON: that RMS
   and the space angles between the true and the reconstructed directions of
-  the first and the last pass.
+  the first and the last pass; :func:`truth_section_of_chunks` the same for
+  a calibration whose passes streamed the data (:mod:`eascal.sources`).
 """
 
 from __future__ import annotations
@@ -28,28 +29,32 @@ def _unit_n(l, m):
     return np.sqrt(np.maximum(1.0 - l * l - m * m, 0.0))
 
 
-def truth_section(result, event_id, true_offsets_ns, true_event_id, true_l, true_m,
-                  true_n, *, bins: int = 100, file=None) -> dict:
-    """The ``truth`` section of a summary: RMS(true − found) and the space
-    angles (deg) before and after calibration, histogrammed.
+class _TrueDirections:
+    """True directions looked up by event id."""
 
-    ``event_id`` are the ids of the calibrated events in their order; the true
-    directions are looked up by ``true_event_id``.
-    """
-    true_event_id = np.asarray(true_event_id, dtype=np.int64)
-    order = np.argsort(true_event_id, kind="stable")
-    ids = true_event_id[order]
-    pos = np.minimum(np.searchsorted(ids, event_id), ids.size - 1)
-    if np.any(ids[pos] != event_id):
-        first = int(np.asarray(event_id)[np.flatnonzero(ids[pos] != event_id)[0]])
-        raise InputError(f"event_id {first} has no true direction", file=file, column="event_id")
-    idx = order[pos]
-    tl, tm, tn = (np.asarray(v, dtype=float)[idx] for v in (true_l, true_m, true_n))
-    angles = {}
-    for name, l, m, ok in (("before", result.l_before, result.m_before, result.ok_before),
-                           ("after", result.l_after, result.m_after, result.ok_after)):
-        angles[name] = np.degrees(space_angle(l[ok], m[ok], _unit_n(l[ok], m[ok]),
-                                              tl[ok], tm[ok], tn[ok]))
+    def __init__(self, true_event_id, true_l, true_m, true_n, file):
+        true_event_id = np.asarray(true_event_id, dtype=np.int64)
+        self.order = np.argsort(true_event_id, kind="stable")
+        self.ids = true_event_id[self.order]
+        self.lmn = [np.asarray(v, dtype=float) for v in (true_l, true_m, true_n)]
+        self.file = file
+
+    def index(self, event_id) -> np.ndarray:
+        pos = np.minimum(np.searchsorted(self.ids, event_id), self.ids.size - 1)
+        if np.any(self.ids[pos] != event_id):
+            first = int(np.asarray(event_id)[np.flatnonzero(self.ids[pos] != event_id)[0]])
+            raise InputError(f"event_id {first} has no true direction", file=self.file,
+                             column="event_id")
+        return self.order[pos]
+
+    def angles(self, idx, l, m, ok) -> np.ndarray:
+        """Space angles (deg) of the events ``ok`` to their true directions."""
+        tl, tm, tn = (v[idx[ok]] for v in self.lmn)
+        l, m = l[ok], m[ok]
+        return np.degrees(space_angle(l, m, _unit_n(l, m), tl, tm, tn))
+
+
+def _section(result, true_offsets_ns, angles: dict, bins: int) -> dict:
     top = float(np.quantile(np.concatenate(list(angles.values())), 0.995))
     edges = np.linspace(0.0, top, bins + 1)
     _, rms = offset_differences(true_offsets_ns, result.offsets_ns, result.ok)
@@ -59,3 +64,46 @@ def truth_section(result, event_id, true_offsets_ns, true_event_id, true_l, true
                                 "after": np.histogram(angles["after"], edges)[0],
                                 "median_before": float(np.median(angles["before"])),
                                 "median_after": float(np.median(angles["after"]))}}
+
+
+def truth_section(result, event_id, true_offsets_ns, true_event_id, true_l, true_m,
+                  true_n, *, bins: int = 100, file=None) -> dict:
+    """The ``truth`` section of a summary: RMS(true − found) and the space
+    angles (deg) before and after calibration, histogrammed.
+
+    ``event_id`` are the ids of the calibrated events in their order; the true
+    directions are looked up by ``true_event_id``. The result must hold the
+    per-event directions (a calibration in memory); for streamed passes see
+    :func:`truth_section_of_chunks`.
+    """
+    if result.l_before is None:
+        raise ValueError("the result has no per-event directions (streamed passes): "
+                         "use truth_section_of_chunks")
+    truth = _TrueDirections(true_event_id, true_l, true_m, true_n, file)
+    idx = truth.index(event_id)
+    angles = {"before": truth.angles(idx, result.l_before, result.m_before, result.ok_before),
+              "after": truth.angles(idx, result.l_after, result.m_after, result.ok_after)}
+    return _section(result, true_offsets_ns, angles, bins)
+
+
+def truth_section_of_chunks(result, chunks, true_offsets_ns, true_event_id, true_l, true_m,
+                            true_n, *, bins: int = 100, file=None) -> dict:
+    """:func:`truth_section` of a calibration whose passes streamed the data.
+
+    ``chunks`` yields ``(event_id, [(status, l, m) before, (status, l, m)
+    after])`` per chunk of events, in order: what
+    ``source.directions((source.first_pass, source.last_pass))`` of an
+    :mod:`eascal.sources` source yields (one more read of the data). Only the
+    space angles are kept (8 bytes per event and pass), and the section is
+    the same as in memory.
+    """
+    from .reconstruction import STATUS_OK
+
+    truth = _TrueDirections(true_event_id, true_l, true_m, true_n, file)
+    parts = {"before": [], "after": []}
+    for event_id, fits in chunks:
+        idx = truth.index(event_id)
+        for name, (status, l, m) in zip(("before", "after"), fits):
+            parts[name].append(truth.angles(idx, l, m, status == STATUS_OK))
+    angles = {name: np.concatenate(p) if p else np.zeros(0) for name, p in parts.items()}
+    return _section(result, true_offsets_ns, angles, bins)
