@@ -174,6 +174,7 @@ class PassStatistics:
     status: np.ndarray | None = None   # per event
     l: np.ndarray | None = None
     m: np.ndarray | None = None
+    products: object | None = None     # solver.OperatorProducts of the pass's vectors
 
     @property
     def ok(self) -> np.ndarray:
@@ -187,10 +188,13 @@ class PassStatistics:
 
     def merge(self, other: "PassStatistics") -> "PassStatistics":
         """The statistics of both sets of events (per-event arrays dropped)."""
+        products = None
+        if self.products is not None and other.products is not None:
+            products = self.products.merge(other.products)
         return PassStatistics(self.sum_w + other.sum_w, self.sum_w2 + other.sum_w2,
                               self.sum_wr + other.sum_wr, self.sum_wr2 + other.sum_wr2,
                               self.count + other.count, self.rejected + other.rejected,
-                              self.moments.merge(other.moments))
+                              self.moments.merge(other.moments), products=products)
 
     def mean_residual(self) -> np.ndarray:
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -214,12 +218,14 @@ def n_blocks(n_events: int, n_detectors: int) -> int:
 
 def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights=None,
                      out=None, selection: EventSelection = EventSelection(),
-                     shape: str = "flat") -> PassStatistics:
+                     shape: str = "flat", vectors=None) -> PassStatistics:
     """Fit all events with times t − Δ̂ and sum the residuals per detector.
 
     ``weights`` are per-hit weights (None: unit weights); ``out`` may hold
     (status, l, m) arrays to reuse between passes; ``shape`` is the zenith
-    shape of the pre-modulation sums (:mod:`eascal.moments`).
+    shape of the pre-modulation sums (:mod:`eascal.moments`). With
+    ``vectors`` (k × n_detectors), the same sweep also applies the normal
+    matrix of the offsets to them (``products``; :mod:`eascal.solver`).
     """
     from .kernels import planefit
 
@@ -234,17 +240,45 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     count = np.zeros((nb, nd), dtype=np.int64)
     rejected = np.zeros((nb, nd), dtype=np.int64)
     charge, cores = front_arrays(hits, selection)  # core 'given' has no cores here: an error
-    planefit.calibration_pass(hits.event_offsets, hits.detector_index, hits.time_ns, w,
-                              x, y, z, off, use, selection.kernel_array(),
-                              max_hits_per_event(hits), status, l, m, *sums, count, rejected,
-                              charge, cores)
+    args = (hits.event_offsets, hits.detector_index, hits.time_ns, w, x, y, z, off, use,
+            selection.kernel_array(), max_hits_per_event(hits), status, l, m)
+    products = None
+    if vectors is None:
+        planefit.calibration_pass(*args, *sums, count, rejected, charge, cores)
+    else:
+        products, prod_arrays = _product_arrays(vectors, nb, nd)
+        sums = [s[:prod_arrays[0].shape[0]] for s in sums]
+        count, rejected = count[:len(sums[0])], rejected[:len(sums[0])]
+        from .kernels import solver as ks
+
+        ks.calibration_pass_products(*args, *sums, count, rejected, charge, cores,
+                                     np.ascontiguousarray(vectors, dtype=np.float64),
+                                     *prod_arrays)
+        products = products(*prod_arrays)
     # Ordered reduction over the blocks: the same bits for any thread count.
     sum_w, sum_w2, sum_wr, sum_wr2 = (s.sum(axis=0) for s in sums)
     count = count.sum(axis=0)
     if weights is None:
         sum_w = sum_w2 = count.astype(np.float64)
     return PassStatistics(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected.sum(axis=0),
-                          DirectionMoments.of(status, l, m, shape), status, l, m)
+                          DirectionMoments.of(status, l, m, shape), status, l, m, products)
+
+
+def _product_arrays(vectors, nb, nd):
+    """Partial-sum arrays of the products of a fused pass, at most ``nb``
+    blocks and ~256 MB, and the function that reduces them."""
+    from .solver import OperatorProducts
+
+    nv = vectors.shape[0]
+    nb = int(max(1, min(nb, (256e6 // (8.0 * nd * (nv + 1))))))
+    arrays = (np.zeros((nb, nv, nd)), np.zeros((nb, nv, 2)), np.zeros((nb, nd)),
+              np.zeros(nb, dtype=np.int64))
+
+    def reduce(prod, dirs, diag, n_ok):
+        return OperatorProducts(prod.sum(axis=0), dirs.sum(axis=0), diag.sum(axis=0),
+                                int(n_ok.sum()))
+
+    return reduce, arrays
 
 
 @dataclass(frozen=True)
@@ -564,8 +598,8 @@ def calibrate(hits, geometry: ArrayGeometry,
         while True:
             converged = False
             while passes < config.max_passes:
-                last = source.run_pass(geometry, offsets, used, config.weights, selection,
-                                       config.premodulation_shape)
+                coarse = _coarse(geometry, used) if config.solver == "cg" else None
+                last = _run_pass(source, geometry, offsets, used, config, selection, coarse)
                 passes += 1
                 bar.update(1)
                 if first is None:
@@ -616,7 +650,7 @@ def calibrate(hits, geometry: ArrayGeometry,
                     new = offsets + np.where(used, last.mean_residual(), 0.0)
                 else:
                     step = _solver_step(source, geometry, offsets, used, selection, config, last,
-                                        solver_state, config.max_passes - passes,
+                                        solver_state, config.max_passes - passes, coarse,
                                         _follow(on_update, passes, offsets, used, a, b,
                                                 centred_xy, gauge))
                     passes += step.passes
@@ -712,14 +746,37 @@ def _follow(on_update, passes, offsets, used, a, b, centred_xy, gauge):
     return report
 
 
+def _coarse(geometry, used):
+    """The deflation basis of the 'cg' solver for the used detectors."""
+    from .solver import coarse_basis, gauge_basis
+
+    return coarse_basis(geometry, used, gauge_basis(geometry, used))
+
+
+def _run_pass(source, geometry, offsets, used, config, selection, coarse):
+    """A pass; with the coarse basis of 'cg', its products in the same sweep
+    when the source can (``run_pass(..., vectors=...)``)."""
+    import inspect
+
+    if coarse is None or coarse.shape[1] == 0 or \
+            "vectors" not in inspect.signature(source.run_pass).parameters:
+        return source.run_pass(geometry, offsets, used, config.weights, selection,
+                               config.premodulation_shape)
+    vectors = np.zeros((coarse.shape[1], geometry.n_detectors))
+    vectors[:, used] = coarse.T
+    return source.run_pass(geometry, offsets, used, config.weights, selection,
+                           config.premodulation_shape, vectors=vectors)
+
+
 def _solver_step(source, geometry, offsets, used, selection, config, last, state, budget,
-                 on_iteration=None):
+                 coarse=None, on_iteration=None):
     """One Gauss-Newton step of the 'cg' or 'direct' solver (eascal.solver)."""
     from .solver import cg_step, direct_step
 
     if config.solver == "cg":
         return cg_step(source, geometry, offsets, used, config.weights, selection, last.sum_wr,
-                       last.sum_w, config.tolerance_ns, max(budget, 1), on_iteration)
+                       last.sum_w, config.tolerance_ns, max(budget, 1), on_iteration,
+                       coarse=coarse, coarse_products=last.products)
     # Variance of one time of each detector: E[Σ w r²] = s² diag(A) (the
     # leverage of the fits removed); before A is known, Σ w r²/Σ w.
     diagonal = state["diagonal"]

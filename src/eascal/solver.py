@@ -61,6 +61,9 @@ SOLVERS = ("iterate", "cg", "direct")
 #: A direction whose Rayleigh quotient is below this fraction of the median
 #: diagonal of A is treated as unobservable (joins the gauge).
 NULL_RTOL = 1e-9
+#: Largest total degree of the polynomials deflated by the 'cg' solver (42
+#: patterns beyond the plane; see cg_step).
+COARSE_DEGREE = 8
 #: Memory for the dense blocks of normal_matrix (both matrices, all blocks).
 DENSE_BYTES = 1 << 30
 
@@ -192,11 +195,12 @@ class Step:
     diagonal: np.ndarray | None = None
 
 
-def coarse_basis(geometry: ArrayGeometry, used, q, degree: int) -> np.ndarray:
+def coarse_basis(geometry: ArrayGeometry, used, q, degree: int = None) -> np.ndarray:
     """Smooth offset patterns for the deflation of :func:`cg_step`: the 2-D
     polynomials of total degree ≤ ``degree`` in the used detectors' positions
     (scaled to [−1, 1]), with the gauge directions ``q`` projected out,
     orthonormal (n_used × k)."""
+    degree = COARSE_DEGREE if degree is None else degree
     x = geometry.x[used]
     y = geometry.y[used]
     u = (x - 0.5 * (x.max() + x.min())) / max(0.5 * (x.max() - x.min()), 1e-9)
@@ -221,15 +225,16 @@ def coarse_basis(geometry: ArrayGeometry, used, q, degree: int) -> np.ndarray:
 
 def cg_step(source, geometry, offsets, used, weights, selection, b, precondition,
             tolerance_ns: float, max_iterations: int, on_iteration=None,
-            coarse_degree: int = 6) -> Step:
+            coarse_degree: int = COARSE_DEGREE, coarse=None, coarse_products=None) -> Step:
     """Projected, Jacobi-preconditioned, deflated conjugate gradients for A δ = b.
 
     The smooth patterns of :func:`coarse_basis` (the slowest modes of a
     residual iteration where showers light a patch of the array) are solved
     exactly on their own subspace — A applied to all of them in one data
-    pass — and deflated from the iteration (Saad, Yeung, Erhel &
-    Guyomarc'h, SIAM J. Sci. Comput. 21 (2000) 1909); ``coarse_degree`` 0 or
-    1 turns that off. Stops when the preconditioned residual P M⁻¹ r, the
+    pass, or given as ``coarse_products`` for the basis ``coarse`` when the
+    pass that measured b computed them too — and deflated from the iteration
+    (Saad, Yeung, Erhel & Guyomarc'h, SIAM J. Sci. Comput. 21 (2000) 1909);
+    ``coarse_degree`` 0 or 1 turns that off. Stops when the preconditioned residual P M⁻¹ r, the
     step a residual iteration would still take, is below ``tolerance_ns``/10
     everywhere, or after ``max_iterations`` data passes. ``on_iteration``, if
     given, is called after each product with the :class:`Step` so far.
@@ -257,12 +262,18 @@ def cg_step(source, geometry, offsets, used, weights, selection, b, precondition
     z = _project(q, m_inv * r)
     if np.max(np.abs(z)) < threshold or max_iterations < 1:
         return _cg_result(nd, idx, x, dir_x, n_ok, 0, 0)
-    coarse = coarse_basis(geometry, used, q, coarse_degree) if max_iterations > 1 else None
+    if coarse is None or coarse_products is None:
+        coarse_products = None
+        coarse = coarse_basis(geometry, used, q, coarse_degree) if max_iterations > 1 else None
     deflate = coarse is not None and coarse.shape[1] > 0
 
     if deflate:
-        az, dir_z, n_ok = apply(coarse.T)
-        passes += 1
+        if coarse_products is None:
+            az, dir_z, n_ok = apply(coarse.T)
+            passes += 1
+        else:
+            az = coarse_products.product[:, idx]
+            dir_z, n_ok = coarse_products.directions, coarse_products.n_ok
         az = _project(q, az.T)                  # n_used × k
         e = coarse.T @ az
         e = 0.5 * (e + e.T)
@@ -272,6 +283,8 @@ def cg_step(source, geometry, offsets, used, weights, selection, b, precondition
         dir_x += dir_z.T @ y0
         r -= az @ y0
         z = _project(q, m_inv * r)
+        if on_iteration is not None:
+            on_iteration(_cg_result(nd, idx, x, dir_x, n_ok, it, passes))
 
         def remove_coarse(v):
             return v - coarse @ (e_inv @ (az.T @ v))

@@ -73,11 +73,24 @@ class MemorySource:
         """Fail early on what every pass would fail on."""
         self.weights(config.weights)
 
-    def run_pass(self, geometry, offsets, used, weights, selection, shape):
+    def run_pass(self, geometry, offsets, used, weights, selection, shape, vectors=None):
         from .calibration import calibration_pass
 
         return calibration_pass(self.hits, geometry, offsets, used, self.weights(weights),
-                                self._buffers, selection, shape)
+                                self._buffers, selection, shape, vectors)
+
+    def apply_operator(self, geometry, offsets, used, weights, selection, vectors):
+        from .solver import operator_products
+
+        return operator_products(self.hits, geometry, offsets, used, self.weights(weights),
+                                 selection, vectors)
+
+    def normal_matrix(self, geometry, offsets, used, weights, selection, variance):
+        from .solver import normal_matrix
+
+        return normal_matrix(self.hits, geometry, offsets, used, self.weights(weights),
+                             selection, variance)
+
 
 # ================================================================ chunks
 @dataclass(frozen=True)

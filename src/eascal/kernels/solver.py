@@ -31,7 +31,7 @@ data size alone: the same bits for any number of threads.
 import numpy as np
 from numba import njit, prange
 
-from .planefit import OK, fit_event_selected
+from .planefit import OK, fit_event_selected, hit_time, residual
 
 _C = 0.299792458
 
@@ -74,6 +74,38 @@ def _event_design(start, stop, detector_index, weight, x, y, z, used, rejected, 
     return k, 1.0 / sw, syy / det, -sxy / det, sxx / det
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _apply_event(a, z_end, detector_index, weight, x, y, z, used, rejected, rejecting, le, me,
+                 ne, vectors, prod, dirs, diag, b, idx, wts, xs, ys):
+    """Add one fitted event's share of A v (each v of ``vectors``), of the
+    change of (l, m) and of diag A to row ``b`` of the sums."""
+    k, g0, gxx, gxy, gyy = _event_design(a, z_end, detector_index, weight, x, y, z, used,
+                                         rejected, rejecting, le, me, ne, idx, wts, xs, ys)
+    for i in range(k):
+        w = wts[i]
+        lev = w * (g0 + xs[i] * (gxx * xs[i] + gxy * ys[i])
+                   + ys[i] * (gxy * xs[i] + gyy * ys[i]))
+        diag[b, idx[i]] += w * (1.0 - lev)
+    for q in range(vectors.shape[0]):
+        v = vectors[q]
+        s0 = s1 = s2 = 0.0
+        for i in range(k):
+            wv = wts[i] * v[idx[i]]
+            s0 += wv
+            s1 += wv * xs[i]
+            s2 += wv * ys[i]
+        c0 = g0 * s0
+        c1 = gxx * s1 + gxy * s2
+        c2 = gxy * s1 + gyy * s2
+        for i in range(k):
+            r = v[idx[i]] - c0 - c1 * xs[i] - c2 * ys[i]
+            prod[b, q, idx[i]] += wts[i] * r
+        # Fitted data t − Δ − v: the x, y coefficients of the fit of −v are
+        # −(δl, δm)/c.
+        dirs[b, q, 0] += _C * c1
+        dirs[b, q, 1] += _C * c2
+
+
 @njit(parallel=True, cache=True)
 def apply_operator(event_offsets, detector_index, time_ns, weight, x, y, z, offsets, used,
                    selection, max_hits, charge, cores, vectors, prod, dirs, diag, n_ok):
@@ -85,7 +117,6 @@ def apply_operator(event_offsets, detector_index, time_ns, weight, x, y, z, offs
     """
     n_events = event_offsets.size - 1
     n_blocks = prod.shape[0]
-    n_vec = vectors.shape[0]
     for b in prange(n_blocks):
         rejected = np.empty(max_hits, dtype=np.bool_)
         corr = np.empty(max_hits)
@@ -104,31 +135,63 @@ def apply_operator(event_offsets, detector_index, time_ns, weight, x, y, z, offs
             if st != OK:
                 continue
             n_ok[b] += 1
-            k, g0, gxx, gxy, gyy = _event_design(a, z_end, detector_index, weight, x, y, z, used,
-                                                 rejected, rejecting, le, me, ne, idx, wts, xs, ys)
-            for i in range(k):
-                w = wts[i]
-                lev = w * (g0 + xs[i] * (gxx * xs[i] + gxy * ys[i])
-                           + ys[i] * (gxy * xs[i] + gyy * ys[i]))
-                diag[b, idx[i]] += w * (1.0 - lev)
-            for q in range(n_vec):
-                v = vectors[q]
-                s0 = s1 = s2 = 0.0
-                for i in range(k):
-                    wv = wts[i] * v[idx[i]]
-                    s0 += wv
-                    s1 += wv * xs[i]
-                    s2 += wv * ys[i]
-                c0 = g0 * s0
-                c1 = gxx * s1 + gxy * s2
-                c2_ = gxy * s1 + gyy * s2
-                for i in range(k):
-                    r = v[idx[i]] - c0 - c1 * xs[i] - c2_ * ys[i]
-                    prod[b, q, idx[i]] += wts[i] * r
-                # Fitted data t − Δ − v: the x, y coefficients of the fit of −v
-                # are −(δl, δm)/c.
-                dirs[b, q, 0] += _C * c1
-                dirs[b, q, 1] += _C * c2_
+            _apply_event(a, z_end, detector_index, weight, x, y, z, used, rejected, rejecting,
+                         le, me, ne, vectors, prod, dirs, diag, b, idx, wts, xs, ys)
+
+
+@njit(parallel=True, cache=True)
+def calibration_pass_products(event_offsets, detector_index, time_ns, weight, x, y, z, offsets,
+                              used, selection, max_hits, status, l, m, sum_w, sum_w2, sum_wr,
+                              sum_wr2, count, rejected_count, charge, cores, vectors, prod,
+                              dirs, diag, n_ok):
+    """planefit.calibration_pass and :func:`apply_operator` in one sweep: each
+    event is fitted once, its residuals summed and A applied to ``vectors``."""
+    n_events = event_offsets.size - 1
+    n_blocks = sum_w.shape[0]
+    weighted = weight.size > 0
+    for b in prange(n_blocks):
+        rejected = np.empty(max_hits, dtype=np.bool_)
+        corr = np.empty(max_hits)
+        idx = np.empty(max_hits, dtype=np.int64)
+        wts = np.empty(max_hits)
+        xs = np.empty(max_hits)
+        ys = np.empty(max_hits)
+        e_lo = (b * n_events) // n_blocks
+        e_hi = ((b + 1) * n_events) // n_blocks
+        for e in range(e_lo, e_hi):
+            a = event_offsets[e]
+            z_end = event_offsets[e + 1]
+            st, le, me, ne, te, nu, c2, nr, rejecting, correcting = fit_event_selected(
+                a, z_end, detector_index, time_ns, weight, x, y, z, offsets, used, selection,
+                rejected, False, corr, charge, cores, e)
+            status[e] = st
+            l[e] = le
+            m[e] = me
+            if nr > 0:
+                for h in range(a, z_end):
+                    if rejected[h - a]:
+                        rejected_count[b, detector_index[h]] += 1
+            if st != OK:
+                continue
+            for h in range(a, z_end):
+                d = detector_index[h]
+                if not used[d] or (rejecting and rejected[h - a]):
+                    continue
+                r = residual(hit_time(time_ns, h, corr, h - a, correcting), offsets[d], te, le,
+                             me, ne, x[d], y[d], z[d])
+                count[b, d] += 1
+                if weighted:
+                    w = weight[h]
+                    sum_w[b, d] += w
+                    sum_w2[b, d] += w * w
+                    sum_wr[b, d] += w * r
+                    sum_wr2[b, d] += w * r * r
+                else:  # sum_w = sum_w2 = count, filled by the caller
+                    sum_wr[b, d] += r
+                    sum_wr2[b, d] += r * r
+            n_ok[b] += 1
+            _apply_event(a, z_end, detector_index, weight, x, y, z, used, rejected, rejecting,
+                         le, me, ne, vectors, prod, dirs, diag, b, idx, wts, xs, ys)
 
 
 @njit(parallel=True, cache=True)
