@@ -413,3 +413,69 @@ def test_charge_weights_need_positive_charges(run_dir, tmp_path, capsys):
                      "--output", str(out), "--weights", "charge"]) == 2
         one_line_error(capsys, "q.parquet", "charge", "row 7")
         assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def realistic_dir(tmp_path_factory):
+    """3000 realistic showers (cone 0.05 ns/m, NKG charges) on a 150 m grid."""
+    out = tmp_path_factory.mktemp("cli_real") / "run"
+    assert main(["simulate", "--output", str(out), "--grid", "10x10:150", "--events", "3000",
+                 "--realistic", "--seed", "11"]) == 0
+    return out
+
+
+def test_reconstruct_with_the_ldf_core_and_a_fitted_slope(realistic_dir, tmp_path, capsys):
+    # The events file gets the front's columns; the LDF cores are closer to
+    # the true ones than the centroids (median 31 m against 62 m measured on
+    # these 3000 showers, two thirds of them with cores outside the array;
+    # tests/test_core_fit.py has the statistics).
+    geo = str(realistic_dir / "geometry.csv")
+    hits = str(realistic_dir / "hits.parquet")
+    truth = io.read_events(realistic_dir / "truth_events.parquet")
+    err = {}
+    for core in ("centroid", "ldf"):
+        out = tmp_path / f"{core}.parquet"
+        assert main(["reconstruct", hits, "--geometry", geo, "--output", str(out),
+                     "--front-slope", "0.05", "--core", core, "--fit-front-slope"]) == 0, \
+            capsys.readouterr().err
+        events = pq.read_table(out).to_pydict()
+        assert "front_slope_ns_per_m" in events
+        assert ("core_size" in events) == (core == "ldf")
+        err[core] = np.nanmedian(np.hypot(np.asarray(events["core_x"]) - truth["core_x"],
+                                          np.asarray(events["core_y"]) - truth["core_y"]))
+    assert err["ldf"] < 0.75 * err["centroid"], err
+    plane = tmp_path / "plane.parquet"
+    assert main(["reconstruct", hits, "--geometry", geo, "--output", str(plane)]) == 0
+    assert "core_x" not in pq.read_table(plane).column_names
+
+
+def test_core_and_slope_options_need_a_cone_and_charges(realistic_dir, tmp_path, capsys):
+    geo = str(realistic_dir / "geometry.csv")
+    hits = str(realistic_dir / "hits.parquet")
+    for command, out, extra, needle in (
+            ("reconstruct", "e.parquet", ["--core", "ldf"], "--core ldf needs a conical front"),
+            ("calibrate", "o.csv", ["--fit-front-slope"], "--fit-front-slope needs a conical"),
+            ("calibrate", "o.csv", ["--front-slope", "0.05", "--ldf-age", "3"], "ldf_age")):
+        assert main([command, hits, "--geometry", geo, "--output", str(tmp_path / out)]
+                    + extra) == 2
+        one_line_error(capsys, needle)
+        assert not (tmp_path / out).exists()
+    table = pq.read_table(realistic_dir / "hits.parquet").drop(["charge"])
+    bare = tmp_path / "bare.parquet"
+    pq.write_table(table, bare)
+    assert main(["calibrate", str(bare), "--geometry", geo, "--output", str(tmp_path / "o.csv"),
+                 "--front-slope", "0.05", "--core", "ldf"]) == 2
+    one_line_error(capsys, "bare.parquet", "--core ldf needs a 'charge' column")
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_calibrate_with_the_ldf_core_records_it_in_the_summary(realistic_dir, tmp_path, capsys):
+    summary = tmp_path / "s.json"
+    assert main(["calibrate", str(realistic_dir / "hits.parquet"), "--geometry",
+                 str(realistic_dir / "geometry.csv"), "--output", str(tmp_path / "o.csv"),
+                 "--summary", str(summary), "--min-hits", "20", "--front-slope", "0.05",
+                 "--core", "ldf", "--fit-front-slope", "--ldf-moliere-radius", "100"]) == 0, \
+        capsys.readouterr().err
+    text = summary.read_text()
+    assert '"core": "ldf"' in text and '"fit_front_slope": true' in text
+    assert '"ldf_moliere_radius_m": 100.0' in text

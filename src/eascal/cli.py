@@ -76,8 +76,22 @@ def _add_selection_arguments(p) -> None:
     g.add_argument("--zenith-range", type=_zenith_range, default=(0.0, 90.0), metavar="MIN:MAX",
                    help="keep events with a fitted zenith in this range, degrees (default 0:90)")
     g.add_argument("--front-slope", type=non_negative_float, metavar="NS/M",
-                   help="fit a conical front with this delay per metre from the shower axis, "
-                   "the core at the charge-weighted centroid of the hits (default: plane)")
+                   help="fit a conical front with this delay per metre from the shower axis "
+                   "(default: plane); the core is set by --core")
+    g.add_argument("--core", choices=("centroid", "ldf"), default="centroid",
+                   help="core of the conical front: the charge-weighted centroid of the fitted "
+                   "hits (unit weights without a charge column), or ldf: the NKG "
+                   "lateral-distribution likelihood fit of the charges as particle counts, "
+                   "detectors not hit counting 0 (needs --front-slope and a charge column; "
+                   "default centroid)")
+    g.add_argument("--fit-front-slope", action="store_true",
+                   help="fit the cone's slope per event as a 4th parameter, --front-slope "
+                   "its starting value; events with fewer than 5 hits get the status "
+                   "too_few_hits")
+    g.add_argument("--ldf-age", type=float, default=1.2, metavar="S",
+                   help="shower age of the --core ldf fit, 0 < S <= 2 (default 1.2)")
+    g.add_argument("--ldf-moliere-radius", type=float, default=120.0, metavar="M",
+                   help="Molière radius of the --core ldf fit, m (default 120)")
 
 
 def _add_root_input_arguments(p) -> None:
@@ -183,8 +197,20 @@ def _read_hits(args, geometry):
     from . import io
     from .convert import input_layout
 
-    hits = io.read_hits(args.hits, geometry, use_charge=args.weights == "charge",
+    # The charges weight the fit (--weights charge), the centroid core of a
+    # cone and the LDF core.
+    use_charge = args.weights == "charge" or bool(args.front_slope)
+    hits = io.read_hits(args.hits, geometry, use_charge=use_charge,
                         layout=input_layout(args.hits, args))
+    if args.core == "ldf" and args.front_slope:
+        if hits.charge is None:
+            raise InputError("--core ldf needs a 'charge' column (the particle counts)",
+                             file=args.hits)
+        bad = np.flatnonzero(~(hits.charge >= 0))
+        if bad.size:
+            raise InputError(f"charge {hits.charge[bad[0]]} is not a particle count (--core "
+                             "ldf needs charges >= 0)", file=args.hits, column="charge",
+                             row=int(bad[0]))
     if args.weights == "charge":
         if hits.charge is None:
             raise InputError("--weights charge needs a 'charge' column", file=args.hits)
@@ -199,11 +225,18 @@ def _read_hits(args, geometry):
 def _selection(args):
     from .reconstruction import EventSelection
 
+    if not args.front_slope:
+        for flag, given in (("--core ldf", args.core == "ldf"),
+                            ("--fit-front-slope", args.fit_front_slope)):
+            if given:
+                raise InputError(f"{flag} needs a conical front: give --front-slope NS/M > 0")
     return EventSelection(reject_sigma=args.reject_sigma, reject_iterations=args.reject_iterations,
                           min_hits=args.min_event_hits, max_chi2_ndf=args.max_chi2_ndf,
                           time_resolution_ns=args.time_resolution,
                           zenith_min_deg=args.zenith_range[0], zenith_max_deg=args.zenith_range[1],
-                          front_slope_ns_per_m=args.front_slope)
+                          front_slope_ns_per_m=args.front_slope, core=args.core,
+                          fit_front_slope=args.fit_front_slope, ldf_age=args.ldf_age,
+                          ldf_moliere_radius_m=args.ldf_moliere_radius)
 
 
 def _health_sigma(text):
@@ -440,14 +473,18 @@ def _reconstruct(args) -> None:
     from . import io
     from .reconstruction import STATUS_NAMES, reconstruct
 
+    selection = _selection(args)
     geometry = io.read_geometry(args.geometry)
     offsets = None if args.offsets is None else io.read_offsets(args.offsets, geometry)
     hits = _read_hits(args, geometry)
-    fits = reconstruct(hits, geometry, offsets, weights=args.weights, selection=_selection(args))
+    fits = reconstruct(hits, geometry, offsets, weights=args.weights, selection=selection)
     columns = {"event_id": hits.event_id, "theta": fits.theta, "phi": fits.phi, "l": fits.l,
                "m": fits.m, "n": fits.n, "t0_ns": fits.t0_ns, "chi2": fits.chi2,
                "n_hits": fits.n_hits, "n_rejected": fits.n_rejected,
                "status": np.asarray(STATUS_NAMES)[fits.status]}
+    for name in ("front_slope_ns_per_m", "core_x", "core_y", "core_size"):
+        if getattr(fits, name) is not None:
+            columns[name] = getattr(fits, name)
     io.write_events(args.output, columns)
     counts = ", ".join(f"{v} {k}" for k, v in fits.status_counts().items() if v)
     print(f"reconstructed {hits.n_events} events ({counts}) → {args.output}")

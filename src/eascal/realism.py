@@ -261,7 +261,9 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
     ``n_realistic`` triggered :class:`~eascal.simulation.ShowerRealism`
     showers (defaults: conical front 0.05 ns/m, thickness, NKG hits) on a
     10 × 10 grid over 150 × 150 m² with 1 ns jitter, calibrated with the plane
-    fit and with the conical fit of the true slope; the band is ± the floor.
+    fit and with the conical fit of the true slope, its core at the centroid
+    and from the LDF fit (``core='ldf'``); the band is ± the floor. (a′) The
+    same three calibrations (numbers only) without the front thickness.
 
     (b) ``harmonics_by_zenith.png``: A1, B1 per zenith bin on the paper's
     array (10 × 10 over 40 × 40 m², cos⁶θ, 1 ns jitter, ``n_events`` showers
@@ -273,7 +275,9 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
     Returns
     -------
     dict
-        RMS(true − found) and floor for plane and cone; per scenario the
+        RMS(true − found), floor, bias slope, passes and wall time for plane,
+        cone and cone with the LDF core (``realistic``; ``realistic_thin``
+        without thickness); per scenario the
         decomposition (flat and sinθ cosθ shapes) beside the true CP shift
         (mean reconstructed − true cosines); the figure paths; wall time.
     """
@@ -301,19 +305,31 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
     dist = np.hypot(geo.x - xc, geo.y - yc)
     fig, (ax,) = figure(1, width=6.4, height=4.4)
     real = {"trigger_efficiency": sim.trigger_efficiency}
-    for name, sel, colour, marker in (
-            ("plane", EventSelection(), "C3", "o"),
-            ("cone", EventSelection(front_slope_ns_per_m=0.05), "C0", "s")):
-        res = calibrate(sim.hits, geo, CalibrationConfig(selection=sel))
-        diff, rms = offset_differences(sim.true_offsets_ns, res.offsets_ns, res.ok)
+
+    def calibrated(sim_, sel):
+        t = time.perf_counter()
+        res = calibrate(sim_.hits, geo, CalibrationConfig(selection=sel))
+        wall = time.perf_counter() - t
+        diff, rms = offset_differences(sim_.true_offsets_ns, res.offsets_ns, res.ok)
         bias = -diff  # found − true, zero mean
         r = dist[res.ok]
         slope = float(np.polyfit(r, bias, 1)[0])
-        real[name] = {"rms_true_minus_found_ns": rms, "floor_ns": res.floor_ns,
-                      "bias_slope_ns_per_m": slope, "passes": res.passes,
-                      "n_calibrated": int(res.ok.sum())}
+        return res, r, bias, {"rms_true_minus_found_ns": rms, "floor_ns": res.floor_ns,
+                              "bias_slope_ns_per_m": slope, "passes": res.passes,
+                              "converged": bool(res.converged),
+                              "n_calibrated": int(res.ok.sum()), "wall_time_s": wall,
+                              "wall_time_per_pass_s": wall / res.passes}
+
+    cone = EventSelection(front_slope_ns_per_m=0.05)
+    ldf = EventSelection(front_slope_ns_per_m=0.05, core="ldf")
+    for name, sel, colour, marker in (("plane", EventSelection(), "C3", "o"),
+                                      ("cone", cone, "C0", "s"),
+                                      ("cone_ldf", ldf, "C2", "^")):
+        res, r, bias, real[name] = calibrated(sim, sel)
+        rms = real[name]["rms_true_minus_found_ns"]
+        label = {"plane": "plane", "cone": "cone, centroid core", "cone_ldf": "cone, LDF core"}
         ax.plot(r, bias, marker, ms=4, color=colour, alpha=0.75, ls="none",
-                label=f"{name} fit: RMS {rms:.3f} ns, floor {res.floor_ns:.3f} ns")
+                label=f"{label[name]}: RMS {rms:.3f} ns, floor {res.floor_ns:.3f} ns")
         if name == "cone":
             floor = res.floor_ns
     ax.axhspan(-floor, floor, color="0.8", alpha=0.7, label="± statistical floor (cone)")
@@ -325,6 +341,14 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
     ax.legend(fontsize=8)
     numbers["realistic"] = real
     path_a = _save_png(fig, out_dir / "bias_vs_distance.png")
+
+    # (a') the same without the front thickness: the cone is then the exact
+    # front, and what is left is the core's error.
+    thin_realism = ShowerRealism(thickness_ns=0.0)
+    sim_t = simulate(geo, SimulationConfig(n_events=n_realistic, jitter_ns=1.0,
+                                           realism=thin_realism, seed=seed))
+    numbers["realistic_thin"] = {name: calibrated(sim_t, sel)[3] for name, sel in (
+        ("plane", EventSelection()), ("cone", cone), ("cone_ldf", ldf))}
 
     # (b) zenith-resolved first harmonic on the paper's array.
     paper = ArrayGeometry.square_grid(10, side=40.0)

@@ -24,6 +24,17 @@ STATUS_NAMES = ("ok", "too_few_hits", "collinear", "unphysical", "cut_hits", "cu
 STATUS_OK = 0
 
 
+def _finite(v) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and bool(np.isfinite(v))
+
+
+def nkg_normalisation(age: float) -> float:
+    """C(s) = Γ(4.5 − s) / (2π Γ(s) Γ(4.5 − 2s)) of the NKG density."""
+    from math import gamma, pi
+
+    return gamma(4.5 - age) / (2 * pi * gamma(age) * gamma(4.5 - 2 * age))
+
+
 @dataclass(frozen=True)
 class EventSelection:
     """Robust fitting and event cuts.
@@ -50,14 +61,50 @@ class EventSelection:
         α of a conical front, ns/m: fit t_j = t0 − u·r_j/c + α ρ_j + Δ_j, ρ_j
         the distance of detector j from the shower axis through the core, in
         the shower plane (see :mod:`eascal.kernels.planefit`). None: the plane.
-    core : {'centroid', 'given'}
+    fit_front_slope : bool
+        Fit α per event as a 4th linear parameter, t_j = t0 − u·r_j/c + α ρ_j
+        + Δ_j, ρ_j from the previous fit's direction and the core; the
+        direction is still solved in closed form. Needs a
+        ``front_slope_ns_per_m`` > 0, the starting value: the plane fit is
+        followed by one refit with that fixed α, then ``front_iterations``
+        fits of (t0, l, m, α). Events with fewer than 5 used hits (4
+        parameters, ndf ≥ 1) get status ``too_few_hits``; events whose ρ
+        is an affine function of the positions (no curvature to tell α
+        from a tilt) ``collinear``. ndf = n − 4 in the hit rejection and
+        the χ² cut. :attr:`EventFits.front_slope_ns_per_m`
+        holds the fitted α.
+    core : {'centroid', 'given', 'ldf'}
         Core of the conical front: the charge-weighted centroid of the event's
-        fitted hits (unit weights for hits without charges), or per-event
+        fitted hits (unit weights for hits without charges), per-event
         cores given to :func:`reconstruct` (``cores=``; for tests with the
-        true cores), both at the mean height of the fitted hits.
+        true cores), or (``'ldf'``, needs charges) the maximum-likelihood
+        core of an NKG lateral distribution: Poisson likelihood of the
+        particle counts of every used detector (charge k_j of a hit, 0 for
+        a detector not hit) with mean μ_j = N_e A C(s)/r_M² f(r_j) cosθ,
+        f = x^(s−2) (1 + x)^(s−4.5), x = max(r_j, 0.1 m)/r_M and r_j the
+        distance from the axis in the shower plane (the simulator's model,
+        :class:`eascal.simulation.ShowerRealism`), with the size N_e
+        profiled out; started at the charge-weighted centroid of the hits,
+        with the plane fit's direction, then Fisher-scoring steps (see
+        :func:`eascal.kernels.planefit.ldf_core`). The LDF core uses every
+        used hit (also those rejected for their times) and is kept through
+        the hit rejection. All at the mean height of the fitted hits.
     front_iterations : int
         Refits of the conical front, each with the corrections α ρ_j(u) of
         the previous fit's direction u, starting from the plane fit.
+    ldf_age, ldf_moliere_radius_m : float
+        Shower age s (0 < s ≤ 2) and Molière radius r_M (m) of the LDF core
+        fit, fixed for every event (defaults: those of ShowerRealism).
+    ldf_detector_area_m2 : float
+        A of the LDF; it scales only the size N_e reported in
+        :attr:`EventFits.core_size`.
+    ldf_iterations : int
+        Largest number of Fisher-scoring steps of the LDF core.
+    ldf_min_radius_m : float
+        The LDF fit takes the NKG shape flat inside this axis distance
+        (m, ≥ 0.1; default 5). The simulator's 0.1 m makes the likelihood
+        spike at every hit detector, which traps the fit; 5 m smooths that
+        at the cost of a slightly worse model within 5 m of the axis.
     """
 
     reject_sigma: float | None = None
@@ -70,6 +117,12 @@ class EventSelection:
     front_slope_ns_per_m: float | None = None
     core: str = "centroid"
     front_iterations: int = 3
+    fit_front_slope: bool = False
+    ldf_age: float = 1.2
+    ldf_moliere_radius_m: float = 120.0
+    ldf_detector_area_m2: float = 1.0
+    ldf_iterations: int = 5
+    ldf_min_radius_m: float = 5.0
 
     def __post_init__(self):
         from .errors import InputError
@@ -85,9 +138,25 @@ class EventSelection:
             (self.front_slope_ns_per_m is None
              or (np.isfinite(self.front_slope_ns_per_m) and self.front_slope_ns_per_m >= 0),
              "front_slope_ns_per_m must be None or a finite number >= 0"),
-            (self.core in ("centroid", "given"), "core must be 'centroid' or 'given'"),
+            (self.core in ("centroid", "given", "ldf"),
+             "core must be 'centroid', 'given' or 'ldf'"),
             (isinstance(self.front_iterations, (int, np.integer))
              and self.front_iterations >= 1, "front_iterations must be an integer >= 1"),
+            (isinstance(self.fit_front_slope, (bool, np.bool_)), "fit_front_slope must be a bool"),
+            (not self.fit_front_slope or bool(self.front_slope_ns_per_m),
+             "fit_front_slope needs front_slope_ns_per_m > 0 (its starting value)"),
+            (self.core != "ldf" or bool(self.front_slope_ns_per_m),
+             "core='ldf' needs a conical front (front_slope_ns_per_m > 0)"),
+            (_finite(self.ldf_age) and 0 < self.ldf_age <= 2, "ldf_age must be in (0, 2]"),
+            (_finite(self.ldf_moliere_radius_m) and self.ldf_moliere_radius_m > 0,
+             "ldf_moliere_radius_m must be > 0"),
+            (_finite(self.ldf_detector_area_m2) and self.ldf_detector_area_m2 > 0,
+             "ldf_detector_area_m2 must be > 0"),
+            (_finite(self.ldf_min_radius_m) and self.ldf_min_radius_m >= 0.1,
+             "ldf_min_radius_m must be >= 0.1"),
+            (isinstance(self.ldf_iterations, (int, np.integer))
+             and not isinstance(self.ldf_iterations, bool) and self.ldf_iterations >= 1,
+             "ldf_iterations must be an integer >= 1"),
         ]
         for ok, message in checks:
             if not ok:
@@ -110,6 +179,16 @@ class EventSelection:
         # α = 0 is the plane: the kernels then skip the corrections entirely.
         sel[k.SEL_FRONT_SLOPE] = -1.0 if not self.front_slope_ns_per_m else self.front_slope_ns_per_m
         sel[k.SEL_FRONT_ITER] = self.front_iterations
+        sel[k.SEL_FIT_SLOPE] = 1.0 if self.fit_front_slope else -1.0
+        sel[k.SEL_CORE_LDF] = 1.0 if self.core == "ldf" else -1.0
+        sel[k.SEL_LDF_AGE] = self.ldf_age
+        sel[k.SEL_LDF_INV_RM] = 1.0 / self.ldf_moliere_radius_m
+        sel[k.SEL_LDF_DENSITY] = self.ldf_detector_area_m2 * nkg_normalisation(
+            self.ldf_age) / self.ldf_moliere_radius_m ** 2
+        sel[k.SEL_LDF_ITER] = self.ldf_iterations
+        sel[k.SEL_LDF_R_MIN] = self.ldf_min_radius_m
+        k.ldf_table(self.ldf_age, 1.0 / self.ldf_moliere_radius_m, self.ldf_min_radius_m,
+                    sel[k.SEL_LDF_TABLE:])
         return sel
 
     def to_dict(self) -> dict:
@@ -125,8 +204,10 @@ class EventFits:
     Attributes
     ----------
     status : ndarray of int8
-        0 ok, 1 fewer than 3 used hits, 2 collinear hits, 3 no physical
-        direction (see :data:`STATUS_NAMES`).
+        0 ok, 1 fewer than 3 used hits (5 with a fitted slope), 2 collinear
+        hits (with a fitted slope also: ρ affine in the positions), 3 no
+        physical direction, 4–6 cut (hits, χ²/ndf, zenith; see
+        :data:`STATUS_NAMES`).
     l, m, n : ndarray of float64
         Direction cosines of the arrival direction (NaN when not ok).
     t0_ns : ndarray of float64
@@ -139,6 +220,17 @@ class EventFits:
         Hits rejected by the robust fit.
     residuals_ns : ndarray of float64 or None
         Per-hit residual (measured − fitted), when asked for.
+    front_slope_ns_per_m : ndarray of float64 or None
+        The fitted cone slope α of every event, with
+        ``EventSelection(fit_front_slope=True)`` (NaN where the slope fit
+        failed); None otherwise.
+    core_x, core_y : ndarray of float64 or None
+        The core of the conical front of every event (centroid, given or
+        LDF, as the selection says; NaN where the plane fit failed); None
+        for a plane front.
+    core_size : ndarray of float64 or None
+        The LDF size N_e at that core and the final direction, with
+        ``core='ldf'``; None otherwise.
     """
 
     status: np.ndarray
@@ -150,6 +242,10 @@ class EventFits:
     n_hits: np.ndarray
     n_rejected: np.ndarray
     residuals_ns: np.ndarray | None = None
+    front_slope_ns_per_m: np.ndarray | None = None
+    core_x: np.ndarray | None = None
+    core_y: np.ndarray | None = None
+    core_size: np.ndarray | None = None
 
     @property
     def ok(self) -> np.ndarray:
@@ -219,6 +315,9 @@ def front_arrays(hits: Hits, selection: EventSelection, cores=None):
         raise ValueError("cores are only used with selection.core='given'")
     else:
         c = no_cores
+    if selection.core == "ldf" and hits.charge is None:
+        raise ValueError("selection.core='ldf' needs hits with a charge column "
+                         "(the particle counts)")
     if not selection.front_slope_ns_per_m or hits.charge is None:
         return np.empty(0), c
     return np.ascontiguousarray(hits.charge, dtype=np.float64), c
@@ -267,11 +366,16 @@ def reconstruct(hits: Hits, geometry: ArrayGeometry, offsets=None, *, weights=No
     n_rejected = np.empty(ne, dtype=np.int64)
     res = np.empty(hits.n_hits if residuals else 0)
     charge, core_xy = front_arrays(hits, selection, cores)
+    alpha, core_x, core_y, size = (np.empty(ne) for _ in range(4))
     planefit.reconstruct_events(hits.event_offsets, hits.detector_index, hits.time_ns, w,
                                 x, y, z, off, use, selection.kernel_array(),
                                 max_hits_per_event(hits), status, l, m, n, t0, chi2, n_used,
-                                n_rejected, res, charge, core_xy)
-    return EventFits(status, l, m, n, t0, chi2, n_used, n_rejected, res if residuals else None)
+                                n_rejected, res, charge, core_xy, alpha, core_x, core_y, size)
+    cone = bool(selection.front_slope_ns_per_m)
+    return EventFits(status, l, m, n, t0, chi2, n_used, n_rejected, res if residuals else None,
+                     front_slope_ns_per_m=alpha if selection.fit_front_slope else None,
+                     core_x=core_x if cone else None, core_y=core_y if cone else None,
+                     core_size=size if selection.core == "ldf" else None)
 
 
 def max_hits_per_event(hits: Hits) -> int:
