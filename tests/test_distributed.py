@@ -91,6 +91,7 @@ CASES = {
                                                        "premodulation": "auto"}),
     "rejection, reference detector": ("one", {"partition_hits": 15_000}, {
         "selection": EventSelection(reject_sigma=2.5), "reference_detector": 8}),
+    "direct solver (normal_matrix on the workers)": ("dir", {}, {"solver": "direct"}),
 }
 
 

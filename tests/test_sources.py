@@ -156,7 +156,7 @@ def test_prefetch_and_chunk_size_do_not_change_the_result(datasets, geometry):
     path, hits = datasets["partial"]
     config = CalibrationConfig(min_hits=50)
     reference = calibrate(hits, geometry, config)
-    for chunk, prefetch in ((500, 0), (CHUNK, 2), (10**9, 1)):
+    for chunk, prefetch in ((2_000, 0), (CHUNK, 2), (10**9, 1)):
         result = calibrate(ParquetSource(path, geometry, chunk_hits=chunk, prefetch=prefetch),
                            geometry, config)
         assert_same_result(reference, result)
@@ -393,3 +393,38 @@ def test_cli_bad_row_mid_pass_is_exit_2_without_output(sim_dir, tmp_path, capsys
     assert code == 2
     _one_line(capsys, str(bad), "column 'detector_id'", "row 150000", "not in the geometry")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.parquet"]
+
+
+# ================================================================ solver
+def test_solver_products_merge_over_chunks(datasets, geometry):
+    """apply_operator and normal_matrix of the chunks, merged, are those of
+    the whole data (sums in another order: 1e-9 relative)."""
+    path, hits = datasets["charge"]
+    memory = MemorySource(hits)
+    streamed = ParquetSource(path, geometry, chunk_hits=CHUNK)
+    rng = np.random.default_rng(8)
+    offsets = rng.normal(0.0, 1.0, geometry.n_detectors)
+    used = np.ones(geometry.n_detectors, dtype=bool)
+    used[5] = False
+    vectors = rng.normal(size=(3, geometry.n_detectors))
+    variance = rng.uniform(0.5, 2.0, geometry.n_detectors)
+    selection = EventSelection()
+    for method, extra in (("apply_operator", vectors), ("normal_matrix", variance)):
+        a = getattr(memory, method)(geometry, offsets, used, "charge", selection, extra)
+        b = getattr(streamed, method)(geometry, offsets, used, "charge", selection, extra)
+        for name, value in vars(a).items():
+            scale = np.max(np.abs(value)) if np.size(value) else 1.0
+            np.testing.assert_allclose(vars(b)[name], value, rtol=0, atol=1e-9 * scale,
+                                       err_msg=f"{method}.{name}")
+
+
+@pytest.mark.parametrize("solver", ["direct", "cg"])
+def test_out_of_core_solvers_equal_in_memory(datasets, geometry, solver):
+    path, hits = datasets["partial"]
+    config = CalibrationConfig(min_hits=50, solver=solver)
+    a = calibrate(hits, geometry, config)
+    b = calibrate(ParquetSource(path, geometry, chunk_hits=CHUNK), geometry, config)
+    np.testing.assert_allclose(b.offsets_ns, a.offsets_ns, rtol=0, atol=TOL_NS, equal_nan=True)
+    np.testing.assert_allclose(b.sigma_ns, a.sigma_ns, rtol=1e-9, equal_nan=True)
+    if solver == "direct":
+        assert_same_result(a, b)

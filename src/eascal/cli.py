@@ -116,7 +116,8 @@ def _add_source_arguments(p) -> None:
                        "needs eascal[dask]); one task per partition, kept in the workers' memory")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="run the passes on the Dask cluster at ADDRESS (e.g. "
-                       "tcp://host:8786); the workers must read HITS at the same path")
+                       "tcp://host:8786); its workers must read HITS at the same path (give "
+                       "an absolute one) and have eascal installed")
     g.add_argument("--partition-hits", type=positive_int, metavar="N",
                    help="with --workers/--scheduler: cut the Parquet files into partitions of "
                    "about N hits, whole events (default: one partition per file)")

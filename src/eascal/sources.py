@@ -288,8 +288,6 @@ class ParquetSource:
 
     def __init__(self, path, geometry, *, chunk_hits: int = DEFAULT_CHUNK_HITS,
                  use_charge: bool = True, layout=None, prefetch: int = 0):
-        from . import io
-
         if int(chunk_hits) < 1:
             raise InputError(f"chunk_hits must be at least 1, not {chunk_hits}")
         self.path = Path(path)
@@ -313,7 +311,6 @@ class ParquetSource:
         self._detector_id = geometry.detector_id.copy()
         self.n_events = self.n_hits = None
         self.first_pass = self.last_pass = None
-        self._io = io
 
     def __repr__(self) -> str:
         return f"ParquetSource({str(self.path)!r}, chunk_hits={self.chunk_hits})"
