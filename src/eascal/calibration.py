@@ -778,14 +778,14 @@ def _solver_step(source, geometry, offsets, used, selection, config, last, state
                        last.sum_w, config.tolerance_ns, max(budget, 1), on_iteration,
                        coarse=coarse, coarse_products=last.products)
     # Variance of one time of each detector: E[Σ w r²] = s² diag(A) (the
-    # leverage of the fits removed); before A is known, Σ w r²/Σ w.
+    # leverage of the fits removed). Before A is known, no B: the first step
+    # only solves.
     diagonal = state["diagonal"]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        if diagonal is None:
-            variance = last.sum_wr2 / last.sum_w
-        else:
+    variance = None
+    if diagonal is not None:
+        with np.errstate(invalid="ignore", divide="ignore"):
             variance = last.sum_wr2 / diagonal
-    variance = np.where(used & np.isfinite(variance), variance, 0.0)
+        variance = np.where(used & np.isfinite(variance), variance, 0.0)
     step = direct_step(source, geometry, offsets, used, config.weights, selection, last.sum_wr,
                        variance)
     state.update(covariance=step.covariance, diagonal=step.diagonal, used=used.copy())
@@ -826,15 +826,12 @@ def _result(geometry, config, offsets, used, status_det, ref, first, last, passe
     dx, dy = geometry.x - xc, geometry.y - yc
     var_cp = (cov[0, 0] * dx * dx + 2 * cov[0, 1] * dx * dy + cov[1, 1] * dy * dy) / C_M_PER_NS ** 2
     if covariance is not None:
-        # The solver's covariance of the non-plane part (mean gauge), moved
-        # to the gauge in use: Δ_j − Δ_ref has variance C_jj − 2 C_jr + C_rr.
+        # The solver's covariance of the non-plane part (mean gauge), in the
+        # gauge in use: Δ_j − Δ_ref has variance C_jj − 2 C_jr + C_rr.
         idx = np.flatnonzero(used)
-        c = covariance
-        if ref is not None:
-            r = int(np.searchsorted(idx, ref))
-            c = c - c[:, [r]] - c[[r], :] + c[r, r]
+        r = None if ref is None else int(np.searchsorted(idx, ref))
         var_res = np.full(geometry.n_detectors, np.nan)
-        var_res[idx] = np.maximum(np.diag(c), 0.0)
+        var_res[idx] = np.maximum(covariance.variances(r), 0.0)
     else:
         var_res = np.where(used, last.residual_term_variance(), np.nan)
         if ref is not None:

@@ -90,12 +90,14 @@ class NormalMatrix:
     """A and B (see the module docstring), dense, and the fitted events."""
 
     matrix: np.ndarray
-    covariance: np.ndarray
+    covariance: np.ndarray | None    # None when no variance was given
     response: np.ndarray    # 2 × n_det: Σ_e (δl_e, δm_e)(v) = response @ v
     n_ok: int
 
     def merge(self, other: "NormalMatrix") -> "NormalMatrix":
-        return NormalMatrix(self.matrix + other.matrix, self.covariance + other.covariance,
+        cov = (None if self.covariance is None or other.covariance is None
+               else self.covariance + other.covariance)
+        return NormalMatrix(self.matrix + other.matrix, cov,
                             self.response + other.response, self.n_ok + other.n_ok)
 
 
@@ -133,24 +135,51 @@ def operator_products(hits: Hits, geometry: ArrayGeometry, offsets, used, weight
 
 
 def normal_matrix(hits: Hits, geometry: ArrayGeometry, offsets, used, weights,
-                  selection: EventSelection, variance) -> NormalMatrix:
-    """One data pass: A and B, dense (n_detectors² each), ``variance`` the
-    variance of one time of each detector (ns²)."""
+                  selection: EventSelection, variance=None) -> NormalMatrix:
+    """One data pass: A and, with ``variance`` (the variance of one time of
+    each detector, ns²), B; dense, n_detectors² each."""
     from .kernels import solver as k
 
     nd = geometry.n_detectors
-    nb = _blocks(hits.n_events, 16.0 * nd * nd, DENSE_BYTES)
+    n_mat = 1 if variance is None else 2
+    nb = _blocks(hits.n_events, 8.0 * n_mat * nd * nd, DENSE_BYTES)
     mat = np.zeros((nb, nd, nd))
-    cov = np.zeros((nb, nd, nd))
+    cov = np.zeros((nb, nd, nd) if variance is not None else (1, 1, 1))
     response = np.zeros((nb, 2, nd))
     n_ok = np.zeros(nb, dtype=np.int64)
-    var = np.ascontiguousarray(variance, dtype=np.float64)
+    var = np.empty(0) if variance is None else np.ascontiguousarray(variance, dtype=np.float64)
+    rank = spatial_rank(geometry)
     k.accumulate_normal_matrix(*_kernel_inputs(hits, geometry, offsets, used, weights,
-                                               selection), var, mat, cov, response, n_ok)
-    if nb == 1:
-        return NormalMatrix(mat[0], cov[0], response[0], int(n_ok.sum()))
-    return NormalMatrix(mat.sum(axis=0), cov.sum(axis=0), response.sum(axis=0),
+                                               selection), var, rank, mat, cov, response, n_ok)
+    mat, cov = (_mirror(m[0] if nb == 1 else m.sum(axis=0))[np.ix_(rank, rank)]
+                if m.shape[1] == nd else m for m in (mat, cov))
+    return NormalMatrix(mat, None if variance is None else cov, response.sum(axis=0),
                         int(n_ok.sum()))
+
+
+def spatial_rank(geometry: ArrayGeometry) -> np.ndarray:
+    """Rank of each detector in a row-by-row order of the array (rows as
+    tall as the median nearest-neighbour distance): near detectors get near
+    ranks."""
+    from scipy.spatial import cKDTree
+
+    pts = np.column_stack((geometry.x, geometry.y))
+    if len(pts) < 2:
+        return np.zeros(len(pts), dtype=np.int64)
+    spacing = float(np.median(cKDTree(pts).query(pts, k=2)[0][:, 1])) or 1.0
+    row = np.floor((geometry.y - geometry.y.min()) / spacing)
+    order = np.lexsort((geometry.x, row))
+    rank = np.empty(len(pts), dtype=np.int64)
+    rank[order] = np.arange(len(pts))
+    return rank
+
+
+def _mirror(upper):
+    """The symmetric matrix of an upper triangle (in place)."""
+    diag = np.diag(upper).copy()
+    upper += upper.T
+    upper[np.diag_indices_from(upper)] = diag
+    return upper
 
 
 # ----------------------------------------------------------------- gauge
@@ -191,7 +220,7 @@ class Step:
     mean_dm: float
     passes: int
     iterations: int
-    covariance: np.ndarray | None = None
+    covariance: "OffsetCovariance | None" = None
     diagonal: np.ndarray | None = None
 
 
@@ -324,30 +353,58 @@ def _cg_result(nd, idx, x, dir_x, n_ok, it, passes) -> Step:
     return Step(delta, float(dir_x[0] / n_ok), float(dir_x[1] / n_ok), passes, it)
 
 
+@dataclass(frozen=True, eq=False)
+class OffsetCovariance:
+    """Covariance A⁺ B A⁺ of the non-plane part of the offsets of the used
+    detectors (mean gauge), kept as its factors: C = K B K with K = (PAP)⁺."""
+
+    k: np.ndarray
+    kb: np.ndarray          # K B
+
+    def variances(self, ref: int | None = None) -> np.ndarray:
+        """Var(Δ_j) in the mean gauge, or Var(Δ_j − Δ_ref) with ``ref`` (an
+        index among the used detectors)."""
+        diag = np.einsum("ij,ij->i", self.kb, self.k)
+        if ref is None:
+            return diag
+        col = self.kb @ self.k[:, ref]
+        return diag - 2.0 * col + diag[ref]
+
+
 def direct_step(source, geometry, offsets, used, weights, selection, b, variance) -> Step:
-    """Dense Cholesky solution of the projected A δ = b, with the covariance
-    A⁺ B A⁺ of the non-plane part of the offsets."""
-    from scipy.linalg import cho_factor, cho_solve
+    """Dense Cholesky solution of the projected A δ = b; with ``variance``
+    (of one time per detector) also the covariance A⁺ B A⁺ of the non-plane
+    part of the offsets (:class:`OffsetCovariance`)."""
+    from scipy.linalg import cho_factor, cho_solve, lapack
 
     nd = geometry.n_detectors
     idx = np.flatnonzero(used)
     normal = source.normal_matrix(geometry, offsets, used, weights, selection, variance)
     a = normal.matrix[np.ix_(idx, idx)]
-    diag = np.diag(a)
+    diag = np.diag(a).copy()
     q = gauge_basis(geometry, used, diag, lambda v: a @ v)
-    proj = np.eye(idx.size) - q @ q.T
-    pap = proj @ a @ proj
-    scale = float(np.trace(pap)) / idx.size
-    k_mat = pap + scale * (q @ q.T)
-    factor = cho_factor(k_mat)
-    x = proj @ cho_solve(factor, proj @ b[idx])
+    # P A P + s Q Qᵀ, P = I − Q Qᵀ, in O(n² k): its inverse is (PAP)⁺ + Q Qᵀ/s.
+    aq = a @ q
+    qaq = q.T @ aq
+    k_mat = a - q @ aq.T - aq @ q.T + q @ qaq @ q.T
+    scale = float(np.trace(k_mat)) / idx.size
+    k_mat += scale * (q @ q.T)
+    factor = cho_factor(k_mat, overwrite_a=True)
+    rhs = _project(q, b[idx])
+    x = _project(q, cho_solve(factor, rhs))
     delta = np.zeros(nd)
     delta[idx] = x
-    k_inv_p = proj @ cho_solve(factor, proj)
-    bmat = normal.covariance[np.ix_(idx, idx)]
-    cov = k_inv_p @ bmat @ k_inv_p.T
+    covariance = None
+    if normal.covariance is not None:
+        inv, info = lapack.dpotri(factor[0], lower=factor[1])
+        if info != 0:
+            raise np.linalg.LinAlgError(f"dpotri failed ({info})")
+        inv = np.triu(inv) + np.triu(inv, 1).T if not factor[1] else np.tril(inv) + np.tril(inv, -1).T
+        inv -= (q @ q.T) / scale                          # (PAP)⁺
+        bmat = normal.covariance[np.ix_(idx, idx)]
+        covariance = OffsetCovariance(inv, inv @ bmat)
     dl, dm = normal.response @ delta / max(normal.n_ok, 1)
-    return Step(delta, float(dl), float(dm), 1, 1, cov, np.diag(normal.matrix).copy())
+    return Step(delta, float(dl), float(dm), 1, 1, covariance, np.diag(normal.matrix).copy())
 
 
 def plane_of(geometry, used, a, b):

@@ -196,13 +196,23 @@ def calibration_pass_products(event_offsets, detector_index, time_ns, weight, x,
 
 @njit(parallel=True, cache=True)
 def accumulate_normal_matrix(event_offsets, detector_index, time_ns, weight, x, y, z, offsets,
-                             used, selection, max_hits, charge, cores, variance, mat, cov,
-                             response, n_ok):
+                             used, selection, max_hits, charge, cores, variance, rank, mat,
+                             cov, response, n_ok):
     """mat[b] += A and cov[b] += B (see the module docstring) over the events
-    of block b; ``variance`` is S, one value per detector. response[b, 0]
-    (and 1) += g_l (g_m): Σ_e δl_e(v) = g_l · v, as in apply_operator."""
+    of block b, upper triangles only (the caller mirrors them); ``variance``
+    is S, one value per detector, and of size 0 skips B. response[b, 0] (and
+    1) += g_l (g_m): Σ_e δl_e(v) = g_l · v, as in apply_operator. Rows and
+    columns of ``mat`` and ``cov`` are ``rank[d]`` for detector d: a spatial
+    order makes a shower's footprint a compact block, which the cache likes.
+
+    With centred columns G⁻¹ is block-diagonal and the entries of U G⁻¹ Uᵀ are
+    h_ij = w_i w_j (g0 + x_i (gxx x_j + gxy y_j) + y_i (gxy x_j + gyy y_j)).
+    The event's hits are visited in detector order, so that j ≥ i writes the
+    upper triangle and every row is walked forwards.
+    """
     n_events = event_offsets.size - 1
     n_blocks = mat.shape[0]
+    want_cov = variance.size > 0
     for b in prange(n_blocks):
         rejected = np.empty(max_hits, dtype=np.bool_)
         corr = np.empty(max_hits)
@@ -210,8 +220,9 @@ def accumulate_normal_matrix(event_offsets, detector_index, time_ns, weight, x, 
         wts = np.empty(max_hits)
         xs = np.empty(max_hits)
         ys = np.empty(max_hits)
-        u = np.empty((max_hits, 3))
-        vv = np.empty((max_hits, 3))
+        p_x = np.empty(max_hits)      # G⁻¹-rotated columns: h_ij = w_i w_j (g0 + xs_i p_x_j + ys_i p_y_j)
+        p_y = np.empty(max_hits)
+        sv = np.empty(max_hits)
         e_lo = (b * n_events) // n_blocks
         e_hi = ((b + 1) * n_events) // n_blocks
         for e in range(e_lo, e_hi):
@@ -225,39 +236,58 @@ def accumulate_normal_matrix(event_offsets, detector_index, time_ns, weight, x, 
             n_ok[b] += 1
             k, g0, gxx, gxy, gyy = _event_design(a, z_end, detector_index, weight, x, y, z, used,
                                                  rejected, rejecting, le, me, ne, idx, wts, xs, ys)
-            # U = W X and V = U G⁻¹; K = Uᵀ S U.
+            for i in range(k):
+                p_x[i] = rank[idx[i]]
+            order = np.argsort(p_x[:k])
+            idx[:k] = idx[:k][order]
+            wts[:k] = wts[:k][order]
+            xs[:k] = xs[:k][order]
+            ys[:k] = ys[:k][order]
+            # K = Uᵀ S U, for the U G⁻¹ K G⁻¹ Uᵀ term of B.
             k00 = k01 = k02 = k11 = k12 = k22 = 0.0
             for i in range(k):
-                w = wts[i]
-                u[i, 0] = w
-                u[i, 1] = w * xs[i]
-                u[i, 2] = w * ys[i]
-                vv[i, 0] = g0 * u[i, 0]
-                vv[i, 1] = gxx * u[i, 1] + gxy * u[i, 2]
-                vv[i, 2] = gxy * u[i, 1] + gyy * u[i, 2]
-                s = variance[idx[i]]
-                k00 += s * u[i, 0] * u[i, 0]
-                k01 += s * u[i, 0] * u[i, 1]
-                k02 += s * u[i, 0] * u[i, 2]
-                k11 += s * u[i, 1] * u[i, 1]
-                k12 += s * u[i, 1] * u[i, 2]
-                k22 += s * u[i, 2] * u[i, 2]
+                p_x[i] = gxx * xs[i] + gxy * ys[i]
+                p_y[i] = gxy * xs[i] + gyy * ys[i]
+                response[b, 0, idx[i]] += _C * p_x[i] * wts[i]
+                response[b, 1, idx[i]] += _C * p_y[i] * wts[i]
+                if want_cov:
+                    s = variance[idx[i]]
+                    sv[i] = s
+                    w2 = s * wts[i] * wts[i]
+                    k00 += w2
+                    k01 += w2 * xs[i]
+                    k02 += w2 * ys[i]
+                    k11 += w2 * xs[i] * xs[i]
+                    k12 += w2 * xs[i] * ys[i]
+                    k22 += w2 * ys[i] * ys[i]
+            # G⁻¹ K G⁻¹ (symmetric), for B's last term.
+            m00 = g0 * k00 * g0
+            m01 = g0 * (k01 * gxx + k02 * gxy)
+            m02 = g0 * (k01 * gxy + k02 * gyy)
+            q11 = k11 * gxx + k12 * gxy
+            q12 = k11 * gxy + k12 * gyy
+            q21 = k12 * gxx + k22 * gxy
+            q22 = k12 * gxy + k22 * gyy
+            m11 = gxx * q11 + gxy * q21
+            m12 = gxx * q12 + gxy * q22
+            m22 = gxy * q12 + gyy * q22
             for i in range(k):
-                di = idx[i]
-                si = variance[di]
+                di = rank[idx[i]]
                 wi = wts[i]
-                # (V K)_i, for the V K Vᵀ term.
-                t0_ = vv[i, 0] * k00 + vv[i, 1] * k01 + vv[i, 2] * k02
-                t1_ = vv[i, 0] * k01 + vv[i, 1] * k11 + vv[i, 2] * k12
-                t2_ = vv[i, 0] * k02 + vv[i, 1] * k12 + vv[i, 2] * k22
-                mat[b, di, di] += wi
-                response[b, 0, di] += _C * (gxx * xs[i] + gxy * ys[i]) * wi
-                response[b, 1, di] += _C * (gxy * xs[i] + gyy * ys[i]) * wi
-                cov[b, di, di] += wi * wi * si
-                for j in range(k):
-                    dj = idx[j]
-                    uv_ij = u[i, 0] * vv[j, 0] + u[i, 1] * vv[j, 1] + u[i, 2] * vv[j, 2]
-                    uv_ji = u[j, 0] * vv[i, 0] + u[j, 1] * vv[i, 1] + u[j, 2] * vv[i, 2]
-                    mat[b, di, dj] -= uv_ij
-                    cov[b, di, dj] += (t0_ * vv[j, 0] + t1_ * vv[j, 1] + t2_ * vv[j, 2]
-                                       - wi * si * uv_ij - wts[j] * variance[dj] * uv_ji)
+                row = mat[b, di]
+                row[di] += wi
+                if want_cov:
+                    crow = cov[b, di]
+                    crow[di] += wi * wi * sv[i]
+                    # (G⁻¹ K G⁻¹ X_i) for the V K Vᵀ term.
+                    t0 = m00 + m01 * xs[i] + m02 * ys[i]
+                    t1 = m01 + m11 * xs[i] + m12 * ys[i]
+                    t2 = m02 + m12 * xs[i] + m22 * ys[i]
+                for j in range(i, k):
+                    dj = rank[idx[j]]
+                    wj = wts[j]
+                    h = wi * wj * (g0 + xs[i] * p_x[j] + ys[i] * p_y[j])
+                    row[dj] -= h
+                    if want_cov:
+                        crow[dj] += (wi * wj * (t0 + t1 * xs[j] + t2 * ys[j])
+                                     - (wi * sv[i] + wj * sv[j]) * h)
