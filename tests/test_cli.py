@@ -479,3 +479,30 @@ def test_calibrate_with_the_ldf_core_records_it_in_the_summary(realistic_dir, tm
     text = summary.read_text()
     assert '"core": "ldf"' in text and '"fit_front_slope": true' in text
     assert '"ldf_moliere_radius_m": 100.0' in text
+
+
+@pytest.mark.parametrize("solver", ["cg", "direct"])
+def test_calibrate_with_a_global_solver_matches_the_iteration(run_dir, tmp_path, capsys, solver):
+    outputs = {}
+    for name in ("iterate", solver):
+        offsets, summary = tmp_path / f"{name}.csv", tmp_path / f"{name}.json"
+        code = main(["calibrate", str(run_dir / "hits.parquet"), "--geometry",
+                     str(run_dir / "geometry.csv"), "--output", str(offsets), "--summary",
+                     str(summary), "--premodulation", "auto", "--premodulation-shape", "sincos",
+                     "--tolerance", "1e-5", "--solver", name])
+        assert code == 0, capsys.readouterr().err
+        outputs[name] = (io.read_offsets(offsets, io.read_geometry(run_dir / "geometry.csv")),
+                         json.loads(summary.read_text()))
+    (a, sa), (b, sb) = outputs["iterate"], outputs[solver]
+    # One fixed point, each stopped within its 1e-5 ns tolerance.
+    assert np.max(np.abs(a - b)) < 1e-4
+    assert sb["config"]["solver"] == solver and sb["premodulation"]["shape"] == "sincos"
+
+
+def test_unknown_solver_is_a_usage_error(run_dir, tmp_path, capsys):
+    code = main(["calibrate", str(run_dir / "hits.parquet"), "--geometry",
+                 str(run_dir / "geometry.csv"), "--output", str(tmp_path / "o.csv"),
+                 "--solver", "gauss"])
+    assert code == 2
+    assert "--solver" in capsys.readouterr().err
+    assert not (tmp_path / "o.csv").exists()

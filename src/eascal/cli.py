@@ -329,6 +329,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="zenith dependence of the true first harmonic that --premodulation auto "
                    "assumes: flat (the paper's Sec. 3.2) or sinθ cosθ (geomagnetic; "
                    "docs/geomagnetic.md) (default flat)")
+    p.add_argument("--solver", choices=("iterate", "cg", "direct"), default="iterate",
+                   help="offset update of a pass: the paper's residual step (iterate), or the "
+                   "global least-squares solution by conjugate gradients (cg: one data pass per "
+                   "iteration) or dense Cholesky (direct: a few thousand detectors; also gives "
+                   "the offsets' covariance) (default iterate)")
     p.add_argument("--tolerance", type=float, default=1e-3, metavar="NS",
                    help="stop when no offset changes by more than this (default 1e-3)")
     p.add_argument("--max-passes", type=positive_int, default=50, metavar="N")
@@ -497,6 +502,7 @@ def _calibrate(args) -> None:
 
     config = CalibrationConfig(premodulation=args.premodulation,
                                premodulation_shape=args.premodulation_shape,
+                               solver=args.solver,
                                tolerance_ns=args.tolerance,
                                max_passes=args.max_passes, min_hits=args.min_hits,
                                reference_detector=args.reference_detector, weights=args.weights,
