@@ -6,6 +6,11 @@ with the direction cosines, angles, reference time, χ² and the status of each
 event. Non-flat arrays are handled exactly (see :mod:`eascal.kernels.planefit`
 for how the n = √(1 − l² − m²) iteration is solved). Events that cannot be
 fitted are flagged in ``status``, never silently kept.
+
+:class:`EventSelection` also selects a conical front (fixed or per-event
+fitted slope) around a core that is the charge-weighted centroid, given, or
+fitted to the charges with an NKG lateral distribution (``core='ldf'``);
+docs/realism.md has what each choice does to a calibration.
 """
 
 from __future__ import annotations
