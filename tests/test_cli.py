@@ -506,3 +506,29 @@ def test_unknown_solver_is_a_usage_error(run_dir, tmp_path, capsys):
     assert code == 2
     assert "--solver" in capsys.readouterr().err
     assert not (tmp_path / "o.csv").exists()
+
+
+def test_calibrate_with_the_front_thickness_records_it(realistic_dir, tmp_path, capsys):
+    summary = tmp_path / "s.json"
+    assert main(["calibrate", str(realistic_dir / "hits.parquet"), "--geometry",
+                 str(realistic_dir / "geometry.csv"), "--output", str(tmp_path / "o.csv"),
+                 "--summary", str(summary), "--min-hits", "20", "--front-slope", "0.05",
+                 "--front-thickness", "1:25"]) == 0, capsys.readouterr().err
+    selection = json.loads(summary.read_text())["selection"]
+    assert selection["front_thickness_ns"] == 1.0
+    assert selection["front_thickness_radius_m"] == 25.0
+    assert selection["front_thickness_index"] == 1.0
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--front-thickness", "1"], "--front-slope"),
+    (["--front-slope", "0.05", "--front-thickness", "1:x"], "TAU0[:R[:B]]"),
+    (["--front-slope", "0.05", "--front-thickness", "-1"], "front_thickness_ns"),
+])
+def test_bad_front_thickness_is_a_usage_error(realistic_dir, tmp_path, capsys, extra, needle):
+    out = tmp_path / "o.csv"
+    code = main(["calibrate", str(realistic_dir / "hits.parquet"), "--geometry",
+                 str(realistic_dir / "geometry.csv"), "--output", str(out), *extra])
+    assert code == 2
+    assert needle in capsys.readouterr().err
+    assert not out.exists()

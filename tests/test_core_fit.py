@@ -213,21 +213,39 @@ def test_ldf_core_removes_the_centroid_bias_of_the_calibration(grid):
     assert rms_l < 1.0 * floor_l and abs(slope_l) < 0.008
 
 
-def test_ldf_core_calibrates_realistic_showers_to_the_floor(grid):
+def test_modelled_front_calibrates_realistic_showers_to_the_floor(grid):
     """ShowerRealism() defaults (cone 0.05 ns/m, and a thickness τ(r) = 1 ns
-    (1 + r/30 m) whose first-particle delay adds a lag growing with r that
-    the cone does not model), 1 ns jitter, 3 ns offsets, 60 000 showers.
+    (1 + r/30 m): the first of k particles lags by τ(ρ)/k), 1 ns jitter,
+    3 ns offsets, 60 000 showers.
 
-    Measured (seed 7): plane RMS(true − found) 0.98 ns = 3.52 floors (floor
-    0.28 ns); LDF core 0.36 ns = 1.28 floors, radial slope +0.016 ns/m (the
-    thickness's lag, left to the offsets now that the core is right; the
-    centroid core's error happens to offset it here: 0.25 ns, 0.91 floors).
-    Bounds: plane > 2.5 floors (4σ of the 7 % χ scatter below 3.52), LDF
-    < 1.5 floors (2.4σ above 1.28: the brief's "at the floor" bound)."""
+    Measured (seed 7), RMS(true − found) / floor (floor 0.28 ns): plane
+    0.98 ns = 3.52 floors; cone with the LDF core 0.36 ns = 1.28 floors (the
+    thickness lag, radial slope +0.016 ns/m, left to the offsets); the same
+    with the thickness correction τ(ρ)/k (front_thickness_ns) 0.13 ns = 0.47
+    floors. (The centroid core's error happens to offset the thickness lag:
+    0.91 floors without the correction, 2.57 with it.) Bounds from the ≈ 7 %
+    χ scatter of an RMS over 100 detectors: plane > 2.5 floors, modelled
+    front < 1.0 floor and below 0.6 times the LDF core alone (≥ 4σ each)."""
     sim = simulate(grid, SimulationConfig(n_events=60_000, jitter_ns=1.0,
                                           realism=ShowerRealism(), seed=7))
     rms_p, floor_p, _ = _calibrate_rms(sim, grid, EventSelection())
     rms_l, floor_l, _ = _calibrate_rms(sim, grid, EventSelection(front_slope_ns_per_m=ALPHA,
                                                                  core="ldf"))
+    rms_t, floor_t, slope_t = _calibrate_rms(sim, grid, EventSelection(
+        front_slope_ns_per_m=ALPHA, core="ldf", front_thickness_ns=1.0))
     assert rms_p > 2.5 * floor_p
-    assert rms_l < 1.5 * floor_l
+    assert rms_t < 1.0 * floor_t and rms_t < 0.6 * rms_l
+    assert abs(slope_t) < 0.008
+
+
+def test_thickness_correction_needs_a_cone_and_charges(grid):
+    with pytest.raises(InputError, match="conical front"):
+        EventSelection(front_thickness_ns=1.0)
+    with pytest.raises(InputError, match="fit_front_slope"):
+        EventSelection(front_slope_ns_per_m=ALPHA, fit_front_slope=True, front_thickness_ns=1.0)
+    with pytest.raises(InputError, match="> 0"):
+        EventSelection(front_slope_ns_per_m=ALPHA, front_thickness_ns=-1.0)
+    sim = simulate(grid, SimulationConfig(n_events=200, seed=1))   # plane showers: no charges
+    with pytest.raises(ValueError, match="charge"):
+        reconstruct(sim.hits, grid, selection=EventSelection(front_slope_ns_per_m=ALPHA,
+                                                             front_thickness_ns=1.0))

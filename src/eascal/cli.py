@@ -92,6 +92,22 @@ def _add_selection_arguments(p) -> None:
                    help="shower age of the --core ldf fit, 0 < S <= 2 (default 1.2)")
     g.add_argument("--ldf-moliere-radius", type=float, default=120.0, metavar="M",
                    help="Molière radius of the --core ldf fit, m (default 120)")
+    g.add_argument("--front-thickness", type=_thickness, default=None, metavar="TAU0[:R[:B]]",
+                   help="correct each time by the mean delay of the first of its k particles "
+                   "(k = the charge), TAU0 (1 + rho/R)^B / k ns, rho the distance from the axis "
+                   "(R default 30 m, B default 1; needs --front-slope and a charge column)")
+
+
+def _thickness(text):
+    """TAU0[:R[:B]] of --front-thickness."""
+    parts = text.split(":")
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        values = []
+    if not 1 <= len(values) <= 3 or len(values) != len(parts):
+        raise argparse.ArgumentTypeError(f"'{text}' is not TAU0[:R[:B]]")
+    return tuple(values) + (30.0, 1.0)[len(values) - 1:]
 
 
 def _add_root_input_arguments(p) -> None:
@@ -186,9 +202,19 @@ def _check_source_charge(args, source) -> None:
     """The messages of _read_hits for a source that has no charge column."""
     if args.weights == "charge" and not source.has_charge:
         raise InputError("--weights charge needs a 'charge' column", file=args.hits)
-    if getattr(args, "core", "centroid") == "ldf" and args.front_slope and not source.has_charge:
-        raise InputError("--core ldf needs a 'charge' column (the particle counts)",
-                         file=args.hits)
+    for flag in _charge_flags(args):
+        if not source.has_charge:
+            raise InputError(f"{flag} needs a 'charge' column (the particle counts)",
+                             file=args.hits)
+
+
+def _charge_flags(args) -> list:
+    """The front options given that read the charges as particle counts."""
+    if not args.front_slope:
+        return []
+    return [flag for flag, given in (("--core ldf", getattr(args, "core", "centroid") == "ldf"),
+                                     ("--front-thickness", getattr(args, "front_thickness", None)))
+            if given]
 
 
 def _read_hits(args, geometry):
@@ -203,14 +229,14 @@ def _read_hits(args, geometry):
     use_charge = args.weights == "charge" or bool(args.front_slope)
     hits = io.read_hits(args.hits, geometry, use_charge=use_charge,
                         layout=input_layout(args.hits, args))
-    if args.core == "ldf" and args.front_slope:
+    for flag in _charge_flags(args):
         if hits.charge is None:
-            raise InputError("--core ldf needs a 'charge' column (the particle counts)",
+            raise InputError(f"{flag} needs a 'charge' column (the particle counts)",
                              file=args.hits)
         bad = np.flatnonzero(~(hits.charge >= 0))
         if bad.size:
-            raise InputError(f"charge {hits.charge[bad[0]]} is not a particle count (--core "
-                             "ldf needs charges >= 0)", file=args.hits, column="charge",
+            raise InputError(f"charge {hits.charge[bad[0]]} is not a particle count ({flag} "
+                             "needs charges >= 0)", file=args.hits, column="charge",
                              row=int(bad[0]))
     if args.weights == "charge":
         if hits.charge is None:
@@ -228,7 +254,8 @@ def _selection(args):
 
     if not args.front_slope:
         for flag, given in (("--core ldf", args.core == "ldf"),
-                            ("--fit-front-slope", args.fit_front_slope)):
+                            ("--fit-front-slope", args.fit_front_slope),
+                            ("--front-thickness", args.front_thickness)):
             if given:
                 raise InputError(f"{flag} needs a conical front: give --front-slope NS/M > 0")
     return EventSelection(reject_sigma=args.reject_sigma, reject_iterations=args.reject_iterations,
@@ -237,7 +264,16 @@ def _selection(args):
                           zenith_min_deg=args.zenith_range[0], zenith_max_deg=args.zenith_range[1],
                           front_slope_ns_per_m=args.front_slope, core=args.core,
                           fit_front_slope=args.fit_front_slope, ldf_age=args.ldf_age,
-                          ldf_moliere_radius_m=args.ldf_moliere_radius)
+                          ldf_moliere_radius_m=args.ldf_moliere_radius,
+                          **_thickness_fields(args.front_thickness))
+
+
+def _thickness_fields(values) -> dict:
+    if values is None:
+        return {}
+    tau0, radius, index = values
+    return {"front_thickness_ns": tau0, "front_thickness_radius_m": radius,
+            "front_thickness_index": index}
 
 
 def _health_sigma(text):

@@ -110,6 +110,13 @@ class EventSelection:
         (m, ≥ 0.1; default 5). The simulator's 0.1 m makes the likelihood
         spike at every hit detector, which traps the fit; 5 m smooths that
         at the cost of a slightly worse model within 5 m of the axis.
+    front_thickness_ns : float, optional
+        τ0 of the front thickness: correct each time by the mean delay of the
+        first of its k particles (k = the hit's charge), τ(ρ)/max(k, 1) with
+        τ(ρ) = τ0 (1 + ρ/r_τ)^b, as the simulator draws it (ShowerRealism).
+        Needs a fixed-slope cone and charges. None: no correction.
+    front_thickness_radius_m, front_thickness_index : float
+        r_τ (m) and b of τ(ρ) (defaults: those of ShowerRealism, 30 m and 1).
     """
 
     reject_sigma: float | None = None
@@ -128,6 +135,9 @@ class EventSelection:
     ldf_detector_area_m2: float = 1.0
     ldf_iterations: int = 5
     ldf_min_radius_m: float = 5.0
+    front_thickness_ns: float | None = None
+    front_thickness_radius_m: float = 30.0
+    front_thickness_index: float = 1.0
 
     def __post_init__(self):
         from .errors import InputError
@@ -162,6 +172,17 @@ class EventSelection:
             (isinstance(self.ldf_iterations, (int, np.integer))
              and not isinstance(self.ldf_iterations, bool) and self.ldf_iterations >= 1,
              "ldf_iterations must be an integer >= 1"),
+            (self.front_thickness_ns is None
+             or (_finite(self.front_thickness_ns) and self.front_thickness_ns > 0),
+             "front_thickness_ns must be None or > 0"),
+            (_finite(self.front_thickness_radius_m) and self.front_thickness_radius_m > 0,
+             "front_thickness_radius_m must be > 0"),
+            (_finite(self.front_thickness_index) and self.front_thickness_index >= 0,
+             "front_thickness_index must be >= 0"),
+            (self.front_thickness_ns is None or bool(self.front_slope_ns_per_m),
+             "front_thickness_ns needs a conical front (front_slope_ns_per_m > 0)"),
+            (self.front_thickness_ns is None or not self.fit_front_slope,
+             "front_thickness_ns is not combined with fit_front_slope"),
         ]
         for ok, message in checks:
             if not ok:
@@ -192,6 +213,9 @@ class EventSelection:
             self.ldf_age) / self.ldf_moliere_radius_m ** 2
         sel[k.SEL_LDF_ITER] = self.ldf_iterations
         sel[k.SEL_LDF_R_MIN] = self.ldf_min_radius_m
+        sel[k.SEL_THICK_TAU] = -1.0 if not self.front_thickness_ns else self.front_thickness_ns
+        sel[k.SEL_THICK_R] = self.front_thickness_radius_m
+        sel[k.SEL_THICK_B] = self.front_thickness_index
         k.ldf_table(self.ldf_age, 1.0 / self.ldf_moliere_radius_m, self.ldf_min_radius_m,
                     sel[k.SEL_LDF_TABLE:])
         return sel
@@ -322,6 +346,9 @@ def front_arrays(hits: Hits, selection: EventSelection, cores=None):
         c = no_cores
     if selection.core == "ldf" and hits.charge is None:
         raise ValueError("selection.core='ldf' needs hits with a charge column "
+                         "(the particle counts)")
+    if selection.front_thickness_ns and hits.charge is None:
+        raise ValueError("selection.front_thickness_ns needs hits with a charge column "
                          "(the particle counts)")
     if not selection.front_slope_ns_per_m or hits.charge is None:
         return np.empty(0), c

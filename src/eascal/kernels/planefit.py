@@ -40,6 +40,12 @@ corrections live in a per-event work buffer ``corr`` read only under the
 never touches it. Every residual (rejection, χ², calibration sums, returned
 residuals) is then taken with the corrected times t_j − α ρ_j.
 
+Front thickness (``selection[SEL_THICK_TAU]`` = τ0 > 0, a fixed-slope cone
+with charges): the time of a detector is that of the first of its k
+particles (k = its charge), each delayed behind the front by an exponential
+of mean τ(ρ) = τ0 (1 + ρ/r_τ)^b, so the first one is late by τ(ρ)/k on
+average. The corrections become α ρ_j + τ(ρ_j)/max(k_j, 1).
+
 Fitted slope (``selection[SEL_FIT_SLOPE]`` > 0, with α = SEL_FRONT_SLOPE as
 the start): after the plane fit and one refit with that α, each refit
 (:func:`fit_event_slope`) solves (T, l, m, α) of
@@ -91,7 +97,10 @@ SEL_LDF_INV_RM = 12     # 1 / r_M, 1/m
 SEL_LDF_DENSITY = 13    # A C(s) / r_M², 1/m² per particle of N_e (only the size needs it)
 SEL_LDF_ITER = 14       # largest number of Fisher-scoring steps of the core
 SEL_LDF_R_MIN = 15      # m: the NKG shape is taken flat inside this axis distance
-SEL_LDF_TABLE = 16      # the tabulated NKG shape (ldf_table), LDF_TABLE_SIZE entries
+SEL_THICK_TAU = 16      # τ0 (ns) of the first-particle delay τ(ρ)/k (≤ 0: not corrected)
+SEL_THICK_R = 17        # r_τ (m) of τ(ρ) = τ0 (1 + ρ/r_τ)^b
+SEL_THICK_B = 18        # b of τ(ρ)
+SEL_LDF_TABLE = 19      # the tabulated NKG shape (ldf_table), LDF_TABLE_SIZE entries
 
 SELECTION_SIZE = SEL_LDF_TABLE + 64 * 28 + 1  # = SEL_LDF_TABLE + LDF_TABLE_SIZE
 
@@ -246,9 +255,13 @@ def event_core(start, stop, detector_index, x, y, z, used, rejected, rejecting, 
 
 
 @njit(cache=True, nogil=True)
-def front_corrections(start, stop, detector_index, x, y, z, xc, yc, zc, l, m, n, slope, corr):
+def front_corrections(start, stop, detector_index, x, y, z, xc, yc, zc, l, m, n, slope, corr,
+                      charge=np.empty(0), tau0=0.0, r_tau=1.0, b_tau=0.0):
     """Fill ``corr[h − start]`` = α ρ_h for every hit of the event, ρ the
-    distance from the axis of direction (l, m, n) through the core (xc, yc, zc)."""
+    distance from the axis of direction (l, m, n) through the core (xc, yc, zc);
+    with τ0 > 0 plus the mean first-particle delay τ0 (1 + ρ/r_τ)^b / max(k, 1),
+    k = ``charge[h]``."""
+    thick = tau0 > 0.0
     for h in range(start, stop):
         d = detector_index[h]
         dx = x[d] - xc
@@ -256,7 +269,11 @@ def front_corrections(start, stop, detector_index, x, y, z, xc, yc, zc, l, m, n,
         dz = z[d] - zc
         along = l * dx + m * dy + n * dz
         r2 = dx * dx + dy * dy + dz * dz - along * along
-        corr[h - start] = slope * np.sqrt(r2) if r2 > 0.0 else 0.0
+        rho = np.sqrt(r2) if r2 > 0.0 else 0.0
+        c = slope * rho
+        if thick:
+            c += tau0 * (1.0 + rho / r_tau) ** b_tau / max(charge[h], 1.0)
+        corr[h - start] = c
 
 
 # --------------------------------------------------------------- LDF core fit
@@ -634,9 +651,11 @@ def fit_front(start, stop, detector_index, time_ns, weight, x, y, z, offsets, us
             xc, yc, zc = event_core(start, stop, detector_index, x, y, z, used, rejected,
                                     rejecting, charge, cores, event)
     if not fit_slope:
+        tau0 = ldf[SEL_THICK_TAU - SEL_LDF_AGE]
         for _ in range(iterations):
             front_corrections(start, stop, detector_index, x, y, z, xc, yc, zc, l, m, n, slope,
-                              corr)
+                              corr, charge, tau0, ldf[SEL_THICK_R - SEL_LDF_AGE],
+                              ldf[SEL_THICK_B - SEL_LDF_AGE])
             st, l, m, n, t0, nu = fit_event(start, stop, detector_index, time_ns, weight, x, y,
                                             z, offsets, used, rejected, rejecting, corr, True)
             if st != OK:
