@@ -34,6 +34,10 @@ import numpy as np
 
 from .harmonics import _estimates
 from .kernels import moments as k
+from .reconstruction import STATUS_NAMES
+
+# The kernel counts events per status code in a fixed number of slots.
+assert k.N_STATUS == len(STATUS_NAMES), "kernels.moments.N_STATUS must count every status"
 
 #: Zenith shapes h(sinθ) of the physical first harmonic.
 SHAPES = ("flat", "sincos")
