@@ -28,7 +28,7 @@ from helpers import assert_input_error
 #: Offsets agree to the rounding of sums taken in another order (module docstring).
 TOL_NS = 1e-9
 #: Chunks small enough that every dataset is read in many of them.
-CHUNK = 7_000
+CHUNK = 20_000
 
 
 def _with_charge(hits, seed):
@@ -274,13 +274,13 @@ def test_bad_row_mid_pass_names_the_file_and_row(datasets, geometry, tmp_path, p
 def test_charge_that_cannot_weight_names_the_file_and_row(datasets, geometry, tmp_path):
     _, hits = datasets["charge"]
     charge = hits.charge.copy()
-    charge[5_432] = 0.0
+    charge[45_432] = 0.0
     path = tmp_path / "h.parquet"
     io.write_hits(replace(hits, charge=charge), geometry, path)
     source = ParquetSource(path, geometry, chunk_hits=CHUNK)
     with pytest.raises(InputError) as info:
         calibrate(source, geometry, CalibrationConfig(weights="charge", min_hits=50))
-    assert_input_error(info, path, column="charge", row=5_432, text="cannot weight a fit")
+    assert_input_error(info, path, column="charge", row=45_432, text="cannot weight a fit")
 
 
 def test_memory_source_is_unchanged(datasets, geometry):
