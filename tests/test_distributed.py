@@ -136,6 +136,15 @@ def test_partitions_hold_whole_events_and_every_row(data):
         ["part-0.parquet", "part-1.parquet", "part-2.parquet"]
 
 
+def test_a_single_file_is_cut_in_two_partitions_per_worker(client, data, geometry):
+    workers = len(client.scheduler_info()["workers"])
+    source = DaskSource(data["one"], geometry, client=client, chunk_hits=CHUNK)
+    assert len(source.partitions) == 2 * workers
+    assert len(DaskSource(data["dir"], geometry, client=client).partitions) == 3
+    # Never below one chunk per partition.
+    assert len(DaskSource(data["one"], geometry, client=client).partitions) == 1
+
+
 def Path_name(p: Partition) -> str:  # noqa: N802 - a tiny helper
     assert p.rows is None
     return p.name

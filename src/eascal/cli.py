@@ -136,7 +136,8 @@ def _add_source_arguments(p) -> None:
                        "an absolute one) and have eascal installed")
     g.add_argument("--partition-hits", type=positive_int, metavar="N",
                    help="with --workers/--scheduler: cut the Parquet files into partitions of "
-                   "about N hits, whole events (default: one partition per file)")
+                   "about N hits, whole events (default: one partition per file of a "
+                   "directory; a single file in two partitions per worker)")
     g.add_argument("--no-persist", action="store_true",
                    help="with --workers/--scheduler: read the partitions again on every pass "
                    "instead of keeping them in the workers' memory")

@@ -387,7 +387,9 @@ class DaskSource:
         what one fit call holds.
     partition_hits : int, optional
         Cut Parquet files into partitions of about this many rows (whole
-        events, :func:`plan_partitions`); None (default): one partition per file.
+        events, :func:`plan_partitions`). None (default): one partition per
+        file of a directory; a single Parquet file is cut into two partitions
+        per worker of the cluster (at least ``chunk_hits`` rows each).
     use_charge : bool, optional
         Read the charge column when present.
     persist : bool, optional
@@ -422,6 +424,8 @@ class DaskSource:
         self.client = client if client is not None else distributed.get_client()
         if isinstance(path_or_partitions, (str, Path)):
             self.path = Path(path_or_partitions)
+            if partition_hits is None and self.path.is_file():
+                partition_hits = self._auto_partition_hits(int(chunk_hits))
             self.partitions = plan_partitions(self.path, partition_hits=partition_hits)
         else:
             self.partitions = [p if isinstance(p, Partition) else Partition(str(p))
@@ -454,6 +458,18 @@ class DaskSource:
         self._ids_checked = False
         self.n_events = self.n_hits = None
         self.first_pass = self.last_pass = None
+
+    def _auto_partition_hits(self, chunk_hits: int) -> int | None:
+        """Rows per partition of a single Parquet file: two partitions per
+        worker, of at least one chunk (None: not Parquet, one partition)."""
+        from . import io
+
+        if io.hits_file_format(self.path) != "parquet":
+            return None
+        with io._open_parquet(self.path) as pf:
+            rows = pf.metadata.num_rows
+        workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        return max(chunk_hits, -(-rows // (2 * workers)))
 
     def __repr__(self) -> str:
         return (f"DaskSource({str(self.path)!r}, {len(self.partitions)} partitions, "
