@@ -41,6 +41,7 @@ from eascal.simulation import _efficiency_arrays, _harmonic_arrays, simulate
 
 import bandwidth
 import numpy_baseline
+import scaling
 from measure import (BUSY_CPUS, SETTLE_S, CpuMeter, Timings, memory_status, quiet,
                      repeat_timed, reset_peak_rss)
 
@@ -473,7 +474,13 @@ def parse_args(argv=None) -> argparse.Namespace:
                              "for a quick check)")
     parser.add_argument("--json", type=Path, metavar="PATH",
                         help="also write the figures as JSON to PATH")
+    parser.add_argument("--scaling", choices=("full", "quick", "none"), default=None,
+                        help="then the scaling benchmark and the KM2A solver comparison "
+                             "(bench/scaling.py): full sizes (default with the default "
+                             "--events), small sizes (default otherwise), or none")
     args = parser.parse_args(argv)
+    if args.scaling is None:
+        args.scaling = "full" if args.events == 1_000_000 else "quick"
     if args.events < 1:
         parser.error("--events must be at least 1")
     return args
@@ -506,13 +513,20 @@ def main(argv=None) -> int:
     print_report(scenario, machine, bw, rows, settle_s)
     elapsed = time.perf_counter() - start
     print(f"\nbenchmark wall time {elapsed:.0f} s")
+    scaling_out = None
+    if args.scaling != "none":
+        del sim  # its 1.2 GB of hits: the scaling workers are fresh processes
+        progress(f"scaling benchmark ({args.scaling})")
+        sys.stdout.flush()
+        scaling_out = scaling.run(quick=args.scaling == "quick")
+        print(f"\nmake bench wall time {time.perf_counter() - start:.0f} s")
     if args.json is not None:
         write_json(args.json, {
             "scenario": scenario, "machine": machine, "bandwidth_bytes_per_s": bw,
             "settle_s": settle_s, "rows": [r.to_dict() for r in rows],
             "details": {"simulator": sim_details, "pass": pass_details,
                         "calibrate": cal_details, "parquet": pq_details},
-            "wall_time_s": elapsed})
+            "wall_time_s": elapsed, "scaling": scaling_out})
     return 0
 
 

@@ -36,3 +36,87 @@ def test_bench_kernel_call_reproduces_simulate():
     simulate_kernels.fill_hits(*bench.fill_hits_arguments(geometry, config, sim, outputs))
     np.testing.assert_array_equal(outputs[1], sim.hits.time_ns)
     np.testing.assert_array_equal(outputs[0], sim.hits.detector_index)
+
+
+# ------------------------------------------------ bench/scaling.py helpers
+def _scaling_module():
+    path = Path(__file__).resolve().parents[1] / "bench" / "scaling.py"
+    spec = importlib.util.spec_from_file_location("eascal_bench_scaling", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    sys.path.insert(0, str(path.parent))
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(path.parent))
+    return module
+
+
+def test_scaling_rms_error_is_mean_subtracted_over_common_detectors():
+    scaling = _scaling_module()
+    reference = np.array([0.0, 1.0, 2.0, 3.0])
+    # A common shift is no error; a NaN detector is left out of both.
+    assert scaling.rms_error(reference + 5.0, reference) == 0.0
+    offsets = np.array([0.0, 1.0, 2.0, np.nan]) + np.array([1.0, -1.0, 0.0, 0.0])
+    # On detectors 0-2: d = (1, -1, 0) - mean 0 -> RMS sqrt(2/3).
+    assert np.isclose(scaling.rms_error(offsets, reference), np.sqrt(2.0 / 3.0))
+
+
+def test_scaling_passes_to_threshold_on_a_hand_made_history():
+    scaling = _scaling_module()
+    reference = np.zeros(3)
+    history = [(1, np.array([1.0, -1.0, 0.0])),      # RMS sqrt(2/3) = 0.816
+               (3, np.array([0.1, -0.1, 0.0])),      # 0.0816
+               (4, np.array([0.01, -0.01, 0.0])),    # 0.00816
+               (7, np.array([1e-4, -1e-4, 0.0]))]    # 8.2e-5
+    errors = scaling.error_history(history, reference)
+    assert [p for p, _ in errors] == [1, 3, 4, 7]
+    assert np.allclose([e for _, e in errors], np.sqrt(2 / 3) * np.array([1, 0.1, 0.01, 1e-4]))
+    assert scaling.passes_to_threshold(errors, 1.0) == 1
+    assert scaling.passes_to_threshold(errors, 0.5) == 3
+    assert scaling.passes_to_threshold(errors, 1e-2) == 4
+    assert scaling.passes_to_threshold(errors, 1e-3) == 7
+    assert scaling.passes_to_threshold(errors, 1e-5) is None
+    assert scaling.passes_to_threshold([], 1.0) is None
+
+
+def test_scaling_summary_counts_passes_and_ratios():
+    scaling = _scaling_module()
+    ref = [0.0, 0.0, 0.0]
+
+    def run(passes, scales):
+        return {"offsets": [scales[-1] * v for v in (1.0, -1.0, 0.0)],
+                "history_passes": passes, "history_s": [0.5 * p for p in passes],
+                "history": [[s, -s, 0.0] for s in scales], "residual_floor_ns": 0.05}
+
+    data = {"runs": {"reference": {"offsets": ref, "residual_floor_ns": 0.05},
+                     "iterate": run([1, 10, 20, 30, 40], [1.0, 1e-2, 1e-3, 1e-4, 1e-5]),
+                     "cg": run([1, 2, 3, 4], [1.0, 1e-2, 1e-4, 1e-6])}}
+    out = scaling.summarise_comparison(data)
+    assert [t for _, t in out["thresholds"]] == [0.05, 1e-3, 1e-4, 1e-5]
+    # error = 0.816 * scale: below 0.05 from scale 1e-2, below 1e-3 from 1e-3, ...
+    assert out["runs"]["iterate"]["passes_to"] == [10, 20, 30, 40]
+    assert out["runs"]["cg"]["passes_to"] == [2, 3, 3, 4]
+    assert np.allclose(out["cg_over_iterate"], [0.2, 0.15, 0.1, 0.1])
+    assert out["runs"]["cg"]["seconds_to"] == [1.0, 1.5, 1.5, 2.0]
+    assert np.allclose(out["cg_over_iterate_seconds"], [0.2, 0.15, 0.1, 0.1])
+    assert "history" not in out["runs"]["cg"] and "offsets" not in out["runs"]["cg"]
+
+
+def test_scaling_loglog_slope_and_out_of_core_rows(tmp_path):
+    scaling = _scaling_module()
+    x = np.array([1e6, 1e7, 1e8])
+    assert np.isclose(scaling.loglog_slope(x, 3.0 * x ** 2), 2.0)
+    assert np.isclose(scaling.loglog_slope(x, np.full(3, 7.0)), 0.0)
+    assert scaling.loglog_slope([1e6], [1.0]) is None
+    assert scaling.load_out_of_core(tmp_path / "missing.json") == []
+    log = tmp_path / "ooc.log"
+    log.write_text("[out_of_core 19:00:00] generating\n"
+                   "hits=1000000000 events=12500000 calibrate_s=321.5 passes=3 "
+                   "peak_rss_MiB=812.3 converged=True\n")
+    (row,) = scaling.load_out_of_core(log)
+    assert row["hits"] == 1_000_000_000 and row["passes"] == 3
+    assert row["calibrate_s"] == 321.5 and row["converged"] is True
+    js = tmp_path / "ooc.json"
+    js.write_text('[{"hits": 1e9, "calibrate_s": 300.0, "passes": 3}]')
+    assert scaling.load_out_of_core(js)[0]["calibrate_s"] == 300.0
