@@ -125,7 +125,7 @@ def _add_source_arguments(p) -> None:
                    "memory)")
     g.add_argument("--chunk-hits", type=positive_int, metavar="N",
                    help="hits per chunk of --out-of-core, --workers, --scheduler (default "
-                   "4000000: ~0.35 GB); implies --out-of-core")
+                   "4000000: ~0.35 GB); alone, it implies --out-of-core")
     where = g.add_mutually_exclusive_group()
     where.add_argument("--workers", type=positive_int, metavar="N",
                        help="run the passes on a local Dask cluster of N processes (loopback; "
