@@ -92,6 +92,8 @@ CASES = {
     "rejection, reference detector": ("one", {"partition_hits": 15_000}, {
         "selection": EventSelection(reject_sigma=2.5), "reference_detector": 8}),
     "direct solver (normal_matrix on the workers)": ("dir", {}, {"solver": "direct"}),
+    "cg solver (products fused into the pass)": ("one", {"partition_hits": 20_000},
+                                                 {"solver": "cg"}),
 }
 
 

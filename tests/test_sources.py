@@ -426,5 +426,8 @@ def test_out_of_core_solvers_equal_in_memory(datasets, geometry, solver):
     b = calibrate(ParquetSource(path, geometry, chunk_hits=CHUNK), geometry, config)
     np.testing.assert_allclose(b.offsets_ns, a.offsets_ns, rtol=0, atol=TOL_NS, equal_nan=True)
     np.testing.assert_allclose(b.sigma_ns, a.sigma_ns, rtol=1e-9, equal_nan=True)
+    # The same data reads: with cg, both compute the deflation's products in
+    # the pass that measures the residual sums.
+    assert b.passes == a.passes
     if solver == "direct":
         assert_same_result(a, b)

@@ -333,7 +333,7 @@ def _map_task(data, geometry, chunk_hits, use_charge, layout, kind, args, extra,
     rows = _rows_of(data, geometry, chunk_hits, use_charge, layout)
     if kind == "pass":
         def fn(c, w):
-            return pass_of_chunk(c, geometry, args, w)
+            return pass_of_chunk(c, geometry, args, w, extra)
     else:
         from . import solver
 
@@ -536,12 +536,12 @@ class DaskSource:
                     file=later.file, column="event_id", row=_locate(later, eid))
 
     # ---------------------------------------------------------- passes
-    def run_pass(self, geometry, offsets, used, weights, selection, shape):
+    def run_pass(self, geometry, offsets, used, weights, selection, shape, vectors=None):
         args = PassArguments.of(offsets, used, weights, selection, shape)
         if self.first_pass is None:
             self.first_pass = args
         self.last_pass = args
-        return self._map("pass", args)
+        return self._map("pass", args, vectors)
 
     def apply_operator(self, geometry, offsets, used, weights, selection, vectors):
         args = PassArguments.of(offsets, used, weights, selection, "flat")

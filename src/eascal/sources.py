@@ -176,12 +176,13 @@ def reduce_in_order(statistics):
     return total
 
 
-def pass_of_chunk(chunk: Hits, geometry, args: PassArguments, weights):
-    """The PassStatistics of one chunk, without its per-event arrays."""
+def pass_of_chunk(chunk: Hits, geometry, args: PassArguments, weights, vectors=None):
+    """The PassStatistics of one chunk, without its per-event arrays; with
+    ``vectors``, the solver's products in the same sweep (calibration_pass)."""
     from .calibration import calibration_pass
 
     stats = calibration_pass(chunk, geometry, args.offsets, args.used, weights, None,
-                             args.selection, args.shape)
+                             args.selection, args.shape, vectors)
     return replace(stats, status=None, l=None, m=None)
 
 
@@ -346,12 +347,13 @@ class ParquetSource:
             n_hits += chunk.n_hits
         self.n_events, self.n_hits = n_events, n_hits
 
-    def run_pass(self, geometry, offsets, used, weights, selection, shape):
+    def run_pass(self, geometry, offsets, used, weights, selection, shape, vectors=None):
         args = PassArguments.of(offsets, used, weights, selection, shape)
         if self.first_pass is None:
             self.first_pass = args
         self.last_pass = args
-        return reduce_in_order(self._map(lambda c, w: pass_of_chunk(c, geometry, args, w), args))
+        return reduce_in_order(self._map(
+            lambda c, w: pass_of_chunk(c, geometry, args, w, vectors), args))
 
     def apply_operator(self, geometry, offsets, used, weights, selection, vectors):
         from .solver import operator_products
