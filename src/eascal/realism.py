@@ -262,7 +262,8 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
     showers (defaults: conical front 0.05 ns/m, thickness, NKG hits) on a
     10 × 10 grid over 150 × 150 m² with 1 ns jitter, calibrated with the plane
     fit and with the conical fit of the true slope, its core at the centroid
-    and from the LDF fit (``core='ldf'``); the band is ± the floor. (a′) The
+    and from the LDF fit (``core='ldf'``), and the latter with the thickness
+    correction τ(ρ)/k (``front_thickness_ns``); the band is ± the floor. (a′) The
     same three calibrations (numbers only) without the front thickness.
 
     (b) ``harmonics_by_zenith.png``: A1, B1 per zenith bin on the paper's
@@ -270,7 +271,8 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
     each) for (i) the raw data, (ii) after calibration, (iii) the Sec. 3.2
     sky (g1 = 0.05, φ1 = 0.3) after the CP step with L = M = 0 and (iv) the
     Yangbajing geomagnetic efficiency (IGRF, 2026-01-01; needs ``ppigrf``)
-    after the same step, with the fitted CP and physical parts.
+    after the same step, then with ``premodulation='auto'`` for the flat
+    (iv′) and the sinθ cosθ shape (iv″), with the fitted CP and physical parts.
 
     Returns
     -------
@@ -322,12 +324,15 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
 
     cone = EventSelection(front_slope_ns_per_m=0.05)
     ldf = EventSelection(front_slope_ns_per_m=0.05, core="ldf")
+    thick = EventSelection(front_slope_ns_per_m=0.05, core="ldf", front_thickness_ns=1.0)
     for name, sel, colour, marker in (("plane", EventSelection(), "C3", "o"),
                                       ("cone", cone, "C0", "s"),
-                                      ("cone_ldf", ldf, "C2", "^")):
+                                      ("cone_ldf", ldf, "C2", "^"),
+                                      ("cone_ldf_thickness", thick, "C4", "D")):
         res, r, bias, real[name] = calibrated(sim, sel)
         rms = real[name]["rms_true_minus_found_ns"]
-        label = {"plane": "plane", "cone": "cone, centroid core", "cone_ldf": "cone, LDF core"}
+        label = {"plane": "plane", "cone": "cone, centroid core", "cone_ldf": "cone, LDF core",
+                 "cone_ldf_thickness": "cone, LDF core, thickness τ(ρ)/k"}
         ax.plot(r, bias, marker, ms=4, color=colour, alpha=0.75, ls="none",
                 label=f"{label[name]}: RMS {rms:.3f} ns, floor {res.floor_ns:.3f} ns")
         if name == "cone":
@@ -369,20 +374,29 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
     scen["iv_geomagnetic_auto"] = _scenario(res_ga, sim_g, edges_deg)
     scen["iv_geomagnetic_auto"][1]["premodulation_LM"] = [
         float(res_ga.premodulation["L"]), float(res_ga.premodulation["M"])]
+    res_gs = calibrate(sim_g.hits, paper, CalibrationConfig(premodulation="auto",
+                                                            premodulation_shape="sincos"))
+    scen["iv_geomagnetic_auto_sincos"] = _scenario(res_gs, sim_g, edges_deg)
+    scen["iv_geomagnetic_auto_sincos"][1]["premodulation_LM"] = [
+        float(res_gs.premodulation["L"]), float(res_gs.premodulation["M"])]
+    _, rms_gs = offset_differences(sim_g.true_offsets_ns, res_gs.offsets_ns, res_gs.ok)
     _, rms_ga = offset_differences(sim_g.true_offsets_ns, res_ga.offsets_ns, res_ga.ok)
     _, rms_g = offset_differences(sim_g.true_offsets_ns, res_g.offsets_ns, res_g.ok)
     _, rms_h = offset_differences(sim_h.true_offsets_ns, res_h.offsets_ns, res_h.ok)
     _, rms_u = offset_differences(sim_u.true_offsets_ns, res_u.offsets_ns, res_u.ok)
     numbers["paper_rms_ns"] = {"uniform": rms_u, "premodulated_none": rms_h,
                                "geomagnetic_none": rms_g, "geomagnetic_auto": rms_ga,
+                               "geomagnetic_auto_sincos": rms_gs,
                                "floor_uniform": res_u.floor_ns,
-                               "floor_geomagnetic_auto": res_ga.floor_ns}
+                               "floor_geomagnetic_auto": res_ga.floor_ns,
+                               "floor_geomagnetic_auto_sincos": res_gs.floor_ns}
 
     titles = {"i_before": "(i) before calibration",
               "ii_after": "(ii) after calibration",
               "iii_premodulated": "(iii) Sec. 3.2 sky, CP step with L = M = 0",
               "iv_geomagnetic": "(iv) Yangbajing geomagnetic, L = M = 0",
-              "iv_geomagnetic_auto": "(iv') Yangbajing geomagnetic, premodulation auto"}
+              "iv_geomagnetic_auto": "(iv') Yangbajing geomagnetic, premodulation auto",
+              "iv_geomagnetic_auto_sincos": "(iv'') the same, auto with the sinθ cosθ shape"}
     fig, axes = figure(len(titles), width=3.9, height=3.7)
     for ax, (key, title) in zip(axes, titles.items()):
         bz, summary = scen[key]
