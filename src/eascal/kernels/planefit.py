@@ -875,25 +875,36 @@ def calibration_pass(event_offsets, detector_index, time_ns, weight, x, y, z, of
             status[e] = st
             l[e] = le
             m[e] = me
-            if nr > 0:
-                for h in range(a, z_end):
-                    if rejected[h - a]:
-                        rejected_count[b, detector_index[h]] += 1
-            if st != OK:
-                continue
-            for h in range(a, z_end):
-                d = detector_index[h]
-                if not used[d] or (rejecting and rejected[h - a]):
-                    continue
-                r = residual(hit_time(time_ns, h, corr, h - a, correcting), offsets[d], te, le,
-                             me, ne, x[d], y[d], z[d])
-                count[b, d] += 1
-                if weighted:
-                    w = weight[h]
-                    sum_w[b, d] += w
-                    sum_w2[b, d] += w * w
-                    sum_wr[b, d] += w * r
-                    sum_wr2[b, d] += w * r * r
-                else:  # sum_w = sum_w2 = count, filled by the caller
-                    sum_wr[b, d] += r
-                    sum_wr2[b, d] += r * r
+            sum_event(a, z_end, b, st, nr, rejecting, correcting, le, me, ne, te,
+                      detector_index, time_ns, weight, weighted, x, y, z, offsets, used,
+                      rejected, corr, sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def sum_event(a, z_end, b, st, nr, rejecting, correcting, le, me, ne, te, detector_index,
+              time_ns, weight, weighted, x, y, z, offsets, used, rejected, corr, sum_w, sum_w2,
+              sum_wr, sum_wr2, count, rejected_count):
+    """Add one fitted event's rejected hits and (when it passed) residuals to
+    row ``b`` of the per-detector sums of :func:`calibration_pass`."""
+    if nr > 0:
+        for h in range(a, z_end):
+            if rejected[h - a]:
+                rejected_count[b, detector_index[h]] += 1
+    if st != OK:
+        return
+    for h in range(a, z_end):
+        d = detector_index[h]
+        if not used[d] or (rejecting and rejected[h - a]):
+            continue
+        r = residual(hit_time(time_ns, h, corr, h - a, correcting), offsets[d], te, le, me, ne,
+                     x[d], y[d], z[d])
+        count[b, d] += 1
+        if weighted:
+            w = weight[h]
+            sum_w[b, d] += w
+            sum_w2[b, d] += w * w
+            sum_wr[b, d] += w * r
+            sum_wr2[b, d] += w * r * r
+        else:  # sum_w = sum_w2 = count, filled by the caller
+            sum_wr[b, d] += r
+            sum_wr2[b, d] += r * r

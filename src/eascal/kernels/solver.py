@@ -31,7 +31,7 @@ data size alone: the same bits for any number of threads.
 import numpy as np
 from numba import njit, prange
 
-from .planefit import OK, fit_event_selected, hit_time, residual
+from .planefit import OK, fit_event_selected, sum_event
 
 _C = 0.299792458
 
@@ -117,26 +117,15 @@ def apply_operator(event_offsets, detector_index, time_ns, weight, x, y, z, offs
     """
     n_events = event_offsets.size - 1
     n_blocks = prod.shape[0]
+    none = np.empty((0, 0))
+    none_i = np.empty((0, 0), dtype=np.int64)
     for b in prange(n_blocks):
-        rejected = np.empty(max_hits, dtype=np.bool_)
-        corr = np.empty(max_hits)
-        idx = np.empty(max_hits, dtype=np.int64)
-        wts = np.empty(max_hits)
-        xs = np.empty(max_hits)
-        ys = np.empty(max_hits)
-        e_lo = (b * n_events) // n_blocks
-        e_hi = ((b + 1) * n_events) // n_blocks
-        for e in range(e_lo, e_hi):
-            a = event_offsets[e]
-            z_end = event_offsets[e + 1]
-            st, le, me, ne, te, nu, c2, nr, rejecting, correcting = fit_event_selected(
-                a, z_end, detector_index, time_ns, weight, x, y, z, offsets, used, selection,
-                rejected, False, corr, charge, cores, e)
-            if st != OK:
-                continue
-            n_ok[b] += 1
-            _apply_event(a, z_end, detector_index, weight, x, y, z, used, rejected, rejecting,
-                         le, me, ne, vectors, prod, dirs, diag, b, idx, wts, xs, ys)
+        work = _work(max_hits)
+        for e in range((b * n_events) // n_blocks, ((b + 1) * n_events) // n_blocks):
+            _sweep_event(e, b, event_offsets, detector_index, time_ns, weight, x, y, z, offsets,
+                         used, selection, np.empty(0, dtype=np.int8), np.empty(0), np.empty(0),
+                         none, none, none, none, none_i, none_i, charge, cores, vectors, prod,
+                         dirs, diag, n_ok, False, work)
 
 
 @njit(parallel=True, cache=True)
@@ -147,51 +136,47 @@ def calibration_pass_products(event_offsets, detector_index, time_ns, weight, x,
     """planefit.calibration_pass and :func:`apply_operator` in one sweep: each
     event is fitted once, its residuals summed and A applied to ``vectors``."""
     n_events = event_offsets.size - 1
-    n_blocks = sum_w.shape[0]
-    weighted = weight.size > 0
+    n_blocks = prod.shape[0]
     for b in prange(n_blocks):
-        rejected = np.empty(max_hits, dtype=np.bool_)
-        corr = np.empty(max_hits)
-        idx = np.empty(max_hits, dtype=np.int64)
-        wts = np.empty(max_hits)
-        xs = np.empty(max_hits)
-        ys = np.empty(max_hits)
-        e_lo = (b * n_events) // n_blocks
-        e_hi = ((b + 1) * n_events) // n_blocks
-        for e in range(e_lo, e_hi):
-            a = event_offsets[e]
-            z_end = event_offsets[e + 1]
-            st, le, me, ne, te, nu, c2, nr, rejecting, correcting = fit_event_selected(
-                a, z_end, detector_index, time_ns, weight, x, y, z, offsets, used, selection,
-                rejected, False, corr, charge, cores, e)
-            status[e] = st
-            l[e] = le
-            m[e] = me
-            if nr > 0:
-                for h in range(a, z_end):
-                    if rejected[h - a]:
-                        rejected_count[b, detector_index[h]] += 1
-            if st != OK:
-                continue
-            for h in range(a, z_end):
-                d = detector_index[h]
-                if not used[d] or (rejecting and rejected[h - a]):
-                    continue
-                r = residual(hit_time(time_ns, h, corr, h - a, correcting), offsets[d], te, le,
-                             me, ne, x[d], y[d], z[d])
-                count[b, d] += 1
-                if weighted:
-                    w = weight[h]
-                    sum_w[b, d] += w
-                    sum_w2[b, d] += w * w
-                    sum_wr[b, d] += w * r
-                    sum_wr2[b, d] += w * r * r
-                else:  # sum_w = sum_w2 = count, filled by the caller
-                    sum_wr[b, d] += r
-                    sum_wr2[b, d] += r * r
-            n_ok[b] += 1
-            _apply_event(a, z_end, detector_index, weight, x, y, z, used, rejected, rejecting,
-                         le, me, ne, vectors, prod, dirs, diag, b, idx, wts, xs, ys)
+        work = _work(max_hits)
+        for e in range((b * n_events) // n_blocks, ((b + 1) * n_events) // n_blocks):
+            _sweep_event(e, b, event_offsets, detector_index, time_ns, weight, x, y, z, offsets,
+                         used, selection, status, l, m, sum_w, sum_w2, sum_wr, sum_wr2, count,
+                         rejected_count, charge, cores, vectors, prod, dirs, diag, n_ok, True,
+                         work)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _work(max_hits):
+    """Per-block work buffers: rejected, corr, idx, wts, xs, ys."""
+    return (np.empty(max_hits, dtype=np.bool_), np.empty(max_hits),
+            np.empty(max_hits, dtype=np.int64), np.empty(max_hits), np.empty(max_hits),
+            np.empty(max_hits))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sweep_event(e, b, event_offsets, detector_index, time_ns, weight, x, y, z, offsets, used,
+                 selection, status, l, m, sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count,
+                 charge, cores, vectors, prod, dirs, diag, n_ok, residuals, work):
+    """Event ``e`` of both kernels above: the fit, (with ``residuals``) the
+    sums of a calibration pass, and the products, into row ``b``."""
+    rejected, corr, idx, wts, xs, ys = work
+    a = event_offsets[e]
+    z_end = event_offsets[e + 1]
+    st, le, me, ne, te, nu, c2, nr, rejecting, correcting = fit_event_selected(
+        a, z_end, detector_index, time_ns, weight, x, y, z, offsets, used, selection,
+        rejected, False, corr, charge, cores, e)
+    if residuals:
+        status[e] = st
+        l[e] = le
+        m[e] = me
+        sum_event(a, z_end, b, st, nr, rejecting, correcting, le, me, ne, te, detector_index,
+                  time_ns, weight, weight.size > 0, x, y, z, offsets, used, rejected, corr, sum_w,
+                  sum_w2, sum_wr, sum_wr2, count, rejected_count)
+    if st == OK:
+        n_ok[b] += 1
+        _apply_event(a, z_end, detector_index, weight, x, y, z, used, rejected, rejecting, le,
+                     me, ne, vectors, prod, dirs, diag, b, idx, wts, xs, ys)
 
 
 @njit(parallel=True, cache=True)
