@@ -92,7 +92,7 @@ quiet = QuietGate(budget_s=PARENT_QUIET_BUDGET_S)
 
 FULL = {"hits": [1e6, 1e7, 1e8], "parquet_hits": [1e6, 1e7, 1e8],
         "detectors": [100, 500, 1000, 2000, 5000], "detector_hits": 1e7,
-        "threads_hits": 1e8, "dask_hits": 1e7, "km2a_events": 100_000}
+        "threads_hits": 1e8, "dask_hits": 1e8, "km2a_events": 100_000}
 QUICK = {"hits": [1e5, 1e6], "parquet_hits": [1e5, 1e6], "detectors": [100, 500],
          "detector_hits": 1e6, "threads_hits": 1e6, "dask_hits": 1e6, "km2a_events": 10_000}
 
@@ -317,8 +317,10 @@ def worker(spec: dict) -> list[dict]:
     outs = []
     for solver in solvers:
         calls = []
-        while len(calls) < REPEATS and (not calls or sum(c["wall_s"] for c in calls)
-                                        + calls[-1]["wall_s"] <= REPEAT_BUDGET_S):
+        min_calls = int(spec.get("min_calls", 1))
+        while len(calls) < max(REPEATS, min_calls) and (
+                len(calls) < min_calls or sum(c["wall_s"] for c in calls)
+                + calls[-1]["wall_s"] <= REPEAT_BUDGET_S):
             gc.collect()
             gate.wait(settle_time(n_hits))
             rss = memory_status()["rss"]
@@ -354,7 +356,8 @@ def worker(spec: dict) -> list[dict]:
                "peak": worst["peak"], "rss_before": worst["rss_before"],
                "n_hits": int(n_hits), "nbytes": int(nbytes), "resident": int(resident),
                "n_detectors": int(geometry.n_detectors),
-               "n_events": int(getattr(data, "n_events", None) or 0)}
+               "n_events": int(getattr(data, "n_events", None) or 0),
+               "call_details": calls}
         if client is not None:
             out["partitions"] = len(data.partitions)
             out["client_peak"] = worst["client_peak"]
@@ -486,18 +489,32 @@ def sweep(sizes: dict, tmp: Path, ooc_rows: list[dict], have_parquet: bool,
         (r,) = run_worker(spec, threads=threads, settle_s=settle_time(n))
         rows.append(_row("workers", f"memory, NUMBA_NUM_THREADS={threads}", spec, r,
                          workers=f"{threads} thr"))
-    # -- workers: dask
+    # -- workers: dask; the first call reads the partitions into the workers
+    # (persist=True), the later ones find them there: two rows
     if have_parquet and have_dask:
         n = sizes["dask_hits"]
         d = datasets[n]
         for workers in (1, 2):
             spec = dict(paper, source="dask", events=0, path=d["path"], n_hits=d["n_hits"],
-                        nbytes=d["nbytes"], workers=workers,
+                        nbytes=d["nbytes"], workers=workers, min_calls=2,
                         partition_hits=max(1, d["n_hits"] // 4))
             progress(f"dask LocalCluster, {workers} workers, {n:.0e} hits")
             (r,) = run_worker(spec, threads=1, settle_s=settle_time(n))
-            rows.append(_row("workers", "DaskSource, LocalCluster", spec, r,
-                             workers=f"{workers} dask x 1 thr"))
+            label = f"{workers} dask x 1 thr"
+            if "error" in r:
+                rows.append(_row("workers", "DaskSource, LocalCluster", spec, r, workers=label))
+                continue
+            first, *later = r["call_details"]
+            median = sorted(later, key=lambda c: c["wall_s"])[(len(later) - 1) // 2]
+            # Once persisted, the hits are resident in the workers before the call.
+            for name, calls, pick, resident in (
+                    ("DaskSource, 1st call (reads)", [first], first, 0),
+                    ("DaskSource, data persisted", later, median, r["nbytes"])):
+                x = dict(r, calls=len(calls), call_wall_s=[c["wall_s"] for c in calls],
+                         wall_s=pick["wall_s"], passes=pick["passes"], peak=pick["peak"],
+                         rss_before=pick["rss_before"], other_cpu_s=pick["other_cpu_s"],
+                         resident=resident)
+                rows.append(_row("workers", name, spec, x, workers=label))
     return rows
 
 
@@ -505,7 +522,7 @@ def finish_rows(rows: list[dict]) -> None:
     """Derived columns: memory over the hit data, Mhit/s per pass, the
     in-memory iterate baseline and the other processes' load."""
     def key(r):
-        return (r.get("n_hits"), r.get("n_detectors"))
+        return (r.get("n_hits"), r.get("n_detectors"), r.get("spec", {}).get("geometry"))
 
     base = {}
     for r in rows:
