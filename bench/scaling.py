@@ -720,6 +720,7 @@ def summarise_comparison(data: dict) -> dict:
     data["cg_over_iterate_seconds"] = ratio("seconds_to")
     for run in runs.values():
         run.pop("offsets", None)
+        run.pop("history", None)
     return data
 
 
