@@ -73,13 +73,8 @@ PARQUET_FILE_HITS = 25_000_000
 DIRECT_MAX_DETECTORS = 2000
 #: The KM2A comparison runs 'direct' only if it finishes within this many seconds.
 DIRECT_KM2A_BUDGET_S = 120.0
-#: Why 'direct' is not in the KM2A comparison by default (``--km2a-direct`` tries it).
-DIRECT_KM2A_SKIPPED = (
-    "'direct' left out of the KM2A comparison: measured on 2026-12-14 at 19:44 UTC (load "
-    "average ~5-6 on 2 CPUs), calibrate(solver='direct') on these data took 162 s (4 "
-    "passes, 2 updates, VmHWM 2.8 GB), over the 2-min limit; an earlier try (load ~9, the "
-    "solver of an hour before) was stopped after 370 s. --km2a-direct runs it again, "
-    "dropped past 120 s.")
+#: Why 'direct' is not in the KM2A comparison with --no-km2a-direct.
+DIRECT_KM2A_SKIPPED = "'direct' left out of the KM2A comparison (--no-km2a-direct)."
 #: Thresholds of the solver comparison besides the run's residual floor, ns.
 THRESHOLDS_NS = (1e-3, 1e-4, 1e-5)
 #: Seconds all the waits for a quiet machine may take in all, before the
@@ -658,7 +653,7 @@ def run_km2a_worker(spec: dict, timeout=None) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def solver_comparison(events: int, tmp: Path, with_direct: bool = False) -> dict:
+def solver_comparison(events: int, tmp: Path, with_direct: bool = True) -> dict:
     """cg (tolerance 1e-8, the reference), cg and iterate (1e-6) on
     ``km2a_like()``; 'direct' in a second process, dropped if it takes more
     than DIRECT_KM2A_BUDGET_S (its simulation is cached in ``tmp``)."""
@@ -679,10 +674,15 @@ def solver_comparison(events: int, tmp: Path, with_direct: bool = False) -> dict
             direct_note = (f"'direct' left out: {d['error']} (budget {DIRECT_KM2A_BUDGET_S:.0f} s "
                            "for the calibration, +60 s start-up)")
         elif d["runs"]["direct"]["wall_s"] > DIRECT_KM2A_BUDGET_S:
-            direct_note = (f"'direct' took {d['runs']['direct']['wall_s']:.0f} s > "
-                           f"{DIRECT_KM2A_BUDGET_S:.0f} s; shown anyway")
+            direct_note = (f"'direct' took {d['runs']['direct']['wall_s']:.0f} s, over the "
+                           f"{DIRECT_KM2A_BUDGET_S:.0f} s limit; shown anyway")
             main["runs"]["direct"] = d["runs"]["direct"]
         else:
+            direct_note = (f"'direct' ran in a second process on the same hits: "
+                           f"{d['runs']['direct']['wall_s']:.0f} s, within the "
+                           f"{DIRECT_KM2A_BUDGET_S:.0f} s limit (past it, or past "
+                           f"{DIRECT_KM2A_BUDGET_S + 60:.0f} s for the whole process, it is "
+                           "marked or left out)")
             main["runs"]["direct"] = d["runs"]["direct"]
         main["direct_process_s"] = time.perf_counter() - start
     else:
@@ -952,8 +952,9 @@ def parse_args(argv=None):
     p.add_argument("--out-of-core-json", type=Path, default=RESULTS_DIR / "out_of_core.json",
                    help="rows of bench/out_of_core.py (its --json file or its printed lines) "
                         "to add to the hits sweep (default bench/results/out_of_core.json)")
-    p.add_argument("--km2a-direct", action="store_true",
-                   help="also try solver='direct' on the KM2A comparison (dropped past 120 s)")
+    p.add_argument("--no-km2a-direct", dest="km2a_direct", action="store_false",
+                   help="leave solver='direct' out of the KM2A comparison (by default it runs, "
+                        "marked past 120 s, dropped past 180 s)")
     p.add_argument("--plot", type=Path, default=RESULTS_DIR / "scaling.png")
     p.add_argument("--json", type=Path, default=RESULTS_DIR / "scaling.json")
     p.add_argument("--worker", help=argparse.SUPPRESS)
@@ -965,7 +966,7 @@ def run(*, quick: bool = False, only: str | None = None,
         out_of_core_json: Path | None = RESULTS_DIR / "out_of_core.json",
         plot_path: Path | None = RESULTS_DIR / "scaling.png",
         json_path: Path | None = RESULTS_DIR / "scaling.json",
-        km2a_direct: bool = False) -> dict:
+        km2a_direct: bool = True) -> dict:
     """Run the sweeps (``only='scaling'``) and/or the KM2A solver comparison
     (``only='solvers'``), print the tables, write the plot and the JSON;
     return what the JSON holds."""
