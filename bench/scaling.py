@@ -3,7 +3,7 @@
 Usage::
 
     .venv/bin/python bench/scaling.py            # the full scaling tables (~6-8 min)
-    .venv/bin/python bench/scaling.py --quick    # small sizes, to check it runs (~2 min)
+    .venv/bin/python bench/scaling.py --quick    # small sizes, to check it runs (~2-3 min)
     .venv/bin/python bench/scaling.py --only solvers   # just the KM2A solver comparison
 
 ``bench/run.py`` calls :func:`main` after its own table (``--no-scaling``
@@ -27,7 +27,8 @@ Three sweeps, the paper's plane-front showers (``paper_config``):
 - **workers**: numba threads 1 vs 2 (``NUMBA_NUM_THREADS`` of the worker
   process) on 10⁸ hits in memory, and a ``dask.distributed`` LocalCluster of
   1 and 2 worker processes (``eascal.distributed.DaskSource``, each worker one
-  numba thread) on the 10⁷-hit Parquet dataset.
+  numba thread) on the 10⁸-hit Parquet dataset (first call apart: it reads
+  and persists the partitions).
 
 And the solver comparison on a KM2A-like array (:func:`solver_comparison`).
 """
@@ -731,6 +732,19 @@ def _fmt(v, spec="{:.2f}") -> str:
 
 def print_tables(rows: list[dict], slopes: dict, comparison: dict | None, notes: list[str],
                  plot_path: Path | None) -> None:
+    if rows:
+        print_scaling(rows, slopes, notes)
+    else:
+        for n in notes:
+            print(n)
+    if comparison is not None:
+        print_comparison(comparison)
+    if plot_path is not None:
+        print(f"\nplot: {plot_path}")
+
+
+def print_scaling(rows: list[dict], slopes: dict, notes: list[str]) -> None:
+    """The scaling table, its notes and the fitted slopes."""
     print()
     print("Scaling: full calibrate() calls, median of up to "
           f"{REPEATS} (fewer past {REPEAT_BUDGET_S:.0f} s), each configuration in a fresh "
@@ -785,10 +799,6 @@ def print_tables(rows: list[dict], slopes: dict, comparison: dict | None, notes:
     if busy:
         print(f"WARNING: other processes used more than {BUSY_CPUS} CPUs during {len(busy)} of "
               f"{len(rows)} rows: those times are pessimistic; run again on a quiet machine.")
-    if comparison is not None:
-        print_comparison(comparison)
-    if plot_path is not None:
-        print(f"\nplot: {plot_path}")
 
 
 def growth_sentence(slopes: dict) -> str:
