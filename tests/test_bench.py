@@ -13,9 +13,10 @@ from eascal.scenarios import paper_config, paper_geometry
 from eascal.simulation import simulate
 
 
-def _bench_module():
-    path = Path(__file__).resolve().parents[1] / "bench" / "run.py"
-    spec = importlib.util.spec_from_file_location("eascal_bench_run", path)
+def _load_bench(name):
+    """bench/NAME.py as a module (bench/ is not a package)."""
+    path = Path(__file__).resolve().parents[1] / "bench" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"eascal_bench_{name}", path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # its dataclasses look their module up
     sys.path.insert(0, str(path.parent))
@@ -24,6 +25,10 @@ def _bench_module():
     finally:
         sys.path.remove(str(path.parent))
     return module
+
+
+def _bench_module():
+    return _load_bench("run")
 
 
 def test_bench_kernel_call_reproduces_simulate():
@@ -40,16 +45,7 @@ def test_bench_kernel_call_reproduces_simulate():
 
 # ------------------------------------------------ bench/scaling.py helpers
 def _scaling_module():
-    path = Path(__file__).resolve().parents[1] / "bench" / "scaling.py"
-    spec = importlib.util.spec_from_file_location("eascal_bench_scaling", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    sys.path.insert(0, str(path.parent))
-    try:
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(path.parent))
-    return module
+    return _load_bench("scaling")
 
 
 def test_scaling_rms_error_is_mean_subtracted_over_common_detectors():

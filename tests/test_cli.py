@@ -493,7 +493,7 @@ def test_calibrate_with_a_global_solver_matches_the_iteration(run_dir, tmp_path,
         assert code == 0, capsys.readouterr().err
         outputs[name] = (io.read_offsets(offsets, io.read_geometry(run_dir / "geometry.csv")),
                          json.loads(summary.read_text()))
-    (a, sa), (b, sb) = outputs["iterate"], outputs[solver]
+    (a, _), (b, sb) = outputs["iterate"], outputs[solver]
     # One fixed point, each stopped within its 1e-5 ns tolerance.
     assert np.max(np.abs(a - b)) < 1e-4
     assert sb["config"]["solver"] == solver and sb["premodulation"]["shape"] == "sincos"

@@ -31,10 +31,10 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from .errors import InputError
-from .frame import C_M_PER_NS, angles_from_cosines, wrap_azimuth, wrap_phase
+from .frame import C_M_PER_NS, wrap_azimuth, wrap_phase
 from .geometry import ArrayGeometry
 from .hits import Hits
-from .moments import RESPONSE_SHIFT, SHAPES, DirectionMoments
+from .moments import SHAPES, DirectionMoments
 from .reconstruction import (STATUS_NAMES, STATUS_OK, EventSelection, front_arrays, kernel_arrays,
                              max_hits_per_event)
 
@@ -302,12 +302,8 @@ class PremodulationUpdate:
 def first_harmonic_mismatch(l, m) -> tuple[float, float]:
     """(⟨sinθ⟩⟨cosφ⟩ − ⟨l⟩, ⟨sinθ⟩⟨sinφ⟩ − ⟨m⟩): zero for directions whose
     azimuth is independent of their zenith (Eq. 9)."""
-    s = np.hypot(l, m)
-    keep = s > 0
-    l, m, s = l[keep], m[keep], s[keep]
-    mean_sin = s.mean()
-    return (float(mean_sin * (l / s).mean() - l.mean()),
-            float(mean_sin * (m / s).mean() - m.mean()))
+    l = np.asarray(l, dtype=float)
+    return DirectionMoments.of(np.zeros(l.size, np.int8), l, m).mismatch()
 
 
 def premodulation_step(moments: DirectionMoments) -> PremodulationUpdate:
@@ -338,12 +334,8 @@ def premodulation_step(moments: DirectionMoments) -> PremodulationUpdate:
     d_l, d_m = moments.mismatch()
     k_l, k_m = moments.response()
     mean_sin, mean_inv = moments.mean_sin_theta, moments.mean_inv_sin_theta
-    if moments.shape == "flat":
-        ratio = mean_sin
-    else:
-        _, total, _ = moments._kept()
-        ratio = total[4] / total[5]
-    return PremodulationUpdate(d_l / k_l, d_m / k_m, 1.0 - 0.5 * mean_inv * ratio, k_l, k_m,
+    return PremodulationUpdate(d_l / k_l, d_m / k_m,
+                               1.0 - 0.5 * mean_inv * moments.shape_ratio(), k_l, k_m,
                                mean_sin, mean_inv)
 
 
@@ -754,12 +746,8 @@ def _coarse(geometry, used):
 
 
 def _run_pass(source, geometry, offsets, used, config, selection, coarse):
-    """A pass; with the coarse basis of 'cg', its products in the same sweep
-    when the source can (``run_pass(..., vectors=...)``)."""
-    import inspect
-
-    if coarse is None or coarse.shape[1] == 0 or \
-            "vectors" not in inspect.signature(source.run_pass).parameters:
+    """A pass; with the coarse basis of 'cg', its products in the same sweep."""
+    if coarse is None or coarse.shape[1] == 0:
         return source.run_pass(geometry, offsets, used, config.weights, selection,
                                config.premodulation_shape)
     vectors = np.zeros((coarse.shape[1], geometry.n_detectors))

@@ -130,6 +130,11 @@ class DirectionMoments:
     def mean_inv_sin_theta(self) -> float:
         return float(self.sums[k.SIN + 1] / self.sums[k.KEPT_N])
 
+    def shape_ratio(self) -> float:
+        """⟨sinθ h⟩/⟨h⟩ of the directions: ⟨sinθ⟩ for the flat shape."""
+        _, total, _ = self._kept()
+        return float(total[_SH] / total[_H])
+
     def mismatch(self, which: int | None = None) -> tuple[float, float]:
         """(D_l, D_m) of the directions (``which`` None) or of the directions
         shifted by +δ, −δ in l, +δ, −δ in m (``which`` 0-3), δ = RESPONSE_SHIFT."""

@@ -158,7 +158,7 @@ def reproduce(output, n_events: int = PAPER_EVENTS, seed: int = 1, log=print) ->
         checks.append(Check(f"CP {name} = ⟨{'l' if name == 'a' else 'm'}'⟩ of the uncalibrated "
                             "data", f"{paper:.3g}", value, paper, 3 * sigma,
                             "injected CP; σ = std(l')/√N (CONVENTIONS §4)"))
-    checks.append(Check("RMS of offset − calibration (ns)", f"< 2.3e-2 for 10⁶ showers", rms,
+    checks.append(Check("RMS of offset − calibration (ns)", "< 2.3e-2 for 10⁶ showers", rms,
                         0.023 * scale, 0.0, f"floor here {result.floor_ns:.4f} ns; bound "
                         f"scaled by √(10⁶/N) = {scale:.2f}", upper_bound=True))
 

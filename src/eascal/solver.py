@@ -51,7 +51,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .frame import C_M_PER_NS
 from .geometry import ArrayGeometry
 from .hits import Hits
 from .reconstruction import EventSelection, front_arrays, kernel_arrays, max_hits_per_event
@@ -270,7 +269,6 @@ def cg_step(source, geometry, offsets, used, weights, selection, b, precondition
     """
     nd = geometry.n_detectors
     idx = np.flatnonzero(used)
-    full = np.zeros((1, nd))
 
     def apply(vectors):
         vectors = np.atleast_2d(vectors)
@@ -405,9 +403,3 @@ def direct_step(source, geometry, offsets, used, weights, selection, b, variance
         covariance = OffsetCovariance(inv, inv @ bmat)
     dl, dm = normal.response @ delta / max(normal.n_ok, 1)
     return Step(delta, float(dl), float(dm), 1, 1, covariance, np.diag(normal.matrix).copy())
-
-
-def plane_of(geometry, used, a, b):
-    """Offsets −(a x + b y)/c about the centroid of the used detectors."""
-    xc, yc, _ = geometry.centroid(used)
-    return np.where(used, -(a * (geometry.x - xc) + b * (geometry.y - yc)) / C_M_PER_NS, 0.0)

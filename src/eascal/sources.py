@@ -19,8 +19,11 @@ All give the same offsets to rounding (tests/test_sources.py, tests/test_distrib
 
 A source's methods, as :func:`~eascal.calibration.calibrate` calls them:
 ``check(geometry, config)`` fails early on what every pass would fail on;
-``run_pass(geometry, offsets, used, weights_mode, selection, shape)`` returns
-the :class:`~eascal.calibration.PassStatistics` of one pass.
+``run_pass(geometry, offsets, used, weights_mode, selection, shape,
+vectors=None)`` returns the :class:`~eascal.calibration.PassStatistics` of one
+pass (with ``vectors``, also the products of the normal matrix with them,
+computed in the same read: the 'cg' solver's deflation); the solvers also call
+``apply_operator(...)`` and ``normal_matrix(...)`` (:mod:`eascal.solver`).
 """
 
 from __future__ import annotations

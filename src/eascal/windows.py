@@ -153,7 +153,7 @@ class WindowedCalibration:
         for k in range(self.n_events.size):
             result = self.results[k]
             for j, det in enumerate(geometry.detector_id):
-                status = (f"window_failed" if result is None else str(result.status[j]))
+                status = ("window_failed" if result is None else str(result.status[j]))
                 yield {"window": k, "start_ns": int(self.edges_ns[k]),
                        "stop_ns": int(self.edges_ns[k + 1]),
                        "start_utc": format_time_ns(self.edges_ns[k]),
