@@ -1,6 +1,6 @@
 """A plain vectorised NumPy simulator of the paper's scenario, for comparison.
 
-It draws the same physics as :func:`eascal.simulation.simulate` for the case
+It draws the same physics as :func:`eascal.sim.simulation.simulate` for the case
 the benchmark times (every detector hit, uniform azimuth), with NumPy's
 default ``Generator`` instead of the counter-based streams of the kernels, so
 its numbers are statistically, not bitwise, equal to the kernel's:
@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from eascal.frame import C_M_PER_NS
-from eascal.simulation import draw_offsets
+from eascal.sim.simulation import draw_offsets
 
 #: Events per chunk: 4096 × 100 detectors × 8 B = 3.3 MB per temporary.
 CHUNK_EVENTS = 4096
@@ -33,7 +33,7 @@ def check_supported(config) -> None:
 
     Parameters
     ----------
-    config : eascal.simulation.SimulationConfig
+    config : eascal.sim.simulation.SimulationConfig
     """
     if config.harmonics:
         raise ValueError("the NumPy baseline draws a uniform azimuth only (no harmonics)")
@@ -47,7 +47,7 @@ def fill_hits(config, geometry, offsets, detector_index, time_ns, l, m, n, t0, *
 
     Parameters
     ----------
-    config : eascal.simulation.SimulationConfig
+    config : eascal.sim.simulation.SimulationConfig
         Uniform azimuth, every detector hit (see :func:`check_supported`).
     geometry : eascal.ArrayGeometry
     offsets : ndarray of float64, shape (n_detectors,)
@@ -101,7 +101,7 @@ def simulate(geometry, config):
     Parameters
     ----------
     geometry : eascal.ArrayGeometry
-    config : eascal.simulation.SimulationConfig
+    config : eascal.sim.simulation.SimulationConfig
 
     Returns
     -------

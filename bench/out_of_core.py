@@ -7,7 +7,7 @@ Usage::
 
 The dataset is the paper's Sec. 3.1 scenario (10 × 10 detectors on
 40 × 40 m², every detector hit, 1 ns jitter, one set of true offsets),
-simulated file by file with ``eascal.simulation.simulate`` (seed + file
+simulated file by file with ``eascal.sim.simulation.simulate`` (seed + file
 number, event ids consecutive across files) and written with
 ``eascal.io.write_hits`` as ``part-NNNNN.parquet`` into a temporary
 directory (``--dir`` to choose where), deleted at the end (``--keep`` to
@@ -52,8 +52,8 @@ def generate(directory: Path, n_hits: int, file_hits: int = FILE_HITS,
     """Write about ``n_hits`` hits of the paper's scenario (each detector hit
     with ``hit_probability``) into ``directory``."""
     from eascal import io
-    from eascal.scenarios import paper_config, paper_geometry
-    from eascal.simulation import draw_offsets, simulate
+    from eascal.sim.scenarios import paper_config, paper_geometry
+    from eascal.sim.simulation import draw_offsets, simulate
 
     geometry = paper_geometry()
     nd = geometry.n_detectors
@@ -88,9 +88,9 @@ def worker(directory: str, chunk_hits: int, prefetch: int) -> dict:
     sys.path.insert(0, str(BENCH_DIR))
     from measure import memory_status, reset_peak_rss
 
-    from eascal.calibration import CalibrationConfig, calibrate
-    from eascal.scenarios import paper_config, paper_geometry
-    from eascal.simulation import simulate
+    from eascal.calib.calibration import CalibrationConfig, calibrate
+    from eascal.sim.scenarios import paper_config, paper_geometry
+    from eascal.sim.simulation import simulate
     from eascal.sources import ParquetSource
 
     geometry = paper_geometry()

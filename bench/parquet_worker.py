@@ -18,10 +18,10 @@ import json
 import sys
 import time
 
-from eascal.calibration import CalibrationConfig, calibrate
+from eascal.calib.calibration import CalibrationConfig, calibrate
 from eascal.io import read_hits
-from eascal.scenarios import paper_config, paper_geometry
-from eascal.simulation import simulate
+from eascal.sim.scenarios import paper_config, paper_geometry
+from eascal.sim.simulation import simulate
 
 from measure import memory_status, reset_peak_rss
 

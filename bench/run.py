@@ -33,11 +33,12 @@ import pyarrow
 
 import eascal
 from eascal import reference
-from eascal.calibration import CalibrationConfig, calibrate, calibration_pass
+from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.reco.passes import calibration_pass
 from eascal.io import write_hits, write_json
 from eascal.kernels import simulate as simulate_kernels
-from eascal.scenarios import paper_config, paper_geometry
-from eascal.simulation import _efficiency_arrays, _harmonic_arrays, simulate
+from eascal.sim.scenarios import paper_config, paper_geometry
+from eascal.sim.simulation import _efficiency_arrays, _harmonic_arrays, simulate
 
 import bandwidth
 import numpy_baseline

@@ -26,7 +26,7 @@ Three sweeps, the paper's plane-front showers (``paper_config``):
   (N ≤ 2000) 'direct' solvers.
 - **workers**: numba threads 1 vs 2 (``NUMBA_NUM_THREADS`` of the worker
   process) on 10⁸ hits in memory, and a ``dask.distributed`` LocalCluster of
-  1 and 2 worker processes (``eascal.distributed.DaskSource``, each worker one
+  1 and 2 worker processes (``eascal.sources.distributed.DaskSource``, each worker one
   numba thread) on the 10⁸-hit Parquet dataset (first call apart: it reads
   and persists the partitions).
 
@@ -185,7 +185,7 @@ def settle_time(n_hits: float) -> float:
 # ================================================================= worker
 def _geometry(spec):
     from eascal.arrays import km2a_like
-    from eascal.scenarios import paper_geometry
+    from eascal.sim.scenarios import paper_geometry
 
     if spec["geometry"] == "paper":
         return paper_geometry()
@@ -193,7 +193,7 @@ def _geometry(spec):
 
 
 def _sim_config(spec, n_events=None):
-    from eascal.scenarios import paper_config
+    from eascal.sim.scenarios import paper_config
 
     if n_events is None:
         n_events = spec["events"]
@@ -248,9 +248,9 @@ def _dask_warm(client) -> None:
     """Load eascal and its kernels in every cluster worker (a tiny in-memory
     calibration), as this process did: the timed call then excludes them."""
     def warm():
-        from eascal.calibration import CalibrationConfig, calibrate
-        from eascal.scenarios import paper_config, paper_geometry
-        from eascal.simulation import simulate
+        from eascal.calib.calibration import CalibrationConfig, calibrate
+        from eascal.sim.scenarios import paper_config, paper_geometry
+        from eascal.sim.simulation import simulate
 
         geometry = paper_geometry()
         calibrate(simulate(geometry, paper_config(n_events=2000)).hits, geometry,
@@ -274,8 +274,8 @@ def worker(spec: dict) -> list[dict]:
 
     import numba
 
-    from eascal.calibration import CalibrationConfig, calibrate
-    from eascal.simulation import simulate
+    from eascal.calib.calibration import CalibrationConfig, calibrate
+    from eascal.sim.simulation import simulate
 
     geometry = _geometry(spec)
     solvers = spec["solvers"]
@@ -300,7 +300,7 @@ def worker(spec: dict) -> list[dict]:
         data = ParquetSource(spec["path"], geometry)
         n_hits, nbytes, resident = int(spec["n_hits"]), int(spec["nbytes"]), 0
     elif spec["source"] == "dask":
-        from eascal.distributed import DaskSource, local_client
+        from eascal.sources.distributed import DaskSource, local_client
 
         client = local_client(int(spec["workers"]))
         _dask_warm(client)
@@ -391,8 +391,8 @@ def write_parquet_dataset(directory: Path, n_hits: float) -> dict:
     """The paper's scenario with ``n_hits`` hits (seed 1, as the in-memory rows)
     as Parquet files of at most PARQUET_FILE_HITS hits (event ids consecutive)."""
     from eascal import io
-    from eascal.scenarios import paper_config, paper_geometry
-    from eascal.simulation import simulate
+    from eascal.sim.scenarios import paper_config, paper_geometry
+    from eascal.sim.simulation import simulate
 
     geometry = paper_geometry()
     n_events = int(round(n_hits / PAPER_HITS_PER_EVENT))
@@ -584,9 +584,9 @@ def km2a_worker(spec: dict) -> dict:
     calibration per solver, each with its history of offsets."""
     from eascal import io  # noqa: F401 - same imports as a user
     from eascal.arrays import km2a_like
-    from eascal.calibration import CalibrationConfig, calibrate
+    from eascal.calib.calibration import CalibrationConfig, calibrate
     from eascal.hits import Hits
-    from eascal.simulation import ShowerRealism, SimulationConfig, simulate
+    from eascal.sim.simulation import ShowerRealism, SimulationConfig, simulate
 
     geometry = km2a_like()
     warm = simulate(geometry, SimulationConfig(n_events=2000, jitter_ns=1.0,
@@ -865,7 +865,7 @@ def print_comparison(c: dict) -> None:
           "update (cg: after each of its iterations too); passes: data passes so far; "
           "'s to it': wall seconds from the start of calibrate() to that update. A cg pass "
           "costs more than a residual pass (one applies A to the smooth deflation patterns of "
-          "eascal.solver.coarse_basis, all at once; the others to one vector each), hence "
+          "eascal.calib.solver.coarse_basis, all at once; the others to one vector each), hence "
           "the two ratios.")
     if c.get("direct_note"):
         print(c["direct_note"])
@@ -939,14 +939,14 @@ def plot(rows: list[dict], comparison: dict | None, path: Path) -> None:
 
 # ==================================================================== main
 def available() -> tuple[bool, bool]:
-    """Whether eascal.sources.ParquetSource and eascal.distributed.DaskSource exist."""
+    """Whether eascal.sources.ParquetSource and eascal.sources.distributed.DaskSource exist."""
     try:
         from eascal.sources import ParquetSource  # noqa: F401
         have_parquet = True
     except ImportError:
         have_parquet = False
     try:
-        from eascal.distributed import DaskSource, local_client  # noqa: F401
+        from eascal.sources.distributed import DaskSource, local_client  # noqa: F401
         import distributed  # noqa: F401
         have_dask = True
     except ImportError:
@@ -990,7 +990,7 @@ def run(*, quick: bool = False, only: str | None = None,
     if not have_parquet:
         notes.append("eascal.sources.ParquetSource not available: out-of-core rows left out.")
     if not have_dask:
-        notes.append("eascal.distributed.DaskSource (or dask.distributed) not available: "
+        notes.append("eascal.sources.distributed.DaskSource (or dask.distributed) not available: "
                      "Dask rows left out.")
     ooc_rows = [] if quick or out_of_core_json is None else load_out_of_core(out_of_core_json)
     if not quick and only != "solvers":

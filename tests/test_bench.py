@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from eascal.kernels import simulate as simulate_kernels
-from eascal.scenarios import paper_config, paper_geometry
-from eascal.simulation import simulate
+from eascal.sim.scenarios import paper_config, paper_geometry
+from eascal.sim.simulation import simulate
 
 
 def _load_bench(name):

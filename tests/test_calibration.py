@@ -13,11 +13,12 @@ import pytest
 
 from eascal import C_M_PER_NS, ArrayGeometry, Hits, InputError
 from eascal import reference
-from eascal.calibration import (CalibrationConfig, ConvergenceWarning, IllConditionedWarning,
-                                calibrate, calibration_pass)
-from eascal.harmonics import azimuthal_harmonics
-from eascal.reconstruction import EventSelection
-from eascal.simulation import SimulationConfig, simulate
+from eascal.calib.calibration import (CalibrationConfig, ConvergenceWarning, IllConditionedWarning,
+                                      calibrate)
+from eascal.reco.passes import calibration_pass
+from eascal.physics.harmonics import azimuthal_harmonics
+from eascal.reco.reconstruction import EventSelection
+from eascal.sim.simulation import SimulationConfig, simulate
 
 PREMODULATION = ((1, 0.05, 0.3), (2, 0.02, 1.2))  # Sec. 3.2
 N_EVENTS = 200_000  # the paper's 10⁶ scaled down: floor 0.018·√5 = 0.040 ns

@@ -1,4 +1,4 @@
-"""Tests of eascal.convert: every pair of formats round-trips exactly, a bad
+"""Tests of eascal.cli.convert: every pair of formats round-trips exactly, a bad
 input or an interruption leaves no output, and the ``eascal convert``
 options (add_arguments / run) parse, check and document themselves.
 
@@ -17,7 +17,7 @@ import pytest
 pytest.importorskip("uproot")
 pytest.importorskip("awkward")
 
-from eascal import convert as conv  # noqa: E402 - after the skip
+from eascal.cli import convert as conv  # noqa: E402 - after the skip
 from eascal import io  # noqa: E402
 from eascal.errors import InputError  # noqa: E402
 from eascal.geometry import ArrayGeometry  # noqa: E402

@@ -1,7 +1,7 @@
 """Curvature-aware reconstruction: the LDF core fit (EventSelection(core='ldf'))
 and the fitted cone slope (EventSelection(fit_front_slope=True)).
 
-Showers from eascal.simulation.ShowerRealism (NKG hits, cone front, cores
+Showers from eascal.sim.simulation.ShowerRealism (NKG hits, cone front, cores
 spread 100 m beyond the array); the LDF fit uses the simulator's NKG form.
 Seeds are fixed; every tolerance says where it comes from.
 """
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from eascal import ArrayGeometry, InputError
-from eascal.calibration import CalibrationConfig, calibrate
+from eascal.calib.calibration import CalibrationConfig, calibrate
 from eascal.kernels import planefit
-from eascal.reconstruction import EventSelection, reconstruct
-from eascal.simulation import ShowerRealism, SimulationConfig, simulate
+from eascal.reco.reconstruction import EventSelection, reconstruct
+from eascal.sim.simulation import ShowerRealism, SimulationConfig, simulate
 
 ALPHA = 0.05  # ns/m
 

@@ -1,7 +1,7 @@
 """Conical-front reconstruction (EventSelection.front_slope_ns_per_m).
 
 The simulated cone is t_j = t0 − u·r_j/c + α ρ_j + Δ_j with ρ_j the distance
-from the shower axis in the shower plane (eascal.simulation.ShowerRealism);
+from the shower axis in the shower plane (eascal.sim.simulation.ShowerRealism);
 the fit models exactly that. Seeds are fixed; the tolerances are stated at
 each test with what was measured.
 """
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from eascal import ArrayGeometry, InputError
-from eascal.calibration import CalibrationConfig, calibrate
-from eascal.reconstruction import EventSelection, reconstruct
-from eascal.simulation import ShowerRealism, SimulationConfig, simulate
+from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.reco.reconstruction import EventSelection, reconstruct
+from eascal.sim.simulation import ShowerRealism, SimulationConfig, simulate
 
 ALPHA = 0.05  # ns/m
 

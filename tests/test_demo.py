@@ -1,7 +1,7 @@
 import numpy as np
 
-from eascal.demo import run_demo
-from eascal.scenarios import PAPER_PREMODULATION, paper_config, paper_geometry
+from eascal.studies.demo import run_demo
+from eascal.sim.scenarios import PAPER_PREMODULATION, paper_config, paper_geometry
 
 
 def test_scenarios_are_the_papers():

@@ -1,4 +1,4 @@
-"""Passes on a Dask cluster (eascal.distributed.DaskSource) against the in-memory ones.
+"""Passes on a Dask cluster (eascal.sources.distributed.DaskSource) against the in-memory ones.
 
 Each partition's statistics are summed chunk by chunk on a worker and the
 client merges the partitions in order: the same sums as in memory up to the
@@ -21,18 +21,18 @@ import pyarrow.parquet as pq
 import pytest
 
 from eascal import io
-from eascal.calibration import CalibrationConfig, calibrate
+from eascal.calib.calibration import CalibrationConfig, calibrate
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
-from eascal.reconstruction import EventSelection
-from eascal.simulation import SimulationConfig, simulate
+from eascal.reco.reconstruction import EventSelection
+from eascal.sim.simulation import SimulationConfig, simulate
 
 from helpers import assert_input_error
 from test_sources import TOL_NS, assert_same_result
 
 distributed = pytest.importorskip("distributed")
 
-from eascal.distributed import DaskSource, Partition, import_distributed, plan_partitions  # noqa: E402
+from eascal.sources.distributed import DaskSource, Partition, import_distributed, plan_partitions  # noqa: E402
 
 #: Hits per chunk within a partition: several chunks per partition.
 CHUNK = 10_000
@@ -202,7 +202,7 @@ def test_check_fails_from_the_schema_alone(client, data, geometry, tmp_path):
 
 # ============================================================ without dask
 def test_importing_eascal_does_not_import_dask():
-    code = ("import sys, eascal, eascal.sources, eascal.distributed, eascal.cli; "
+    code = ("import sys, eascal, eascal.sources, eascal.sources.distributed, eascal.cli; "
             "sys.exit('dask' in sys.modules or 'distributed' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 

@@ -1,4 +1,4 @@
-"""The statistical-floor planner (eascal.floor) against closed forms, against
+"""The statistical-floor planner (eascal.physics.floor) against closed forms, against
 ``calibrate`` on simulations of the planned size, and the errors that
 ``calibrate`` reports against repeated simulations (pulls).
 
@@ -41,11 +41,11 @@ import numpy as np
 import pytest
 
 from eascal import C_M_PER_NS, ArrayGeometry, InputError
-from eascal import floor
-from eascal.calibration import CalibrationConfig, calibrate
-from eascal.floor import events_needed, expected_floor, plan_table
-from eascal.simulation import SimulationConfig, simulate
-from eascal.zenith import ZenithLaw
+from eascal.physics import floor
+from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.physics.floor import events_needed, expected_floor, plan_table
+from eascal.sim.simulation import SimulationConfig, simulate
+from eascal.physics.zenith import ZenithLaw
 
 PREMODULATION = ((1, 0.05, 0.3), (2, 0.02, 1.2))  # Sec. 3.2
 R = 40                 # repetitions of each pull configuration
@@ -313,7 +313,7 @@ def simulate_pulls(geometry, hit_probability, premodulation, repetitions=R, seed
         r = calibrate(sim.hits, geometry, CalibrationConfig(tolerance_ns=1e-4,
                                                             premodulation=premodulation))
         assert r.converged and r.ok.all()
-        # (a) The true CP of the uncalibrated data, as eascal.demo.compare: ⟨l' − l⟩.
+        # (a) The true CP of the uncalibrated data, as eascal.studies.demo.compare: ⟨l' − l⟩.
         sel = r.ok_before
         cp = r.characteristic_plane
         a_true = np.mean(r.l_before[sel] - sim.l[sel])
@@ -327,7 +327,7 @@ def simulate_pulls(geometry, hit_probability, premodulation, repetitions=R, seed
         out["non_plane"].append((d - proj @ d) / r.sigma_residual_ns)
         out["floor"].append(r.floor_ns)
         if hit_probability < 1.0:
-            # The direct solver's covariance, A⁺ B A⁺ (eascal.solver), of the
+            # The direct solver's covariance, A⁺ B A⁺ (eascal.calib.solver), of the
             # same run: the same offsets (to the tolerance), exact errors.
             rd = calibrate(sim.hits, geometry, CalibrationConfig(
                 tolerance_ns=1e-4, premodulation=premodulation, solver="direct"))

@@ -1,4 +1,4 @@
-"""Tests of eascal.geomagnetic: the IGRF field in the array frame, the
+"""Tests of eascal.physics.geomagnetic: the IGRF field in the array frame, the
 geomagnetic efficiency and East-West models, their predicted harmonics and
 mean direction cosines against sampled sets, the efficiency table, and the
 bias of the Sec. 3.2 pre-modulation step when g1 depends on θ."""
@@ -11,17 +11,17 @@ import sys
 import numpy as np
 import pytest
 
-from eascal import geomagnetic as gm
-from eascal.calibration import (
+from eascal.physics import geomagnetic as gm
+from eascal.calib.calibration import (
     first_harmonic_mismatch,
     mean_cosines_covariance,
     premodulation_update,
 )
 from eascal.errors import InputError
 from eascal.frame import wrap_phase
-from eascal.harmonics import azimuthal_harmonics
-from eascal.simulation import simulate_directions
-from eascal.zenith import ZenithLaw
+from eascal.physics.harmonics import azimuthal_harmonics
+from eascal.sim.simulation import simulate_directions
+from eascal.physics.zenith import ZenithLaw
 
 LAW = ZenithLaw()  # the paper's cos⁶θ sinθ law on [0, π/2]
 DATE = "2026-01-01"
@@ -50,7 +50,7 @@ def pull(value, expected, sigma):
 # ------------------------------------------------------------------ the field
 # References. WMM2025 (NOAA/BGS World Magnetic Model, an independent model and
 # code) evaluated with NOAA NCEI's `wmm-calculator` 1.4.4, wmm_calc().setup_time
-# (2026, 1, 1), setup_env(lat, lon, alt_km) at the sites of eascal.geomagnetic;
+# (2026, 1, 1), setup_env(lat, lon, alt_km) at the sites of eascal.physics.geomagnetic;
 # pygeomag 1.1.0 with WMM_2025.COF gives the same to 1e-6 nT. X north, Y east,
 # Z down (nT), D and I in degrees. IGRF-14 and WMM2025 are separate fits to the
 # same satellite and observatory data; at their common epoch they differ by a
@@ -165,7 +165,7 @@ def test_missing_ppigrf_names_the_install_command(monkeypatch):
 
 
 def test_importing_the_module_does_not_import_ppigrf():
-    code = "import sys, eascal.geomagnetic; print('ppigrf' in sys.modules)"
+    code = "import sys, eascal.physics.geomagnetic; print('ppigrf' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -436,10 +436,10 @@ def test_calibration_with_the_sincos_shape_is_at_the_floor_on_a_geomagnetic_sky(
     # showers, seed 4: not chosen; seeds 3-6 give RMS/floor 1.45, 0.80, 1.05,
     # 0.79 with sincos and 4.5 ± 0.5 with flat). The floor with sincos is
     # larger (k = 0.15 instead of 0.26 amplifies the noise of the step).
-    from eascal.calibration import CalibrationConfig, calibrate
+    from eascal.calib.calibration import CalibrationConfig, calibrate
     from eascal.geometry import ArrayGeometry
-    from eascal.simulation import SimulationConfig, simulate
-    from eascal.truth import offset_differences
+    from eascal.sim.simulation import SimulationConfig, simulate
+    from eascal.calib.truth import offset_differences
 
     geometry = ArrayGeometry.square_grid(10, side=40.0)
     eff = gm.GeomagneticEfficiency.at_site(gm.YANGBAJING, "2026-01-01")

@@ -1,4 +1,4 @@
-"""Tests of eascal.harmonics: estimators, Eq. 8 densities, the CP law (Eq. 5-7)
+"""Tests of eascal.physics.harmonics: estimators, Eq. 8 densities, the CP law (Eq. 5-7)
 and the pre-modulation relations (Eq. 9-11)."""
 
 import json
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from scipy import integrate, stats
 
-from eascal import harmonics as hm
+from eascal.physics import harmonics as hm
 from eascal.errors import InputError
 from eascal.frame import wrap_phase
-from eascal.harmonics import (
+from eascal.physics.harmonics import (
     azimuthal_harmonics,
     cp_azimuth_pdf,
     cp_azimuth_pdf_first_order,
@@ -26,7 +26,7 @@ from eascal.harmonics import (
     premodulation_mean_cosines,
     rayleigh_probability,
 )
-from eascal.zenith import ZenithLaw
+from eascal.physics.zenith import ZenithLaw
 
 TWO_PI = 2.0 * math.pi
 
@@ -37,7 +37,7 @@ PAPER_PHASES = (0.3, 1.2)
 
 # ------------------------------------------------------------------ helpers
 def eq8_density(phi, amplitudes, phases):
-    """Eq. 8 written out here, independently of eascal.harmonics."""
+    """Eq. 8 written out here, independently of eascal.physics.harmonics."""
     total = np.ones_like(phi)
     for n, (g, ph) in enumerate(zip(amplitudes, phases), start=1):
         total += g * np.cos(n * phi + ph)
@@ -464,7 +464,7 @@ def test_first_harmonic_after_cp_step_matches_monte_carlo():
 
 # --------------------------------------------------------------- binned fit
 def test_importing_harmonics_does_not_import_iminuit():
-    code = "import sys, eascal.harmonics; sys.exit('iminuit' in sys.modules)"
+    code = "import sys, eascal.physics.harmonics; sys.exit('iminuit' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
@@ -521,7 +521,7 @@ def test_harmonics_of_directions_equal_those_of_the_azimuths():
     theta = rng.uniform(0.05, 1.2, 50_000)
     phi = rng.uniform(0.0, 2 * np.pi, 50_000)
     l, m = np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi)
-    from eascal.harmonics import harmonics_of_directions
+    from eascal.physics.harmonics import harmonics_of_directions
 
     for a, b in zip(azimuthal_harmonics(phi), harmonics_of_directions(l, m)):
         assert a.order == b.order and a.n_events == b.n_events

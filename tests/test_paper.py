@@ -2,14 +2,14 @@
 paper reproduced within the tolerance its statistics give at that size (each
 check carries its tolerance, computed from the run's own standard errors, so
 they scale as 1/√N by themselves; the RMS bound of Sec. 3.1 is scaled by
-√(10⁶/N), see eascal.paper)."""
+√(10⁶/N), see eascal.studies.paper)."""
 
 import json
 
 import pytest
 
 from eascal.cli import main
-from eascal.paper import reproduce
+from eascal.studies.paper import reproduce
 
 N_EVENTS = 100_000
 FIGURES = ("fig1_toy_cp", "fig2_offsets", "fig3_azimuth", "fig4_space_angle",

@@ -1,14 +1,14 @@
 """The zenith-resolved first harmonic and its CP / physical decomposition
-(eascal.realism). Seeds fixed; tolerances are stated in units of the errors
+(eascal.studies.realism). Seeds fixed; tolerances are stated in units of the errors
 the functions report."""
 
 import numpy as np
 import pytest
 
 from eascal import ArrayGeometry
-from eascal.calibration import calibrate
-from eascal.realism import decompose_first_harmonic, harmonics_by_zenith
-from eascal.simulation import SimulationConfig, simulate, toy_characteristic_plane
+from eascal.calib.calibration import calibrate
+from eascal.studies.realism import decompose_first_harmonic, harmonics_by_zenith
+from eascal.sim.simulation import SimulationConfig, simulate, toy_characteristic_plane
 
 EDGES = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 70.0)
 

@@ -4,8 +4,8 @@ import pytest
 from eascal import C_M_PER_NS, ArrayGeometry, Hits
 from eascal import reference
 from eascal.frame import astronomical_azimuth, direction_cosines
-from eascal.reconstruction import STATUS_NAMES, EventSelection, reconstruct
-from eascal.simulation import SimulationConfig, simulate
+from eascal.reco.reconstruction import STATUS_NAMES, EventSelection, reconstruct
+from eascal.sim.simulation import SimulationConfig, simulate
 
 
 @pytest.mark.parametrize("geometry_name", ["paper_geometry", "tilted_geometry"])

@@ -32,10 +32,10 @@ import pytest
 
 from eascal import InputError, __version__, io
 from eascal import report
-from eascal.calibration import CalibrationConfig, calibrate
+from eascal.calib.calibration import CalibrationConfig, calibrate
 from eascal.frame import space_angle
 from eascal.report import harmonic_model, load_summary, render_report, write_report
-from eascal.simulation import SimulationConfig, harmonic_density, simulate, simulate_directions
+from eascal.sim.simulation import SimulationConfig, harmonic_density, simulate, simulate_directions
 
 EVIL = "<script>alert(\"x\")</script> & 'quoted' </td></table>"
 GENERATED = datetime(2024, 5, 1, 12, 0, 0, tzinfo=timezone.utc)
@@ -275,13 +275,13 @@ def test_jumps_are_listed_most_significant_first(full_summary):
 
 
 def test_windows_section_of_eascal_windows_renders(calibrated, summary):
-    """The section as :mod:`eascal.windows` writes it (with its own extra keys),
+    """The section as :mod:`eascal.calib.windows` writes it (with its own extra keys),
     on the fixture's hits in 1 s windows (about 4000 showers each at the
     simulator's 4 kHz), with a 6 ns step put into detector 17 at the window
     edge nearest the median time. An offset of one window has σ ≈ 0.2 ns ·
     √5 ≈ 0.45 ns (the floor of the 20 000 showers scaled by √N), so the step
     is ≈ 6/(0.45 √2) ≈ 9σ (8σ seen), far above the 5σ that makes a jump."""
-    from eascal.windows import WindowConfig, calibrate_windows
+    from eascal.calib.windows import WindowConfig, calibrate_windows
 
     sim, _ = calibrated
     hits = copy.deepcopy(sim.hits)
@@ -393,7 +393,7 @@ def test_drawn_model_has_the_phase_convention_of_the_data():
     the model from their unbinned harmonics gives χ² ≈ 72 − 4 (5σ: +58); the
     same with φ_n → −φ_n, the sign error this guards against, adds
     ≈ N/2 · Σ_n (2 g_n sin φ_n)² ≈ 1.1e3."""
-    from eascal.harmonics import azimuthal_harmonics
+    from eascal.physics.harmonics import azimuthal_harmonics
 
     l, m, _ = simulate_directions(1_000_000, harmonics=((1, 0.05, 0.3), (2, 0.02, 1.2)), seed=9)
     phi = np.mod(np.arctan2(m, l), 2 * np.pi)

@@ -3,10 +3,10 @@ import pytest
 from scipy import stats
 
 from eascal import C_M_PER_NS, ArrayGeometry, InputError
-from eascal.harmonics import azimuthal_harmonics
-from eascal.simulation import (SimulationConfig, draw_offsets, simulate, simulate_directions,
+from eascal.physics.harmonics import azimuthal_harmonics
+from eascal.sim.simulation import (SimulationConfig, draw_offsets, simulate, simulate_directions,
                                toy_characteristic_plane)
-from eascal.zenith import ZenithLaw
+from eascal.physics.zenith import ZenithLaw
 
 
 def test_noiseless_times_follow_the_plane_front(tilted_geometry):

@@ -1,6 +1,6 @@
 """Tests of the tabulated detection efficiency in the simulator
 (``SimulationConfig(efficiency=...)``): the detected directions against the
-quadrature predictions of eascal.geomagnetic, the East-West model, thread
+quadrature predictions of eascal.physics.geomagnetic, the East-West model, thread
 independence, and the unchanged output without an efficiency."""
 
 import json
@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 
 from eascal import InputError
-from eascal import geomagnetic as gm
-from eascal.harmonics import azimuthal_harmonics
-from eascal.simulation import (
+from eascal.physics import geomagnetic as gm
+from eascal.physics.harmonics import azimuthal_harmonics
+from eascal.sim.simulation import (
     ShowerRealism,
     SimulationConfig,
     harmonic_density,
     simulate,
     simulate_directions,
 )
-from eascal.zenith import ZenithLaw
+from eascal.physics.zenith import ZenithLaw
 
 LAW = ZenithLaw()  # cos⁶θ sinθ on [0, π/2], the simulator's default
 DATE = "2026-01-01"

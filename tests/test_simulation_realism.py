@@ -1,4 +1,4 @@
-"""The optional shower realism of the simulator (eascal.simulation.ShowerRealism).
+"""The optional shower realism of the simulator (eascal.sim.simulation.ShowerRealism).
 
 Every law is checked against a formula computed here, independently of the
 code: the NKG density from its definition with scipy's Γ, the zero-truncated
@@ -15,7 +15,7 @@ from scipy import special, stats
 
 from eascal import C_M_PER_NS, ArrayGeometry, InputError
 from eascal.kernels.hits import first_duplicate_hit
-from eascal.simulation import ShowerRealism, SimulationConfig, simulate
+from eascal.sim.simulation import ShowerRealism, SimulationConfig, simulate
 
 #: No noise, no thickness, plane front: the hits alone, for the law tests.
 BARE = dict(front="plane", thickness_ns=0.0, noise_rate_hz=0.0)

@@ -1,4 +1,4 @@
-"""The global least-squares solvers (eascal.solver): the operator, its null
+"""The global least-squares solvers (eascal.calib.solver): the operator, its null
 space, the agreement of the three solvers and their convergence."""
 
 import dataclasses
@@ -8,10 +8,11 @@ import pytest
 
 from eascal import C_M_PER_NS, ArrayGeometry, InputError
 from eascal.arrays import km2a_like
-from eascal.calibration import CalibrationConfig, calibrate
-from eascal.reconstruction import EventSelection
-from eascal.simulation import ShowerRealism, SimulationConfig, simulate
-from eascal.solver import gauge_basis, normal_matrix, operator_products
+from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.reco.reconstruction import EventSelection
+from eascal.sim.simulation import ShowerRealism, SimulationConfig, simulate
+from eascal.calib.solver import gauge_basis
+from eascal.reco.normal import normal_matrix, operator_products
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +69,7 @@ def test_dense_matrix_is_the_operator_and_symmetric(paper_geometry, partial_sim)
 
 @pytest.mark.parametrize("z_rms", [0.5, 2.0])
 def test_heights_make_x_y_nearly_null_but_not_z(paper_geometry, z_rms):
-    # The numbers quoted in eascal.solver's docstring: eigenvalues of the
+    # The numbers quoted in eascal.calib.solver's docstring: eigenvalues of the
     # plane directions ∝ the height spread², z like a generic pattern.
     g0 = paper_geometry
     z = z_rms * np.random.default_rng(0).standard_normal(g0.n_detectors)

@@ -16,11 +16,11 @@ import pyarrow.parquet as pq
 import pytest
 
 from eascal import io
-from eascal.calibration import CalibrationConfig, calibrate
+from eascal.calib.calibration import CalibrationConfig, calibrate
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
-from eascal.reconstruction import EventSelection
-from eascal.simulation import SimulationConfig, simulate
+from eascal.reco.reconstruction import EventSelection
+from eascal.sim.simulation import SimulationConfig, simulate
 from eascal.sources import MemorySource, ParquetSource, as_source
 
 from helpers import assert_input_error
@@ -201,11 +201,11 @@ def test_directions_repeat_the_first_and_last_pass(datasets, geometry):
 
 # ================================================================ errors
 def _count_passes(monkeypatch):
-    import eascal.calibration
+    import eascal.reco.passes
 
     calls = []
-    real = eascal.calibration.calibration_pass
-    monkeypatch.setattr(eascal.calibration, "calibration_pass",
+    real = eascal.reco.passes.calibration_pass
+    monkeypatch.setattr(eascal.reco.passes, "calibration_pass",
                         lambda *a, **k: calls.append(1) or real(*a, **k))
     return calls
 

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from eascal import Hits, InputError
-from eascal.calibration import CalibrationConfig
-from eascal.simulation import DEFAULT_START_NS, SimulationConfig, simulate
-from eascal.windows import (WindowConfig, attach_timestamps, calibrate_windows, parse_time_ns,
+from eascal.calib.calibration import CalibrationConfig
+from eascal.sim.simulation import DEFAULT_START_NS, SimulationConfig, simulate
+from eascal.calib.windows import (WindowConfig, attach_timestamps, calibrate_windows, parse_time_ns,
                             parse_window, window_edges)
 
 HOUR = 3600 * 10**9

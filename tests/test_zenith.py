@@ -1,4 +1,4 @@
-"""Tests of eascal.zenith: the cos^p θ sinθ zenith law and its moments."""
+"""Tests of eascal.physics.zenith: the cos^p θ sinθ zenith law and its moments."""
 
 import math
 
@@ -7,7 +7,7 @@ import pytest
 from scipy import integrate, stats
 
 from eascal.errors import InputError
-from eascal.zenith import ZenithLaw
+from eascal.physics.zenith import ZenithLaw
 
 
 def _moment_by_quadrature(p, theta_max, k):

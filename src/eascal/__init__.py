@@ -7,27 +7,57 @@ offsets bias every reconstructed direction by one Characteristic Plane (CP),
 which the mean reconstructed direction cosines measure; together with the
 per-detector time residuals it yields every offset from shower data alone.
 
-Modules, in the order of the data flow:
+Packages, in the order of the data flow (each imports only those above it):
 
-- :mod:`eascal.frame`: the local frame, the speed of light, angle helpers.
-- :mod:`eascal.geometry`: :class:`ArrayGeometry`, detector positions.
-- :mod:`eascal.hits`: :class:`Hits`, shower hits held column-wise per event.
-- :mod:`eascal.io`: Parquet and CSV files of the data contract.
-- :mod:`eascal.simulation`: the paper's fast geometrical simulation.
-- :mod:`eascal.reconstruction`: the plane-front fit of each shower.
-- :mod:`eascal.harmonics`: azimuthal harmonic analysis (Eq. 5-11).
-- :mod:`eascal.calibration`: residual and CP steps, pre-modulation, floor.
+- :mod:`eascal.kernels`: the numba kernels (import nothing from the package).
+- :mod:`eascal.frame`, :mod:`eascal.geometry`, :mod:`eascal.arrays`,
+  :mod:`eascal.hits`, :mod:`eascal.errors`: the frame, the array, the hits.
+- :mod:`eascal.physics`: harmonics, zenith laws, the floor, geomagnetism.
+- :mod:`eascal.io`: the files of the data contract.
+- :mod:`eascal.reco`: the fit of each shower and the sums of a pass.
+- :mod:`eascal.sources`: where the passes read the hits (memory, files, Dask).
+- :mod:`eascal.calib`: the calibration itself.
+- :mod:`eascal.sim`: simulated showers.
+- :mod:`eascal.report`: the HTML report.
+- :mod:`eascal.studies`: the paper reproduced, realism, the demo.
 - :mod:`eascal.cli`: the ``eascal`` command.
 
-Importing the package compiles nothing; numba kernels compile on first use
-and are cached on disk.
+The public API is importable from the top: ``from eascal import calibrate,
+CalibrationConfig, ArrayGeometry, read_hits, simulate``. Importing the package
+compiles nothing and imports only what is asked for; numba kernels compile on
+first use and are cached on disk.
 """
 
 __version__ = "0.1.0"
 
-from .errors import InputError
-from .frame import C_M_PER_NS
-from .geometry import ArrayGeometry
-from .hits import Hits
+from eascal.errors import InputError
+from eascal.frame import C_M_PER_NS
+from eascal.geometry import ArrayGeometry
+from eascal.hits import Hits
 
-__all__ = ["__version__", "InputError", "C_M_PER_NS", "ArrayGeometry", "Hits"]
+#: Public names imported on first use (PEP 562), by the module that holds them.
+_LAZY = {
+    "CalibrationConfig": "eascal.calib", "CalibrationResult": "eascal.calib",
+    "calibrate": "eascal.calib",
+    "EventSelection": "eascal.reco", "EventFits": "eascal.reco", "reconstruct": "eascal.reco",
+    "SimulationConfig": "eascal.sim", "Simulation": "eascal.sim", "simulate": "eascal.sim",
+    "read_geometry": "eascal.io", "read_hits": "eascal.io", "iter_hits": "eascal.io",
+    "read_offsets": "eascal.io", "read_events": "eascal.io", "write_hits": "eascal.io",
+    "RootLayout": "eascal.io",
+}
+
+__all__ = ["__version__", "InputError", "C_M_PER_NS", "ArrayGeometry", "Hits", *_LAZY]
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'eascal' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)

@@ -39,8 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .geometry import ArrayGeometry
+from eascal.errors import InputError
+from eascal.geometry import ArrayGeometry
 
 
 # ---------------------------------------------------------------------- sites

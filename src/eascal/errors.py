@@ -37,3 +37,11 @@ class InputError(ValueError):
             where.append(f"row {row}")
         text = ": ".join([", ".join(where), message]) if where else message
         super().__init__(" ".join(text.split()))  # always a single line
+
+
+class ConvergenceWarning(UserWarning):
+    """The passes or the pre-modulation updates ran out before convergence."""
+
+
+class IllConditionedWarning(UserWarning):
+    """The pre-modulation step amplifies the noise by 1/|k| with |k| < 0.1."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from eascal.errors import InputError
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,7 +113,7 @@ class Hits:
             contiguous, or a detector hit twice in one event; the message
             names the file and the row.
         """
-        from .kernels.hits import first_duplicate_hit
+        from eascal.kernels.hits import first_duplicate_hit
 
         event_id = np.ascontiguousarray(event_id, dtype=np.int64)
         detector_index = np.ascontiguousarray(detector_index, dtype=np.int32)

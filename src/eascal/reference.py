@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .frame import C_M_PER_NS
+from eascal.frame import C_M_PER_NS
 
 OK, TOO_FEW_HITS, COLLINEAR, UNPHYSICAL = 0, 1, 2, 3
 

@@ -25,7 +25,7 @@ simulated truth), ``windows`` (offsets per time window and their jumps),
 HTML-escaped.
 
 matplotlib is imported only when a report is rendered, with the Agg backend
-(:func:`eascal.plotting.figure`).
+(:func:`eascal.report.plotting.figure`).
 """
 
 from __future__ import annotations
@@ -40,13 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .errors import InputError
-from .io import _json_ready
+from eascal import __version__
+from eascal.errors import InputError
+from eascal.io import _json_ready
 
 __all__ = ["REQUIRED_KEYS", "check_summary", "load_summary", "render_report", "write_report"]
 
-#: Keys every summary of :meth:`eascal.calibration.CalibrationResult.summary` has.
+#: Keys every summary of :meth:`eascal.calib.calibration.CalibrationResult.summary` has.
 REQUIRED_KEYS = ("characteristic_plane", "premodulation", "passes", "converged",
                  "harmonics_before", "harmonics_after", "statistical_floor_ns",
                  "event_counts", "detector_counts", "config", "detectors")
@@ -171,7 +171,7 @@ def check_summary(summary, file=None) -> None:
     Parameters
     ----------
     summary : object
-        Normally the dict of :meth:`~eascal.calibration.CalibrationResult.summary`
+        Normally the dict of :meth:`~eascal.calib.calibration.CalibrationResult.summary`
         or the parsed summary JSON.
     file : str or os.PathLike, optional
         Named in the message.
@@ -504,7 +504,7 @@ def _array_map(ax, det: _Detectors, values, cmap, label, symmetric: bool, fig):
 
 
 def _offset_maps(det: _Detectors) -> str:
-    from .plotting import figure
+    from eascal.report.plotting import figure
 
     fig, (ax1, ax2) = figure(2, width=5.6, height=4.6)
     _array_map(ax1, det, det.offset, "RdBu_r", "offset Δ (ns)", True, fig)
@@ -521,7 +521,7 @@ def _offset_maps(det: _Detectors) -> str:
 
 
 def _offset_errorbars(det: _Detectors) -> str:
-    from .plotting import figure
+    from eascal.report.plotting import figure
 
     fig, (ax,) = figure(1, width=11.2, height=3.8)
     good = ~det.excluded & np.isfinite(det.offset)
@@ -558,7 +558,7 @@ def _harmonic_label(harmonics) -> str:
 
 
 def _azimuth_figure(summary: dict) -> str:
-    from .plotting import figure
+    from eascal.report.plotting import figure
 
     hist = summary["azimuth_histograms"]
     edges = _as_float(hist["edges_rad"], "edges_rad")
@@ -604,7 +604,7 @@ def _azimuth_figure(summary: dict) -> str:
 
 
 def _space_angle_figure(truth: dict) -> str:
-    from .plotting import figure
+    from eascal.report.plotting import figure
 
     space = truth["space_angle_deg"]
     edges = _as_float(space["edges"], "edges")
@@ -638,7 +638,7 @@ def _jump_ranking(windows: dict) -> list:
 
 
 def _windows_figure(windows: dict, det: _Detectors) -> str:
-    from .plotting import figure
+    from eascal.report.plotting import figure
 
     start = _as_float(windows["start_ns"], "start_ns")
     stop = _as_float(windows["stop_ns"], "stop_ns") if "stop_ns" in windows else start
@@ -962,7 +962,7 @@ def render_report(summary: dict, *, generated_at: datetime | None = None) -> str
     ----------
     summary : dict
         The summary JSON of ``eascal calibrate --summary`` (parsed) or
-        :meth:`~eascal.calibration.CalibrationResult.summary`. The sections
+        :meth:`~eascal.calib.calibration.CalibrationResult.summary`. The sections
         ``truth``, ``windows``, ``health`` and ``selection`` are shown when
         present.
     generated_at : datetime, optional
@@ -1049,7 +1049,7 @@ def write_report(summary: dict, path, *, generated_at: datetime | None = None) -
         When the directory of ``path`` cannot take the file (checked before
         rendering) or ``summary`` is not an eascal summary.
     """
-    from .io import atomic_output
+    from eascal.io import atomic_output
 
     with atomic_output(path) as temp:
         temp.write_text(render_report(summary, generated_at=generated_at), encoding="utf-8")

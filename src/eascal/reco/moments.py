@@ -32,9 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .harmonics import _estimates
-from .kernels import moments as k
-from .reconstruction import STATUS_NAMES
+from eascal.physics.harmonics import _estimates
+from eascal.kernels import moments as k
+from eascal.reco.reconstruction import STATUS_NAMES
 
 # The kernel counts events per status code in a fixed number of slots.
 assert k.N_STATUS == len(STATUS_NAMES), "kernels.moments.N_STATUS must count every status"

@@ -23,10 +23,10 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import io
-from .errors import InputError
-from .geometry import ArrayGeometry
-from .options import positive_int
+from eascal import io
+from eascal.errors import InputError
+from eascal.geometry import ArrayGeometry
+from eascal.cli.types import positive_int
 
 __all__ = ["Conversion", "convert", "add_arguments", "run", "HELP", "DESCRIPTION"]
 

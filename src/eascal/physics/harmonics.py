@@ -50,8 +50,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .frame import TWO_PI, wrap_azimuth, wrap_phase
+from eascal.errors import InputError
+from eascal.frame import TWO_PI, wrap_azimuth, wrap_phase
 
 __all__ = [
     "HarmonicEstimate",
@@ -500,7 +500,7 @@ def cp_azimuth_pdf_integrated_first_order(phi_rec, theta0, phi0, mean_inv_sin):
     theta0, phi0 : float
         The CP angles (rad).
     mean_inv_sin : float
-        ⟨1/sinθ⟩ of the zenith law (e.g. :attr:`eascal.zenith.ZenithLaw.mean_inv_sin`).
+        ⟨1/sinθ⟩ of the zenith law (e.g. :attr:`eascal.physics.zenith.ZenithLaw.mean_inv_sin`).
 
     Returns
     -------
@@ -530,7 +530,7 @@ def cp_azimuth_pdf_integrated(phi_rec, theta0, phi0, zenith_law, *, epsrel=1e-10
         Reconstructed azimuths φ' (rad).
     theta0, phi0 : float
         The CP angles (rad), θ0 in [0, π/2].
-    zenith_law : eascal.zenith.ZenithLaw
+    zenith_law : eascal.physics.zenith.ZenithLaw
         Law of the true zenith angle (anything with ``pdf`` and ``theta_max``).
     epsrel : float, optional
         Relative tolerance of the adaptive quadrature.

@@ -18,10 +18,10 @@ calibration fares on showers that break its assumptions.
 
 With ``SimulationConfig(efficiency=model)`` (anything with
 ``efficiency(theta, phi)`` in [0, 1], e.g. a
-:class:`eascal.geomagnetic.GeomagneticEfficiency`, an
-:class:`eascal.geomagnetic.EastWestModulation`, or a tuple of them, whose
+:class:`eascal.physics.geomagnetic.GeomagneticEfficiency`, an
+:class:`eascal.physics.geomagnetic.EastWestModulation`, or a tuple of them, whose
 efficiencies multiply) only detected showers are kept: the model is tabulated
-on a 1° (θ, φ) grid up to θmax (:func:`eascal.geomagnetic.efficiency_table`)
+on a 1° (θ, φ) grid up to θmax (:func:`eascal.physics.geomagnetic.efficiency_table`)
 and a drawn direction is accepted with the bilinearly interpolated ε(θ, φ),
 else θ and φ are both drawn again. The harmonics, if any, multiply it.
 
@@ -37,10 +37,10 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy import special
 
-from .errors import InputError
-from .frame import angles_from_cosines
-from .geometry import ArrayGeometry
-from .hits import Hits
+from eascal.errors import InputError
+from eascal.frame import angles_from_cosines
+from eascal.geometry import ArrayGeometry
+from eascal.hits import Hits
 
 #: 2026-01-01T00:00:00Z in ns since the Unix epoch: start of simulated runs.
 DEFAULT_START_NS = 1_767_225_600_000_000_000
@@ -261,7 +261,7 @@ class SimulationConfig:
         detector efficiency and ``n_events`` counts triggered showers.
     efficiency : efficiency model, tuple of them, or None
         Detection efficiency ε(θ, φ) of the arrival direction: anything with
-        ``efficiency(theta, phi)`` in [0, 1] (:mod:`eascal.geomagnetic`), or a
+        ``efficiency(theta, phi)`` in [0, 1] (:mod:`eascal.physics.geomagnetic`), or a
         tuple of such models (their product). Directions are drawn from
         p(θ) f(φ) ε(θ, φ): the incident laws above, then accepted with
         probability ε (bilinear lookup in a table on 91 × 361 nodes, 1°
@@ -338,7 +338,7 @@ class SimulationConfig:
 
 def _describe_model(model):
     """A JSON-able description of an efficiency model: its ``to_dict()`` if it
-    has one (the models of eascal.geomagnetic do), else its repr."""
+    has one (the models of eascal.physics.geomagnetic do), else its repr."""
     to_dict = getattr(model, "to_dict", None)
     if callable(to_dict):
         return to_dict()
@@ -351,11 +351,11 @@ _EFFICIENCY_GRID = (91, 361)
 
 def _efficiency_arrays(config: SimulationConfig):
     """(table, Δθ, Δφ) for the kernels: ``config.efficiency`` tabulated on the
-    uniform grids of :func:`eascal.geomagnetic.efficiency_grid` up to θmax;
+    uniform grids of :func:`eascal.physics.geomagnetic.efficiency_grid` up to θmax;
     an empty table when there is no efficiency."""
     if config.efficiency is None:
         return np.zeros((0, 0)), 0.0, 0.0
-    from .geomagnetic import efficiency_grid, efficiency_table
+    from eascal.physics.geomagnetic import efficiency_grid, efficiency_table
 
     theta_grid, phi_grid = efficiency_grid(*_EFFICIENCY_GRID,
                                            theta_max=math.radians(config.theta_max_deg))
@@ -482,7 +482,7 @@ def simulate(geometry: ArrayGeometry, config: SimulationConfig = SimulationConfi
     He et al. 2007, Sec. 3.1 (plane front, every unit hit) and Sec. 3.2
     (pre-modulated azimuth). For the realism see :class:`ShowerRealism`.
     """
-    from .kernels import simulate as kern
+    from eascal.kernels import simulate as kern
 
     n_det = geometry.n_detectors
     if offsets_ns is None:
@@ -589,7 +589,7 @@ def _quadtree(geometry: ArrayGeometry, efficiency: np.ndarray, z_core: float) ->
 
 
 def _shower_parameters(geometry: ArrayGeometry, config: SimulationConfig) -> np.ndarray:
-    from .kernels import simulate as kern
+    from eascal.kernels import simulate as kern
 
     r = config.realism
     p = np.zeros(kern.SH_SIZE)
@@ -634,7 +634,7 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
     first ``n_events`` triggered attempts in attempt order, whatever the
     batches), the fill pass replays the kept ones and writes their hits.
     """
-    from .kernels import simulate as kern
+    from eascal.kernels import simulate as kern
 
     realism = config.realism
     n_det = geometry.n_detectors
@@ -702,7 +702,7 @@ def simulate_directions(n_events: int, *, zenith_index: float = 6.0,
                         efficiency=None):
     """Arrival directions (l, m, n) drawn as in :func:`simulate` (with
     ``efficiency``: those of detected showers, see ``SimulationConfig``)."""
-    from .kernels import simulate as kern
+    from eascal.kernels import simulate as kern
 
     config = SimulationConfig(n_events=n_events, zenith_index=zenith_index,
                               theta_max_deg=theta_max_deg, harmonics=harmonics, seed=seed,

@@ -28,7 +28,7 @@ Efficiency models (anything with ``efficiency(theta, phi)`` in [0, 1]):
   dependence.
 - :class:`EastWestModulation`: the primaries, a pure second harmonic
   1 + g cos(2φ + φ_EW); :func:`east_west_harmonics` gives it in the
-  ``harmonics`` format of :class:`eascal.simulation.SimulationConfig`.
+  ``harmonics`` format of :class:`eascal.sim.simulation.SimulationConfig`.
 
 A sequence of models multiplies their efficiencies.
 
@@ -69,9 +69,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .frame import TWO_PI, wrap_azimuth, wrap_phase
-from .harmonics import _check_orders
+from eascal.errors import InputError
+from eascal.frame import TWO_PI, wrap_azimuth, wrap_phase
+from eascal.physics.harmonics import _check_orders
 
 __all__ = [
     "SiteLocation",
@@ -757,7 +757,7 @@ class PredictedHarmonics:
         g_n ≥ 0 and φ_n in (−π, π] (CONVENTIONS §2).
     A, B : tuple of float
         Expectations of the unbinned estimators A_n = 2⟨cos nφ⟩ and
-        B_n = 2⟨sin nφ⟩ (:func:`eascal.harmonics.azimuthal_harmonics`).
+        B_n = 2⟨sin nφ⟩ (:func:`eascal.physics.harmonics.azimuthal_harmonics`).
     theta_range : (float, float)
         The zenith range (rad) of the showers it describes.
     detected_fraction : float
@@ -807,7 +807,7 @@ def predicted_harmonics(model, zenith_law, orders=(1, 2, 3), *,
     Parameters
     ----------
     model : efficiency model or sequence of them (product)
-    zenith_law : eascal.zenith.ZenithLaw
+    zenith_law : eascal.physics.zenith.ZenithLaw
         Law of the *incident* zenith (anything with ``pdf`` and ``theta_max``).
     orders : sequence of int, optional
     theta_range : (float, float), optional
@@ -832,7 +832,7 @@ def predicted_harmonics_by_zenith(model, zenith_law, theta_edges, orders=(1, 2))
     Parameters
     ----------
     model : efficiency model or sequence of them
-    zenith_law : eascal.zenith.ZenithLaw
+    zenith_law : eascal.physics.zenith.ZenithLaw
     theta_edges : array_like
         Strictly increasing bin edges (rad), within [0, θmax].
     orders : sequence of int, optional
@@ -889,7 +889,7 @@ class PremodulationBias:
         The (L, M) the step ends at, to first order:
         ⟨l⟩ + (⟨sinθ⟩⟨cosφ⟩ − ⟨l⟩)/k, likewise for m. The paper's one step
         (g1 = g1'/k, then Eq. 9) and eascal's iterated one
-        (:func:`eascal.calibration.premodulation_update`, fixed point
+        (:func:`eascal.calib.calibration.premodulation_update`, fixed point
         ⟨sinθ⟩⟨cosφ⟩ = ⟨l⟩ on the reconstructed directions) give the same.
     bias_l, bias_m : float
         estimated − true: the CP (a, b) the calibration is left with, in
@@ -927,7 +927,7 @@ def predicted_premodulation_bias(model, zenith_law) -> PremodulationBias:
     Parameters
     ----------
     model : efficiency model or sequence of them
-    zenith_law : eascal.zenith.ZenithLaw
+    zenith_law : eascal.physics.zenith.ZenithLaw
         Law of the incident zenith.
 
     Returns
@@ -985,7 +985,7 @@ def sample_detected_directions(n, model, zenith_law, rng) -> SampledDirections:
     n : int
         Number of detected showers.
     model : efficiency model or sequence of them
-    zenith_law : eascal.zenith.ZenithLaw
+    zenith_law : eascal.physics.zenith.ZenithLaw
     rng : numpy.random.Generator or int
         Generator or seed.
 

@@ -5,8 +5,8 @@ the *partitions* of a hits dataset: the files of a directory, or ranges of
 row groups of one Parquet file cut only where no event straddles them
 (:func:`plan_partitions`). Each pass maps one task per partition onto the
 cluster; a task fits its partition chunk by chunk
-(:func:`~eascal.calibration.calibration_pass`) and returns the partition's
-:class:`~eascal.calibration.PassStatistics`; the client merges them in
+(:func:`~eascal.reco.passes.calibration_pass`) and returns the partition's
+:class:`~eascal.reco.passes.PassStatistics`; the client merges them in
 partition order, so that the result does not depend on which worker ran
 what, nor on the number of workers. By default (``persist=True``) every
 partition is read once, checked as :func:`eascal.io.read_hits` checks it,
@@ -19,7 +19,7 @@ import dask: that happens when a source or a cluster is made.
 Example::
 
     from dask.distributed import Client, LocalCluster
-    from eascal.distributed import DaskSource
+    from eascal.sources.distributed import DaskSource
 
     with LocalCluster(n_workers=2, threads_per_worker=1) as cluster, Client(cluster) as client:
         result = calibrate(DaskSource("hits/", geometry, client=client), geometry, config)
@@ -33,8 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .sources import (DEFAULT_CHUNK_HITS, PassArguments, _Rows, check_stream_config,
+from eascal.errors import InputError
+from eascal.sources import (DEFAULT_CHUNK_HITS, PassArguments, _Rows, check_stream_config,
                       chunk_weights, pass_of_chunk, reduce_in_order)
 
 DASK_INSTALL = "pip install 'eascal[dask]'"
@@ -121,7 +121,7 @@ def plan_partitions(path, *, partition_hits: int | None = None) -> list[Partitio
     ``event_id`` column of a row group or two per cut). A single Parquet
     file: likewise. A ``.root`` or ``.csv`` file: one partition.
     """
-    from . import io
+    from eascal import io
 
     path = Path(path)
     if not path.exists():
@@ -155,7 +155,7 @@ def plan_partitions(path, *, partition_hits: int | None = None) -> list[Partitio
 def _partition_stream(partition: Partition, geometry, chunk_hits: int, use_charge: bool,
                       layout=None):
     """The io stream of a partition's chunks, where its rows are, its first row."""
-    from . import io
+    from eascal import io
 
     file = Path(partition.file)
     if partition.rows is None:
@@ -176,7 +176,7 @@ def _partition_stream(partition: Partition, geometry, chunk_hits: int, use_charg
 
 @functools.lru_cache(maxsize=None)
 def _row_range_class():
-    from . import io
+    from eascal import io
 
     class RowRangeParquet(io._ParquetSource):
         """Rows [a, b) of one Parquet file as an io source: the checks of
@@ -335,9 +335,9 @@ def _map_task(data, geometry, chunk_hits, use_charge, layout, kind, args, extra,
         def fn(c, w):
             return pass_of_chunk(c, geometry, args, w, extra)
     else:
-        from . import solver
+        from eascal.reco import normal
 
-        function = solver.operator_products if kind == "operator" else solver.normal_matrix
+        function = normal.operator_products if kind == "operator" else normal.normal_matrix
 
         def fn(c, w):
             return function(c, geometry, args.offsets, args.used, w, args.selection, extra)
@@ -354,7 +354,7 @@ def _map_task(data, geometry, chunk_hits, use_charge, layout, kind, args, extra,
 
 @_guarded
 def _directions_task(data, geometry, chunk_hits, use_charge, layout, passes):
-    from .calibration import calibration_pass
+    from eascal.reco.passes import calibration_pass
 
     rows = _rows_of(data, geometry, chunk_hits, use_charge, layout)
     out = []
@@ -416,7 +416,7 @@ class DaskSource:
     def __init__(self, path_or_partitions, geometry, *, client=None,
                  chunk_hits: int = DEFAULT_CHUNK_HITS, partition_hits: int | None = None,
                  use_charge: bool = True, persist: bool = True, layout=None):
-        from . import io
+        from eascal import io
 
         distributed = import_distributed()
         if int(chunk_hits) < 1:
@@ -462,7 +462,7 @@ class DaskSource:
     def _auto_partition_hits(self, chunk_hits: int) -> int | None:
         """Rows per partition of a single Parquet file: two partitions per
         worker, of at least one chunk (None: not Parquet, one partition)."""
-        from . import io
+        from eascal import io
 
         if io.hits_file_format(self.path) != "parquet":
             return None
@@ -565,7 +565,7 @@ class DaskSource:
 
 def _locate(partition: Partition, event_id: int):
     """First row of ``event_id`` in a Parquet partition (None elsewhere)."""
-    from . import io
+    from eascal import io
 
     file = Path(partition.file)
     if io.hits_file_format(file) != "parquet":

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
-from .errors import InputError
+from eascal.errors import InputError
 
 __all__ = ["ZenithLaw"]
 

@@ -36,7 +36,7 @@ def save(fig, stem) -> list:
 
 def azimuth_panel(ax, fit, title, label="data", prediction=None, prediction_label=None,
                   text=None):
-    """Histogram of a :class:`~eascal.harmonics.HarmonicFit` with the fitted
+    """Histogram of a :class:`~eascal.physics.harmonics.HarmonicFit` with the fitted
     model, an optional predicted density and a text box of parameters."""
     edges = fit.bin_edges
     width = np.diff(edges)

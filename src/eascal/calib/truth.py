@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError
-from .frame import space_angle
+from eascal.errors import InputError
+from eascal.frame import space_angle
 
 
 def offset_differences(true_offsets_ns, found_offsets_ns, ok):
@@ -97,7 +97,7 @@ def truth_section_of_chunks(result, chunks, true_offsets_ns, true_event_id, true
     space angles are kept (8 bytes per event and pass), and the section is
     the same as in memory.
     """
-    from .reconstruction import STATUS_OK
+    from eascal.reco.reconstruction import STATUS_OK
 
     truth = _TrueDirections(true_event_id, true_l, true_m, true_n, file)
     parts = {"before": [], "after": []}

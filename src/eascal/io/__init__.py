@@ -14,7 +14,7 @@ When to use what
   format allows.
 - :func:`write_hits` (Parquet), :func:`write_hits_root`, :func:`write_hits_csv`:
   write one :class:`~eascal.hits.Hits`; :func:`open_hits_writer`: write chunk
-  by chunk, in the format of the file's suffix (:mod:`eascal.convert` uses it).
+  by chunk, in the format of the file's suffix (:mod:`eascal.cli.convert` uses it).
 - :func:`read_events` / :func:`write_events`: the optional per-event Parquet
   file (``event_id``, ``timestamp_ns`` and free columns such as truth directions).
 - :func:`write_offsets` / :func:`read_offsets`: the calibration result, a CSV
@@ -51,9 +51,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .errors import InputError
-from .geometry import ArrayGeometry
-from .hits import Hits, first_repeated_run
+from eascal.errors import InputError
+from eascal.geometry import ArrayGeometry
+from eascal.hits import Hits, first_repeated_run
 
 __all__ = [
     "atomic_output", "atomic_outputs",
@@ -1181,7 +1181,7 @@ class _Chunker:
                              "(the event appears again after other events)",
                              file=path, column=column, row=row)
 
-        from .kernels.hits import first_duplicate_hit  # numba: loaded on first use
+        from eascal.kernels.hits import first_duplicate_hit  # numba: loaded on first use
 
         offsets = np.append(starts, n).astype(np.int64)
         detector_index = np.concatenate([s.detector_index for s in parts])

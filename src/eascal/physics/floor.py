@@ -7,7 +7,7 @@ showers (how long a run) a target timing precision needs on a given array,
 zenith law, time resolution and hit probability, with or without the
 pre-modulation step; and to see which term limits it, the sky (CP term) or
 the timing (residual term). It predicts, without simulating anything, the
-floor that :func:`eascal.calibration.calibrate` will report
+floor that :func:`eascal.calib.calibration.calibrate` will report
 (``CalibrationResult.floor_ns``, CONVENTIONS §4): the RMS over detectors of
 the per-detector statistical errors in the mean gauge. Once there are data,
 the floor that ``calibrate`` reports from them is the number to quote; this
@@ -35,7 +35,7 @@ the per-event fit error of (l, m) from the time jitter σ_t (below). Then
 σ_CP,j² = (x̃_j, ỹ_j) cov(ε) (x̃_j, ỹ_j)ᵀ / c².
 
 With ``premodulation="auto"`` ε is the error of the fixed point of
-:func:`eascal.calibration.premodulation_update`, F = ⟨l⟩ − ⟨sinθ⟩⟨cosφ⟩ = 0
+:func:`eascal.calib.calibration.premodulation_update`, F = ⟨l⟩ − ⟨sinθ⟩⟨cosφ⟩ = 0
 on the calibrated directions (likewise for m with sinφ):
 
 1. A residual shift e of all directions (l → l + e) changes ⟨cosφ⟩ by
@@ -59,7 +59,7 @@ on the calibrated directions (likewise for m with sinφ):
    ⟨cos²φ⟩ − ⟨cosφ⟩² − ½ = O(g2, g1²), < 0.4 %: ignored.
 
 The planner takes ⟨sinθ⟩, ⟨sin²θ⟩ and ⟨1/sinθ⟩ from the zenith law in closed
-form (:class:`eascal.zenith.ZenithLaw`); ``calibrate`` uses sample means of
+form (:class:`eascal.physics.zenith.ZenithLaw`); ``calibrate`` uses sample means of
 the reconstructed directions. The smearing of the directions by the fit
 changes ⟨1/sinθ⟩ (a Rice mean, √(π/2)/σ · e^(−u²/4) I0(u²/4) at
 u = sinθ/σ) by < 1e-4 relative for σ_fit ≤ 0.01: ignored.
@@ -132,10 +132,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .frame import C_M_PER_NS
-from .geometry import ArrayGeometry
-from .zenith import ZenithLaw
+from eascal.errors import InputError
+from eascal.frame import C_M_PER_NS
+from eascal.geometry import ArrayGeometry
+from eascal.physics.zenith import ZenithLaw
 
 __all__ = ["FloorPrediction", "expected_floor", "events_needed", "plan_table", "plan_summary",
            "add_arguments", "run"]
@@ -603,7 +603,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> None:
     """``eascal plan``: print the table (and write the JSON)."""
-    from . import io
+    from eascal import io
 
     if args.premodulation not in ("none", "auto"):
         raise InputError(f"--premodulation must be none or auto, not '{args.premodulation}'")

@@ -12,8 +12,8 @@ whose residual term, ~1 ns/√10⁶, is far below the CP term.
 
 from __future__ import annotations
 
-from .geometry import ArrayGeometry
-from .simulation import SimulationConfig
+from eascal.geometry import ArrayGeometry
+from eascal.sim.simulation import SimulationConfig
 
 PAPER_EVENTS = 1_000_000
 PAPER_GRID = (10, 40.0)  # units per side, side in metres

@@ -23,10 +23,10 @@ from datetime import datetime, timezone
 
 import numpy as np
 
-from .calibration import CalibrationConfig, CalibrationResult, calibrate
-from .errors import InputError
-from .geometry import ArrayGeometry
-from .hits import Hits
+from eascal.calib.calibration import CalibrationConfig, CalibrationResult, calibrate
+from eascal.errors import InputError
+from eascal.geometry import ArrayGeometry
+from eascal.hits import Hits
 
 _UNITS_NS = {"s": 10**9, "min": 60 * 10**9, "h": 3600 * 10**9, "d": 86400 * 10**9}
 
@@ -278,7 +278,7 @@ def write_window_table(path, windowed: WindowedCalibration, geometry: ArrayGeome
     (offset and σ empty where there is none), written atomically."""
     import csv
 
-    from .io import atomic_output
+    from eascal.io import atomic_output
 
     def cell(v):
         if isinstance(v, float):

@@ -16,9 +16,9 @@ import time
 import warnings
 from pathlib import Path
 
-from . import __version__
-from .errors import InputError
-from .options import non_negative_float, positive_int
+from eascal import __version__
+from eascal.errors import InputError
+from eascal.cli.types import non_negative_float, positive_int
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -111,7 +111,7 @@ def _thickness(text):
 
 
 def _add_root_input_arguments(p) -> None:
-    from .convert import add_root_input_arguments
+    from eascal.cli.convert import add_root_input_arguments
 
     add_root_input_arguments(p)
 
@@ -159,8 +159,8 @@ def _streamed(args) -> str | None:
 @contextlib.contextmanager
 def _open_source(args, geometry, kind):
     """The pass source of the source options (closes a cluster it starts)."""
-    from .convert import input_layout
-    from .sources import DEFAULT_CHUNK_HITS, ParquetSource
+    from eascal.cli.convert import input_layout
+    from eascal.sources import DEFAULT_CHUNK_HITS, ParquetSource
 
     chunk = args.chunk_hits or DEFAULT_CHUNK_HITS
     use_charge = args.weights == "charge" or bool(args.front_slope)
@@ -172,7 +172,7 @@ def _open_source(args, geometry, kind):
         _check_source_charge(args, source)
         yield source
         return
-    from .distributed import DaskSource, import_distributed, local_client
+    from eascal.sources.distributed import DaskSource, import_distributed, local_client
 
     distributed = import_distributed()
     with contextlib.ExitStack() as stack:
@@ -222,8 +222,8 @@ def _read_hits(args, geometry):
     """The hits of HITS (Parquet, ROOT or CSV) with the input options."""
     import numpy as np
 
-    from . import io
-    from .convert import input_layout
+    from eascal import io
+    from eascal.cli.convert import input_layout
 
     # The charges weight the fit (--weights charge), the centroid core of a
     # cone and the LDF core.
@@ -251,7 +251,7 @@ def _read_hits(args, geometry):
 
 
 def _selection(args):
-    from .reconstruction import EventSelection
+    from eascal.reco.reconstruction import EventSelection
 
     if not args.front_slope:
         for flag, given in (("--core ldf", args.core == "ldf"),
@@ -408,7 +408,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_root_input_arguments(p)
     p.set_defaults(run=_calibrate)
 
-    from . import convert, floor
+    from eascal.cli import convert
+    from eascal.physics import floor
 
     p = sub.add_parser("convert", help=convert.HELP, description=convert.DESCRIPTION)
     convert.add_arguments(p)
@@ -448,9 +449,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 # ---------------------------------------------------------------- commands
 def _simulate(args) -> None:
-    from . import io
-    from .geometry import ArrayGeometry
-    from .simulation import SimulationConfig, simulate
+    from eascal import io
+    from eascal.geometry import ArrayGeometry
+    from eascal.sim.simulation import SimulationConfig, simulate
 
     geometry = (io.read_geometry(args.geometry) if args.geometry is not None
                 else ArrayGeometry.from_grid_spec(args.grid))
@@ -490,7 +491,7 @@ def _simulate(args) -> None:
 
 def _realism(args):
     """The ShowerRealism of the simulate options, or None."""
-    from .simulation import ShowerRealism
+    from eascal.sim.simulation import ShowerRealism
 
     given = {"front": args.front, "front_slope_ns_per_m": args.front_slope,
              "noise_rate_hz": args.noise_rate, "core_margin_m": args.core_margin,
@@ -513,8 +514,8 @@ def _remove_empty_dir(path: Path) -> None:
 def _reconstruct(args) -> None:
     import numpy as np
 
-    from . import io
-    from .reconstruction import STATUS_NAMES, reconstruct
+    from eascal import io
+    from eascal.reco.reconstruction import STATUS_NAMES, reconstruct
 
     selection = _selection(args)
     geometry = io.read_geometry(args.geometry)
@@ -534,8 +535,8 @@ def _reconstruct(args) -> None:
 
 
 def _calibrate(args) -> None:
-    from . import io
-    from .calibration import CalibrationConfig
+    from eascal import io
+    from eascal.calib.calibration import CalibrationConfig
 
     config = CalibrationConfig(premodulation=args.premodulation,
                                premodulation_shape=args.premodulation_shape,
@@ -559,7 +560,7 @@ def _calibrate(args) -> None:
     geometry = io.read_geometry(args.geometry)
     hits = _read_hits(args, geometry)
     if args.events is not None:
-        from .windows import attach_timestamps
+        from eascal.calib.windows import attach_timestamps
 
         events = io.read_events(args.events)
         if "timestamp_ns" not in events:
@@ -571,16 +572,16 @@ def _calibrate(args) -> None:
 
 def _calibrate_from(args, config, geometry, hits, windows) -> None:
     """Calibrate ``hits`` (Hits, or a pass source) and write the outputs."""
-    from . import io
-    from .calibration import calibrate
-    from .hits import Hits
+    from eascal import io
+    from eascal.calib.calibration import calibrate
+    from eascal.hits import Hits
 
     in_memory = isinstance(hits, Hits)
     t = time.perf_counter()
     result = calibrate(hits, geometry, config, progress=None)
     windowed = None
     if windows is not None:
-        from .windows import calibrate_windows
+        from eascal.calib.windows import calibrate_windows
 
         windowed = calibrate_windows(hits, geometry, config, windows, progress=None,
                                      log=lambda line: print(line, file=sys.stderr))
@@ -611,11 +612,11 @@ def _calibrate_from(args, config, geometry, hits, windows) -> None:
         if args.summary is not None:
             io.write_json(temps[args.summary], summary)
         if args.report is not None:
-            from .report import write_report
+            from eascal.report import write_report
 
             write_report(summary, temps[args.report])
         if args.windows_output is not None:
-            from .windows import write_window_table
+            from eascal.calib.windows import write_window_table
 
             write_window_table(temps[args.windows_output], windowed, geometry)
     cp = result.characteristic_plane
@@ -624,7 +625,7 @@ def _calibrate_from(args, config, geometry, hits, windows) -> None:
           f"{result.passes} passes ({state}, {elapsed:.1f} s); CP θ0 = {cp['theta0_rad']:.3g} rad, "
           f"φ0 = {cp['phi0_rad']:.3f} rad; floor {result.floor_ns:.3g} ns → {args.output}")
     if windowed is not None:
-        from .windows import format_time_ns
+        from eascal.calib.windows import format_time_ns
 
         print(f"{windowed.n_events.size} windows, {len(windowed.jumps)} jumps above "
               f"{windows.jump_sigma:g} σ")
@@ -637,8 +638,8 @@ def _calibrate_from(args, config, geometry, hits, windows) -> None:
 
 def _truth(directory: Path, geometry, hits, result) -> dict:
     """The summary's ``truth`` section from the files of ``eascal simulate``."""
-    from . import io
-    from .truth import truth_section
+    from eascal import io
+    from eascal.calib.truth import truth_section
 
     offsets_file = directory / "truth_offsets.csv"
     events_file = directory / "truth_events.parquet"
@@ -650,7 +651,7 @@ def _truth(directory: Path, geometry, hits, result) -> dict:
     if result.l_before is None:
         # Streamed passes keep no per-event directions: one more read fits
         # every event with the arguments of the first and the last pass.
-        from .truth import truth_section_of_chunks
+        from eascal.calib.truth import truth_section_of_chunks
 
         chunks = hits.directions((hits.first_pass, hits.last_pass))
         return truth_section_of_chunks(result, chunks, true_offsets, events["event_id"],
@@ -660,7 +661,7 @@ def _truth(directory: Path, geometry, hits, result) -> dict:
 
 
 def _report(args) -> None:
-    from .report import load_summary, write_report
+    from eascal.report import load_summary, write_report
 
     write_report(load_summary(args.summary), args.output)
     print(f"report → {args.output}")
@@ -683,7 +684,7 @@ def _distinct_outputs(args, names) -> None:
 
 def _window_config(args):
     """The WindowConfig of the calibrate options, or None without --window."""
-    from .windows import WindowConfig, parse_time_ns, parse_window
+    from eascal.calib.windows import WindowConfig, parse_time_ns, parse_window
 
     if args.window is None:
         if args.windows_output is not None or args.split_at:
@@ -702,7 +703,7 @@ def _paper(args) -> None:
     import shutil
     import tempfile
 
-    from .paper import reproduce
+    from eascal.studies.paper import reproduce
 
     out = args.output
     if out.exists() and not out.is_dir():
@@ -730,7 +731,7 @@ def _paper(args) -> None:
 
 
 def _demo(args) -> None:
-    from .demo import run_demo
+    from eascal.studies.demo import run_demo
 
     run_demo(n_events=args.events, seed=args.seed)
 

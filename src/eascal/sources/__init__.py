@@ -1,8 +1,8 @@
 """Where the passes of a calibration read their hits.
 
-:func:`eascal.calibration.calibrate` sees the data only through passes: fit
+:func:`eascal.calib.calibration.calibrate` sees the data only through passes: fit
 every event with the current offsets and return a
-:class:`~eascal.calibration.PassStatistics` — per-detector residual sums and
+:class:`~eascal.reco.passes.PassStatistics` — per-detector residual sums and
 the sufficient statistics of the directions, which add over disjoint sets of
 events. A *pass source* runs them:
 
@@ -12,18 +12,18 @@ events. A *pass source* runs them:
   any other format :func:`eascal.io.iter_hits` reads) read again on every
   pass, in chunks of whole events, memory bounded by the chunk size
   (out-of-core).
-- :class:`eascal.distributed.DaskSource`: the partitions of a dataset on a
+- :class:`eascal.sources.distributed.DaskSource`: the partitions of a dataset on a
   ``dask.distributed`` cluster, reduced on the client.
 
 All give the same offsets to rounding (tests/test_sources.py, tests/test_distributed.py).
 
-A source's methods, as :func:`~eascal.calibration.calibrate` calls them:
+A source's methods, as :func:`~eascal.calib.calibration.calibrate` calls them:
 ``check(geometry, config)`` fails early on what every pass would fail on;
 ``run_pass(geometry, offsets, used, weights_mode, selection, shape,
-vectors=None)`` returns the :class:`~eascal.calibration.PassStatistics` of one
+vectors=None)`` returns the :class:`~eascal.reco.passes.PassStatistics` of one
 pass (with ``vectors``, also the products of the normal matrix with them,
 computed in the same read: the 'cg' solver's deflation); the solvers also call
-``apply_operator(...)`` and ``normal_matrix(...)`` (:mod:`eascal.solver`).
+``apply_operator(...)`` and ``normal_matrix(...)`` (:mod:`eascal.calib.solver`).
 """
 
 from __future__ import annotations
@@ -34,9 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .hits import Hits
-from .reconstruction import hit_weights
+from eascal.errors import InputError
+from eascal.hits import Hits
+from eascal.reco.reconstruction import hit_weights
 
 #: Default hits per chunk of :class:`ParquetSource`: 4·10⁶ hits hold 48 MB of
 #: hit columns (80 MB with a charge); a calibration then peaks at ~0.35 GB
@@ -77,19 +77,19 @@ class MemorySource:
         self.weights(config.weights)
 
     def run_pass(self, geometry, offsets, used, weights, selection, shape, vectors=None):
-        from .calibration import calibration_pass
+        from eascal.reco.passes import calibration_pass
 
         return calibration_pass(self.hits, geometry, offsets, used, self.weights(weights),
                                 self._buffers, selection, shape, vectors)
 
     def apply_operator(self, geometry, offsets, used, weights, selection, vectors):
-        from .solver import operator_products
+        from eascal.reco.normal import operator_products
 
         return operator_products(self.hits, geometry, offsets, used, self.weights(weights),
                                  selection, vectors)
 
     def normal_matrix(self, geometry, offsets, used, weights, selection, variance):
-        from .solver import normal_matrix
+        from eascal.reco.normal import normal_matrix
 
         return normal_matrix(self.hits, geometry, offsets, used, self.weights(weights),
                              selection, variance)
@@ -182,7 +182,7 @@ def reduce_in_order(statistics):
 def pass_of_chunk(chunk: Hits, geometry, args: PassArguments, weights, vectors=None):
     """The PassStatistics of one chunk, without its per-event arrays; with
     ``vectors``, the solver's products in the same sweep (calibration_pass)."""
-    from .calibration import calibration_pass
+    from eascal.reco.passes import calibration_pass
 
     stats = calibration_pass(chunk, geometry, args.offsets, args.used, weights, None,
                              args.selection, args.shape, vectors)
@@ -246,7 +246,7 @@ class ParquetSource:
 
     Every pass reads the dataset with :func:`eascal.io.iter_hits` in chunks
     of whole events, fits each chunk with
-    :func:`~eascal.calibration.calibration_pass` and merges the statistics in
+    :func:`~eascal.reco.passes.calibration_pass` and merges the statistics in
     chunk order. Memory is bounded by the chunk size, not the dataset:
     about ``chunk_hits`` × 12 B (20 B with a charge) of hit columns for the
     chunk being fitted, as much for each one read ahead (``prefetch``), and
@@ -320,7 +320,7 @@ class ParquetSource:
         return f"ParquetSource({str(self.path)!r}, chunk_hits={self.chunk_hits})"
 
     def _stream(self):
-        from . import io
+        from eascal import io
 
         return io.iter_hits(self.path, self.geometry, chunk_hits=self.chunk_hits,
                             use_charge=self.use_charge, layout=self.layout)
@@ -359,7 +359,7 @@ class ParquetSource:
             lambda c, w: pass_of_chunk(c, geometry, args, w, vectors), args))
 
     def apply_operator(self, geometry, offsets, used, weights, selection, vectors):
-        from .solver import operator_products
+        from eascal.reco.normal import operator_products
 
         args = PassArguments.of(offsets, used, weights, selection, "flat")
         return reduce_in_order(self._map(
@@ -367,7 +367,7 @@ class ParquetSource:
                                            vectors), args))
 
     def normal_matrix(self, geometry, offsets, used, weights, selection, variance):
-        from .solver import normal_matrix
+        from eascal.reco.normal import normal_matrix
 
         args = PassArguments.of(offsets, used, weights, selection, "flat")
         return reduce_in_order(self._map(
@@ -379,7 +379,7 @@ class ParquetSource:
         [(status, l, m) for each PassArguments in passes])``; with
         ``(source.first_pass, source.last_pass)`` the directions a
         calibration in memory keeps (``l_before``, ``l_after``, …)."""
-        from .calibration import calibration_pass
+        from eascal.reco.passes import calibration_pass
 
         for first, chunk in self.chunks():
             fits = []

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .calibration import CalibrationConfig, CalibrationResult, calibrate
-from .scenarios import paper_config, paper_geometry
-from .simulation import Simulation, simulate
-from .truth import offset_differences
+from eascal.calib.calibration import CalibrationConfig, CalibrationResult, calibrate
+from eascal.sim.scenarios import paper_config, paper_geometry
+from eascal.sim.simulation import Simulation, simulate
+from eascal.calib.truth import offset_differences
 
 
 @dataclass(frozen=True)

@@ -26,17 +26,16 @@ statistical floor, the RMS of those errors, that no unbiased method beats.
 from __future__ import annotations
 
 import warnings
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .errors import InputError
-from .frame import C_M_PER_NS, wrap_azimuth, wrap_phase
-from .geometry import ArrayGeometry
-from .hits import Hits
-from .moments import SHAPES, DirectionMoments
-from .reconstruction import (STATUS_NAMES, STATUS_OK, EventSelection, front_arrays, kernel_arrays,
-                             max_hits_per_event)
+from eascal.calib.config import CalibrationConfig
+from eascal.errors import ConvergenceWarning, IllConditionedWarning, InputError
+from eascal.frame import C_M_PER_NS, wrap_azimuth, wrap_phase
+from eascal.geometry import ArrayGeometry
+from eascal.reco.moments import DirectionMoments
+from eascal.reco.selection import STATUS_NAMES, STATUS_OK
 
 
 #: Smallest residual-width difference the health check acts on, ns (10 ps:
@@ -45,240 +44,6 @@ WIDTH_RESOLUTION_NS = 0.01
 
 #: Status of a detector: calibrated, or why not.
 DETECTOR_STATUSES = ("ok", "no_hits", "too_few_hits", "high_rate", "wide_residuals")
-
-
-class ConvergenceWarning(UserWarning):
-    """The passes or the pre-modulation updates ran out before convergence."""
-
-
-class IllConditionedWarning(UserWarning):
-    """The pre-modulation step amplifies the noise by 1/|k| with |k| < 0.1."""
-
-
-@dataclass(frozen=True)
-class CalibrationConfig:
-    """Settings of :func:`calibrate`.
-
-    Parameters
-    ----------
-    premodulation : 'none', 'auto' or (L, M)
-        Mean true direction cosines assumed by the CP step: zero, inferred
-        from the first harmonic (Sec. 3.2), or given.
-    premodulation_shape : 'flat' or 'sincos'
-        Zenith dependence h(θ) of the true first harmonic assumed by 'auto':
-        flat, as the paper (Sec. 3.2), or ∝ sinθ cosθ, as the geomagnetic
-        effect (docs/geomagnetic.md); see :mod:`eascal.moments`.
-    tolerance_ns : float
-        Stop when no offset changes by more than this in a pass.
-    max_passes : int
-        Upper limit on the passes over the data.
-    min_hits : int
-        Detectors with fewer hits (in fitted events) get no offset.
-    min_events : int
-        Fewer events passing the fit and the cuts is an error: the CP and
-        its floor rest on the mean over events.
-    reference_detector : int, optional
-        Id of the detector whose offset is fixed to 0; by default the mean
-        offset of the calibrated detectors is 0.
-    max_premodulation_steps : int
-        Upper limit on the pre-modulation updates with ``'auto'``.
-    weights : None or 'charge'
-        Weights of the plane fits.
-    selection : EventSelection
-        Hit rejection and event cuts of every pass.
-    health_sigma : float, optional
-        Detector health: exclude a detector whose hit count, or whose residual
-        RMS once the offsets have converged, lies more than this many robust
-        standard deviations (1.4826 × MAD, at least the counting error) above
-        the median of the array *and* more than ``rate_factor`` (counts) or
-        ``width_factor`` (RMS) times the median. None: no health checks.
-    rate_factor, width_factor : float
-        See ``health_sigma``.
-    solver : 'iterate', 'cg' or 'direct'
-        The offset update of a pass: the paper's residual step (the mean
-        residual of each detector), or a Gauss-Newton step that solves the
-        normal equations of all events at once, by conjugate gradients
-        (matrix-free, one data pass per iteration) or densely by Cholesky
-        (one pass; a few thousand detectors at most). See :mod:`eascal.solver`.
-        'direct' also gives the covariance of the offsets from the same system.
-    """
-
-    premodulation: str | tuple = "none"
-    premodulation_shape: str = "flat"
-    tolerance_ns: float = 1e-3
-    max_passes: int = 50
-    min_hits: int = 100
-    min_events: int = 100
-    reference_detector: int | None = None
-    max_premodulation_steps: int = 10
-    weights: str | None = None
-    selection: EventSelection = EventSelection()
-    health_sigma: float | None = 5.0
-    rate_factor: float = 3.0
-    width_factor: float = 1.5
-    solver: str = "iterate"
-
-    def __post_init__(self):
-        pm = self.premodulation
-        if isinstance(pm, str):
-            if pm not in ("none", "auto"):
-                raise InputError(f"premodulation '{pm}' is not 'none', 'auto' or L,M")
-        else:
-            try:
-                lm = tuple(float(v) for v in pm)
-            except (TypeError, ValueError):
-                raise InputError(f"premodulation {pm!r} is not 'none', 'auto' or L,M") from None
-            if len(lm) != 2 or not all(np.isfinite(lm)) or lm[0] ** 2 + lm[1] ** 2 >= 1:
-                raise InputError(f"premodulation {pm!r}: L, M must be two finite numbers with L² + M² < 1")
-            object.__setattr__(self, "premodulation", lm)
-        checks = [
-            (self.tolerance_ns > 0, "tolerance_ns must be > 0"),
-            (self.max_passes >= 1, "max_passes must be >= 1"),
-            (self.min_hits >= 1, "min_hits must be >= 1"),
-            (self.min_events >= 2, "min_events must be >= 2"),
-            (self.max_premodulation_steps >= 1, "max_premodulation_steps must be >= 1"),
-            (self.weights in (None, "charge"), "weights must be None or 'charge'"),
-            (self.health_sigma is None or self.health_sigma > 0, "health_sigma must be > 0"),
-            (self.rate_factor >= 1 and self.width_factor >= 1,
-             "rate_factor and width_factor must be >= 1"),
-            (isinstance(self.selection, EventSelection), "selection must be an EventSelection"),
-            (self.solver in ("iterate", "cg", "direct"),
-             "solver must be 'iterate', 'cg' or 'direct'"),
-            (self.premodulation_shape in SHAPES,
-             f"premodulation_shape must be one of {', '.join(SHAPES)}"),
-        ]
-        for ok, message in checks:
-            if not ok:
-                raise InputError(message)
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        if isinstance(self.premodulation, tuple):
-            d["premodulation"] = list(self.premodulation)
-        return d
-
-
-@dataclass(frozen=True, eq=False)
-class PassStatistics:
-    """What one pass over the data measures: per-detector residual sums, the
-    sufficient statistics of the fitted directions, and (in memory only) the
-    per-event status and direction cosines."""
-
-    sum_w: np.ndarray       # per detector
-    sum_w2: np.ndarray
-    sum_wr: np.ndarray
-    sum_wr2: np.ndarray
-    count: np.ndarray
-    rejected: np.ndarray    # hits rejected by the robust fit, per detector
-    moments: DirectionMoments
-    status: np.ndarray | None = None   # per event
-    l: np.ndarray | None = None
-    m: np.ndarray | None = None
-    products: object | None = None     # solver.OperatorProducts of the pass's vectors
-
-    @property
-    def ok(self) -> np.ndarray:
-        return self.status == STATUS_OK
-
-    def detached(self) -> "PassStatistics":
-        """A copy whose per-event arrays are not the buffers the next pass reuses."""
-        if self.status is None:
-            return self
-        return replace(self, status=self.status.copy(), l=self.l.copy(), m=self.m.copy())
-
-    def merge(self, other: "PassStatistics") -> "PassStatistics":
-        """The statistics of both sets of events (per-event arrays dropped)."""
-        products = None
-        if self.products is not None and other.products is not None:
-            products = self.products.merge(other.products)
-        return PassStatistics(self.sum_w + other.sum_w, self.sum_w2 + other.sum_w2,
-                              self.sum_wr + other.sum_wr, self.sum_wr2 + other.sum_wr2,
-                              self.count + other.count, self.rejected + other.rejected,
-                              self.moments.merge(other.moments), products=products)
-
-    def mean_residual(self) -> np.ndarray:
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return self.sum_wr / self.sum_w
-
-    def residual_term_variance(self) -> np.ndarray:
-        """σ²_res,j = var(r_j)/n_eff,j (CONVENTIONS §4), n_eff = (Σw)²/Σw²."""
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mean = self.sum_wr / self.sum_w
-            var = np.maximum(self.sum_wr2 / self.sum_w - mean * mean, 0.0)
-            return var * self.sum_w2 / (self.sum_w * self.sum_w)
-
-
-def n_blocks(n_events: int, n_detectors: int) -> int:
-    """Blocks of events with per-detector partial sums: fixed by the data size
-    alone (never by the thread count) so that results are reproducible to
-    the bit; ~1000 events each, at most ~32 MB of partial sums."""
-    cap = max(16, int(32e6 // (40 * n_detectors)))
-    return int(max(1, min(n_events // 1024, cap)))
-
-
-def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights=None,
-                     out=None, selection: EventSelection = EventSelection(),
-                     shape: str = "flat", vectors=None) -> PassStatistics:
-    """Fit all events with times t − Δ̂ and sum the residuals per detector.
-
-    ``weights`` are per-hit weights (None: unit weights); ``out`` may hold
-    (status, l, m) arrays to reuse between passes; ``shape`` is the zenith
-    shape of the pre-modulation sums (:mod:`eascal.moments`). With
-    ``vectors`` (k × n_detectors), the same sweep also applies the normal
-    matrix of the offsets to them (``products``; :mod:`eascal.solver`).
-    """
-    from .kernels import planefit
-
-    x, y, z, off, use = kernel_arrays(geometry, offsets, used)
-    w = np.empty(0) if weights is None else weights
-    ne, nd = hits.n_events, geometry.n_detectors
-    if out is None:
-        out = (np.empty(ne, dtype=np.int8), np.empty(ne), np.empty(ne))
-    status, l, m = out
-    nb = n_blocks(ne, nd)
-    sums = [np.zeros((nb, nd)) for _ in range(4)]
-    count = np.zeros((nb, nd), dtype=np.int64)
-    rejected = np.zeros((nb, nd), dtype=np.int64)
-    charge, cores = front_arrays(hits, selection)  # core 'given' has no cores here: an error
-    args = (hits.event_offsets, hits.detector_index, hits.time_ns, w, x, y, z, off, use,
-            selection.kernel_array(), max_hits_per_event(hits), status, l, m)
-    products = None
-    if vectors is None:
-        planefit.calibration_pass(*args, *sums, count, rejected, charge, cores)
-    else:
-        products, prod_arrays = _product_arrays(vectors, nb, nd)
-        sums = [s[:prod_arrays[0].shape[0]] for s in sums]
-        count, rejected = count[:len(sums[0])], rejected[:len(sums[0])]
-        from .kernels import solver as ks
-
-        ks.calibration_pass_products(*args, *sums, count, rejected, charge, cores,
-                                     np.ascontiguousarray(vectors, dtype=np.float64),
-                                     *prod_arrays)
-        products = products(*prod_arrays)
-    # Ordered reduction over the blocks: the same bits for any thread count.
-    sum_w, sum_w2, sum_wr, sum_wr2 = (s.sum(axis=0) for s in sums)
-    count = count.sum(axis=0)
-    if weights is None:
-        sum_w = sum_w2 = count.astype(np.float64)
-    return PassStatistics(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected.sum(axis=0),
-                          DirectionMoments.of(status, l, m, shape), status, l, m, products)
-
-
-def _product_arrays(vectors, nb, nd):
-    """Partial-sum arrays of the products of a fused pass, at most ``nb``
-    blocks and ~256 MB, and the function that reduces them."""
-    from .solver import OperatorProducts
-
-    nv = vectors.shape[0]
-    nb = int(max(1, min(nb, (256e6 // (8.0 * nd * (nv + 1))))))
-    arrays = (np.zeros((nb, nv, nd)), np.zeros((nb, nv, 2)), np.zeros((nb, nd)),
-              np.zeros(nb, dtype=np.int64))
-
-    def reduce(prod, dirs, diag, n_ok):
-        return OperatorProducts(prod.sum(axis=0), dirs.sum(axis=0), diag.sum(axis=0),
-                                int(n_ok.sum()))
-
-    return reduce, arrays
 
 
 @dataclass(frozen=True)
@@ -320,7 +85,7 @@ def premodulation_step(moments: DirectionMoments) -> PremodulationUpdate:
     (CONVENTIONS §3). Repeating it removes the higher-order remainder; its
     fixed point, D = 0, does not depend on k. With the zenith shape
     'sincos' the condition is D = ⟨cosφ⟩⟨sinθ h⟩/⟨h⟩ − ⟨l⟩ = 0 instead and
-    k = 1 − ½⟨1/sinθ⟩⟨sinθ h⟩/⟨h⟩ (:mod:`eascal.moments`).
+    k = 1 − ½⟨1/sinθ⟩⟨sinθ h⟩/⟨h⟩ (:mod:`eascal.reco.moments`).
 
     k is measured as the response of D to a shift of all directions by ±δ in
     the direction cosine (what a change of L by ±δ does to the next fit),
@@ -544,8 +309,8 @@ def calibrate(hits, geometry: ArrayGeometry,
     ----------
     He et al., Astropart. Phys. 27 (2007) 528, Sec. 3 (Eq. 3, 4, 9-11).
     """
-    from .progress import progress_bar
-    from .sources import as_source
+    from eascal.progress import progress_bar
+    from eascal.sources import as_source
 
     source = as_source(hits)
     nd = geometry.n_detectors
@@ -740,7 +505,7 @@ def _follow(on_update, passes, offsets, used, a, b, centred_xy, gauge):
 
 def _coarse(geometry, used):
     """The deflation basis of the 'cg' solver for the used detectors."""
-    from .solver import coarse_basis, gauge_basis
+    from eascal.calib.solver import coarse_basis, gauge_basis
 
     return coarse_basis(geometry, used, gauge_basis(geometry, used))
 
@@ -758,8 +523,8 @@ def _run_pass(source, geometry, offsets, used, config, selection, coarse):
 
 def _solver_step(source, geometry, offsets, used, selection, config, last, state, budget,
                  coarse=None, on_iteration=None):
-    """One Gauss-Newton step of the 'cg' or 'direct' solver (eascal.solver)."""
-    from .solver import cg_step, direct_step
+    """One Gauss-Newton step of the 'cg' or 'direct' solver (eascal.calib.solver)."""
+    from eascal.calib.solver import cg_step, direct_step
 
     if config.solver == "cg":
         return cg_step(source, geometry, offsets, used, config.weights, selection, last.sum_wr,

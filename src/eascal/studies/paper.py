@@ -24,14 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .calibration import CalibrationConfig, calibrate
-from .frame import C_M_PER_NS, space_angle, wrap_azimuth
-from .harmonics import (azimuthal_harmonics, cp_azimuth_pdf_integrated,
+from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.frame import C_M_PER_NS, space_angle, wrap_azimuth
+from eascal.physics.harmonics import (azimuthal_harmonics, cp_azimuth_pdf_integrated,
                         cp_azimuth_pdf_integrated_first_order, fit_harmonics_binned)
-from .scenarios import PAPER_EVENTS, PAPER_PREMODULATION, paper_config, paper_geometry
-from .simulation import draw_offsets, simulate, toy_characteristic_plane
-from .truth import offset_differences
-from .zenith import ZenithLaw
+from eascal.sim.scenarios import PAPER_EVENTS, PAPER_PREMODULATION, paper_config, paper_geometry
+from eascal.sim.simulation import draw_offsets, simulate, toy_characteristic_plane
+from eascal.calib.truth import offset_differences
+from eascal.physics.zenith import ZenithLaw
 
 #: The CP of the paper's Sec. 3.1 simulation (mean reconstructed cosines).
 PAPER_CP = (3.97e-3, 7.34e-3)
@@ -86,7 +86,7 @@ def reproduce(output, n_events: int = PAPER_EVENTS, seed: int = 1, log=print) ->
 
     Returns the numbers as written to ``numbers.json``.
     """
-    from .plotting import azimuth_panel, figure, fit_text, save
+    from eascal.report.plotting import azimuth_panel, figure, fit_text, save
 
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)

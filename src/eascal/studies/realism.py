@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from .errors import InputError
+from eascal.errors import InputError
 
 __all__ = ["DEFAULT_EDGES_DEG", "harmonics_by_zenith", "decompose_first_harmonic", "study"]
 
@@ -61,7 +61,7 @@ def harmonics_by_zenith(l, m, edges_deg=DEFAULT_EDGES_DEG, *, theta=None) -> dic
     dict of ndarray (one entry per bin)
         ``theta_lo_deg``, ``theta_hi_deg``, ``theta_mean_deg``, ``n_events``;
         ``A1``, ``B1``, ``sigma_A1``, ``sigma_B1``, ``amplitude``,
-        ``sigma_amplitude`` (:func:`eascal.harmonics.harmonics_of_directions`
+        ``sigma_amplitude`` (:func:`eascal.physics.harmonics.harmonics_of_directions`
         of the bin); ``mean_inv_sin`` = ⟨1/sinθ⟩ and ``mean_sin_cos`` =
         ⟨sinθ cosθ⟩ of the bin; ``cp_shape``, the first harmonic per unit CP
         shift (see Notes), and ``binned_by`` ('reconstructed' or 'given').
@@ -86,7 +86,7 @@ def harmonics_by_zenith(l, m, edges_deg=DEFAULT_EDGES_DEG, *, theta=None) -> dic
     the sign of the slope with θ); summed over all bins it vanishes. Its
     sampling noise is neglected in the fit.
     """
-    from .harmonics import harmonics_of_directions
+    from eascal.physics.harmonics import harmonics_of_directions
 
     l = np.asarray(l, dtype=float).ravel()
     m = np.asarray(m, dtype=float).ravel()
@@ -258,7 +258,7 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
 
     (a) ``bias_vs_distance.png``: per-detector found − true offset (both with
     zero mean) against the distance from the array centre, for
-    ``n_realistic`` triggered :class:`~eascal.simulation.ShowerRealism`
+    ``n_realistic`` triggered :class:`~eascal.sim.simulation.ShowerRealism`
     showers (defaults: conical front 0.05 ns/m, thickness, NKG hits) on a
     10 × 10 grid over 150 × 150 m² with 1 ns jitter, calibrated with the plane
     fit and with the conical fit of the true slope, its core at the centroid
@@ -285,13 +285,13 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
     """
     from pathlib import Path
 
-    from .calibration import CalibrationConfig, calibrate
-    from .geomagnetic import YANGBAJING, GeomagneticEfficiency
-    from .geometry import ArrayGeometry
-    from .plotting import figure
-    from .reconstruction import EventSelection
-    from .simulation import ShowerRealism, SimulationConfig, simulate
-    from .truth import offset_differences
+    from eascal.calib.calibration import CalibrationConfig, calibrate
+    from eascal.physics.geomagnetic import YANGBAJING, GeomagneticEfficiency
+    from eascal.geometry import ArrayGeometry
+    from eascal.report.plotting import figure
+    from eascal.reco.reconstruction import EventSelection
+    from eascal.sim.simulation import ShowerRealism, SimulationConfig, simulate
+    from eascal.calib.truth import offset_differences
 
     start = time.perf_counter()
     out_dir = Path(output_dir)

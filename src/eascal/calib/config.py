@@ -1,0 +1,114 @@
+"""The settings of a calibration (:class:`CalibrationConfig`)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from eascal.errors import InputError
+from eascal.reco.moments import SHAPES
+from eascal.reco.selection import EventSelection
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """Settings of :func:`calibrate`.
+
+    Parameters
+    ----------
+    premodulation : 'none', 'auto' or (L, M)
+        Mean true direction cosines assumed by the CP step: zero, inferred
+        from the first harmonic (Sec. 3.2), or given.
+    premodulation_shape : 'flat' or 'sincos'
+        Zenith dependence h(θ) of the true first harmonic assumed by 'auto':
+        flat, as the paper (Sec. 3.2), or ∝ sinθ cosθ, as the geomagnetic
+        effect (docs/geomagnetic.md); see :mod:`eascal.reco.moments`.
+    tolerance_ns : float
+        Stop when no offset changes by more than this in a pass.
+    max_passes : int
+        Upper limit on the passes over the data.
+    min_hits : int
+        Detectors with fewer hits (in fitted events) get no offset.
+    min_events : int
+        Fewer events passing the fit and the cuts is an error: the CP and
+        its floor rest on the mean over events.
+    reference_detector : int, optional
+        Id of the detector whose offset is fixed to 0; by default the mean
+        offset of the calibrated detectors is 0.
+    max_premodulation_steps : int
+        Upper limit on the pre-modulation updates with ``'auto'``.
+    weights : None or 'charge'
+        Weights of the plane fits.
+    selection : EventSelection
+        Hit rejection and event cuts of every pass.
+    health_sigma : float, optional
+        Detector health: exclude a detector whose hit count, or whose residual
+        RMS once the offsets have converged, lies more than this many robust
+        standard deviations (1.4826 × MAD, at least the counting error) above
+        the median of the array *and* more than ``rate_factor`` (counts) or
+        ``width_factor`` (RMS) times the median. None: no health checks.
+    rate_factor, width_factor : float
+        See ``health_sigma``.
+    solver : 'iterate', 'cg' or 'direct'
+        The offset update of a pass: the paper's residual step (the mean
+        residual of each detector), or a Gauss-Newton step that solves the
+        normal equations of all events at once, by conjugate gradients
+        (matrix-free, one data pass per iteration) or densely by Cholesky
+        (one pass; a few thousand detectors at most). See :mod:`eascal.calib.solver`.
+        'direct' also gives the covariance of the offsets from the same system.
+    """
+
+    premodulation: str | tuple = "none"
+    premodulation_shape: str = "flat"
+    tolerance_ns: float = 1e-3
+    max_passes: int = 50
+    min_hits: int = 100
+    min_events: int = 100
+    reference_detector: int | None = None
+    max_premodulation_steps: int = 10
+    weights: str | None = None
+    selection: EventSelection = EventSelection()
+    health_sigma: float | None = 5.0
+    rate_factor: float = 3.0
+    width_factor: float = 1.5
+    solver: str = "iterate"
+
+    def __post_init__(self):
+        pm = self.premodulation
+        if isinstance(pm, str):
+            if pm not in ("none", "auto"):
+                raise InputError(f"premodulation '{pm}' is not 'none', 'auto' or L,M")
+        else:
+            try:
+                lm = tuple(float(v) for v in pm)
+            except (TypeError, ValueError):
+                raise InputError(f"premodulation {pm!r} is not 'none', 'auto' or L,M") from None
+            if len(lm) != 2 or not all(np.isfinite(lm)) or lm[0] ** 2 + lm[1] ** 2 >= 1:
+                raise InputError(f"premodulation {pm!r}: L, M must be two finite numbers with L² + M² < 1")
+            object.__setattr__(self, "premodulation", lm)
+        checks = [
+            (self.tolerance_ns > 0, "tolerance_ns must be > 0"),
+            (self.max_passes >= 1, "max_passes must be >= 1"),
+            (self.min_hits >= 1, "min_hits must be >= 1"),
+            (self.min_events >= 2, "min_events must be >= 2"),
+            (self.max_premodulation_steps >= 1, "max_premodulation_steps must be >= 1"),
+            (self.weights in (None, "charge"), "weights must be None or 'charge'"),
+            (self.health_sigma is None or self.health_sigma > 0, "health_sigma must be > 0"),
+            (self.rate_factor >= 1 and self.width_factor >= 1,
+             "rate_factor and width_factor must be >= 1"),
+            (isinstance(self.selection, EventSelection), "selection must be an EventSelection"),
+            (self.solver in ("iterate", "cg", "direct"),
+             "solver must be 'iterate', 'cg' or 'direct'"),
+            (self.premodulation_shape in SHAPES,
+             f"premodulation_shape must be one of {', '.join(SHAPES)}"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise InputError(message)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        if isinstance(self.premodulation, tuple):
+            d["premodulation"] = list(self.premodulation)
+        return d

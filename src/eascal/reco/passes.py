@@ -1,0 +1,145 @@
+"""One pass: fit every event with the current offsets and sum what calibrates them.
+
+:func:`calibration_pass` fits all events of a set of hits with times t − Δ̂
+and returns a :class:`PassStatistics`: per-detector residual sums, the
+sufficient statistics of the fitted directions (:mod:`eascal.reco.moments`)
+and, optionally, the products of the offsets' normal matrix with given
+vectors (:mod:`eascal.reco.normal`), all computed in one sweep. The
+statistics of disjoint sets of events add (:meth:`PassStatistics.merge`):
+that is what lets a pass run over chunks, files or cluster workers
+(:mod:`eascal.sources`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from eascal.geometry import ArrayGeometry
+from eascal.hits import Hits
+from eascal.reco.moments import DirectionMoments
+from eascal.reco.normal import OperatorProducts
+from eascal.reco.reconstruction import front_arrays, kernel_arrays, max_hits_per_event
+from eascal.reco.selection import STATUS_OK, EventSelection
+
+
+@dataclass(frozen=True, eq=False)
+class PassStatistics:
+    """What one pass over the data measures: per-detector residual sums, the
+    sufficient statistics of the fitted directions, and (in memory only) the
+    per-event status and direction cosines."""
+
+    sum_w: np.ndarray       # per detector
+    sum_w2: np.ndarray
+    sum_wr: np.ndarray
+    sum_wr2: np.ndarray
+    count: np.ndarray
+    rejected: np.ndarray    # hits rejected by the robust fit, per detector
+    moments: DirectionMoments
+    status: np.ndarray | None = None   # per event
+    l: np.ndarray | None = None
+    m: np.ndarray | None = None
+    products: object | None = None     # solver.OperatorProducts of the pass's vectors
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == STATUS_OK
+
+    def detached(self) -> "PassStatistics":
+        """A copy whose per-event arrays are not the buffers the next pass reuses."""
+        if self.status is None:
+            return self
+        return replace(self, status=self.status.copy(), l=self.l.copy(), m=self.m.copy())
+
+    def merge(self, other: "PassStatistics") -> "PassStatistics":
+        """The statistics of both sets of events (per-event arrays dropped)."""
+        products = None
+        if self.products is not None and other.products is not None:
+            products = self.products.merge(other.products)
+        return PassStatistics(self.sum_w + other.sum_w, self.sum_w2 + other.sum_w2,
+                              self.sum_wr + other.sum_wr, self.sum_wr2 + other.sum_wr2,
+                              self.count + other.count, self.rejected + other.rejected,
+                              self.moments.merge(other.moments), products=products)
+
+    def mean_residual(self) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.sum_wr / self.sum_w
+
+    def residual_term_variance(self) -> np.ndarray:
+        """σ²_res,j = var(r_j)/n_eff,j (CONVENTIONS §4), n_eff = (Σw)²/Σw²."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = self.sum_wr / self.sum_w
+            var = np.maximum(self.sum_wr2 / self.sum_w - mean * mean, 0.0)
+            return var * self.sum_w2 / (self.sum_w * self.sum_w)
+
+
+def n_blocks(n_events: int, n_detectors: int) -> int:
+    """Blocks of events with per-detector partial sums: fixed by the data size
+    alone (never by the thread count) so that results are reproducible to
+    the bit; ~1000 events each, at most ~32 MB of partial sums."""
+    cap = max(16, int(32e6 // (40 * n_detectors)))
+    return int(max(1, min(n_events // 1024, cap)))
+
+
+def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights=None,
+                     out=None, selection: EventSelection = EventSelection(),
+                     shape: str = "flat", vectors=None) -> PassStatistics:
+    """Fit all events with times t − Δ̂ and sum the residuals per detector.
+
+    ``weights`` are per-hit weights (None: unit weights); ``out`` may hold
+    (status, l, m) arrays to reuse between passes; ``shape`` is the zenith
+    shape of the pre-modulation sums (:mod:`eascal.reco.moments`). With
+    ``vectors`` (k × n_detectors), the same sweep also applies the normal
+    matrix of the offsets to them (``products``; :mod:`eascal.calib.solver`).
+    """
+    from eascal.kernels import planefit
+
+    x, y, z, off, use = kernel_arrays(geometry, offsets, used)
+    w = np.empty(0) if weights is None else weights
+    ne, nd = hits.n_events, geometry.n_detectors
+    if out is None:
+        out = (np.empty(ne, dtype=np.int8), np.empty(ne), np.empty(ne))
+    status, l, m = out
+    nb = n_blocks(ne, nd)
+    sums = [np.zeros((nb, nd)) for _ in range(4)]
+    count = np.zeros((nb, nd), dtype=np.int64)
+    rejected = np.zeros((nb, nd), dtype=np.int64)
+    charge, cores = front_arrays(hits, selection)  # core 'given' has no cores here: an error
+    args = (hits.event_offsets, hits.detector_index, hits.time_ns, w, x, y, z, off, use,
+            selection.kernel_array(), max_hits_per_event(hits), status, l, m)
+    products = None
+    if vectors is None:
+        planefit.calibration_pass(*args, *sums, count, rejected, charge, cores)
+    else:
+        products, prod_arrays = _product_arrays(vectors, nb, nd)
+        sums = [s[:prod_arrays[0].shape[0]] for s in sums]
+        count, rejected = count[:len(sums[0])], rejected[:len(sums[0])]
+        from eascal.kernels import solver as ks
+
+        ks.calibration_pass_products(*args, *sums, count, rejected, charge, cores,
+                                     np.ascontiguousarray(vectors, dtype=np.float64),
+                                     *prod_arrays)
+        products = products(*prod_arrays)
+    # Ordered reduction over the blocks: the same bits for any thread count.
+    sum_w, sum_w2, sum_wr, sum_wr2 = (s.sum(axis=0) for s in sums)
+    count = count.sum(axis=0)
+    if weights is None:
+        sum_w = sum_w2 = count.astype(np.float64)
+    return PassStatistics(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected.sum(axis=0),
+                          DirectionMoments.of(status, l, m, shape), status, l, m, products)
+
+
+def _product_arrays(vectors, nb, nd):
+    """Partial-sum arrays of the products of a fused pass, at most ``nb``
+    blocks and ~256 MB, and the function that reduces them."""
+    nv = vectors.shape[0]
+    nb = int(max(1, min(nb, (256e6 // (8.0 * nd * (nv + 1))))))
+    arrays = (np.zeros((nb, nv, nd)), np.zeros((nb, nv, 2)), np.zeros((nb, nd)),
+              np.zeros(nb, dtype=np.int64))
+
+    def reduce(prod, dirs, diag, n_ok):
+        return OperatorProducts(prod.sum(axis=0), dirs.sum(axis=0), diag.sum(axis=0),
+                                int(n_ok.sum()))
+
+    return reduce, arrays

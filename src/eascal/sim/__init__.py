@@ -1,0 +1,10 @@
+"""Simulated shower data.
+
+- :mod:`eascal.sim.simulation`: :func:`simulate`, the paper's fast
+  geometrical simulation and its realistic variant.
+- :mod:`eascal.sim.scenarios`: the paper's scenarios (Sec. 3.1, 3.2).
+"""
+
+from eascal.sim.simulation import Simulation, SimulationConfig, simulate
+
+__all__ = ["Simulation", "SimulationConfig", "simulate"]
