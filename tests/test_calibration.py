@@ -13,11 +13,12 @@ import pytest
 
 from eascal import C_M_PER_NS, ArrayGeometry, Hits, InputError
 from eascal import reference
-from eascal.calib.calibration import (CalibrationConfig, ConvergenceWarning, IllConditionedWarning,
-                                      calibrate)
+from eascal.calib import calibrate, CalibrationConfig
+from eascal.errors import ConvergenceWarning, IllConditionedWarning
 from eascal.reco.passes import calibration_pass
 from eascal.physics.harmonics import azimuthal_harmonics
 from eascal.reco.reconstruction import EventSelection
+from eascal.sim.scenarios import paper_config
 from eascal.sim.simulation import SimulationConfig, simulate
 
 PREMODULATION = ((1, 0.05, 0.3), (2, 0.02, 1.2))  # Sec. 3.2
@@ -239,6 +240,24 @@ def test_ill_conditioned_premodulation_warns(paper_geometry):
             r = calibrate(hits, paper_geometry, CalibrationConfig(premodulation="auto",
                                                                   max_premodulation_steps=1))
     assert abs(r.premodulation["k"]) < 0.1
+    # Regression: the result said converged although the step had not settled.
+    assert r.premodulation["settled"] is False
+    assert not r.converged and not r.summary()["converged"]
+
+
+def test_converged_is_false_when_the_premodulation_updates_run_out(paper_geometry):
+    # The paper's Sec. 3.2 pre-modulation (g1 = 0.05, φ1 = 0.3): from L = M = 0
+    # the first update sets L ≈ ½ g1 cosφ1 ⟨sinθ⟩ = 0.0103 (Eq. 9), a plane of
+    # up to 0.0103 · 20 m / c ≈ 0.7 ns at the array's edge, far above the
+    # 1e-3 ns tolerance: one update cannot have settled; ten do (the demo needs 3).
+    sim = simulate(paper_geometry, paper_config(premodulated=True, n_events=50_000, seed=5))
+    with pytest.warns(ConvergenceWarning, match="did not settle in 1 updates"):
+        one = calibrate(sim.hits, paper_geometry,
+                        CalibrationConfig(premodulation="auto", max_premodulation_steps=1))
+    assert not one.converged and one.premodulation["settled"] is False
+    full = calibrate(sim.hits, paper_geometry, CalibrationConfig(premodulation="auto"))
+    assert full.converged and full.premodulation["settled"] is True
+    assert 1 < full.premodulation["steps"] < 10
 
 
 def test_running_out_of_passes_warns(paper_geometry):

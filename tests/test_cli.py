@@ -178,12 +178,12 @@ def test_bad_reference_detector_is_exit_2(run_dir, tmp_path, capsys):
 
 
 def test_internal_failure_is_exit_1_and_writes_nothing(run_dir, tmp_path, capsys, monkeypatch):
-    import eascal.calib.calibration
+    import eascal.calib
 
     def broken(*args, **kwargs):
         raise RuntimeError("simulated failure")
 
-    monkeypatch.setattr(eascal.calib.calibration, "calibrate", broken)
+    monkeypatch.setattr(eascal.calib, "calibrate", broken)
     out = tmp_path / "o.csv"
     code = main(["calibrate", str(run_dir / "hits.parquet"), "--geometry",
                  str(run_dir / "geometry.csv"), "--output", str(out)])

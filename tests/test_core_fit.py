@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from eascal import ArrayGeometry, InputError
-from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.calib import calibrate, CalibrationConfig
 from eascal.kernels import planefit
 from eascal.reco.reconstruction import EventSelection, reconstruct
 from eascal.sim.simulation import ShowerRealism, SimulationConfig, simulate

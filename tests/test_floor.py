@@ -42,7 +42,7 @@ import pytest
 
 from eascal import C_M_PER_NS, ArrayGeometry, InputError
 from eascal.physics import floor
-from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.calib import calibrate, CalibrationConfig
 from eascal.physics.floor import events_needed, expected_floor, plan_table
 from eascal.sim.simulation import SimulationConfig, simulate
 from eascal.physics.zenith import ZenithLaw

@@ -12,11 +12,7 @@ import numpy as np
 import pytest
 
 from eascal.physics import geomagnetic as gm
-from eascal.calib.calibration import (
-    first_harmonic_mismatch,
-    mean_cosines_covariance,
-    premodulation_update,
-)
+from eascal.calib.premodulation import first_harmonic_mismatch, mean_cosines_covariance, premodulation_update
 from eascal.errors import InputError
 from eascal.frame import wrap_phase
 from eascal.physics.harmonics import azimuthal_harmonics
@@ -436,7 +432,7 @@ def test_calibration_with_the_sincos_shape_is_at_the_floor_on_a_geomagnetic_sky(
     # showers, seed 4: not chosen; seeds 3-6 give RMS/floor 1.45, 0.80, 1.05,
     # 0.79 with sincos and 4.5 ± 0.5 with flat). The floor with sincos is
     # larger (k = 0.15 instead of 0.26 amplifies the noise of the step).
-    from eascal.calib.calibration import CalibrationConfig, calibrate
+    from eascal.calib import calibrate, CalibrationConfig
     from eascal.geometry import ArrayGeometry
     from eascal.sim.simulation import SimulationConfig, simulate
     from eascal.calib.truth import offset_differences

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from eascal import ArrayGeometry
-from eascal.calib.calibration import calibrate
+from eascal.calib import calibrate
 from eascal.studies.realism import decompose_first_harmonic, harmonics_by_zenith
 from eascal.sim.simulation import SimulationConfig, simulate, toy_characteristic_plane
 

@@ -32,7 +32,7 @@ import pytest
 
 from eascal import InputError, __version__, io
 from eascal import report
-from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.calib import calibrate, CalibrationConfig
 from eascal.frame import space_angle
 from eascal.report import harmonic_model, load_summary, render_report, write_report
 from eascal.sim.simulation import SimulationConfig, harmonic_density, simulate, simulate_directions

@@ -8,7 +8,7 @@ import pytest
 
 from eascal import C_M_PER_NS, ArrayGeometry, InputError
 from eascal.arrays import km2a_like
-from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.calib import calibrate, CalibrationConfig
 from eascal.reco.reconstruction import EventSelection
 from eascal.sim.simulation import ShowerRealism, SimulationConfig, simulate
 from eascal.calib.solver import gauge_basis

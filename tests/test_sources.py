@@ -16,7 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from eascal import io
-from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.calib import calibrate, CalibrationConfig
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
 from eascal.reco.reconstruction import EventSelection

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from eascal import Hits, InputError
-from eascal.calib.calibration import CalibrationConfig
+from eascal.calib import CalibrationConfig
 from eascal.sim.simulation import DEFAULT_START_NS, SimulationConfig, simulate
 from eascal.calib.windows import (WindowConfig, attach_timestamps, calibrate_windows, parse_time_ns,
                             parse_window, window_edges)

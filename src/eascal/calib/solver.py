@@ -41,7 +41,7 @@ Two solvers:
 
 Both are Gauss-Newton steps: the fixed point is where the residual sums of a
 regular pass vanish, as for the residual iteration, and the outer loop of
-:func:`eascal.calib.calibration.calibrate` repeats the step until the offsets stop
+:func:`eascal.calib.calibrate` repeats the step until the offsets stop
 changing.
 """
 

@@ -23,7 +23,7 @@ from datetime import datetime, timezone
 
 import numpy as np
 
-from eascal.calib.calibration import CalibrationConfig, CalibrationResult, calibrate
+from eascal.calib import calibrate, CalibrationConfig, CalibrationResult
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits

@@ -536,7 +536,7 @@ def _reconstruct(args) -> None:
 
 def _calibrate(args) -> None:
     from eascal import io
-    from eascal.calib.calibration import CalibrationConfig
+    from eascal.calib import CalibrationConfig
 
     config = CalibrationConfig(premodulation=args.premodulation,
                                premodulation_shape=args.premodulation_shape,
@@ -573,7 +573,7 @@ def _calibrate(args) -> None:
 def _calibrate_from(args, config, geometry, hits, windows) -> None:
     """Calibrate ``hits`` (Hits, or a pass source) and write the outputs."""
     from eascal import io
-    from eascal.calib.calibration import calibrate
+    from eascal.calib import calibrate
     from eascal.hits import Hits
 
     in_memory = isinstance(hits, Hits)

@@ -7,7 +7,7 @@ showers (how long a run) a target timing precision needs on a given array,
 zenith law, time resolution and hit probability, with or without the
 pre-modulation step; and to see which term limits it, the sky (CP term) or
 the timing (residual term). It predicts, without simulating anything, the
-floor that :func:`eascal.calib.calibration.calibrate` will report
+floor that :func:`eascal.calib.calibrate` will report
 (``CalibrationResult.floor_ns``, CONVENTIONS §4): the RMS over detectors of
 the per-detector statistical errors in the mean gauge. Once there are data,
 the floor that ``calibrate`` reports from them is the number to quote; this
@@ -35,7 +35,7 @@ the per-event fit error of (l, m) from the time jitter σ_t (below). Then
 σ_CP,j² = (x̃_j, ỹ_j) cov(ε) (x̃_j, ỹ_j)ᵀ / c².
 
 With ``premodulation="auto"`` ε is the error of the fixed point of
-:func:`eascal.calib.calibration.premodulation_update`, F = ⟨l⟩ − ⟨sinθ⟩⟨cosφ⟩ = 0
+:func:`eascal.calib.premodulation.premodulation_update`, F = ⟨l⟩ − ⟨sinθ⟩⟨cosφ⟩ = 0
 on the calibrated directions (likewise for m with sinφ):
 
 1. A residual shift e of all directions (l → l + e) changes ⟨cosφ⟩ by

@@ -889,7 +889,7 @@ class PremodulationBias:
         The (L, M) the step ends at, to first order:
         ⟨l⟩ + (⟨sinθ⟩⟨cosφ⟩ − ⟨l⟩)/k, likewise for m. The paper's one step
         (g1 = g1'/k, then Eq. 9) and eascal's iterated one
-        (:func:`eascal.calib.calibration.premodulation_update`, fixed point
+        (:func:`eascal.calib.premodulation.premodulation_update`, fixed point
         ⟨sinθ⟩⟨cosφ⟩ = ⟨l⟩ on the reconstructed directions) give the same.
     bias_l, bias_m : float
         estimated − true: the CP (a, b) the calibration is left with, in

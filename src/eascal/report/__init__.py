@@ -46,7 +46,7 @@ from eascal.io import _json_ready
 
 __all__ = ["REQUIRED_KEYS", "check_summary", "load_summary", "render_report", "write_report"]
 
-#: Keys every summary of :meth:`eascal.calib.calibration.CalibrationResult.summary` has.
+#: Keys every summary of :meth:`eascal.calib.CalibrationResult.summary` has.
 REQUIRED_KEYS = ("characteristic_plane", "premodulation", "passes", "converged",
                  "harmonics_before", "harmonics_after", "statistical_floor_ns",
                  "event_counts", "detector_counts", "config", "detectors")
@@ -171,7 +171,7 @@ def check_summary(summary, file=None) -> None:
     Parameters
     ----------
     summary : object
-        Normally the dict of :meth:`~eascal.calib.calibration.CalibrationResult.summary`
+        Normally the dict of :meth:`~eascal.calib.CalibrationResult.summary`
         or the parsed summary JSON.
     file : str or os.PathLike, optional
         Named in the message.
@@ -962,7 +962,7 @@ def render_report(summary: dict, *, generated_at: datetime | None = None) -> str
     ----------
     summary : dict
         The summary JSON of ``eascal calibrate --summary`` (parsed) or
-        :meth:`~eascal.calib.calibration.CalibrationResult.summary`. The sections
+        :meth:`~eascal.calib.CalibrationResult.summary`. The sections
         ``truth``, ``windows``, ``health`` and ``selection`` are shown when
         present.
     generated_at : datetime, optional

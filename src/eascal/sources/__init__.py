@@ -1,6 +1,6 @@
 """Where the passes of a calibration read their hits.
 
-:func:`eascal.calib.calibration.calibrate` sees the data only through passes: fit
+:func:`eascal.calib.calibrate` sees the data only through passes: fit
 every event with the current offsets and return a
 :class:`~eascal.reco.passes.PassStatistics` — per-detector residual sums and
 the sufficient statistics of the directions, which add over disjoint sets of
@@ -17,7 +17,7 @@ events. A *pass source* runs them:
 
 All give the same offsets to rounding (tests/test_sources.py, tests/test_distributed.py).
 
-A source's methods, as :func:`~eascal.calib.calibration.calibrate` calls them:
+A source's methods, as :func:`~eascal.calib.calibrate` calls them:
 ``check(geometry, config)`` fails early on what every pass would fail on;
 ``run_pass(geometry, offsets, used, weights_mode, selection, shape,
 vectors=None)`` returns the :class:`~eascal.reco.passes.PassStatistics` of one

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from eascal.calib.calibration import CalibrationConfig, CalibrationResult, calibrate
+from eascal.calib import calibrate, CalibrationConfig, CalibrationResult
 from eascal.sim.scenarios import paper_config, paper_geometry
 from eascal.sim.simulation import Simulation, simulate
 from eascal.calib.truth import offset_differences

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.calib import calibrate, CalibrationConfig
 from eascal.frame import C_M_PER_NS, space_angle, wrap_azimuth
 from eascal.physics.harmonics import (azimuthal_harmonics, cp_azimuth_pdf_integrated,
                         cp_azimuth_pdf_integrated_first_order, fit_harmonics_binned)

@@ -285,7 +285,7 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
     """
     from pathlib import Path
 
-    from eascal.calib.calibration import CalibrationConfig, calibrate
+    from eascal.calib import calibrate, CalibrationConfig
     from eascal.physics.geomagnetic import YANGBAJING, GeomagneticEfficiency
     from eascal.geometry import ArrayGeometry
     from eascal.report.plotting import figure

@@ -1,0 +1,278 @@
+"""The steps of a calibration, each one function over a :class:`CalibrationState`.
+
+The driver (:func:`eascal.calib.calibrate`) strings them together
+in the order of docs/conventions.md §3:
+
+- :func:`run_pass`: fit every event with the current offsets (one data pass).
+- :func:`first_pass_health`, :func:`drop_starved`, :func:`drop_wide`: detector
+  health (:mod:`eascal.calib.health`); each exclusion goes through :func:`drop`.
+- :func:`check_events`: enough events passed the fits and the cuts.
+- :func:`residual_step`: the change of the offsets from the residuals, by the
+  paper's mean residual per detector or a global solver (:mod:`eascal.calib.solver`).
+- :func:`update_offsets`: residual step, CP step (Eq. 3-4, :mod:`eascal.calib.cp`)
+  and gauge; returns the largest change.
+- :func:`release_chi2_cut`: the χ² cut, once the offsets have converged.
+- :func:`premodulation_update_step`: (L, M) from the first harmonic (Sec. 3.2).
+
+A new step is one function here and one line in the driver.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from eascal.calib.cp import characteristic_plane, plane_ns, remove_plane
+from eascal.calib.health import high_rate, residual_rms, wide_residuals
+from eascal.calib.premodulation import premodulation_step
+from eascal.calib.state import CalibrationState
+from eascal.errors import ConvergenceWarning, IllConditionedWarning, InputError
+from eascal.reco.selection import STATUS_NAMES
+
+#: |k| below which the pre-modulation step warns: it amplifies the noise by 1/|k|.
+ILL_CONDITIONED_K = 0.1
+
+
+def run_pass(state: CalibrationState) -> None:
+    """One data pass with the current offsets; with the 'cg' solver, the
+    products of its deflation basis in the same sweep."""
+    config, geometry, used = state.config, state.geometry, state.used
+    coarse = None
+    if config.solver == "cg":
+        from eascal.calib.solver import coarse_basis, gauge_basis
+
+        coarse = coarse_basis(geometry, used, gauge_basis(geometry, used))
+    state.coarse = coarse
+    vectors = None
+    if coarse is not None and coarse.shape[1] > 0:
+        vectors = np.zeros((coarse.shape[1], geometry.n_detectors))
+        vectors[:, used] = coarse.T
+    state.last = state.source.run_pass(geometry, state.offsets, used, config.weights,
+                                       state.selection, config.premodulation_shape,
+                                       vectors=vectors)
+    state.passes += 1
+    state.bar.update(1)
+    if state.first is None:
+        state.first = state.last.detached()
+
+
+def drop(state: CalibrationState, mask: np.ndarray, reason: str, values: np.ndarray,
+         why: str, *, median: float | None = None, spread: float | None = None) -> None:
+    """Exclude the detectors of ``mask`` for ``reason``: their status, a health
+    entry each with the ``values`` that decided it, no offset.
+
+    A detector already marked (e.g. 'no_hits') keeps its status. The reference
+    detector cannot be excluded: that is an InputError saying ``why``.
+    """
+    state.status[mask & (state.status == "ok")] = reason
+    for j in np.flatnonzero(mask):
+        entry = {"detector_id": int(state.geometry.detector_id[j]),
+                 "reason": str(state.status[j]), "value": values[j].item()}
+        if median is not None:
+            entry.update(median=median, robust_sigma=spread)
+        state.health.append(entry)
+    state.used &= ~mask
+    state.offsets[~state.used] = 0.0
+    ref = state.reference
+    if ref is not None and not state.used[ref]:
+        raise InputError(f"reference detector {state.config.reference_detector} {why}")
+
+
+def first_pass_health(state: CalibrationState) -> bool:
+    """After the first pass: mark detectors without hits and exclude those with
+    a high hit rate. True when detectors were excluded (fit again)."""
+    if state.passes != 1:
+        return False
+    last = state.last
+    state.status[last.count == 0] = "no_hits"
+    if state.config.health_sigma is None or (last.count > 0).sum() < 3:
+        return False
+    noisy, median, spread = high_rate(last.count, state.config)
+    if not noisy.any():
+        return False
+    drop(state, noisy, "high_rate", last.count, "has a high hit rate", median=median,
+         spread=spread)
+    return True
+
+
+def check_events(state: CalibrationState) -> None:
+    """Enough events passed the fits and the cuts, or an InputError saying why."""
+    moments, config = state.last.moments, state.config
+    n_ok = moments.n_ok
+    if n_ok == 0:
+        counts = moments.status_counts
+        why = ", ".join(f"{c} {n}" for n, c in zip(STATUS_NAMES, counts) if c)
+        raise InputError(f"no event passed the fit and the cuts ({why})")
+    if n_ok < config.min_events:
+        raise InputError(f"only {n_ok} events pass the fit and the cuts; at least "
+                         f"{config.min_events} are needed (min_events)")
+
+
+def drop_starved(state: CalibrationState) -> bool:
+    """Exclude used detectors with fewer than ``min_hits`` hits: their unknown
+    offsets would bias every event they are in. True when any was (fit again
+    before updating anything)."""
+    min_hits = state.config.min_hits
+    starved = state.used & (state.last.count < min_hits)
+    if not starved.any():
+        return False
+    drop(state, starved, "too_few_hits", state.last.count, f"has fewer than {min_hits} hits")
+    if not state.used.any():
+        raise InputError(f"no detector has {min_hits} hits or more")
+    return True
+
+
+def residual_step(state: CalibrationState) -> tuple[np.ndarray, float, float]:
+    """The change of the offsets from the residuals of the latest pass, and the
+    change (δa, δb) of the fitted directions' means it causes.
+
+    'iterate' is the paper's step, the mean residual of each detector (the
+    directions move only with the next pass); 'cg' and 'direct' solve the
+    normal equations of all events (:mod:`eascal.calib.solver`), which costs
+    passes of their own.
+    """
+    config, last = state.config, state.last
+    if config.solver == "iterate":
+        return np.where(state.used, last.mean_residual(), 0.0), 0.0, 0.0
+    from eascal.calib.solver import cg_step, direct_step
+
+    budget = max(config.max_passes - state.passes, 1)
+    if config.solver == "cg":
+        step = cg_step(state.source, state.geometry, state.offsets, state.used, config.weights,
+                       state.selection, last.sum_wr, last.sum_w, config.tolerance_ns, budget,
+                       _follow_iterations(state), coarse=state.coarse,
+                       coarse_products=last.products)
+    else:
+        step = direct_step(state.source, state.geometry, state.offsets, state.used,
+                           config.weights, state.selection, last.sum_wr, _time_variance(state))
+        state.solver_memory.update(covariance=step.covariance, diagonal=step.diagonal,
+                                   used=state.used.copy())
+    state.passes += step.passes
+    state.bar.update(step.passes)
+    return step.delta, step.mean_dl, step.mean_dm
+
+
+def _time_variance(state: CalibrationState):
+    """Variance of one time of each detector for the 'direct' solver's B:
+    E[Σ w r²] = s² diag(A) (the leverage of the fits removed). Before A is
+    known, None: the first step only solves."""
+    diagonal = state.solver_memory["diagonal"]
+    if diagonal is None:
+        return None
+    with np.errstate(invalid="ignore", divide="ignore"):
+        variance = state.last.sum_wr2 / diagonal
+    return np.where(state.used & np.isfinite(variance), variance, 0.0)
+
+
+def _follow_iterations(state: CalibrationState):
+    """``on_update`` for the offsets of each CG iteration (None without on_update)."""
+    if state.on_update is None:
+        return None
+    offsets, used, passes = state.offsets, state.used, state.passes
+    a, b = characteristic_plane(*state.last.moments.mean_lm, state.assumed_l, state.assumed_m)
+
+    def report(step):
+        xc, yc = state.centred_xy()
+        new = offsets + step.delta
+        remove_plane(new, used, a + step.mean_dl, b + step.mean_dm, xc, yc)
+        state.gauge(new)
+        state.on_update(passes + step.passes, np.where(used, new, np.nan))
+
+    return report
+
+
+def update_offsets(state: CalibrationState) -> float:
+    """Residual step, CP step and gauge: the new offsets (docs/conventions.md §3).
+
+    The CP step removes the plane (a, b) = (⟨l'⟩ − L, ⟨m'⟩ − M) measured by the
+    latest pass, moved by what the residual step itself does to the
+    directions. Returns the largest change of a used detector's offset.
+    """
+    used = state.used
+    a, b = characteristic_plane(*state.last.moments.mean_lm, state.assumed_l, state.assumed_m)
+    xc, yc = state.centred_xy()
+    delta, da, db = residual_step(state)
+    new = state.offsets + delta
+    remove_plane(new, used, a + da, b + db, xc, yc)
+    state.gauge(new)
+    change = float(np.max(np.abs(new[used] - state.offsets[used])))
+    state.offsets = new
+    state.changes.append(change)
+    if state.on_update is not None:
+        state.on_update(state.passes, np.where(used, new, np.nan))
+    state.bar.set_postfix(change_ns=f"{change:.2g}")
+    return change
+
+
+def release_chi2_cut(state: CalibrationState) -> bool:
+    """Once the offsets are right, the χ² cut measures the events, not the
+    offsets: apply it. True when it was not applied yet (pass again)."""
+    if state.selection is state.config.selection:
+        return False
+    state.selection = state.config.selection
+    return True
+
+
+def drop_wide(state: CalibrationState) -> bool:
+    """Once the offsets are right, a wide residual distribution is the
+    detector's own (noise, bad timing): exclude it (checked once). True when
+    any was excluded (pass again)."""
+    if state.width_checked:
+        return False
+    state.width_checked = True
+    wide = wide_residuals(state.last, state.used, state.config)
+    if wide is None or not wide[0].any():
+        return False
+    flagged, median, spread = wide
+    rms = residual_rms(state.last.sum_wr2, state.last.sum_w)
+    drop(state, flagged, "wide_residuals", rms, "has wide residuals", median=median,
+         spread=spread)
+    return True
+
+
+def premodulation_update_step(state: CalibrationState) -> bool:
+    """Infer the change of (L, M) from the converged pass (Sec. 3.2) and move
+    the offsets by the plane it implies. True when another round of passes is
+    needed; False when the step settled (its shift is below the tolerance) or
+    the updates ran out (then ``premodulation_settled`` says whether the next
+    update would still have moved the offsets).
+    """
+    config, used = state.config, state.used
+    update = premodulation_step(state.last.moments)
+    xc, yc = state.centred_xy()
+    shift = np.where(used, plane_ns(update.delta_l, update.delta_m, xc, yc), 0.0)
+    settled = bool(np.max(np.abs(shift[used])) < config.tolerance_ns)
+    if len(state.updates) >= config.max_premodulation_steps:
+        state.premodulation_settled = settled
+        if not settled:
+            warnings.warn(f"the pre-modulation step did not settle in "
+                          f"{config.max_premodulation_steps} updates", ConvergenceWarning,
+                          stacklevel=3)
+        return False
+    if not state.updates:
+        state.after_cp_step = state.last.moments.harmonics()
+    state.updates.append(update)
+    if abs(update.k) < ILL_CONDITIONED_K:
+        warnings.warn(f"pre-modulation step ill-conditioned: k = 1 − ½⟨sinθ⟩⟨1/sinθ⟩ "
+                      f"= {update.k:.3f}, noise amplified by 1/|k| = {1 / abs(update.k):.0f}",
+                      IllConditionedWarning, stacklevel=3)
+    state.assumed_l += update.delta_l
+    state.assumed_m += update.delta_m
+    # The CP step with the new (L, M) moves Δ̂ by this plane: apply it now,
+    # so that the next pass starts converged.
+    state.offsets = state.offsets + shift
+    state.gauge(state.offsets)
+    state.premodulation_settled = settled
+    return not settled
+
+
+def warn_unconverged(state: CalibrationState) -> None:
+    """A ConvergenceWarning when the last round of passes ran out."""
+    if state.converged:
+        return
+    config = state.config
+    last_change = state.changes[-1] if state.changes else float("nan")
+    warnings.warn(f"no convergence in {config.max_passes} passes: the largest offset change "
+                  f"of the last pass was {last_change:.3g} ns "
+                  f"(tolerance {config.tolerance_ns:g} ns)", ConvergenceWarning, stacklevel=3)
