@@ -66,6 +66,14 @@ def wide_residuals(statistics, used, config):
     The RMS of n residuals is known to ≈ RMS/√(2n); and no detector times to
     better than WIDTH_RESOLUTION_NS, so widths closer than that (rounding
     noise of noiseless simulations) are never outliers.
+
+    >>> from types import SimpleNamespace
+    >>> from eascal.calib.config import CalibrationConfig
+    >>> rms = np.array([1.0, 1.02, 0.98, 1.01, 2.5])        # ns; detector 4 is 2.5× wider
+    >>> count = np.full(5, 1000)
+    >>> stats = SimpleNamespace(sum_wr2=rms ** 2 * count, sum_w=count * 1.0, count=count)
+    >>> wide_residuals(stats, np.ones(5, bool), CalibrationConfig())[0].tolist()
+    [False, False, False, False, True]
     """
     if used.sum() < 3:
         return None

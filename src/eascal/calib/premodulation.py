@@ -37,7 +37,14 @@ class PremodulationUpdate:
 
 def first_harmonic_mismatch(l, m) -> tuple[float, float]:
     """(⟨sinθ⟩⟨cosφ⟩ − ⟨l⟩, ⟨sinθ⟩⟨sinφ⟩ − ⟨m⟩): zero for directions whose
-    azimuth is independent of their zenith (Eq. 9)."""
+    azimuth is independent of their zenith (Eq. 9).
+
+    >>> phi = np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False)   # uniform azimuth
+    >>> sin_theta = np.repeat([0.2, 0.6], 8)
+    >>> l, m = sin_theta * np.cos(np.tile(phi, 2)), sin_theta * np.sin(np.tile(phi, 2))
+    >>> [round(abs(v), 12) for v in first_harmonic_mismatch(l, m)]
+    [0.0, 0.0]
+    """
     l = np.asarray(l, dtype=float)
     return DirectionMoments.of(np.zeros(l.size, np.int8), l, m).mismatch()
 
@@ -66,6 +73,14 @@ def premodulation_step(moments: DirectionMoments) -> PremodulationUpdate:
     makes k, and with it the step and its error, stable from sample to
     sample. δ = RESPONSE_SHIFT = 1e-3 moves ⟨1/sinθ⟩ of cos⁶θ by
     ~7δ/3.44 = 0.2 %.
+
+    See :func:`premodulation_update` for an example.
+
+    >>> from eascal.sim.simulation import simulate_directions
+    >>> l, m, n = simulate_directions(200_000, seed=2)
+    >>> step = premodulation_step(DirectionMoments.of(np.zeros(l.size, np.int8), l, m))
+    >>> round(step.k, 2), round(step.mean_sin_theta, 2)   # Eq. 10-11: 0.262; ⟨sinθ⟩ = 0.4295
+    (0.26, 0.43)
     """
     d_l, d_m = moments.mismatch()
     k_l, k_m = moments.response()
@@ -76,7 +91,19 @@ def premodulation_step(moments: DirectionMoments) -> PremodulationUpdate:
 
 
 def premodulation_update(l, m, shape: str = "flat") -> PremodulationUpdate:
-    """:func:`premodulation_step` of the directions (l, m)."""
+    """:func:`premodulation_step` of the directions (l, m).
+
+    Examples
+    --------
+    Directions of the paper's cos⁶θ sky with a uniform azimuth (k = 0.26,
+    Eq. 10-11); a residual CP shift of 0.003 in l moves the update by −0.003:
+
+    >>> from eascal.sim.simulation import simulate_directions
+    >>> l, m, n = simulate_directions(200_000, seed=2)
+    >>> before, after = premodulation_update(l, m), premodulation_update(l + 0.003, m)
+    >>> round(after.delta_l - before.delta_l, 4), round(before.k, 2)
+    (-0.003, 0.26)
+    """
     l = np.asarray(l, dtype=float)
     return premodulation_step(DirectionMoments.of(np.zeros(l.size, np.int8), l, m, shape))
 
@@ -92,6 +119,16 @@ def mean_cosines_covariance(l, m, response=None, shape: str = "flat") -> np.ndar
     ``response`` = (k_l, k_m). This accounts for the correlation between the
     mean of l and the first harmonic, which a propagation of σ(g1') alone
     (CONVENTIONS §4) ignores.
+
+    For the paper's sky, σ(⟨l⟩) = std(l)/√N with std(l) = √(⟨sin²θ⟩/2) = 1/3
+    (⟨sin²θ⟩ = 2/9); the fixed point of the pre-modulation step costs 1.6×:
+
+    >>> from eascal.sim.simulation import simulate_directions
+    >>> l, m, n = simulate_directions(200_000, seed=2)
+    >>> plain = mean_cosines_covariance(l, m)
+    >>> fixed = mean_cosines_covariance(l, m, response=(0.26, 0.26))
+    >>> round(float(np.sqrt(plain[0, 0] * l.size)), 3), round(float(np.sqrt(fixed[0, 0] / plain[0, 0])), 1)
+    (0.333, 1.6)
     """
     l = np.asarray(l, dtype=float)
     moments = DirectionMoments.of(np.zeros(l.size, np.int8), l, m, shape)
@@ -101,7 +138,13 @@ def mean_cosines_covariance(l, m, response=None, shape: str = "flat") -> np.ndar
 def cp_covariance(moments: DirectionMoments, response=None) -> np.ndarray:
     """Covariance of the CP (a, b) from the sufficient statistics of a pass:
     the sample mean of (l, m), or with ``response`` = (k_l, k_m) the
-    pre-modulation fixed point (:func:`mean_cosines_covariance`)."""
+    pre-modulation fixed point (:func:`mean_cosines_covariance`).
+
+    >>> l, m = np.array([0.1, -0.1, 0.3, -0.3]), np.array([0.2, -0.2, 0.0, 0.0])
+    >>> cov = cp_covariance(DirectionMoments.of(np.zeros(4, np.int8), l, m))
+    >>> (cov * 4).round(3).tolist()   # the sample covariance of (l, m), over N = 4
+    [[0.067, 0.013], [0.013, 0.027]]
+    """
     if response is None:
         return moments.lm_covariance()
     return moments.fixed_point_covariance(response)

@@ -96,7 +96,14 @@ class CalibrationState:
     @classmethod
     def start(cls, source, geometry: ArrayGeometry, config: CalibrationConfig,
               on_update=None) -> "CalibrationState":
-        """The state before the first pass: all detectors used, offsets 0."""
+        """The state before the first pass: all detectors used, offsets 0.
+
+        >>> from eascal import ArrayGeometry, CalibrationConfig
+        >>> state = CalibrationState.start(None, ArrayGeometry.square_grid(2, side=10.0),
+        ...                                CalibrationConfig(premodulation=(0.01, 0.0)))
+        >>> state.used.tolist(), state.offsets.tolist(), (state.assumed_l, state.assumed_m)
+        ([True, True, True, True], [0.0, 0.0, 0.0, 0.0], (0.01, 0.0))
+        """
         nd = geometry.n_detectors
         reference = None
         if config.reference_detector is not None:
@@ -115,18 +122,40 @@ class CalibrationState:
                    width_checked=config.health_sigma is None)
 
     def centred_xy(self) -> tuple[np.ndarray, np.ndarray]:
-        """Detector positions relative to the centroid of the used detectors."""
+        """Detector positions relative to the centroid of the used detectors.
+
+        >>> from eascal import ArrayGeometry, CalibrationConfig
+        >>> state = CalibrationState.start(None, ArrayGeometry.square_grid(2, side=10.0),
+        ...                                CalibrationConfig())
+        >>> state.used[3] = False
+        >>> [v.round(2).tolist() for v in state.centred_xy()]
+        [[-1.67, 3.33, -1.67, 3.33], [-1.67, -1.67, 3.33, 3.33]]
+        """
         xc, yc, _ = self.geometry.centroid(self.used)
         return self.geometry.x - xc, self.geometry.y - yc
 
     def gauge(self, values: np.ndarray) -> None:
         """Fix the unobservable common shift δ0 (in place): the reference
-        detector's offset, or the mean over used detectors, becomes 0."""
+        detector's offset, or the mean over used detectors, becomes 0.
+
+        >>> from eascal import ArrayGeometry, CalibrationConfig
+        >>> state = CalibrationState.start(None, ArrayGeometry.square_grid(2, side=10.0),
+        ...                                CalibrationConfig())
+        >>> offsets = np.array([1.0, 2.0, 3.0, 6.0])
+        >>> state.gauge(offsets); offsets.tolist()
+        [-2.0, -1.0, 0.0, 3.0]
+        """
         ref = self.reference
         values[self.used] -= values[ref] if ref is not None else values[self.used].mean()
 
     def solver_covariance(self):
-        """The 'direct' solver's covariance, if it is for the detectors now used."""
+        """The 'direct' solver's covariance, if it is for the detectors now used.
+
+        >>> from eascal import ArrayGeometry, CalibrationConfig
+        >>> CalibrationState.start(None, ArrayGeometry.square_grid(2, side=10.0),
+        ...                        CalibrationConfig()).solver_covariance() is None
+        True
+        """
         memory = self.solver_memory
         if memory["covariance"] is not None and np.array_equal(memory["used"], self.used):
             return memory["covariance"]

@@ -15,6 +15,35 @@ in the order of docs/conventions.md §3:
 - :func:`premodulation_update_step`: (L, M) from the first harmonic (Sec. 3.2).
 
 A new step is one function here and one line in the driver.
+
+Examples
+--------
+The driver's loop by hand, on 2,000 showers over 3 × 3 detectors with full
+hits (where the residual step is exact after the first CP step):
+
+>>> from eascal import ArrayGeometry, CalibrationConfig, SimulationConfig, simulate
+>>> from eascal.progress import progress_bar
+>>> from eascal.sources import as_source
+>>> geometry = ArrayGeometry.square_grid(3, side=20.0)
+>>> sim = simulate(geometry, SimulationConfig(n_events=2_000, seed=1))
+>>> state = CalibrationState.start(as_source(sim.hits), geometry, CalibrationConfig(min_hits=10))
+>>> state.bar = progress_bar("calibrating", enabled=False)
+>>> run_pass(state); state.passes
+1
+>>> first_pass_health(state), drop_starved(state)      # nothing to exclude
+(False, False)
+>>> check_events(state)
+>>> round(update_offsets(state), 2)                    # the first change, ns
+5.32
+>>> run_pass(state); round(update_offsets(state), 3)
+0.034
+>>> run_pass(state); update_offsets(state) < state.config.tolerance_ns
+True
+>>> release_chi2_cut(state), drop_wide(state)          # no χ² cut, no wide detector
+(False, False)
+>>> offsets_error = state.offsets - sim.true_offsets_ns
+>>> round(float(np.std(offsets_error)), 2)             # against the truth, ns
+0.1
 """
 
 from __future__ import annotations

@@ -18,7 +18,14 @@ from eascal.frame import space_angle
 
 def offset_differences(true_offsets_ns, found_offsets_ns, ok):
     """(true − found over the detectors in ``ok``, both gauged to zero mean;
-    its RMS)."""
+    its RMS).
+
+    A common shift is no error (the gauge):
+
+    >>> diff, rms = offset_differences([1.0, 2.0, 3.0], [0.0, 1.0, 2.5], [True, True, True])
+    >>> diff.round(3).tolist(), round(rms, 3)
+    ([0.167, 0.167, -0.333], 0.236)
+    """
     ok = np.asarray(ok, dtype=bool)
     diff = np.asarray(true_offsets_ns)[ok] - np.asarray(found_offsets_ns)[ok]
     diff = diff - diff.mean()

@@ -33,7 +33,11 @@ _UNITS_NS = {"s": 10**9, "min": 60 * 10**9, "h": 3600 * 10**9, "d": 86400 * 10**
 
 def parse_window(text: str) -> int | None:
     """Window length in ns from ``'1h'``, ``'30min'``, ``'2d'``, ``'600s'``;
-    None for ``'run'`` (one window between split points)."""
+    None for ``'run'`` (one window between split points).
+
+    >>> parse_window("30min") == 30 * 60 * 10**9, parse_window("run")
+    (True, None)
+    """
     if text == "run":
         return None
     match = re.fullmatch(r"\s*(\d+)\s*(s|min|h|d)\s*", text)
@@ -44,7 +48,13 @@ def parse_window(text: str) -> int | None:
 
 def parse_time_ns(text: str) -> int:
     """Absolute time in int64 ns since the Unix epoch from an integer or an
-    ISO 8601 time (UTC unless it says otherwise), exactly (no float64)."""
+    ISO 8601 time (UTC unless it says otherwise), exactly (no float64).
+
+    >>> parse_time_ns("2026-01-01T00:00:00.000000001Z")
+    1767225600000000001
+    >>> parse_time_ns("1767225600000000001")
+    1767225600000000001
+    """
     text = text.strip()
     if re.fullmatch(r"-?\d+", text):
         return int(text)
@@ -64,7 +74,11 @@ def parse_time_ns(text: str) -> int:
 
 
 def format_time_ns(t_ns: int) -> str:
-    """ISO 8601 UTC of an int64 ns time (to the second)."""
+    """ISO 8601 UTC of an int64 ns time (to the second).
+
+    >>> format_time_ns(1767225600999999999)
+    '2026-01-01T00:00:00Z'
+    """
     return datetime.fromtimestamp(int(t_ns) // 10**9, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
@@ -81,6 +95,9 @@ class WindowConfig:
     jump_sigma : float
         A change between consecutive windows larger than this many standard
         errors is a jump.
+
+    >>> WindowConfig(length_ns=parse_window("1h"), split_at_ns=(30, 10)).split_at_ns
+    (10, 30)
     """
 
     length_ns: int | None = None
@@ -97,7 +114,11 @@ class WindowConfig:
 
 def window_edges(timestamps_ns: np.ndarray, config: WindowConfig) -> np.ndarray:
     """Edges (int64 ns) of the windows that cover the timestamps: multiples of
-    the length (UTC-aligned) and the split points, clipped to the data."""
+    the length (UTC-aligned) and the split points, clipped to the data.
+
+    >>> window_edges(np.array([5, 12, 27]), WindowConfig(length_ns=10, split_at_ns=(15,))).tolist()
+    [5, 10, 15, 20, 28]
+    """
     t0, t1 = int(timestamps_ns.min()), int(timestamps_ns.max()) + 1
     edges = {t0, t1}
     edges.update(t for t in config.split_at_ns if t0 < t < t1)
@@ -171,6 +192,14 @@ def find_jumps(offsets, sigma, detector_id, edges_ns, split_at_ns, jump_sigma,
     over the detectors they share; without it (a reference detector, whose
     offset is 0 in every window) they are compared as they are, and the
     reference itself (σ = 0) is never a jump.
+
+    Detector 3 moves by 1 ns between two windows, with errors of 0.1 ns:
+
+    >>> offsets = np.array([[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    >>> sigma = np.full((2, 4), 0.1)
+    >>> jumps = find_jumps(offsets, sigma, np.arange(4), np.array([0, 10, 20]), (), 5.0)
+    >>> [(j["detector_id"], j["window"], round(j["delta_ns"], 3)) for j in jumps]
+    [(3, 1, 0.75)]
     """
     jumps = []
     splits = set(split_at_ns)
