@@ -88,7 +88,7 @@ def worker(directory: str, chunk_hits: int, prefetch: int) -> dict:
     sys.path.insert(0, str(BENCH_DIR))
     from measure import memory_status, reset_peak_rss
 
-    from eascal.calib.calibration import CalibrationConfig, calibrate
+    from eascal.calib import calibrate, CalibrationConfig
     from eascal.sim.scenarios import paper_config, paper_geometry
     from eascal.sim.simulation import simulate
     from eascal.sources import ParquetSource

@@ -18,7 +18,7 @@ import json
 import sys
 import time
 
-from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.calib import calibrate, CalibrationConfig
 from eascal.io import read_hits
 from eascal.sim.scenarios import paper_config, paper_geometry
 from eascal.sim.simulation import simulate

@@ -33,7 +33,7 @@ import pyarrow
 
 import eascal
 from eascal import reference
-from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.calib import calibrate, CalibrationConfig
 from eascal.reco.passes import calibration_pass
 from eascal.io import write_hits, write_json
 from eascal.kernels import simulate as simulate_kernels

@@ -248,7 +248,7 @@ def _dask_warm(client) -> None:
     """Load eascal and its kernels in every cluster worker (a tiny in-memory
     calibration), as this process did: the timed call then excludes them."""
     def warm():
-        from eascal.calib.calibration import CalibrationConfig, calibrate
+        from eascal.calib import calibrate, CalibrationConfig
         from eascal.sim.scenarios import paper_config, paper_geometry
         from eascal.sim.simulation import simulate
 
@@ -274,7 +274,7 @@ def worker(spec: dict) -> list[dict]:
 
     import numba
 
-    from eascal.calib.calibration import CalibrationConfig, calibrate
+    from eascal.calib import calibrate, CalibrationConfig
     from eascal.sim.simulation import simulate
 
     geometry = _geometry(spec)
@@ -584,7 +584,7 @@ def km2a_worker(spec: dict) -> dict:
     calibration per solver, each with its history of offsets."""
     from eascal import io  # noqa: F401 - same imports as a user
     from eascal.arrays import km2a_like
-    from eascal.calib.calibration import CalibrationConfig, calibrate
+    from eascal.calib import calibrate, CalibrationConfig
     from eascal.hits import Hits
     from eascal.sim.simulation import ShowerRealism, SimulationConfig, simulate
 
