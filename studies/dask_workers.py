@@ -73,7 +73,7 @@ def true_offsets(n_detectors: int) -> np.ndarray:
     sys.path.insert(0, str(BENCH_DIR))
     from out_of_core import SEED
 
-    from eascal.simulation import draw_offsets
+    from eascal.sim.simulation import draw_offsets
 
     return draw_offsets(n_detectors, 3.0, "gaussian", SEED)
 

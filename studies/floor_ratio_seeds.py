@@ -22,10 +22,10 @@ import time
 
 import numpy as np
 
-from eascal.calibration import CalibrationConfig, calibrate
-from eascal.scenarios import paper_config, paper_geometry
-from eascal.simulation import simulate
-from eascal.truth import offset_differences
+from eascal.calib import calibrate, CalibrationConfig
+from eascal.sim.scenarios import paper_config, paper_geometry
+from eascal.sim.simulation import simulate
+from eascal.calib.truth import offset_differences
 
 
 def main(argv=None) -> int:

@@ -23,11 +23,11 @@ import time
 
 import numpy as np
 
-from eascal import geomagnetic as gm
-from eascal.calibration import CalibrationConfig, calibrate
+from eascal.physics import geomagnetic as gm
+from eascal.calib import calibrate, CalibrationConfig
 from eascal.geometry import ArrayGeometry
-from eascal.simulation import SimulationConfig, simulate
-from eascal.truth import offset_differences
+from eascal.sim.simulation import SimulationConfig, simulate
+from eascal.calib.truth import offset_differences
 
 SHAPES = ("flat", "sincos")
 

@@ -28,9 +28,9 @@ import time
 
 import numpy as np
 
-from eascal.calibration import CalibrationConfig, calibrate
-from eascal.scenarios import paper_config, paper_geometry
-from eascal.simulation import simulate
+from eascal.calib import calibrate, CalibrationConfig
+from eascal.sim.scenarios import paper_config, paper_geometry
+from eascal.sim.simulation import simulate
 
 
 def main(argv=None) -> int:

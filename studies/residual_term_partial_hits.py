@@ -32,9 +32,9 @@ import time
 
 import numpy as np
 
-from eascal.calibration import CalibrationConfig, calibrate
+from eascal.calib import calibrate, CalibrationConfig
 from eascal.geometry import ArrayGeometry
-from eascal.simulation import SimulationConfig, simulate
+from eascal.sim.simulation import SimulationConfig, simulate
 
 HIT_PROBABILITY = 0.3
 # As tests/test_floor.py: one set of offsets for every run, seeds 13000 + run.
