@@ -13,6 +13,8 @@ describe the arrival, not the propagation, direction).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 #: Speed of light in vacuum, metres per nanosecond.
@@ -66,6 +68,47 @@ def angles_from_cosines(l, m):
     s = np.sqrt(l * l + m * m)
     theta = np.arcsin(np.minimum(s, 1.0))
     return theta, wrap_azimuth(np.arctan2(m, l))
+
+
+def cp_angle_errors(a, b, sigma_a, sigma_b) -> tuple[float, float]:
+    """σ(θ0) and σ(φ0) (rad) of the Characteristic Plane from σ(a), σ(b).
+
+    The CP angles are those of :func:`angles_from_cosines` for the CP's
+    direction cosines, θ0 = arcsin √(a² + b²) and φ0 = atan2(b, a) (Eq. 4); their
+    errors are propagated linearly, neglecting the a–b covariance (small for a
+    near-uniform azimuth: the covariance of the mean cosines is
+    ∝ ⟨sin²θ sinφ cosφ⟩).
+
+    Parameters
+    ----------
+    a, b : float
+        The CP's direction cosines.
+    sigma_a, sigma_b : float
+        Their standard errors.
+
+    Returns
+    -------
+    sigma_theta0, sigma_phi0 : float
+        NaN where the propagation is undefined: an input that is not finite,
+        a = b = 0 (no azimuth) or a² + b² ≥ 1 (dθ0/d√(a² + b²) infinite).
+
+    References
+    ----------
+    He et al., Astropart. Phys. 27 (2007) 528, Eq. 4.
+
+    Examples
+    --------
+    >>> cp_angle_errors(3e-3, 4e-3, 1e-4, 1e-4)  # σ(φ0) = σ/√(a² + b²)
+    (0.0001000012..., 0.02)
+    """
+    if not all(math.isfinite(v) for v in (a, b, sigma_a, sigma_b)):
+        return math.nan, math.nan
+    s = math.hypot(a, b)
+    if s == 0 or s >= 1:
+        return math.nan, math.nan
+    sigma_s = math.sqrt((a * sigma_a) ** 2 + (b * sigma_b) ** 2) / s
+    return (sigma_s / math.sqrt(1 - s * s),
+            math.sqrt((b * sigma_a) ** 2 + (a * sigma_b) ** 2) / (s * s))
 
 
 def space_angle(l1, m1, n1, l2, m2, n2):

@@ -292,7 +292,7 @@ def rayleigh_probability(amplitude, n_events):
 def _harmonic_terms(amplitudes, phases, orders):
     g = np.atleast_1d(np.asarray(amplitudes, dtype=float))
     ph = np.atleast_1d(np.asarray(phases, dtype=float))
-    if g.ndim != 1 or g.shape != ph.shape or g.size == 0:
+    if g.ndim != 1 or g.shape != ph.shape:
         raise InputError("harmonics need one phase per amplitude")
     if not (np.all(np.isfinite(g)) and np.all(np.isfinite(ph))):
         raise InputError("harmonic amplitudes and phases must be finite")
@@ -322,12 +322,12 @@ def _cdf_unchecked(phi, g, ph, n):
 def _check_non_negative(g, ph, n):
     # 64 points per period of the highest harmonic resolve its minima to
     # ~0.1 % of its amplitude.
-    grid = np.linspace(0.0, TWO_PI, 64 * int(n.max()) + 512, endpoint=False)
+    grid = np.linspace(0.0, TWO_PI, 64 * int(n.max(initial=0)) + 512, endpoint=False)
     if np.min(_pdf_unchecked(grid, g, ph, n)) < -1e-12:
         raise InputError("these harmonic amplitudes make the azimuth density negative")
 
 
-def harmonic_pdf(phi, amplitudes, phases, orders=None):
+def harmonic_pdf(phi, amplitudes=(), phases=(), orders=None, *, harmonics=None, check=True):
     """Azimuth density of Eq. 8: 1/2π [1 + Σ g_n cos(nφ + φ_n)].
 
     Parameters
@@ -335,9 +335,14 @@ def harmonic_pdf(phi, amplitudes, phases, orders=None):
     phi : float or array_like
         Azimuths (rad); the density is 2π-periodic.
     amplitudes, phases : sequence of float
-        g_n and φ_n (rad).
+        g_n and φ_n (rad); none at all gives the uniform 1/2π.
     orders : sequence of int, optional
         The order n of each amplitude; default 1, 2, …, len(amplitudes).
+    harmonics : sequence, optional
+        Instead of the three above: (n, g_n, φ_n) triples, or dicts with ``order``,
+        ``amplitude``, ``phase`` (:meth:`HarmonicEstimate.to_dict`, the summary JSON).
+    check : bool, optional
+        Raise if the density dips below 0 (default); truncated estimates may dip.
 
     Returns
     -------
@@ -347,10 +352,23 @@ def harmonic_pdf(phi, amplitudes, phases, orders=None):
     Raises
     ------
     eascal.InputError
-        If the density is negative somewhere on a fine grid of [0, 2π).
+        If ``check`` and the density is negative on a fine grid of [0, 2π), a
+        term is not finite, or the harmonics are given both ways.
+
+    Examples
+    --------
+    >>> 2 * math.pi * harmonic_pdf(0.0, harmonics=[(1, 0.5, 0.0), (2, 0.1, math.pi)])
+    1.4
     """
+    if harmonics is not None:
+        if np.size(amplitudes) or np.size(phases) or orders is not None:
+            raise InputError("give the harmonics or their amplitudes and phases, not both")
+        terms = [(h["order"], h["amplitude"], h["phase"]) if isinstance(h, dict) else tuple(h)
+                 for h in harmonics]
+        orders, amplitudes, phases = [list(t) for t in zip(*terms)] if terms else (None, (), ())
     g, ph, n = _harmonic_terms(amplitudes, phases, orders)
-    _check_non_negative(g, ph, n)
+    if check:
+        _check_non_negative(g, ph, n)
     out = _pdf_unchecked(phi, g, ph, n)
     return out if out.ndim else float(out)
 
