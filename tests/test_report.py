@@ -31,10 +31,11 @@ import numpy as np
 import pytest
 
 from eascal import InputError, __version__, io
-from eascal import report
 from eascal.calib.calibration import CalibrationConfig, calibrate
-from eascal.frame import space_angle
-from eascal.report import harmonic_model, load_summary, render_report, write_report
+from eascal.frame import cp_angle_errors, space_angle
+from eascal.physics.harmonics import harmonic_pdf
+from eascal.report import formatting, load_summary, render_report, write_report
+from eascal.report import html as report_html
 from eascal.sim.simulation import SimulationConfig, harmonic_density, simulate, simulate_directions
 
 EVIL = "<script>alert(\"x\")</script> & 'quoted' </td></table>"
@@ -365,25 +366,41 @@ def test_page_is_self_contained_and_well_formed(full_summary):
 
 
 # ================================================================ physics
-def test_harmonic_model_is_eq8_as_the_simulation_draws_it():
-    """Against the simulator's own density (an independent implementation)."""
+def test_harmonic_pdf_of_summary_dicts_is_eq8_as_the_simulation_draws_it():
+    """The report draws Eq. 8 with harmonic_pdf from the summary's dicts:
+    against the simulator's own density (an independent implementation)."""
     harmonics = ((1, 0.05, 0.3), (2, 0.02, 1.2), (3, 0.01, -2.0))
     phi = np.linspace(0.0, 2 * np.pi, 1001)
     as_dicts = [{"order": n, "amplitude": g, "phase": p} for n, g, p in harmonics]
-    np.testing.assert_allclose(harmonic_model(phi, as_dicts) * 2 * np.pi,
+    np.testing.assert_allclose(harmonic_pdf(phi, harmonics=as_dicts) * 2 * np.pi,
                                harmonic_density(phi, harmonics), rtol=1e-14)
+    assert np.array_equal(harmonic_pdf(phi, harmonics=as_dicts), harmonic_pdf(phi, harmonics=harmonics))
     # A density: on a uniform grid over one period the rectangle rule is exact
     # for cosines of order below the number of points, so the integral is 1.
     step = phi[1] - phi[0]
-    assert harmonic_model(phi[:-1], as_dicts).sum() * step == pytest.approx(1.0, abs=1e-12)
+    assert harmonic_pdf(phi[:-1], harmonics=as_dicts).sum() * step == pytest.approx(1.0, abs=1e-12)
+    # No harmonic at all is the uniform density (the report's empty stage).
+    assert harmonic_pdf(0.3, harmonics=[]) == 1 / (2 * np.pi)
+
+
+def test_harmonic_pdf_draws_estimates_whose_series_dips_below_zero():
+    """Truncated estimates of a peaked azimuth law can dip below 0: the
+    report draws them (check=False); the default still refuses them."""
+    peaked = [(1, 1.6, 0.0), (2, 0.9, 0.0)]
+    assert 2 * np.pi * harmonic_pdf(np.pi, harmonics=peaked, check=False) == pytest.approx(1 - 1.6 + 0.9)
+    with pytest.raises(InputError, match="negative"):
+        harmonic_pdf(np.pi, harmonics=peaked)
+    with pytest.raises(InputError, match="not both"):
+        harmonic_pdf(np.pi, [0.1], [0.0], harmonics=peaked)
 
 
 def binned_chi2(counts, edges, harmonics):
-    """χ² of histogram counts against N ∫ f dφ over each bin, f = harmonic_model
-    (the integral by the midpoint rule on 32 sub-bins)."""
+    """χ² of histogram counts against N ∫ f dφ over each bin, f = Eq. 8 as the
+    report draws it (the integral by the midpoint rule on 32 sub-bins)."""
     fine = np.linspace(edges[:-1], edges[1:], 33)
     mid, width = 0.5 * (fine[1:] + fine[:-1]), np.diff(fine, axis=0)
-    expected = counts.sum() * np.sum(harmonic_model(mid, harmonics) * width, axis=0)
+    expected = counts.sum() * np.sum(harmonic_pdf(mid, harmonics=harmonics, check=False) * width,
+                                     axis=0)
     return float(np.sum((counts - expected) ** 2 / expected))
 
 
@@ -420,15 +437,25 @@ def test_cp_angle_errors_agree_with_monte_carlo():
     """Linear propagation against the spread of θ0, φ0 over 400 000 draws of
     (a, b) (relative precision 1/√(2·4e5) ≈ 0.1 %); σ/s = 0.025 keeps the
     non-linear terms below ~0.1 %."""
-    cp = {"a": 3.97e-3, "b": 7.34e-3, "sigma_a": 2e-4, "sigma_b": 1.5e-4}
-    s_theta, s_phi = report.cp_angle_errors(cp)
+    a0, b0, sigma_a, sigma_b = 3.97e-3, 7.34e-3, 2e-4, 1.5e-4
+    s_theta, s_phi = cp_angle_errors(a0, b0, sigma_a, sigma_b)
     rng = np.random.default_rng(1)
-    a = rng.normal(cp["a"], cp["sigma_a"], 400_000)
-    b = rng.normal(cp["b"], cp["sigma_b"], 400_000)
+    a = rng.normal(a0, sigma_a, 400_000)
+    b = rng.normal(b0, sigma_b, 400_000)
     assert np.std(np.arcsin(np.hypot(a, b))) == pytest.approx(s_theta, rel=0.01)
     assert np.std(np.arctan2(b, a)) == pytest.approx(s_phi, rel=0.01)
-    # The summary's own errors win when it has them.
-    assert report.cp_angle_errors(dict(cp, sigma_theta0_rad=1.0, sigma_phi0_rad=2.0)) == (1.0, 2.0)
+    # Undefined without an azimuth (a = b = 0) or without an error.
+    assert all(math.isnan(v) for v in cp_angle_errors(0.0, 0.0, 1e-4, 1e-4))
+    assert all(math.isnan(v) for v in cp_angle_errors(a0, b0, math.nan, sigma_b))
+
+
+def test_headline_shows_the_summarys_own_cp_errors_when_it_has_them(summary):
+    """σ(θ0) = 1 mrad, σ(φ0) = 0.2 rad in the summary win over the propagation."""
+    cp = summary["characteristic_plane"]
+    cp["sigma_theta0_rad"], cp["sigma_phi0_rad"] = 1e-3, 0.2
+    page = render_report(summary, generated_at=GENERATED)
+    assert f"θ<sub>0</sub> = {cp['theta0_rad'] * 1e3:.1f} ± 1.0\u2009mrad" in page
+    assert f"{cp['phi0_rad']:.2f} ± 0.20\u2009rad" in page
 
 
 @pytest.mark.parametrize("value, sigma, unit, text", [
@@ -439,7 +466,7 @@ def test_cp_angle_errors_agree_with_monte_carlo():
     (None, 0.1, "", '<span class="na">—</span>'),
 ])
 def test_value_with_error_keeps_two_digits_of_the_error(value, sigma, unit, text):
-    assert report._pm(value, sigma, unit) == text
+    assert formatting.with_error(value, sigma, unit) == text
 
 
 # ================================================================ writing
@@ -458,7 +485,7 @@ def test_write_report_leaves_no_partial_file_when_rendering_raises(full_summary,
     def broken(*args):
         raise RuntimeError("a figure failed")
 
-    monkeypatch.setattr(report, "_windows_figure", broken)
+    monkeypatch.setattr(report_html, "windows_figure", broken)
     with pytest.raises(RuntimeError, match="a figure failed"):
         write_report(full_summary, path)
     assert path.read_text() == "the previous report"
@@ -467,7 +494,7 @@ def test_write_report_leaves_no_partial_file_when_rendering_raises(full_summary,
 
 def test_write_report_to_a_missing_directory_fails_before_rendering(full_summary, tmp_path,
                                                                     monkeypatch):
-    monkeypatch.setattr(report, "render_report", lambda *a, **k: pytest.fail("rendered"))
+    monkeypatch.setattr(report_html, "render_report", lambda *a, **k: pytest.fail("rendered"))
     with pytest.raises(InputError, match="does not exist"):
         write_report(full_summary, tmp_path / "no" / "report.html")
 

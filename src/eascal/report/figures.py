@@ -1,0 +1,387 @@
+"""The figures of the report, each an HTML ``<figure>`` with its PNG embedded.
+
+- :func:`offset_maps`: the offsets and the residual RMS on the array layout.
+- :func:`offset_errorbars`: the offset of each detector with its error.
+- :func:`azimuth_figure`: the azimuth histograms before and after, with the
+  harmonic model of Eq. 8 (:func:`eascal.physics.harmonics.harmonic_pdf`).
+- :func:`space_angle_figure`: the direction error against the simulated truth.
+- :func:`windows_figure`: the offsets per time window, the jumps in colour.
+
+Draw them inside :func:`report_style` (the Agg backend and the page's
+matplotlib style); matplotlib is imported only then. Each figure is closed
+once it is encoded.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+
+import numpy as np
+
+from eascal.physics.harmonics import harmonic_pdf
+from eascal.report.formatting import escape, is_finite, mpl_text, probability_text, time_unit, utc_text
+from eascal.report.plotting import figure
+from eascal.report.schema import Detectors, float_array
+
+__all__ = ["REPORT_RC", "azimuth_figure", "offset_errorbars", "offset_maps", "report_style",
+           "space_angle_figure", "windows_figure"]
+
+#: matplotlib settings of the report's figures (:func:`report_style`).
+REPORT_RC = {"font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "legend.fontsize": 8.5,
+             "axes.spines.top": False, "axes.spines.right": False, "axes.grid": True,
+             "grid.alpha": 0.3, "grid.linewidth": 0.6, "figure.facecolor": "white",
+             "savefig.facecolor": "white"}
+
+_N_HIGHLIGHT = 10  # detectors with the largest jumps drawn in colour
+_DPI = 110
+
+
+def report_style():
+    """The context to draw the report's figures in: Agg backend, :data:`REPORT_RC`.
+
+    Examples
+    --------
+    >>> import matplotlib
+    >>> with report_style():
+    ...     matplotlib.rcParams["axes.titlesize"]
+    11.0
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    return matplotlib.rc_context(REPORT_RC)
+
+
+def _png(fig) -> tuple[str, int, int]:
+    """The figure as base64 PNG and its pixel size; closes it."""
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, format="png", dpi=_DPI)
+    finally:
+        plt.close(fig)
+    data = buffer.getvalue()
+    width, height = (int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big"))
+    return base64.b64encode(data).decode("ascii"), width, height
+
+
+def _figure_html(fig, alt: str, caption: str) -> str:
+    data, width, height = _png(fig)
+    return (f'<figure><img src="data:image/png;base64,{data}" width="{width}" height="{height}" '
+            f'alt="{escape(alt)}"><figcaption>{caption}</figcaption></figure>')
+
+
+def _marker_size(n: int) -> float:
+    """Marker area (pt²) that keeps the detectors of a regular array of ``n``
+    apart on a ~4 in map."""
+    return float(np.clip(9000.0 / max(n, 1), 6.0, 260.0))
+
+
+def _array_map(ax, det: Detectors, values, cmap, label, symmetric: bool, fig):
+    import matplotlib.colors as mcolors
+
+    good = ~det.excluded & np.isfinite(values)
+    size = _marker_size(det.n)
+    if good.any():
+        v = values[good]
+        if symmetric:
+            vmax = float(np.max(np.abs(v))) or 1.0
+            norm = mcolors.Normalize(-vmax, vmax)
+        else:
+            lo, hi = float(v.min()), float(v.max())
+            norm = mcolors.Normalize(lo, hi if hi > lo else lo + 1.0)
+    else:
+        norm = mcolors.Normalize(-1.0, 1.0)
+    sc = ax.scatter(det.x[good], det.y[good], c=values[good], cmap=cmap, norm=norm, s=size,
+                    marker="s" if det.n <= 400 else "o", edgecolors="0.3", linewidths=0.4)
+    bad = det.excluded
+    if bad.any():
+        ax.scatter(det.x[bad], det.y[bad], marker="x", s=size * 0.6, color="0.55", linewidths=1.5,
+                   label=f"excluded or not calibrated ({int(bad.sum())})")
+        ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.13), frameon=False)
+    fig.colorbar(sc, ax=ax, label=label, shrink=0.9)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m, East)")
+    ax.set_ylabel("y (m, North)")
+    ax.grid(False)
+
+
+def offset_maps(det: Detectors) -> str:
+    """The offsets and the residual RMS of each detector at its position.
+
+    Parameters
+    ----------
+    det : Detectors
+
+    Returns
+    -------
+    str
+        An HTML ``<figure>`` with the PNG embedded and its caption.
+
+    Examples
+    --------
+    >>> det = Detectors({"detectors": {"detector_id": [1, 2, 3], "x": [0, 10, 0],
+    ...                                "y": [0, 0, 10], "offset_ns": [-1.0, 0.5, None]}})
+    >>> page = offset_maps(det)
+    >>> page.startswith('<figure><img src="data:image/png;base64,'), "Grey crosses: 1" in page
+    (True, True)
+    """
+    fig, (ax1, ax2) = figure(2, width=5.6, height=4.6)
+    _array_map(ax1, det, det.offset, "RdBu_r", "offset Δ (ns)", True, fig)
+    ax1.set_title("time offsets on the array")
+    _array_map(ax2, det, det.rms, "viridis", "residual RMS (ns)", False, fig)
+    ax2.set_title("RMS of the time residuals, last pass")
+    n_bad = int(det.excluded.sum())
+    caption = ("Left: the offset found for each detector (subtract it from the measured times), "
+               "at its position; the colour scale is symmetric about 0. Right: the RMS of each "
+               "detector's time residuals in the last pass.")
+    if n_bad:
+        caption += f" Grey crosses: {n_bad} detector(s) excluded or not calibrated."
+    return _figure_html(fig, "map of the detector offsets and residual RMS", caption)
+
+
+def offset_errorbars(det: Detectors) -> str:
+    """The offset of each detector with its statistical error, by detector id.
+
+    Parameters
+    ----------
+    det : Detectors
+
+    Returns
+    -------
+    str
+        An HTML ``<figure>``.
+
+    Examples
+    --------
+    >>> det = Detectors({"detectors": {"detector_id": [1, 2], "x": [0, 10], "y": [0, 0],
+    ...                                "offset_ns": [-0.5, 0.5], "sigma_ns": [0.1, 0.1]}})
+    >>> offset_errorbars(det).count("<img ")
+    1
+    """
+    fig, (ax,) = figure(1, width=11.2, height=3.8)
+    good = ~det.excluded & np.isfinite(det.offset)
+    x = det.position
+    ax.errorbar(x[good], det.offset[good], yerr=np.where(np.isfinite(det.sigma[good]), det.sigma[good], 0),
+                fmt="o", ms=3.2, lw=0.9, capsize=1.5, color="C0", label="offset ± σ (statistical)")
+    ax.axhline(0.0, color="0.4", lw=0.8)
+    bad = det.excluded
+    if bad.any():
+        ax.plot(x[bad], np.zeros(int(bad.sum())), "x", color="0.55", ms=6, mew=1.5,
+                label="excluded or not calibrated")
+    ax.set_xlabel(det.position_label)
+    ax.set_ylabel("offset Δ (ns)")
+    ax.set_title("offset of each detector with its statistical error")
+    ax.legend(loc="best")
+    caption = ("The offsets with their total statistical errors σ (CP, residual and, with "
+               "pre-modulation 'auto', the pre-modulation terms added in quadrature). The "
+               "common shift is unobservable: the gauge fixes the mean (or a reference detector) to 0.")
+    return _figure_html(fig, "offsets with error bars per detector", caption)
+
+
+def _harmonic_label(harmonics) -> str:
+    if not harmonics:
+        return "harmonic model"
+    orders = ", ".join(str(h["order"]) for h in harmonics)
+    first = next((h for h in harmonics if h["order"] == 1), None)
+    text = f"model (Eq. 8), n = {orders}"
+    if first is not None:
+        g = first["amplitude"]
+        sg = first.get("sigma_amplitude")
+        g_text = f"{g:.4f}" + (f" ± {sg:.4f}" if is_finite(sg) else "")
+        text += f"\ng1 = {g_text}, P_Rayleigh = {probability_text(first.get('rayleigh_probability'))}"
+    return text
+
+
+def _model(phi, harmonics) -> np.ndarray:
+    """2π f(φ) of Eq. 8 with a summary's harmonics, 1 for a uniform azimuth."""
+    # A harmonic without an estimate (null in the JSON) is left out of the
+    # curve; the series of estimates is drawn as it is, even where it dips below 0.
+    known = [h for h in harmonics if is_finite(h["amplitude"]) and is_finite(h["phase"])]
+    return harmonic_pdf(phi, harmonics=known, check=False) * 2 * np.pi
+
+
+def azimuth_figure(summary: dict) -> str:
+    """The azimuth histograms before and after calibration with the model of Eq. 8.
+
+    Parameters
+    ----------
+    summary : dict
+        A checked summary with ``azimuth_histograms``; the curves are drawn
+        from ``harmonics_before``, ``harmonics_after`` and, when present,
+        ``harmonics_after_cp_step``.
+
+    Returns
+    -------
+    str
+        An HTML ``<figure>``.
+
+    Examples
+    --------
+    >>> hist = {"edges_rad": np.linspace(0, 2 * np.pi, 5).tolist(),
+    ...         "before": [30, 20, 10, 20], "after": [20, 21, 19, 20]}
+    >>> h1 = {"order": 1, "amplitude": 0.4, "phase": -0.8, "rayleigh_probability": 1e-3}
+    >>> azimuth_figure({"azimuth_histograms": hist, "harmonics_before": [h1],
+    ...                 "harmonics_after": []}).count("<img ")
+    1
+    """
+    hist = summary["azimuth_histograms"]
+    edges = float_array(hist["edges_rad"], "edges_rad")
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    width = np.diff(edges)
+    grid = np.linspace(edges[0], edges[-1], 721)
+    fig, axes = figure(2, width=5.6, height=4.3)
+    stages = (("before", "harmonics_before", "before calibration (first pass)"),
+              ("after", "harmonics_after", "after calibration (last pass)"))
+    lows, highs = [], []
+    for ax, (key, hkey, title) in zip(axes, stages):
+        counts = float_array(hist[key], key)
+        total = float(np.nansum(counts))
+        norm = 2 * np.pi / (max(total, 1.0) * width)
+        ax.errorbar(np.degrees(centres), counts * norm, yerr=np.sqrt(np.maximum(counts, 1)) * norm,
+                    fmt=".", ms=3.5, lw=0.8, color="k", label=f"data, N = {total:,.0f}")
+        ax.plot(np.degrees(grid), _model(grid, summary[hkey]), color="C3", lw=1.6,
+                label=_harmonic_label(summary[hkey]))
+        if key == "after" and summary.get("harmonics_after_cp_step"):
+            ax.plot(np.degrees(grid), _model(grid, summary["harmonics_after_cp_step"]),
+                    "--", color="C0", lw=1.1,
+                    label=_harmonic_label(summary["harmonics_after_cp_step"]).replace(
+                        "model (Eq. 8)", "model after the first CP step (L = M = 0)"))
+        ax.axhline(1.0, color="0.5", lw=0.7, ls=":")
+        ax.set_xlabel("reconstructed azimuth φ (deg, from East towards North)")
+        ax.set_ylabel("2π · dN / (N dφ)")
+        ax.set_xlim(np.degrees(edges[0]), np.degrees(edges[-1]))
+        ax.set_xticks(range(0, 361, 60))
+        ax.set_title(title)
+        lo, hi = ax.get_ylim()
+        lows.append(lo)
+        highs.append(hi)
+    lo, hi = min(lows), max(highs)
+    for ax in axes:
+        ax.set_ylim(lo, hi + 0.45 * (hi - lo))  # room for the legend above the data
+        ax.legend(loc="upper right")
+    caption = ("Azimuth distributions of the reconstructed showers, normalised so that a uniform "
+               "distribution is 1, with Poisson errors. The curves are the harmonic model "
+               "f(φ) = 1/2π [1 + Σ g<sub>n</sub> cos(nφ + φ<sub>n</sub>)] (Eq. 8) with the "
+               "unbinned amplitudes and phases of the summary; P<sub>Rayleigh</sub> is the chance "
+               "that an isotropic sample shows an amplitude ≥ g<sub>1</sub>.")
+    return _figure_html(fig, "azimuth distributions before and after calibration", caption)
+
+
+def space_angle_figure(truth: dict) -> str:
+    """Histograms of the space angle between true and reconstructed directions.
+
+    Parameters
+    ----------
+    truth : dict
+        The ``truth`` section of a checked summary (``space_angle_deg`` with
+        ``edges``, ``before`` and ``after``).
+
+    Returns
+    -------
+    str
+        An HTML ``<figure>``.
+
+    Examples
+    --------
+    >>> space = {"edges": [0.0, 0.5, 1.0], "before": [5, 9], "after": [12, 2]}
+    >>> space_angle_figure({"space_angle_deg": space}).count("<img ")
+    1
+    """
+    space = truth["space_angle_deg"]
+    edges = float_array(space["edges"], "edges")
+    fig, (ax,) = figure(1, width=7.0, height=4.0)
+    for key, colour, label in (("before", "C3", "before calibration"),
+                               ("after", "C0", "after calibration")):
+        counts = float_array(space[key], key)
+        centres = 0.5 * (edges[1:] + edges[:-1])
+        mean = float(np.nansum(counts * centres) / max(np.nansum(counts), 1.0))
+        ax.stairs(np.nan_to_num(counts), edges, color=colour, lw=1.6,
+                  label=f"{label} (mean ≈ {mean:.3g}°)")
+    ax.set_xlabel("space angle between true and reconstructed direction (deg)")
+    ax.set_ylabel("showers per bin")
+    ax.set_xlim(edges[0], edges[-1])
+    ax.set_title("direction error against the simulated truth")
+    ax.legend(loc="upper right")
+    caption = ("Histograms of the angle between the true and the reconstructed arrival direction, "
+               "with the uncalibrated times and with the offsets found (means from the bin centres).")
+    return _figure_html(fig, "space-angle histograms before and after calibration", caption)
+
+
+def _jump_ranking(windows: dict) -> list:
+    """Detector ids of the jumps, the most significant first (|Δ| where no significance)."""
+    best: dict = {}
+    for jump in windows.get("jumps") or []:
+        score = jump.get("significance")
+        score = abs(score) if is_finite(score) else abs(jump["delta_ns"]) if is_finite(jump["delta_ns"]) else 0.0
+        key = jump["detector_id"]
+        best[key] = max(best.get(key, 0.0), score)
+    return sorted(best, key=lambda k: -best[k])
+
+
+def windows_figure(windows: dict, det: Detectors) -> str:
+    """The offset of every detector in each time window; the detectors with
+    the most significant jumps in colour, with their errors.
+
+    Parameters
+    ----------
+    windows : dict
+        The ``windows`` section of a checked summary.
+    det : Detectors
+        The detectors of the same summary (the columns of ``offsets_ns``).
+
+    Returns
+    -------
+    str
+        An HTML ``<figure>``.
+
+    Examples
+    --------
+    >>> det = Detectors({"detectors": {"detector_id": [1, 2], "x": [0, 10], "y": [0, 0],
+    ...                                "offset_ns": [-0.5, 0.5]}})
+    >>> windows = {"start_ns": [0, 3_600_000_000_000], "offsets_ns": [[-0.5, 0.5], [-1.5, 1.5]],
+    ...            "jumps": [{"detector_id": 2, "window": 1, "delta_ns": 1.0}]}
+    >>> "the 1 detector(s) with the most significant jumps" in windows_figure(windows, det)
+    True
+    """
+    start = float_array(windows["start_ns"], "start_ns")
+    stop = float_array(windows["stop_ns"], "stop_ns") if "stop_ns" in windows else start
+    mid = 0.5 * (start + stop)
+    t0 = float(np.nanmin(start))
+    unit, scale = time_unit(float(np.nanmax(stop) - t0))
+    t = (mid - t0) / scale
+    offsets = np.array([float_array(r, "offsets_ns") for r in windows["offsets_ns"]]).reshape(len(start), det.n)
+    sigma = (np.array([float_array(r, "sigma_ns") for r in windows["sigma_ns"]]).reshape(len(start), det.n)
+             if windows.get("sigma_ns") is not None else None)
+    ranking = [i for i in _jump_ranking(windows) if i in det.ids][:_N_HIGHLIGHT]
+    highlighted = [det.ids.index(i) for i in ranking]
+    fig, (ax,) = figure(1, width=11.2, height=4.8)
+    for j in range(det.n):
+        if j not in highlighted:
+            ax.plot(t, offsets[:, j], color="0.6", lw=0.7, alpha=0.55, marker="." if len(t) < 30 else None,
+                    ms=2, zorder=1)
+    jumps_by_det: dict = {}
+    for jump in windows.get("jumps") or []:
+        jumps_by_det.setdefault(jump["detector_id"], []).append(jump["window"])
+    for rank, j in enumerate(highlighted):
+        colour = f"C{rank % 10}"
+        yerr = None if sigma is None else np.nan_to_num(sigma[:, j])
+        ax.errorbar(t, offsets[:, j], yerr=yerr, color=colour, lw=1.5, marker="o", ms=3, capsize=1.5,
+                    label=f"detector {mpl_text(det.ids[j])}", zorder=3)
+        for k in jumps_by_det.get(det.ids[j], []):
+            if isinstance(k, int) and 0 <= k < len(t):
+                ax.plot(t[k], offsets[k, j], marker="v", ms=9, color=colour, mec="k", mew=0.6, zorder=4)
+    ax.set_xlabel(f"time since the start of the first window ({unit})")
+    ax.set_ylabel("offset Δ (ns)")
+    ax.set_title("offsets per time window")
+    if highlighted:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), title="largest jumps", frameon=False)
+    first = utc_text(t0)
+    caption = (f"The offset of every detector in each of the {len(start)} time windows (at the window "
+               "centres), grey; " + (f"the {len(highlighted)} detector(s) with the most significant jumps "
+                                     "in colour, with their errors, ▼ at the window where the jump was found."
+                                     if highlighted else "no jumps were found.")
+               + (f" The first window starts at {escape(first)}." if first else ""))
+    return _figure_html(fig, "offsets versus time per detector", caption)
