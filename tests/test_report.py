@@ -299,6 +299,41 @@ def test_windows_section_of_eascal_windows_renders(calibrated, summary):
     table = page.split("<h3>Jumps</h3>")[1].split("</table>")[0]
     assert "<td>17</td>" in table
     assert parse(page).errors == []
+    assert not windowed.failures
+    assert f"All {windowed.n_events.size} windows were calibrated." in page
+
+
+def test_failed_windows_are_shown_with_their_time_and_reason(calibrated, summary):
+    """Regression: the windows that eascal.calib.windows could not calibrate
+    (its ``failures``) were never shown as such, only as a raw entry of the
+    trailing key-value table. A split point 30 events before the end makes a
+    second window of 30 events, below the 100 of min_events, so it fails."""
+    from eascal.calib.windows import WindowConfig, calibrate_windows
+
+    sim, _ = calibrated
+    split = int(np.sort(sim.hits.timestamp_ns)[-30])
+    windowed = calibrate_windows(sim.hits, sim.geometry, CalibrationConfig(premodulation="auto"),
+                                 WindowConfig(split_at_ns=(split,)))
+    assert list(windowed.failures) == [1] and "min_events" in windowed.failures[1]
+    summary["windows"] = json.loads(json.dumps(io._json_ready(windowed.summary())))
+    page = render_report(summary)
+    assert parse(page).errors == []
+    section = page.split('<section id="windows"')[1].split("</section>")[0]
+    assert "1 of 2 windows could not be calibrated" in section
+    table = section.split("<h3>Failed windows</h3>")[1].split("</table>")[0]
+    rows = table.split("<tbody>")[1].split("</tr>")[:-1]
+    start = datetime.fromtimestamp(split / 1e9, tz=timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+    assert len(rows) == 1
+    assert rows[0].startswith("<tr><td>1</td>") and f"<td>{start}</td>" in rows[0]
+    assert html.escape(windowed.failures[1]) in rows[0]
+    headline = page.split('<section id="headline"')[1].split("</section>")[0]
+    assert '<dt>failed</dt><dd><span class="bad">1</span></dd>' in headline
+
+
+def test_malformed_window_failures_are_an_input_error(full_summary):
+    full_summary["windows"]["failures"] = {"8": "no events"}  # windows 0 … 7
+    with pytest.raises(InputError, match=r"'windows.failures' must map window indices \(0 to 7\)"):
+        render_report(full_summary)
 
 
 def test_no_jumps_is_said(full_summary):

@@ -25,7 +25,7 @@ from eascal.report.figures import (azimuth_figure, offset_errorbars, offset_maps
                                    space_angle_figure, windows_figure)
 from eascal.report.formatting import (escape, fixed, is_finite, number, probability, time_unit,
                                       utc_text, with_error)
-from eascal.report.schema import Detectors, check_summary
+from eascal.report.schema import Detectors, check_summary, failed_windows
 
 __all__ = ["render_report", "write_report"]
 
@@ -165,8 +165,11 @@ def _headline(summary: dict, det: Detectors) -> str:
         rows = [("jumps", number(len(jumps)))]
         if big is not None:
             rows.append(("largest", f"{number(big['delta_ns'], 3)} ns, detector {escape(big['detector_id'])}"))
+        failed = failed_windows(windows)
+        if "failures" in windows:
+            rows.append(("failed", f'<span class="bad">{number(len(failed))}</span>' if failed else "0"))
         cards.append(_card("Time windows", number(len(windows["start_ns"])), rows,
-                           "warn" if jumps else ""))
+                           "warn" if jumps or failed else ""))
     return _section("headline", "Summary", f'<div class="cards">{"".join(cards)}</div>')
 
 
@@ -195,6 +198,26 @@ def _windows_section(summary: dict, det: Detectors) -> str:
         return ""
     body = windows_figure(windows, det)
     start = windows["start_ns"]
+    stops = windows.get("stop_ns")
+    counts = windows.get("n_events")
+
+    def when(k: int, times) -> str:
+        ns = None if times is None else times[k]
+        return number(None) if ns is None else escape(utc_text(ns) or number(ns))
+
+    failed = failed_windows(windows)
+    if failed:
+        rows = "".join(f"<tr><td>{k}</td><td>{when(k, start)}</td><td>{when(k, stops)}</td>"
+                       f"<td>{number(counts[k]) if counts is not None else number(None)}</td>"
+                       f'<td class="text">{escape(reason)}</td></tr>' for k, reason in failed)
+        body += (f'<h3>Failed windows</h3><p><span class="bad">{len(failed)} of {len(start)} '
+                 "windows could not be calibrated</span>: they have no offsets, and the jumps are "
+                 "taken across them, between the calibrated windows on either side.</p>"
+                 '<table class="grid num failures"><thead><tr><th>window</th><th>start</th>'
+                 "<th>stop</th><th>events</th><th>reason</th></tr></thead>"
+                 f"<tbody>{rows}</tbody></table>")
+    elif "failures" in windows:
+        body += f"<p>All {len(start)} windows were calibrated.</p>"
     t0 = min((s for s in start if is_finite(s)), default=0)
     unit, scale = time_unit(float(max((s for s in windows.get("stop_ns", start) if is_finite(s)),
                                       default=t0) - t0))
@@ -220,18 +243,16 @@ def _windows_section(summary: dict, det: Detectors) -> str:
     else:
         body += "<p>No jumps between windows.</p>"
     rows = []
-    stops = windows.get("stop_ns")
-    counts = windows.get("n_events")
-    for k, s in enumerate(start):
-        stop = stops[k] if stops is not None else None
-        rows.append(f"<tr><td>{k}</td><td>{escape(utc_text(s) or number(s))}</td>"
-                    f"<td>{escape(utc_text(stop) or number(stop)) if stop is not None else number(None)}</td>"
+    failed_at = {k for k, _ in failed}
+    for k in range(len(start)):
+        row_class = ' class="excluded"' if k in failed_at else ""  # greyed like a failed detector
+        rows.append(f"<tr{row_class}><td>{k}</td><td>{when(k, start)}</td><td>{when(k, stops)}</td>"
                     f"<td>{number(counts[k]) if counts is not None else number(None)}</td></tr>")
     body += ('<details><summary>Windows</summary><table class="grid num"><thead><tr><th>window</th>'
              '<th>start</th><th>stop</th><th>events</th></tr></thead>'
              f'<tbody>{"".join(rows)}</tbody></table></details>')
     rest = {k: v for k, v in windows.items()
-            if k not in ("start_ns", "stop_ns", "n_events", "offsets_ns", "sigma_ns", "jumps")}
+            if k not in ("start_ns", "stop_ns", "n_events", "offsets_ns", "sigma_ns", "jumps", "failures")}
     if rest:
         body += _kv_table(rest)
     return _section("windows", "Offsets in time windows", body)

@@ -23,7 +23,8 @@ import numpy as np
 from eascal.errors import InputError
 from eascal.io import _json_ready
 
-__all__ = ["REQUIRED_KEYS", "Detectors", "check_summary", "float_array", "load_summary"]
+__all__ = ["REQUIRED_KEYS", "Detectors", "check_summary", "failed_windows", "float_array",
+           "load_summary"]
 
 #: Keys every summary of :meth:`eascal.calib.calibration.CalibrationResult.summary` has.
 REQUIRED_KEYS = ("characteristic_plane", "premodulation", "passes", "converged",
@@ -164,6 +165,44 @@ def _check_windows(windows, n: int) -> None:
     for jump in windows.get("jumps") or []:
         for key in ("detector_id", "window", "delta_ns"):
             _require(jump, key, "windows.jumps")
+    failures = windows.get("failures")
+    if failures is not None and not (isinstance(failures, dict) and all(
+            _window_index(k) is not None and _window_index(k) < start.size for k in failures)):
+        raise _Bad(f"'windows.failures' must map window indices (0 to {start.size - 1}) to reasons")
+
+
+def _window_index(key) -> int | None:
+    """A key of ``windows.failures`` as a window index: an int in the API's
+    summary, its decimal text in the JSON; None for anything else."""
+    if isinstance(key, int) and not isinstance(key, bool) and key >= 0:
+        return key
+    if isinstance(key, str) and key.isascii() and key.isdigit():
+        return int(key)
+    return None
+
+
+def failed_windows(windows: dict) -> list[tuple[int, str]]:
+    """The windows that could not be calibrated, in time order.
+
+    Parameters
+    ----------
+    windows : dict
+        The ``windows`` section of a checked summary; its ``failures`` map a
+        window index to the reason (:meth:`eascal.calib.windows.WindowedCalibration.summary`).
+
+    Returns
+    -------
+    list of (int, str)
+        (window index, reason); empty when none failed or the section does
+        not say.
+
+    Examples
+    --------
+    >>> failed_windows({"start_ns": [0, 10, 20], "failures": {"2": "no events", "0": "too few"}})
+    [(0, 'too few'), (2, 'no events')]
+    """
+    failures = windows.get("failures") or {}
+    return sorted((_window_index(k), str(reason)) for k, reason in failures.items())
 
 
 def check_summary(summary, file=None) -> None:
