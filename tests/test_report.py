@@ -36,7 +36,7 @@ from eascal.frame import cp_angle_errors, space_angle
 from eascal.physics.harmonics import harmonic_pdf
 from eascal.report import formatting, load_summary, render_report, write_report
 from eascal.report import html as report_html
-from eascal.sim.simulation import SimulationConfig, harmonic_density, simulate, simulate_directions
+from eascal.sim.simulation import SimulationConfig, simulate, simulate_directions
 
 EVIL = "<script>alert(\"x\")</script> & 'quoted' </td></table>"
 GENERATED = datetime(2024, 5, 1, 12, 0, 0, tzinfo=timezone.utc)
@@ -401,14 +401,14 @@ def test_page_is_self_contained_and_well_formed(full_summary):
 
 
 # ================================================================ physics
-def test_harmonic_pdf_of_summary_dicts_is_eq8_as_the_simulation_draws_it():
+def test_harmonic_pdf_of_summary_dicts_is_eq8():
     """The report draws Eq. 8 with harmonic_pdf from the summary's dicts:
-    against the simulator's own density (an independent implementation)."""
+    against Eq. 8 written out here."""
     harmonics = ((1, 0.05, 0.3), (2, 0.02, 1.2), (3, 0.01, -2.0))
     phi = np.linspace(0.0, 2 * np.pi, 1001)
     as_dicts = [{"order": n, "amplitude": g, "phase": p} for n, g, p in harmonics]
-    np.testing.assert_allclose(harmonic_pdf(phi, harmonics=as_dicts) * 2 * np.pi,
-                               harmonic_density(phi, harmonics), rtol=1e-14)
+    eq8 = 1 + 0.05 * np.cos(phi + 0.3) + 0.02 * np.cos(2 * phi + 1.2) + 0.01 * np.cos(3 * phi - 2.0)
+    np.testing.assert_allclose(harmonic_pdf(phi, harmonics=as_dicts) * 2 * np.pi, eq8, rtol=1e-14)
     assert np.array_equal(harmonic_pdf(phi, harmonics=as_dicts), harmonic_pdf(phi, harmonics=harmonics))
     # A density: on a uniform grid over one period the rectangle rule is exact
     # for cosines of order below the number of points, so the integral is 1.
