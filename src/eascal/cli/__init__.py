@@ -172,20 +172,15 @@ def _open_source(args, geometry, kind):
         _check_source_charge(args, source)
         yield source
         return
-    from eascal.sources.distributed import DaskSource, import_distributed, local_client
+    from eascal.sources.distributed import DaskSource, connect_client, local_client
 
-    distributed = import_distributed()
     with contextlib.ExitStack() as stack:
         if args.workers is not None:
             client = local_client(args.workers)
             stack.callback(client.cluster.close)
             where = f"LocalCluster of {args.workers} workers"
         else:
-            try:
-                client = distributed.Client(args.scheduler, timeout="20s")
-            except (OSError, TimeoutError, ValueError) as err:
-                raise InputError(f"cannot connect to the Dask scheduler at {args.scheduler}: "
-                                 f"{err}") from None
+            client = connect_client(args.scheduler)
             where = args.scheduler
         stack.callback(client.close)
         source = DaskSource(args.hits, geometry, client=client, chunk_hits=chunk,

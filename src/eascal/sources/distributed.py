@@ -62,6 +62,36 @@ def local_client(n_workers: int):
     return distributed.Client(cluster)
 
 
+def connect_client(address: str, timeout_s: float = 20.0):
+    """A Client of the Dask scheduler at ``address``, or an InputError of one line.
+
+    The Client retries a refused connection until ``timeout_s``; a plain TCP
+    connect first makes an address where nothing listens fail at once.
+
+    >>> import socket
+    >>> with socket.socket() as s:  # a port nobody listens on
+    ...     _ = s.bind(("127.0.0.1", 0))
+    ...     port = s.getsockname()[1]
+    >>> try:
+    ...     connect_client(f"tcp://127.0.0.1:{port}")
+    ... except InputError as err:
+    ...     print(err)
+    cannot connect to the Dask scheduler at tcp://127.0.0.1:...: ...Connection refused
+    """
+    import socket
+
+    distributed = import_distributed()
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        if scheme in ("tcp", "tls"):
+            socket.create_connection(parse_host_port(location), timeout=timeout_s).close()
+        return distributed.Client(address, timeout=f"{timeout_s}s")
+    except (OSError, TimeoutError, ValueError) as err:
+        raise InputError(f"cannot connect to the Dask scheduler at {address}: {err}") from None
+
+
 # ============================================================ partitions
 @dataclass(frozen=True)
 class Partition:
