@@ -20,7 +20,7 @@ import pytest
 from scipy import stats
 
 from eascal import ArrayGeometry, Hits
-from eascal.calib.calibration import CalibrationConfig, calibrate
+from eascal.calib import calibrate, CalibrationConfig
 from eascal.calib.windows import WindowConfig, calibrate_windows
 from eascal.reco.reconstruction import STATUS_NAMES, EventSelection, reconstruct
 from eascal.sim.simulation import DEFAULT_START_NS, ShowerRealism, SimulationConfig, simulate
