@@ -92,7 +92,7 @@ QUICK = {"hits": [1e5, 1e6], "parquet_hits": [1e5, 1e6], "detectors": [100, 500]
          "detector_hits": 1e6, "threads_hits": 1e6, "dask_hits": 1e6, "km2a_events": 10_000}
 
 KM2A_REALISM = dict(core_margin_m=0.0, front="plane", thickness_ns=0.0, size_min=1e5,
-                    size_max=3e5, min_hits=20)
+                    size_max=3e5, trigger_hits=20)
 
 
 def progress(message: str) -> None:

@@ -1,6 +1,7 @@
-"""Tests of eascal.cli.convert: every pair of formats round-trips exactly, a bad
-input or an interruption leaves no output, and the ``eascal convert``
-options (add_arguments / run) parse, check and document themselves.
+"""Tests of eascal.io.convert and eascal.cli.convert: every pair of formats
+round-trips exactly, a bad input or an interruption leaves no output, and the
+``eascal convert`` options (add_parser / run) parse, check and document
+themselves.
 
 Hits are built in the tests with float64 times that a float32 or a short
 decimal text would change (0.1 + 0.2, 1e4 + 1/3, 5e-324), so that "equal"
@@ -19,6 +20,7 @@ pytest.importorskip("awkward")
 
 from eascal.cli import convert as conv  # noqa: E402 - after the skip
 from eascal import io  # noqa: E402
+from eascal.io.convert import convert  # noqa: E402
 from eascal.errors import InputError  # noqa: E402
 from eascal.geometry import ArrayGeometry  # noqa: E402
 from eascal.hits import Hits  # noqa: E402
@@ -79,7 +81,7 @@ def test_every_pair_round_trips_exactly(tmp_path, geometry, src_fmt, dst_fmt):
     name, dst_layout = FORMATS[dst_fmt]
     (tmp_path / "dst").mkdir()
     dst = tmp_path / "dst" / name
-    done = conv.convert(src, dst, geometry, src_layout=src_layout, dst_layout=dst_layout,
+    done = convert(src, dst, geometry, src_layout=src_layout, dst_layout=dst_layout,
                         chunk_hits=13)
     assert (done.n_events, done.n_hits, done.has_charge) == (hits.n_events, hits.n_hits, True)
     assert done.n_chunks >= hits.n_hits // 13
@@ -87,7 +89,7 @@ def test_every_pair_round_trips_exactly(tmp_path, geometry, src_fmt, dst_fmt):
     # ... and back again.
     back = tmp_path / "back" / FORMATS[src_fmt][0]
     (tmp_path / "back").mkdir()
-    conv.convert(dst, back, geometry, src_layout=dst_layout, dst_layout=src_layout)
+    convert(dst, back, geometry, src_layout=dst_layout, dst_layout=src_layout)
     assert_hits_equal(io.read_hits(back, geometry, layout=src_layout), hits)
     assert listing(tmp_path / "dst") == [name]  # no temporary file left
 
@@ -98,7 +100,7 @@ def test_directory_source(tmp_path, geometry):
     for k in range(3):
         mask = (np.arange(30) // 10) == k
         io.write_hits(hits.select_events(mask), geometry, tmp_path / "d" / f"part-{k}.parquet")
-    done = conv.convert(tmp_path / "d", tmp_path / "all.root", geometry, chunk_hits=5)
+    done = convert(tmp_path / "d", tmp_path / "all.root", geometry, chunk_hits=5)
     assert done.source_format == "parquet" and done.output_format == "root"
     assert_hits_equal(io.read_hits(tmp_path / "all.root", geometry), hits)
 
@@ -108,21 +110,21 @@ def test_renamed_branches_both_ways(tmp_path, geometry):
     layout = io.RootLayout(tree="T", kind="jagged", event_id="evt", detector_id="pmt",
                            time_ns="t", charge="q")
     src, _ = write_as("parquet", hits, geometry, tmp_path)
-    conv.convert(src, tmp_path / "h.root", geometry, dst_layout=layout)
+    convert(src, tmp_path / "h.root", geometry, dst_layout=layout)
     assert io.root_branches(tmp_path / "h.root", "T") == ["evt", "n_hits", "pmt", "t", "q"]
-    conv.convert(tmp_path / "h.root", tmp_path / "back.csv", geometry, src_layout=layout)
+    convert(tmp_path / "h.root", tmp_path / "back.csv", geometry, src_layout=layout)
     assert_hits_equal(io.read_hits(tmp_path / "back.csv", geometry), hits)
 
 
 def test_without_charge(tmp_path, geometry):
     hits = random_hits(4, 10, geometry)
     src, _ = write_as("parquet", hits, geometry, tmp_path)
-    done = conv.convert(src, tmp_path / "h.root", geometry, use_charge=False)
+    done = convert(src, tmp_path / "h.root", geometry, use_charge=False)
     assert not done.has_charge
     assert io.root_branches(tmp_path / "h.root") == ["event_id", "detector_id", "time_ns"]
     # A layout that asks for a charge branch the conversion does not carry.
     with pytest.raises(InputError, match="names a charge branch 'q'"):
-        conv.convert(src, tmp_path / "other.root", geometry, use_charge=False,
+        convert(src, tmp_path / "other.root", geometry, use_charge=False,
                      dst_layout=io.RootLayout(charge="q"))
     assert not (tmp_path / "other.root").exists()
 
@@ -130,7 +132,7 @@ def test_without_charge(tmp_path, geometry):
 def test_layout_for_an_output_that_is_not_root(tmp_path, geometry):
     src, _ = write_as("parquet", random_hits(5, 5, geometry), geometry, tmp_path)
     with pytest.raises(InputError, match="not a .root file"):
-        conv.convert(src, tmp_path / "h.csv", geometry, dst_layout=io.RootLayout())
+        convert(src, tmp_path / "h.csv", geometry, dst_layout=io.RootLayout())
     assert listing(tmp_path) == ["h.parquet"]
 
 
@@ -153,7 +155,7 @@ def test_bad_input_leaves_no_output(tmp_path, geometry, src_fmt, dst_fmt):
     (tmp_path / "dst").mkdir()
     name, dst_layout = FORMATS[dst_fmt]
     with pytest.raises(InputError) as info:
-        conv.convert(src, tmp_path / "dst" / name, geometry, src_layout=src_layout,
+        convert(src, tmp_path / "dst" / name, geometry, src_layout=src_layout,
                      dst_layout=dst_layout, chunk_hits=4)
     assert "999 is not in the geometry" in str(info.value)
     assert listing(tmp_path / "dst") == []
@@ -175,7 +177,7 @@ def test_interrupt_keeps_the_old_output(tmp_path, geometry, monkeypatch):
 
     monkeypatch.setattr(io.HitsWriter, "write", write_then_interrupt)
     with pytest.raises(KeyboardInterrupt):
-        conv.convert(src, dst, geometry, chunk_hits=5)
+        convert(src, dst, geometry, chunk_hits=5)
     assert len(written) == 3
     assert listing(tmp_path / "dst") == ["h.root"]
     assert dst.read_bytes() == b"old"
@@ -184,7 +186,7 @@ def test_interrupt_keeps_the_old_output(tmp_path, geometry, monkeypatch):
 def test_unwritable_output_fails_before_reading(tmp_path, geometry):
     src, _ = write_as("parquet", random_hits(8, 5, geometry), geometry, tmp_path)
     with pytest.raises(InputError, match="cannot write here"):
-        conv.convert(src, tmp_path / "missing" / "h.csv", geometry)
+        convert(src, tmp_path / "missing" / "h.csv", geometry)
 
 
 # ============================================================== command
@@ -196,9 +198,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def parser():
-    p = _Parser(prog="eascal convert", description=conv.DESCRIPTION)
-    conv.add_arguments(p)
-    return p
+    return conv.add_parser(_Parser(prog="eascal").add_subparsers(parser_class=_Parser))
 
 
 def test_every_option_is_documented():
@@ -214,7 +214,13 @@ def test_every_option_is_documented():
     assert "eascal convert daq.root" in text  # the epilog's examples, kept as written
 
 
-def test_run_converts_with_options(tmp_path, geometry, capsys):
+def test_run_converts_with_options(tmp_path, geometry, capsys, monkeypatch):
+    import eascal.io.convert
+
+    done = []
+    real = eascal.io.convert.convert
+    monkeypatch.setattr(eascal.io.convert, "convert",
+                        lambda *a, **k: done.append(real(*a, **k)) or done[-1])
     hits = random_hits(9, 25, geometry)
     io.write_geometry(geometry, tmp_path / "g.csv")
     layout = io.RootLayout(tree="T", kind="jagged", event_id="evt", detector_id="pmt",
@@ -226,8 +232,8 @@ def test_run_converts_with_options(tmp_path, geometry, capsys):
         "--branch", "detector_id=pmt", "--branch", "time_ns=t", "--branch", "charge=q",
         "--out-tree", "flat", "--out-branch", "charge=Q", "--chunk-hits", "1e1"])
     assert args.chunk_hits == 10
-    done = conv.run(args)
-    assert done.n_chunks >= hits.n_hits // 10
+    assert conv.run(args) == 0
+    assert done[0].n_chunks >= hits.n_hits // 10  # --chunk-hits reached the conversion
     out = capsys.readouterr().out
     assert f"converted {hits.n_events} events, {hits.n_hits} hits (with charge)" in out
     back_layout = io.RootLayout(tree="flat", charge="Q")
@@ -276,23 +282,11 @@ def test_missing_geometry_option():
         parser().parse_args(["a.root", "b.parquet"])
 
 
-def test_through_the_cli(tmp_path, geometry, monkeypatch, capsys):
-    # Registered as cli.py will: exit 0 on success; exit 2 with one line on
-    # stderr naming the file and the row for a bad input, and no output.
+def test_through_the_cli(tmp_path, geometry, capsys):
+    # Exit 0 on success; exit 2 with one line on stderr naming the file and
+    # the row for a bad input, and no output.
     from eascal import cli
 
-    original = cli.build_parser
-
-    def build_parser():
-        parser = original()
-        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-        if "convert" not in sub.choices:
-            p = sub.add_parser("convert", help=conv.HELP, description=conv.DESCRIPTION)
-            conv.add_arguments(p)
-            p.set_defaults(run=conv.run)
-        return parser
-
-    monkeypatch.setattr(cli, "build_parser", build_parser)
     io.write_geometry(geometry, tmp_path / "g.csv")
     hits = random_hits(11, 20, geometry)
     io.write_hits(hits, geometry, tmp_path / "in.parquet")

@@ -162,7 +162,7 @@ def test_event_cuts(paper_geometry):
     g = paper_geometry
     sim = simulate(g, SimulationConfig(n_events=20_000, jitter_ns=1.0, hit_probability=0.1,
                                        seed=27))
-    sel = EventSelection(min_hits=8, zenith_max_deg=45.0, max_chi2_ndf=3.0,
+    sel = EventSelection(min_event_hits=8, zenith_max_deg=45.0, max_chi2_ndf=3.0,
                          time_resolution_ns=1.0)
     fit = reconstruct(sim.hits, g, sim.true_offsets_ns, selection=sel)
     names = np.asarray(STATUS_NAMES)[fit.status]

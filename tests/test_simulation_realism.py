@@ -82,14 +82,14 @@ def plane_times(sim, event, detector):
 @pytest.mark.parametrize("geometry_name", ["small_km2a", "tilted_geometry", "hillside"])
 def test_hit_probability_follows_the_nkg_law(geometry_name, request):
     # Every (event, detector) pair is hit with probability ε_j (1 − e^−μ),
-    # μ from the NKG formula. min_hits = 0 keeps every shower, so that the
+    # μ from the NKG formula. trigger_hits = 0 keeps every shower, so that the
     # trigger does not select on the hits. Cores up to 250 m off the array
     # make the quadtree thin whole far nodes. In each bin (of axis distance,
     # then of the predicted probability) the number of hits is a sum of
     # independent Bernoullis: mean Σp, variance Σp(1 − p); pulls within 4σ
     # and a χ² below its 0.999 quantile.
     g = request.getfixturevalue(geometry_name)
-    realism = ShowerRealism(core_margin_m=250.0, min_hits=0, **BARE)
+    realism = ShowerRealism(core_margin_m=250.0, trigger_hits=0, **BARE)
     efficiency = np.where(np.arange(g.n_detectors) % 3 == 0, 0.5, 1.0)
     sim = simulate(g, SimulationConfig(n_events=6000, realism=realism, seed=21),
                    hit_probability=efficiency)
@@ -116,7 +116,7 @@ def test_particle_counts_are_zero_truncated_poisson(small_km2a):
     # A hit's k is Poisson(μ) given k ≥ 1: E[k] = μ/(1 − e^−μ),
     # Var[k] = (μ + μ²)/(1 − e^−μ) − E[k]²; in bins of μ the sum of k has a
     # pull within 4σ (the central limit theorem with thousands of hits).
-    realism = ShowerRealism(min_hits=1, **BARE)
+    realism = ShowerRealism(trigger_hits=1, **BARE)
     sim = simulate(small_km2a, SimulationConfig(n_events=3000, realism=realism, seed=22))
     h = sim.hits
     ev = event_of_hit(h)
@@ -243,7 +243,7 @@ def test_noise_hits_are_poisson_in_the_window(small_km2a):
     # (1 − e^−νt)/(1 − e^−νW), the window centred on the plane-front time at
     # the array's centroid: KS p > 1e-3.
     rate, window = 2e5, 2000.0  # ν W = 0.4
-    realism = ShowerRealism(noise_rate_hz=rate, noise_window_ns=window, min_hits=0)
+    realism = ShowerRealism(noise_rate_hz=rate, noise_window_ns=window, trigger_hits=0)
     g = small_km2a
     sim = simulate(g, SimulationConfig(n_events=2000, realism=realism, seed=25))
     h = sim.hits
@@ -268,7 +268,7 @@ def test_noise_keeps_the_first_time_and_one_hit_per_detector(small_km2a):
     # shower hits only: with and without noise the same showers come out,
     # and a detector hit by both keeps the earlier time (a noise time only
     # if it came first, the shower time exactly otherwise).
-    base = dict(noise_window_ns=1000.0, min_hits=5)
+    base = dict(noise_window_ns=1000.0, trigger_hits=5)
     cfg = SimulationConfig(n_events=1500, jitter_ns=1.0, seed=26,
                            realism=ShowerRealism(noise_rate_hz=0.0, **base))
     clean = simulate(small_km2a, cfg)
@@ -291,21 +291,21 @@ def test_noise_keeps_the_first_time_and_one_hit_per_detector(small_km2a):
 
 
 # ---------------------------------------------------------------- trigger
-def test_trigger_keeps_exactly_the_showers_with_min_hits(paper_geometry):
+def test_trigger_keeps_exactly_the_showers_with_trigger_hits(paper_geometry):
     # Showers are numbered by attempt and their streams depend on it alone:
-    # with min_hits = 0 every attempt is kept, so the run with min_hits = 8
+    # with trigger_hits = 0 every attempt is kept, so the run with trigger_hits = 8
     # must keep exactly those of them with ≥ 8 shower hits, in order, and
     # report efficiency = kept / attempts.
     common = dict(front="cone", noise_rate_hz=1e5)
     n = 4000
     every = simulate(paper_geometry, SimulationConfig(
-        n_events=n, seed=27, realism=ShowerRealism(min_hits=0, **common)))
+        n_events=n, seed=27, realism=ShowerRealism(trigger_hits=0, **common)))
     assert every.n_attempts == n and every.trigger_efficiency == 1.0
     shower_hits = np.bincount(event_of_hit(every.hits), weights=every.hit_particles > 0,
                               minlength=n)
     passing = np.flatnonzero(shower_hits >= 8)
     kept = simulate(paper_geometry, SimulationConfig(
-        n_events=passing.size, seed=27, realism=ShowerRealism(min_hits=8, **common)))
+        n_events=passing.size, seed=27, realism=ShowerRealism(trigger_hits=8, **common)))
     np.testing.assert_array_equal(kept.core_x, every.core_x[passing])
     np.testing.assert_array_equal(kept.size, every.size[passing])
     np.testing.assert_array_equal(kept.l, every.l[passing])
@@ -318,17 +318,17 @@ def test_trigger_keeps_exactly_the_showers_with_min_hits(paper_geometry):
 def test_trigger_efficiency_matches_the_nkg_prediction(paper_geometry):
     # The chance that a shower fires ≥ 5 detectors is a Poisson-binomial
     # tail over its per-detector NKG probabilities, computed here exactly
-    # (dynamic programming) for an unbiased sample of showers (min_hits = 0,
+    # (dynamic programming) for an unbiased sample of showers (trigger_hits = 0,
     # seed 28). Its mean is the efficiency; the triggered run (seed 29) must
     # agree within 5σ of its binomial error and the sample's error.
     g = paper_geometry
     realism = ShowerRealism()
     sample = simulate(g, SimulationConfig(n_events=4000, seed=28,
-                                          realism=replace(realism, min_hits=0)))
+                                          realism=replace(realism, trigger_hits=0)))
     ev, det = np.meshgrid(np.arange(4000), np.arange(g.n_detectors), indexing="ij")
     p = -np.expm1(-nkg_mean_particles(axis_distance(sample, ev, det), sample.size[ev],
                                       sample.n[ev], realism))
-    below = np.zeros((4000, realism.min_hits))  # P(n hits so far), n < min_hits
+    below = np.zeros((4000, realism.trigger_hits))  # P(n hits so far), n < trigger_hits
     below[:, 0] = 1.0
     for j in range(g.n_detectors):
         pj = p[:, j:j + 1]
@@ -347,7 +347,7 @@ def test_cores_and_sizes_follow_their_laws(paper_geometry):
     # 60 m; size from dN/dN_e ∝ N_e^−γ on [N_min, N_max],
     # cdf (1 − (N/N_min)^(1−γ)) / (1 − (N_max/N_min)^(1−γ)). KS p > 1e-3.
     realism = ShowerRealism(core_margin_m=60.0, size_min=2e4, size_max=2e6, size_index=2.2,
-                            min_hits=0, **BARE)
+                            trigger_hits=0, **BARE)
     sim = simulate(paper_geometry, SimulationConfig(n_events=20_000, realism=realism, seed=30))
     lo, hi = -18.0 - 60.0, 18.0 + 60.0
     for c in (sim.core_x, sim.core_y):
@@ -401,7 +401,7 @@ def test_realism_is_off_by_default(paper_geometry):
     ({"front": "sphere"}, "front"),
     ({"size_index": 1.0}, "size_index"),
     ({"size_max": 10.0}, "size_max"),
-    ({"min_hits": -1}, "min_hits"),
+    ({"trigger_hits": -1}, "trigger_hits"),
     ({"noise_window_ns": 0.0}, "noise_window_ns"),
 ])
 def test_bad_realism(kwargs, message):
@@ -411,5 +411,5 @@ def test_bad_realism(kwargs, message):
 
 def test_a_trigger_no_shower_can_pass_is_an_error():
     g = ArrayGeometry.square_grid(2, side=4.0)
-    with pytest.raises(InputError, match="min_hits"):
-        simulate(g, SimulationConfig(n_events=5, realism=ShowerRealism(min_hits=5)))
+    with pytest.raises(InputError, match="trigger_hits"):
+        simulate(g, SimulationConfig(n_events=5, realism=ShowerRealism(trigger_hits=5)))

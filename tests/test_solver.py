@@ -173,7 +173,7 @@ def test_cg_needs_far_fewer_passes_on_a_patchy_array():
     # to a CG solution converged to 1e-8 ns; passes = data reads (on_update).
     g = km2a_like()
     real = ShowerRealism(core_margin_m=0.0, front="plane", thickness_ns=0.0, size_min=1e5,
-                         size_max=3e5, min_hits=20)
+                         size_max=3e5, trigger_hits=20)
     sim = simulate(g, SimulationConfig(n_events=10_000, jitter_ns=1.0, realism=real, seed=3))
     config = dict(max_passes=500, health_sigma=None, min_hits=20)
     exact = calibrate(sim.hits, g, CalibrationConfig(solver="cg", tolerance_ns=1e-8,

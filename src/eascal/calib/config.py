@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from eascal.errors import InputError
+from eascal.options import option
 from eascal.reco.moments import SHAPES
 from eascal.reco.selection import EventSelection
 
@@ -14,6 +15,9 @@ from eascal.reco.selection import EventSelection
 @dataclass(frozen=True)
 class CalibrationConfig:
     """Settings of :func:`calibrate`.
+
+    The fields that ``eascal calibrate`` sets declare their flag and help
+    (:func:`eascal.options.option`); their defaults are the command's.
 
     Parameters
     ----------
@@ -59,20 +63,44 @@ class CalibrationConfig:
         'direct' also gives the covariance of the offsets from the same system.
     """
 
-    premodulation: str | tuple = "none"
-    premodulation_shape: str = "flat"
-    tolerance_ns: float = 1e-3
-    max_passes: int = 50
-    min_hits: int = 100
-    min_events: int = 100
-    reference_detector: int | None = None
+    premodulation: str | tuple = field(default="none", metadata=option(
+        "--premodulation", "mean true direction cosines: zero (none), inferred from the first "
+        "harmonic (auto, Sec. 3.2) or given", type="premodulation", metavar="none|auto|L,M"))
+    premodulation_shape: str = field(default="flat", metadata=option(
+        "--premodulation-shape", "zenith dependence of the true first harmonic that "
+        "--premodulation auto assumes: flat (the paper's Sec. 3.2) or sinθ cosθ (geomagnetic; "
+        "docs/geomagnetic.md)", choices=SHAPES))
+    tolerance_ns: float = field(default=1e-3, metadata=option(
+        "--tolerance", "stop when no offset changes by more than this, ns",
+        type="positive_float", metavar="NS"))
+    max_passes: int = field(default=50, metadata=option(
+        "--max-passes", "upper limit on the passes over the data", type="positive_int",
+        metavar="N"))
+    min_hits: int = field(default=100, metadata=option(
+        "--min-hits", "detectors with fewer hits get no offset", type="positive_int",
+        metavar="N"))
+    min_events: int = field(default=100, metadata=option(
+        "--min-events", "fail (exit 2) when fewer events pass the fit and the cuts",
+        type="positive_int", metavar="N"))
+    reference_detector: int | None = field(default=None, metadata=option(
+        "--reference-detector", "fix this detector's offset to 0", type=int, metavar="ID",
+        default_text="mean offset 0"))
     max_premodulation_steps: int = 10
-    weights: str | None = None
+    weights: str | None = field(default=None, metadata=option(
+        "--weights", "weight each hit of the fits by its charge", choices=("charge",),
+        default_text="unit weights"))
     selection: EventSelection = EventSelection()
-    health_sigma: float | None = 5.0
+    health_sigma: float | None = field(default=5.0, metadata=option(
+        "--health-sigma", "exclude detectors whose hit count or residual RMS is more than S "
+        "robust σ above the array's median (and {rate_factor:g}× / {width_factor:g}× the "
+        "median); 'off' keeps all", type="health_sigma", metavar="S|off"))
     rate_factor: float = 3.0
     width_factor: float = 1.5
-    solver: str = "iterate"
+    solver: str = field(default="iterate", metadata=option(
+        "--solver", "offset update of a pass: the paper's residual step (iterate), or the "
+        "global least-squares solution by conjugate gradients (cg: one data pass per "
+        "iteration) or dense Cholesky (direct: a few thousand detectors; also gives the "
+        "offsets' covariance)", choices=("iterate", "cg", "direct")))
 
     def __post_init__(self):
         pm = self.premodulation

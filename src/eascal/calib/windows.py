@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import re
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 
 import numpy as np
@@ -27,6 +27,7 @@ from eascal.calib.calibration import CalibrationConfig, CalibrationResult, calib
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
+from eascal.options import option
 
 _UNITS_NS = {"s": 10**9, "min": 60 * 10**9, "h": 3600 * 10**9, "d": 86400 * 10**9}
 
@@ -85,7 +86,9 @@ class WindowConfig:
 
     length_ns: int | None = None
     split_at_ns: tuple = ()
-    jump_sigma: float = 5.0
+    jump_sigma: float = field(default=5.0, metadata=option(
+        "--jump-sigma", "report offset changes between windows above N σ", type=float,
+        metavar="N"))
 
     def __post_init__(self):
         if self.length_ns is not None and self.length_ns <= 0:

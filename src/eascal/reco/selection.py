@@ -10,17 +10,28 @@ events the fits skip are here too.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from eascal.errors import InputError
+from eascal.options import option
 
 
 #: Names of the event status codes of :mod:`eascal.kernels.planefit`.
 STATUS_NAMES = ("ok", "too_few_hits", "collinear", "unphysical", "cut_hits", "cut_chi2",
                 "cut_zenith")
 STATUS_OK = 0
+
+#: Shower age s and Molière radius r_M (m) of the NKG lateral distribution:
+#: the simulated showers' (:class:`eascal.sim.simulation.ShowerRealism`, which
+#: says where they come from) and the LDF core fit's defaults.
+NKG_AGE = 1.2
+NKG_MOLIERE_RADIUS_M = 120.0
+#: r_τ (m) and b of the front thickness τ(ρ) = τ0 (1 + ρ/r_τ)^b: the simulated
+#: showers' and the thickness correction's defaults.
+THICKNESS_RADIUS_M = 30.0
+THICKNESS_INDEX = 1.0
 
 
 def _finite(v) -> bool:
@@ -38,6 +49,9 @@ def nkg_normalisation(age: float) -> float:
 class EventSelection:
     """Robust fitting and event cuts.
 
+    The fields that ``eascal calibrate`` and ``eascal reconstruct`` set
+    declare their flag and help (:func:`eascal.options.option`).
+
     Parameters
     ----------
     reject_sigma : float, optional
@@ -45,7 +59,7 @@ class EventSelection:
         the event's residual RMS √(Σr²/(n − 3)), and refit (None: keep all).
     reject_iterations : int
         Largest number of rejection rounds per event.
-    min_hits : int
+    min_event_hits : int
         Events with fewer hits left are cut.
     max_chi2_ndf : float, optional
         Cut events with χ²/ndf above this, χ² = Σ w r²/σ_t² with the weights
@@ -93,7 +107,8 @@ class EventSelection:
         the previous fit's direction u, starting from the plane fit.
     ldf_age, ldf_moliere_radius_m : float
         Shower age s (0 < s ≤ 2) and Molière radius r_M (m) of the LDF core
-        fit, fixed for every event (defaults: those of ShowerRealism).
+        fit, fixed for every event (defaults :data:`NKG_AGE` and
+        :data:`NKG_MOLIERE_RADIUS_M`, those of ShowerRealism).
     ldf_detector_area_m2 : float
         A of the LDF; it scales only the size N_e reported in
         :attr:`EventFits.core_size`.
@@ -110,35 +125,65 @@ class EventSelection:
         τ(ρ) = τ0 (1 + ρ/r_τ)^b, as the simulator draws it (ShowerRealism).
         Needs a fixed-slope cone and charges. None: no correction.
     front_thickness_radius_m, front_thickness_index : float
-        r_τ (m) and b of τ(ρ) (defaults: those of ShowerRealism, 30 m and 1).
+        r_τ (m) and b of τ(ρ) (defaults :data:`THICKNESS_RADIUS_M` and
+        :data:`THICKNESS_INDEX`, those of ShowerRealism).
     """
 
-    reject_sigma: float | None = None
-    reject_iterations: int = 3
-    min_hits: int = 3
-    max_chi2_ndf: float | None = None
-    time_resolution_ns: float = 1.0
-    zenith_min_deg: float = 0.0
+    reject_sigma: float | None = field(default=None, metadata=option(
+        "--reject-sigma", "reject, iteratively, hits with |residual| > K × the event's "
+        "residual RMS, and refit", type=float, metavar="K", default_text="keep all hits"))
+    reject_iterations: int = field(default=3, metadata=option(
+        "--reject-iterations", "rejection rounds per event", type="positive_int", metavar="N"))
+    min_event_hits: int = field(default=3, metadata=option(
+        "--min-event-hits", "cut events with fewer hits left", type="positive_int",
+        metavar="N"))
+    max_chi2_ndf: float | None = field(default=None, metadata=option(
+        "--max-chi2-ndf", "cut events with χ²/ndf above X, χ² in units of --time-resolution",
+        type=float, metavar="X", default_text="no cut"))
+    time_resolution_ns: float = field(default=1.0, metadata=option(
+        "--time-resolution", "σ_t of the χ² cut, ns", type=float, metavar="NS"))
+    zenith_min_deg: float = field(default=0.0, metadata=option(
+        "--zenith-range", "keep events with a fitted zenith in this range, degrees",
+        type="zenith_range", metavar="MIN:MAX", fills=("zenith_max_deg",)))
     zenith_max_deg: float = 90.0
-    front_slope_ns_per_m: float | None = None
-    core: str = "centroid"
+    front_slope_ns_per_m: float | None = field(default=None, metadata=option(
+        "--front-slope", "fit a conical front with this delay per metre from the shower axis; "
+        "the core is set by --core", type="non_negative_float", metavar="NS/M",
+        default_text="plane"))
+    core: str = field(default="centroid", metadata=option(
+        "--core", "core of the conical front: the charge-weighted centroid of the fitted hits "
+        "(unit weights without a charge column), or ldf: the NKG lateral-distribution "
+        "likelihood fit of the charges as particle counts, detectors not hit counting 0 "
+        "(needs --front-slope and a charge column)", choices=("centroid", "ldf")))
     front_iterations: int = 3
-    fit_front_slope: bool = False
-    ldf_age: float = 1.2
-    ldf_moliere_radius_m: float = 120.0
+    fit_front_slope: bool = field(default=False, metadata=option(
+        "--fit-front-slope", "fit the cone's slope per event as a 4th parameter, "
+        "--front-slope its starting value; events with fewer than 5 hits get the status "
+        "too_few_hits"))
+    ldf_age: float = field(default=NKG_AGE, metadata=option(
+        "--ldf-age", "shower age of the --core ldf fit, 0 < S <= 2", type=float, metavar="S"))
+    ldf_moliere_radius_m: float = field(default=NKG_MOLIERE_RADIUS_M, metadata=option(
+        "--ldf-moliere-radius", "Molière radius of the --core ldf fit, m", type=float,
+        metavar="M"))
     ldf_detector_area_m2: float = 1.0
     ldf_iterations: int = 5
     ldf_min_radius_m: float = 5.0
-    front_thickness_ns: float | None = None
-    front_thickness_radius_m: float = 30.0
-    front_thickness_index: float = 1.0
+    front_thickness_ns: float | None = field(default=None, metadata=option(
+        "--front-thickness", "correct each time by the mean delay of the first of its k "
+        "particles (k = the charge), TAU0 (1 + rho/R)^B / k ns, rho the distance from the axis "
+        "(R default {front_thickness_radius_m:g} m, B default {front_thickness_index:g}; needs "
+        "--front-slope and a charge column)", type="front_thickness", metavar="TAU0[:R[:B]]",
+        fills=("front_thickness_radius_m", "front_thickness_index"),
+        default_text="no correction"))
+    front_thickness_radius_m: float = THICKNESS_RADIUS_M
+    front_thickness_index: float = THICKNESS_INDEX
 
     def __post_init__(self):
 
         checks = [
             (self.reject_sigma is None or self.reject_sigma > 0, "reject_sigma must be > 0"),
             (self.reject_iterations >= 1, "reject_iterations must be >= 1"),
-            (self.min_hits >= 3, "min_hits must be >= 3 (a plane has 3 parameters)"),
+            (self.min_event_hits >= 3, "min_event_hits must be >= 3 (a plane has 3 parameters)"),
             (self.max_chi2_ndf is None or self.max_chi2_ndf > 0, "max_chi2_ndf must be > 0"),
             (self.time_resolution_ns > 0, "time_resolution_ns must be > 0"),
             (0 <= self.zenith_min_deg < self.zenith_max_deg <= 90,
@@ -188,7 +233,7 @@ class EventSelection:
         sel = np.empty(k.SELECTION_SIZE)
         sel[k.SEL_REJECT_K] = -1.0 if self.reject_sigma is None else self.reject_sigma
         sel[k.SEL_REJECT_ITER] = self.reject_iterations
-        sel[k.SEL_MIN_HITS] = self.min_hits
+        sel[k.SEL_MIN_HITS] = self.min_event_hits
         sel[k.SEL_MAX_CHI2_NDF] = np.inf if self.max_chi2_ndf is None else self.max_chi2_ndf
         sel[k.SEL_SIGMA_T] = self.time_resolution_ns
         # Zenith range as a range of n = cosθ, with a margin of one ulp-ish so

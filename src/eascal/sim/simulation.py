@@ -41,6 +41,9 @@ from eascal.errors import InputError
 from eascal.frame import angles_from_cosines
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
+from eascal.options import option
+from eascal.reco.selection import (NKG_AGE, NKG_MOLIERE_RADIUS_M, THICKNESS_INDEX,
+                                   THICKNESS_RADIUS_M)
 
 #: 2026-01-01T00:00:00Z in ns since the Unix epoch: start of simulated runs.
 DEFAULT_START_NS = 1_767_225_600_000_000_000
@@ -79,7 +82,7 @@ class ShowerRealism:
     front crosses the array's centroid; a detector with pulses gets the time
     of its first one; a detector also hit by the shower keeps the earlier of
     its two times (one hit per detector per event, as the hits contract
-    asks). Trigger: a shower with fewer than ``min_hits`` shower hits (noise
+    asks). Trigger: a shower with fewer than ``trigger_hits`` shower hits (noise
     not counted) is dropped and another drawn, so ``n_events`` counts
     triggered showers.
 
@@ -125,7 +128,7 @@ class ShowerRealism:
         Noise pulses per second per detector. Default 0 (no noise).
     noise_window_ns : float
         Width of the noise window, ns. Default 1000.
-    min_hits : int
+    trigger_hits : int
         Trigger: the least number of shower hits of a kept event. Default 5
         (a plane fit has 3 parameters: 2 degrees of freedom left). 0 keeps
         every shower, even those that hit nothing.
@@ -137,22 +140,32 @@ class ShowerRealism:
     radius). J. Linsley, J. Phys. G 12 (1986) 51 (front thickness against r).
     """
 
-    core_margin_m: float = 100.0
-    moliere_radius_m: float = 120.0
-    age: float = 1.2
-    size_min: float = 1e4
+    core_margin_m: float = field(default=100.0, metadata=option(
+        "--core-margin", "cores uniform over the array's bounding box grown by this, m",
+        type="non_negative_float", metavar="M"))
+    moliere_radius_m: float = NKG_MOLIERE_RADIUS_M
+    age: float = NKG_AGE
+    size_min: float = field(default=1e4, metadata=option(
+        "--size-min", "smallest shower size of the N_e^-{size_index:g} spectrum", type=float,
+        metavar="NE"))
     size_max: float | None = None
     size_index: float = 2.5
     detector_area_m2: float = 1.0
-    front: str = "cone"
-    front_slope_ns_per_m: float = 0.05
+    front: str = field(default="cone", metadata=option(
+        "--front", "front shape", choices=("plane", "cone", "parabola")))
+    front_slope_ns_per_m: float = field(default=0.05, metadata=option(
+        "--front-slope", "delay of the cone per metre from the axis, ns/m",
+        type="non_negative_float", metavar="NS/M"))
     front_curvature_ns_per_m2: float = 5e-4
     thickness_ns: float = 1.0
-    thickness_radius_m: float = 30.0
-    thickness_index: float = 1.0
-    noise_rate_hz: float = 0.0
+    thickness_radius_m: float = THICKNESS_RADIUS_M
+    thickness_index: float = THICKNESS_INDEX
+    noise_rate_hz: float = field(default=0.0, metadata=option(
+        "--noise-rate", "random noise hits per detector and second", type="non_negative_float",
+        metavar="HZ"))
     noise_window_ns: float = 1000.0
-    min_hits: int = 5
+    trigger_hits: int = field(default=5, metadata=option(
+        "--trigger-hits", "keep showers with at least N shower hits", type=int, metavar="N"))
 
     def __post_init__(self):
         def finite(v):
@@ -184,8 +197,9 @@ class ShowerRealism:
             (finite(self.noise_rate_hz) and self.noise_rate_hz >= 0, "noise_rate_hz must be >= 0"),
             (finite(self.noise_window_ns) and self.noise_window_ns > 0,
              "noise_window_ns must be > 0"),
-            (isinstance(self.min_hits, (int, np.integer)) and not isinstance(self.min_hits, bool)
-             and self.min_hits >= 0, "min_hits must be an integer >= 0"),
+            (isinstance(self.trigger_hits, (int, np.integer))
+             and not isinstance(self.trigger_hits, bool) and self.trigger_hits >= 0,
+             "trigger_hits must be an integer >= 0"),
         ]
         for ok, message in checks:
             if not ok:
@@ -271,18 +285,32 @@ class SimulationConfig:
         only showers that passed the efficiency).
     """
 
-    n_events: int = 1_000_000
-    zenith_index: float = 6.0
-    theta_max_deg: float = 90.0
-    harmonics: tuple = ()
-    offset_spread_ns: float = 3.0
-    offset_distribution: str = "gaussian"
-    jitter_ns: float = 0.0
-    hit_probability: float = 1.0
+    n_events: int = field(default=1_000_000, metadata=option(
+        "--events", "number of showers", type="positive_int", metavar="N"))
+    zenith_index: float = field(default=6.0, metadata=option(
+        "--zenith-index", "zenith pdf ∝ cos^P θ sinθ", type=float, metavar="P"))
+    theta_max_deg: float = field(default=90.0, metadata=option(
+        "--theta-max", "largest zenith angle, degrees", type=float, metavar="DEG"))
+    harmonics: tuple = field(default=(), metadata=option(
+        "--harmonic", "pre-modulate the true azimuth by g cos(nφ + phi) (Eq. 8); repeatable",
+        type="harmonic", metavar="n:g:phi", repeat=True, default_text="uniform azimuth"))
+    offset_spread_ns: float = field(default=3.0, metadata=option(
+        "--offset-spread", "RMS of the drawn detector offsets, ns", type="non_negative_float",
+        metavar="NS"))
+    offset_distribution: str = field(default="gaussian", metadata=option(
+        "--offset-distribution", "distribution of the drawn detector offsets",
+        choices=("gaussian", "uniform")))
+    jitter_ns: float = field(default=0.0, metadata=option(
+        "--jitter", "Gaussian time resolution per hit, ns", type="non_negative_float",
+        metavar="NS"))
+    hit_probability: float = field(default=1.0, metadata=option(
+        "--hit-probability", "probability that a detector is hit in an event", type=float,
+        metavar="P"))
     event_rate_hz: float = 4000.0
     start_time_ns: int = DEFAULT_START_NS
     t0_span_ns: float = 100.0
-    seed: int = 1
+    seed: int = field(default=1, metadata=option(
+        "--seed", "seed of the random streams: the result depends on it alone", type=int))
     realism: ShowerRealism | None = None
     efficiency: object | None = None
 
@@ -638,8 +666,8 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
 
     realism = config.realism
     n_det = geometry.n_detectors
-    if realism.min_hits > n_det:
-        raise InputError(f"shower realism: min_hits = {realism.min_hits} exceeds the "
+    if realism.trigger_hits > n_det:
+        raise InputError(f"shower realism: trigger_hits = {realism.trigger_hits} exceeds the "
                          f"{n_det} detectors: no shower can trigger")
     shower = _shower_parameters(geometry, config)
     tree = _quadtree(geometry, np.ascontiguousarray(efficiency, dtype=np.float64),
@@ -661,8 +689,8 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
         shower_counts = np.empty(batch, dtype=np.int64)
         total_counts = np.empty(batch, dtype=np.int64)
         kern.count_realistic_hits(config.seed, attempt0, *direction, shower, *tree_args,
-                                  int(realism.min_hits), shower_counts, total_counts)
-        triggered = np.flatnonzero(shower_counts >= realism.min_hits)[: ne - n_kept]
+                                  int(realism.trigger_hits), shower_counts, total_counts)
+        triggered = np.flatnonzero(shower_counts >= realism.trigger_hits)[: ne - n_kept]
         kept.append(attempt0 + triggered)
         kept_counts.append(total_counts[triggered])
         n_kept += triggered.size
@@ -670,8 +698,8 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
         attempt0 += batch
         if n_kept == 0 and attempt0 >= _MAX_ATTEMPTS_WITHOUT_TRIGGER:
             raise InputError(f"shower realism: no shower triggered in {attempt0} tries "
-                             f"(min_hits = {realism.min_hits}): raise size_min, lower "
-                             "min_hits or shrink core_margin_m")
+                             f"(trigger_hits = {realism.trigger_hits}): raise size_min, lower "
+                             "trigger_hits or shrink core_margin_m")
         efficiency_so_far = max(n_kept, 1) / attempt0
         batch = int(min(max(1.1 * (ne - n_kept) / efficiency_so_far + 1024, 4096), _MAX_BATCH))
     attempts = np.concatenate(kept).astype(np.int64)

@@ -1,0 +1,274 @@
+"""``eascal calibrate``: find the detector time offsets of a hits file, and
+write them with the summary, the report and the offsets per time window."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from eascal import __version__
+from eascal.cli.exit_codes import EXIT_OK
+from eascal.errors import InputError
+
+__all__ = ["HELP", "add_parser", "run", "calibration_config", "window_config"]
+
+HELP = "find the detector time offsets"
+
+
+def add_parser(subparsers):
+    """Add ``calibrate`` to the subcommands; its parser.
+
+    >>> import argparse
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> args = p.parse_args(["h.parquet", "--geometry", "g.csv", "--output", "o.csv",
+    ...                      "--tolerance", "1e-4", "--zenith-range", "0:60"])
+    >>> calibration_config(args).tolerance_ns, calibration_config(args).selection.zenith_max_deg
+    (0.0001, 60.0)
+    """
+    from eascal.calib.config import CalibrationConfig
+    from eascal.calib.windows import WindowConfig
+    from eascal.cli.arguments import add_options
+    from eascal.cli.inputs import add_root_input_arguments
+    from eascal.cli.selection import add_selection_options
+    from eascal.cli.sources import add_source_arguments
+
+    p = subparsers.add_parser("calibrate", help=HELP,
+                              description="Calibrate the detector time offsets with the residual "
+                              "and Characteristic Plane steps (CONVENTIONS §3).")
+    p.add_argument("hits", type=Path, metavar="HITS",
+                   help="hits: a Parquet file or directory, a .root file or a .csv file")
+    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv")
+    p.add_argument("--output", required=True, type=Path, metavar="OFFSETS.csv")
+    p.add_argument("--summary", type=Path, metavar="S.json", help="also write the summary JSON")
+    add_options(p, CalibrationConfig, ("premodulation", "premodulation_shape", "solver",
+                                       "tolerance_ns", "max_passes", "min_hits", "min_events",
+                                       "reference_detector", "weights"))
+    p.add_argument("--report", type=Path, metavar="R.html",
+                   help="also write the calibration report (one self-contained HTML file)")
+    p.add_argument("--truth", type=Path, metavar="DIR",
+                   help="simulation truth (truth_offsets.csv, truth_events.parquet of "
+                   "'eascal simulate') to compare with, in the summary and the report")
+    g = p.add_argument_group("time windows and drift")
+    g.add_argument("--events", type=Path, metavar="EVENTS.parquet",
+                   help="events file with the int64 timestamp_ns of each event_id")
+    g.add_argument("--window", metavar="1h|1d|30min|run",
+                   help="also calibrate per time window (UTC-aligned) or per run between "
+                   "--split-at points; needs --events")
+    g.add_argument("--split-at", default="", metavar="T[,T…]",
+                   help="hardware changes (ns since the epoch or ISO 8601 UTC): no window "
+                   "straddles one")
+    add_options(g, WindowConfig, ("jump_sigma",))
+    g.add_argument("--windows-output", type=Path, metavar="W.csv",
+                   help="offsets against time, one row per window and detector")
+    add_options(p, CalibrationConfig, ("health_sigma",))
+    add_source_arguments(p)
+    add_selection_options(p)
+    add_root_input_arguments(p)
+    p.set_defaults(run=run)
+    return p
+
+
+def calibration_config(args):
+    """The CalibrationConfig of the parsed options (with its EventSelection).
+
+    Raises
+    ------
+    InputError
+        For options that CalibrationConfig or EventSelection refuse.
+    """
+    from eascal.calib.config import CalibrationConfig
+    from eascal.cli.arguments import config_from_args
+    from eascal.cli.selection import selection_from_args
+
+    return config_from_args(CalibrationConfig, args, selection=selection_from_args(args))
+
+
+def window_config(args):
+    """The WindowConfig of the calibrate options, or None without --window.
+
+    Raises
+    ------
+    InputError
+        For window options without the ones they need, or a bad window or time.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> window_config(p.parse_args(["h", "--geometry", "g", "--output", "o", "--window", "1h"]))
+    Traceback (most recent call last):
+    eascal.errors.InputError: --window needs --events (the timestamps of the events)
+    """
+    from eascal.calib.windows import WindowConfig, parse_time_ns, parse_window
+    from eascal.cli.arguments import config_from_args
+
+    if args.window is None:
+        if args.windows_output is not None or args.split_at:
+            raise InputError("--windows-output and --split-at need --window")
+        return None
+    if args.events is None:
+        raise InputError("--window needs --events (the timestamps of the events)")
+    if args.windows_output is None and args.summary is None:
+        raise InputError("--window needs --windows-output or --summary to write the windows to")
+    splits = tuple(parse_time_ns(t) for t in args.split_at.split(",") if t.strip())
+    return config_from_args(WindowConfig, args, length_ns=parse_window(args.window),
+                            split_at_ns=splits)
+
+
+def run(args) -> int:
+    """Run ``eascal calibrate`` with the parsed ``args``; the exit code.
+
+    Raises
+    ------
+    InputError
+        For a bad input, option or output (the command exits with 2), found
+        before any output is written.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> run(p.parse_args(["h.parquet", "--geometry", "g.csv", "--output", "o.csv",
+    ...                   "--summary", "o.csv"]))
+    Traceback (most recent call last):
+    eascal.errors.InputError: o.csv: --output and --summary name the same file
+    """
+    from eascal import io
+    from eascal.cli.inputs import read_hits
+    from eascal.cli.sources import open_source, streamed
+
+    config = calibration_config(args)
+    windows = window_config(args)
+    _distinct_outputs(args, ("output", "summary", "report", "windows_output"))
+    kind = streamed(args)
+    if kind is not None:
+        if args.window is not None or args.events is not None:
+            raise InputError("--window and --events need the hits in memory: leave out "
+                             "--out-of-core, --chunk-hits, --workers and --scheduler")
+        geometry = io.read_geometry(args.geometry)
+        with open_source(args, geometry, kind) as source:
+            _calibrate_from(args, config, geometry, source, None)
+        return EXIT_OK
+    geometry = io.read_geometry(args.geometry)
+    hits = read_hits(args, geometry)
+    if args.events is not None:
+        from eascal.calib.windows import attach_timestamps
+
+        events = io.read_events(args.events)
+        if "timestamp_ns" not in events:
+            raise InputError("missing column 'timestamp_ns'", file=args.events)
+        hits = attach_timestamps(hits, events["event_id"], events["timestamp_ns"],
+                                 file=args.events)
+    _calibrate_from(args, config, geometry, hits, windows)
+    return EXIT_OK
+
+
+def _calibrate_from(args, config, geometry, hits, windows) -> None:
+    """Calibrate ``hits`` (Hits, or a pass source) and write the outputs."""
+    from eascal import io
+    from eascal.calib.calibration import calibrate
+    from eascal.hits import Hits
+
+    in_memory = isinstance(hits, Hits)
+    t = time.perf_counter()
+    result = calibrate(hits, geometry, config, progress=None)
+    windowed = None
+    if windows is not None:
+        from eascal.calib.windows import calibrate_windows
+
+        windowed = calibrate_windows(hits, geometry, config, windows, progress=None,
+                                     log=lambda line: print(line, file=sys.stderr))
+    elapsed = time.perf_counter() - t
+    summary = result.summary()
+    summary["inputs"] = {"hits": str(args.hits), "geometry": str(args.geometry),
+                         "events": None if args.events is None else str(args.events),
+                         "n_events": hits.n_events, "n_hits": hits.n_hits,
+                         "n_detectors": geometry.n_detectors,
+                         "source": ({"kind": "memory"} if in_memory else hits.description)}
+    if windowed is not None:
+        summary["windows"] = windowed.summary()
+    if args.truth is not None:
+        summary["truth"] = _truth(args.truth, geometry, hits, result)
+    summary["eascal_version"] = __version__
+    summary["wall_time_s"] = elapsed
+    paths = [args.output]
+    if args.summary is not None:
+        paths.append(args.summary)
+    if args.report is not None:
+        paths.append(args.report)
+    if args.windows_output is not None:
+        paths.append(args.windows_output)
+    with io.atomic_outputs(paths) as temps:
+        temps = dict(zip(paths, temps))
+        io.write_offsets(temps[args.output], geometry.detector_id, result.offsets_ns,
+                         result.sigma_ns, result.n_hits, result.status)
+        if args.summary is not None:
+            io.write_json(temps[args.summary], summary)
+        if args.report is not None:
+            from eascal.report import write_report
+
+            write_report(summary, temps[args.report])
+        if args.windows_output is not None:
+            from eascal.calib.windows import write_window_table
+
+            write_window_table(temps[args.windows_output], windowed, geometry)
+    cp = result.characteristic_plane
+    state = "converged" if result.converged else "NOT converged"
+    print(f"calibrated {int(result.ok.sum())}/{geometry.n_detectors} detectors in "
+          f"{result.passes} passes ({state}, {elapsed:.1f} s); CP θ0 = {cp['theta0_rad']:.3g} rad, "
+          f"φ0 = {cp['phi0_rad']:.3f} rad; floor {result.floor_ns:.3g} ns → {args.output}")
+    if windowed is not None:
+        _print_windows(windowed, windows)
+
+
+def _print_windows(windowed, windows) -> None:
+    """The windows and their jumps on stdout."""
+    from eascal.calib.windows import format_time_ns
+
+    print(f"{windowed.n_events.size} windows, {len(windowed.jumps)} jumps above "
+          f"{windows.jump_sigma:g} σ")
+    for j in windowed.jumps:
+        print(f"  jump: detector {j['detector_id']} at window {j['window']} "
+              f"({format_time_ns(windowed.edges_ns[j['window']])}): "
+              f"{j['delta_ns']:+.3f} ± {j['sigma_ns']:.3f} ns ({j['significance']:.1f} σ)"
+              + (", at a split point" if j["at_split"] else ""))
+
+
+def _truth(directory: Path, geometry, hits, result) -> dict:
+    """The summary's ``truth`` section from the files of ``eascal simulate``."""
+    from eascal import io
+    from eascal.calib.truth import truth_section
+
+    offsets_file = directory / "truth_offsets.csv"
+    events_file = directory / "truth_events.parquet"
+    true_offsets = io.read_offsets(offsets_file, geometry)
+    events = io.read_events(events_file)
+    for column in ("l", "m", "n"):
+        if column not in events:
+            raise InputError(f"missing column '{column}'", file=events_file)
+    if result.l_before is None:
+        # Streamed passes keep no per-event directions: one more read fits
+        # every event with the arguments of the first and the last pass.
+        from eascal.calib.truth import truth_section_of_chunks
+
+        chunks = hits.directions((hits.first_pass, hits.last_pass))
+        return truth_section_of_chunks(result, chunks, true_offsets, events["event_id"],
+                                       events["l"], events["m"], events["n"], file=events_file)
+    return truth_section(result, hits.event_id, true_offsets, events["event_id"], events["l"],
+                         events["m"], events["n"], file=events_file)
+
+
+def _distinct_outputs(args, names) -> None:
+    """Two options naming the same output file is a usage error (exit 2),
+    found before any work is done."""
+    seen = {}
+    for name in names:
+        path = getattr(args, name)
+        if path is None:
+            continue
+        key = path.resolve()
+        if key in seen:
+            raise InputError(f"--{seen[key].replace('_', '-')} and --{name.replace('_', '-')} "
+                             "name the same file", file=path)
+        seen[key] = name

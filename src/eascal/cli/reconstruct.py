@@ -1,0 +1,84 @@
+"""``eascal reconstruct``: the arrival direction (and, with a cone, the core
+and the slope) of every event, written as an events file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from eascal.cli.exit_codes import EXIT_OK
+
+__all__ = ["HELP", "add_parser", "run"]
+
+HELP = "fit the shower front (plane, or cone with --front-slope) of every event"
+
+
+def add_parser(subparsers):
+    """Add ``reconstruct`` to the subcommands; its parser.
+
+    >>> import argparse
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> args = p.parse_args(["h.parquet", "--geometry", "g.csv", "--output", "e.parquet",
+    ...                      "--weights", "charge"])
+    >>> args.weights, args.min_event_hits
+    ('charge', 3)
+    """
+    from eascal.calib.config import CalibrationConfig
+    from eascal.cli.arguments import add_options
+    from eascal.cli.inputs import add_root_input_arguments
+    from eascal.cli.selection import add_selection_options
+
+    p = subparsers.add_parser("reconstruct", help=HELP,
+                              description="Reconstruct the arrival direction of every event.")
+    p.add_argument("hits", type=Path, metavar="HITS",
+                   help="hits: a Parquet file or directory, a .root file or a .csv file")
+    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv")
+    p.add_argument("--offsets", type=Path, metavar="O.csv",
+                   help="offsets CSV to subtract (detectors without an offset are left out)")
+    add_options(p, CalibrationConfig, ("weights",))
+    p.add_argument("--output", required=True, type=Path, metavar="EVENTS.parquet")
+    add_selection_options(p)
+    add_root_input_arguments(p)
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args) -> int:
+    """Run ``eascal reconstruct`` with the parsed ``args``; the exit code.
+
+    Raises
+    ------
+    InputError
+        For a bad input, option or output (the command exits with 2).
+
+    Examples
+    --------
+    >>> import argparse
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> run(p.parse_args(["h.parquet", "--geometry", "g.csv", "--output", "e.parquet",
+    ...                   "--fit-front-slope"]))
+    Traceback (most recent call last):
+    eascal.errors.InputError: --fit-front-slope needs a conical front: give --front-slope NS/M > 0
+    """
+    import numpy as np
+
+    from eascal import io
+    from eascal.cli.inputs import read_hits
+    from eascal.cli.selection import selection_from_args
+    from eascal.reco.reconstruction import STATUS_NAMES, reconstruct
+
+    selection = selection_from_args(args)
+    geometry = io.read_geometry(args.geometry)
+    offsets = None if args.offsets is None else io.read_offsets(args.offsets, geometry)
+    hits = read_hits(args, geometry)
+    fits = reconstruct(hits, geometry, offsets, weights=args.weights, selection=selection)
+    columns = {"event_id": hits.event_id, "theta": fits.theta, "phi": fits.phi, "l": fits.l,
+               "m": fits.m, "n": fits.n, "t0_ns": fits.t0_ns, "chi2": fits.chi2,
+               "n_hits": fits.n_hits, "n_rejected": fits.n_rejected,
+               "status": np.asarray(STATUS_NAMES)[fits.status]}
+    for name in ("front_slope_ns_per_m", "core_x", "core_y", "core_size"):
+        if getattr(fits, name) is not None:
+            columns[name] = getattr(fits, name)
+    io.write_events(args.output, columns)
+    counts = ", ".join(f"{v} {k}" for k, v in fits.status_counts().items() if v)
+    print(f"reconstructed {hits.n_events} events ({counts}) → {args.output}")
+    return EXIT_OK

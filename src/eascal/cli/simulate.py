@@ -1,0 +1,136 @@
+"""``eascal simulate``: showers on an array (the paper's fast geometrical
+simulation, or realistic showers with ``--realistic``) written as the four
+files of a run."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from eascal.cli.exit_codes import EXIT_OK
+from eascal.errors import InputError
+
+__all__ = ["HELP", "add_parser", "run", "simulation_config"]
+
+HELP = "simulate showers (the paper's fast geometrical simulation)"
+#: The files of a simulated run, in DIR.
+RUN_FILES = ("hits.parquet", "geometry.csv", "truth_offsets.csv", "truth_events.parquet")
+
+
+def add_parser(subparsers):
+    """Add ``simulate`` to the subcommands; its parser.
+
+    >>> import argparse
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> args = p.parse_args(["--output", "run", "--harmonic", "1:0.05:0.3"])
+    >>> config = simulation_config(args)
+    >>> config.harmonics, config.jitter_ns, config.realism
+    (((1, 0.05, 0.3),), 1.0, None)
+    """
+    from eascal.cli.arguments import add_options
+    from eascal.sim.scenarios import DEMO_JITTER_NS, PAPER_GRID
+    from eascal.sim.simulation import ShowerRealism, SimulationConfig
+
+    p = subparsers.add_parser("simulate", help=HELP,
+                              description="Simulate plane-front showers on an array and write "
+                              + ", ".join(f"DIR/{n}" for n in RUN_FILES[:-1])
+                              + f" and DIR/{RUN_FILES[-1]}.")
+    p.add_argument("--output", required=True, type=Path, metavar="DIR")
+    where = p.add_mutually_exclusive_group()
+    n, side = PAPER_GRID
+    grid = f"{n}x{n}:{side:g}"
+    where.add_argument("--grid", default=grid, metavar="NXxNY:SIDE",
+                       help=f"square grid of units on a SIDE × SIDE m² area (default {grid})")
+    where.add_argument("--geometry", type=Path, metavar="G.csv", help="geometry CSV")
+    # The command adds the demo's typical 1 ns resolution where the API adds none.
+    add_options(p, SimulationConfig, ("n_events", "offset_spread_ns", "offset_distribution",
+                                      "jitter_ns", "hit_probability", "harmonics",
+                                      "zenith_index", "theta_max_deg", "seed"),
+                defaults={"jitter_ns": DEMO_JITTER_NS})
+    g = p.add_argument_group("realistic showers (all off by default: a plane front hits "
+                             "detectors with --hit-probability, as in the paper)")
+    g.add_argument("--realistic", action="store_true",
+                   help="cores spread over the array, NKG lateral density, curved and thick "
+                   "front, trigger (simulation.ShowerRealism with its defaults, changed by "
+                   "the options below)")
+    add_options(g, ShowerRealism, ("front", "front_slope_ns_per_m", "noise_rate_hz",
+                                   "core_margin_m", "size_min", "trigger_hits"), given_only=True)
+    p.set_defaults(run=run)
+    return p
+
+
+def simulation_config(args):
+    """The SimulationConfig of the parsed options.
+
+    Raises
+    ------
+    InputError
+        For a realistic-shower option without ``--realistic``, or values the
+        configurations refuse.
+    """
+    from eascal.cli.arguments import config_from_args, option_values
+    from eascal.sim.simulation import ShowerRealism, SimulationConfig
+
+    given = option_values(ShowerRealism, args)
+    if not args.realistic and given:
+        raise InputError("the realistic-shower options need --realistic")
+    realism = ShowerRealism(**given) if args.realistic else None
+    return config_from_args(SimulationConfig, args, realism=realism)
+
+
+def run(args) -> int:
+    """Run ``eascal simulate`` with the parsed ``args``; the exit code.
+
+    Raises
+    ------
+    InputError
+        For a bad option, geometry or output directory (the command exits
+        with 2), found before anything is written.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> run(p.parse_args(["--output", "run", "--noise-rate", "5"]))
+    Traceback (most recent call last):
+    eascal.errors.InputError: the realistic-shower options need --realistic
+    """
+    from eascal import io
+    from eascal.geometry import ArrayGeometry
+    from eascal.sim.simulation import simulate
+
+    geometry = (io.read_geometry(args.geometry) if args.geometry is not None
+                else ArrayGeometry.from_grid_spec(args.grid))
+    config = simulation_config(args)
+    out = args.output
+    if out.exists() and not out.is_dir():
+        raise InputError("exists and is not a directory", file=out)
+    t = time.perf_counter()
+    sim = simulate(geometry, config)
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"cannot create the directory: {err.strerror}", file=out) from None
+    try:
+        with io.atomic_outputs([out / n for n in RUN_FILES]) as (hits_p, geo_p, off_p, ev_p):
+            io.write_hits(sim.hits, geometry, hits_p)
+            io.write_geometry(geometry, geo_p)
+            n = geometry.n_detectors
+            io.write_offsets(off_p, geometry.detector_id, sim.true_offsets_ns,
+                             [0.0] * n, sim.hits.detector_hit_counts(n), ["ok"] * n)
+            io.write_events(ev_p, sim.truth_events())
+    except BaseException:
+        if created:
+            _remove_empty_dir(out)
+        raise
+    print(f"simulated {sim.hits.n_events} events, {sim.hits.n_hits} hits on "
+          f"{geometry.n_detectors} detectors in {time.perf_counter() - t:.1f} s → {out}/")
+    return EXIT_OK
+
+
+def _remove_empty_dir(path: Path) -> None:
+    try:
+        path.rmdir()
+    except OSError:
+        pass

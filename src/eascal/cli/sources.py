@@ -1,0 +1,133 @@
+"""Where the passes of ``eascal calibrate`` read the hits when they do not
+fit in memory (:mod:`eascal.sources`): the options and the source they open."""
+
+from __future__ import annotations
+
+import contextlib
+
+from eascal.cli.inputs import check_source_charge, input_layout, uses_charge
+from eascal.errors import InputError
+
+__all__ = ["add_source_arguments", "streamed", "open_source"]
+
+
+def add_source_arguments(parser) -> None:
+    """The options of the pass sources, in a group of their own.
+
+    >>> import argparse
+    >>> p = argparse.ArgumentParser()
+    >>> add_source_arguments(p)
+    >>> streamed(p.parse_args(["--chunk-hits", "1e6"]))
+    'out_of_core'
+    """
+    from eascal.cli.types import positive_int
+    from eascal.sources import DEFAULT_CHUNK_HITS
+
+    g = parser.add_argument_group("data larger than memory (default: read all hits into memory)")
+    g.add_argument("--out-of-core", action="store_true",
+                   help="read the hits again on every pass, in chunks of whole events: memory "
+                   "bounded by the chunk, not the data (--window, --events need the hits in "
+                   "memory)")
+    g.add_argument("--chunk-hits", type=positive_int, metavar="N",
+                   help="hits per chunk of --out-of-core, --workers, --scheduler (default "
+                   f"{DEFAULT_CHUNK_HITS}: ~0.35 GB, see eascal.sources); alone, it implies "
+                   "--out-of-core")
+    where = g.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=positive_int, metavar="N",
+                       help="run the passes on a local Dask cluster of N processes (loopback; "
+                       "needs eascal[dask]); one task per partition, kept in the workers' memory")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the passes on the Dask cluster at ADDRESS (e.g. "
+                       "tcp://host:8786); its workers must read HITS at the same path (give "
+                       "an absolute one) and have eascal installed")
+    g.add_argument("--partition-hits", type=positive_int, metavar="N",
+                   help="with --workers/--scheduler: cut the Parquet files into partitions of "
+                   "about N hits, whole events (default: one partition per file of a "
+                   "directory; a single file in two partitions per worker)")
+    g.add_argument("--no-persist", action="store_true",
+                   help="with --workers/--scheduler: read the partitions again on every pass "
+                   "instead of keeping them in the workers' memory")
+
+
+def streamed(args) -> str | None:
+    """'dask', 'out_of_core' or None (in memory) from the source options.
+
+    Raises
+    ------
+    InputError
+        For --partition-hits or --no-persist without a Dask cluster.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> streamed(argparse.Namespace(workers=2, scheduler=None))
+    'dask'
+    """
+    if args.workers is not None or args.scheduler is not None:
+        return "dask"
+    if args.partition_hits is not None or args.no_persist:
+        raise InputError("--partition-hits and --no-persist need --workers or --scheduler")
+    if args.out_of_core or args.chunk_hits is not None:
+        return "out_of_core"
+    return None
+
+
+@contextlib.contextmanager
+def open_source(args, geometry, kind):
+    """The pass source of the source options (closes a cluster it starts).
+
+    Examples
+    --------
+    >>> import argparse, tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np
+    >>> from eascal import ArrayGeometry, Hits, io
+    >>> geometry = ArrayGeometry.square_grid(2, side=10.0)
+    >>> hits = Hits(np.array([0, 3]), np.array([0, 1, 2], dtype=np.int32),
+    ...             np.array([0.0, 1.0, 2.0]), np.array([1]))
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = Path(tmp) / "hits.parquet"
+    ...     io.write_hits(hits, geometry, path)
+    ...     args = argparse.Namespace(hits=path, chunk_hits=None, weights=None,
+    ...                               front_slope=None, tree=None, layout=None, branch=[])
+    ...     with open_source(args, geometry, "out_of_core") as source:
+    ...         print(source.description["kind"], source.has_charge)
+    out_of_core False
+    """
+    from eascal.sources import DEFAULT_CHUNK_HITS, ParquetSource
+
+    chunk = args.chunk_hits or DEFAULT_CHUNK_HITS
+    use_charge = uses_charge(args)
+    layout = input_layout(args.hits, args)
+    if kind == "out_of_core":
+        source = ParquetSource(args.hits, geometry, chunk_hits=chunk, use_charge=use_charge,
+                               layout=layout)
+        source.description = {"kind": "out_of_core", "chunk_hits": chunk}
+        check_source_charge(args, source.has_charge)
+        yield source
+        return
+    from eascal.sources.distributed import DaskSource, import_distributed, local_client
+
+    distributed = import_distributed()
+    with contextlib.ExitStack() as stack:
+        if args.workers is not None:
+            client = local_client(args.workers)
+            stack.callback(client.cluster.close)
+            where = f"LocalCluster of {args.workers} workers"
+        else:
+            try:
+                client = distributed.Client(args.scheduler, timeout="20s")
+            except (OSError, TimeoutError, ValueError) as err:
+                raise InputError(f"cannot connect to the Dask scheduler at {args.scheduler}: "
+                                 f"{err}") from None
+            where = args.scheduler
+        stack.callback(client.close)
+        source = DaskSource(args.hits, geometry, client=client, chunk_hits=chunk,
+                            partition_hits=args.partition_hits, use_charge=use_charge,
+                            persist=not args.no_persist, layout=layout)
+        stack.callback(source.release)
+        source.description = {"kind": "dask", "cluster": where, "chunk_hits": chunk,
+                              "partitions": len(source.partitions),
+                              "persist": source.persist}
+        check_source_charge(args, source.has_charge)
+        yield source
