@@ -532,3 +532,23 @@ def test_bad_front_thickness_is_a_usage_error(realistic_dir, tmp_path, capsys, e
     assert code == 2
     assert needle in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_failed_windows_are_shown_on_stderr(run_dir, tmp_path, capsys):
+    # Regression: a window whose calibration failed went into the summary's
+    # failures only; the command said nothing. A split point 20 events before
+    # the end makes a last window far below min_events = 100 (and min_hits).
+    events = io.read_events(run_dir / "truth_events.parquet")
+    split = int(np.sort(events["timestamp_ns"])[-20])
+    summary = tmp_path / "s.json"
+    code = main(["calibrate", str(run_dir / "hits.parquet"), "--geometry",
+                 str(run_dir / "geometry.csv"), "--output", str(tmp_path / "o.csv"),
+                 "--events", str(run_dir / "truth_events.parquet"), "--window", "run",
+                 "--split-at", str(split), "--summary", str(summary)])
+    assert code == 0
+    err = capsys.readouterr().err.splitlines()
+    failures = json.loads(summary.read_text())["windows"]["failures"]
+    assert list(failures) == ["1"]
+    assert "1 of 2 windows failed (no offsets; status window_failed):" in err
+    line = [e for e in err if e.startswith("  window 1 (")]
+    assert len(line) == 1 and line[0].endswith(f"20 events): {failures['1']}"), err

@@ -223,7 +223,7 @@ def _calibrate_from(args, config, geometry, hits, windows) -> None:
 
 
 def _print_windows(windowed, windows) -> None:
-    """The windows and their jumps on stdout."""
+    """The windows and their jumps on stdout; the failed windows on stderr."""
     from eascal.calib.windows import format_time_ns
 
     print(f"{windowed.n_events.size} windows, {len(windowed.jumps)} jumps above "
@@ -233,6 +233,13 @@ def _print_windows(windowed, windows) -> None:
               f"({format_time_ns(windowed.edges_ns[j['window']])}): "
               f"{j['delta_ns']:+.3f} ± {j['sigma_ns']:.3f} ns ({j['significance']:.1f} σ)"
               + (", at a split point" if j["at_split"] else ""))
+    if windowed.failures:
+        print(f"{len(windowed.failures)} of {windowed.n_events.size} windows failed "
+              "(no offsets; status window_failed):", file=sys.stderr)
+        for k, reason in sorted(windowed.failures.items()):
+            print(f"  window {k} ({format_time_ns(windowed.edges_ns[k])}, "
+                  f"{windowed.n_events[k]} events): {' '.join(str(reason).split())}",
+                  file=sys.stderr)
 
 
 def _truth(directory: Path, geometry, hits, result) -> dict:
