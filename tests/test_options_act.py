@@ -9,7 +9,7 @@ and each tolerance says where it comes from. The options, by where they act:
 - EventSelection: ``ldf_age``, ``ldf_moliere_radius_m`` (the NKG core fit,
   ``core='ldf'``), ``front_thickness_radius_m``, ``front_thickness_index``
   (the thickness correction τ0 (1 + ρ/R)^B / k), ``reject_iterations``,
-  ``zenith_min_deg``, ``min_hits`` (``--min-event-hits``),
+  ``zenith_min_deg``, ``min_event_hits`` (``--min-event-hits``),
   ``time_resolution_ns`` (``--time-resolution``, the σ_t of the χ² cut);
 - CalibrationConfig: ``rate_factor``, ``width_factor`` (the health checks);
 - calib.windows: ``jump_sigma`` (``--jump-sigma``).
@@ -335,7 +335,7 @@ def test_rate_and_width_factors_decide_the_health_exclusions(paper_geometry):
 # ============================================================ event hit cut
 def test_min_event_hits_cuts_the_events_the_hit_probability_predicts(paper_geometry):
     """Each of the 100 detectors hit with probability 0.3: the hits of an
-    event are Binomial(100, 0.3), P(n < 30) = 0.462. min_hits = 30 cuts
+    event are Binomial(100, 0.3), P(n < 30) = 0.462. min_event_hits = 30 cuts
     (status cut_hits: the selection's cut; too_few_hits is for events a
     plane cannot fit at all, < 3 hits) exactly the events with fewer than
     30 hits, and their number is 5000 × 0.462 within 4 binomial σ (±141)."""
@@ -343,7 +343,7 @@ def test_min_event_hits_cuts_the_events_the_hit_probability_predicts(paper_geome
     n_events = 5000
     sim = simulate(g, SimulationConfig(n_events=n_events, jitter_ns=1.0, hit_probability=0.3,
                                        seed=71))
-    fits = reconstruct(sim.hits, g, sim.true_offsets_ns, selection=EventSelection(min_hits=30))
+    fits = reconstruct(sim.hits, g, sim.true_offsets_ns, selection=EventSelection(min_event_hits=30))
     counts = fits.status_counts()
     few = sim.hits.hits_per_event() < 30
     np.testing.assert_array_equal(fits.status == STATUS_NAMES.index("cut_hits"), few)
