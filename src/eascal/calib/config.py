@@ -6,10 +6,15 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from eascal.calib.solver import SOLVERS
 from eascal.errors import InputError
 from eascal.options import option
 from eascal.reco.moments import SHAPES
 from eascal.reco.selection import EventSelection
+
+
+#: Weights of the plane fits besides unit weights (None).
+WEIGHTS = ("charge",)
 
 
 @dataclass(frozen=True)
@@ -85,22 +90,28 @@ class CalibrationConfig:
     reference_detector: int | None = field(default=None, metadata=option(
         "--reference-detector", "fix this detector's offset to 0", type=int, metavar="ID",
         default_text="mean offset 0"))
-    max_premodulation_steps: int = 10
+    max_premodulation_steps: int = field(default=10, metadata=option(
+        "--max-premodulation-steps", "upper limit on the updates of --premodulation auto",
+        type="positive_int", metavar="N"))
     weights: str | None = field(default=None, metadata=option(
-        "--weights", "weight each hit of the fits by its charge", choices=("charge",),
+        "--weights", "weight each hit of the fits by its charge", choices=WEIGHTS,
         default_text="unit weights"))
     selection: EventSelection = EventSelection()
     health_sigma: float | None = field(default=5.0, metadata=option(
         "--health-sigma", "exclude detectors whose hit count or residual RMS is more than S "
         "robust σ above the array's median (and {rate_factor:g}× / {width_factor:g}× the "
         "median); 'off' keeps all", type="health_sigma", metavar="S|off"))
-    rate_factor: float = 3.0
-    width_factor: float = 1.5
+    rate_factor: float = field(default=3.0, metadata=option(
+        "--rate-factor", "a high hit rate must also be this many times the array's median",
+        type="at_least_one", metavar="F"))
+    width_factor: float = field(default=1.5, metadata=option(
+        "--width-factor", "a wide residual RMS must also be this many times the array's median",
+        type="at_least_one", metavar="F"))
     solver: str = field(default="iterate", metadata=option(
         "--solver", "offset update of a pass: the paper's residual step (iterate), or the "
         "global least-squares solution by conjugate gradients (cg: one data pass per "
         "iteration) or dense Cholesky (direct: a few thousand detectors; also gives the "
-        "offsets' covariance)", choices=("iterate", "cg", "direct")))
+        "offsets' covariance)", choices=SOLVERS))
 
     def __post_init__(self):
         pm = self.premodulation
@@ -121,13 +132,12 @@ class CalibrationConfig:
             (self.min_hits >= 1, "min_hits must be >= 1"),
             (self.min_events >= 2, "min_events must be >= 2"),
             (self.max_premodulation_steps >= 1, "max_premodulation_steps must be >= 1"),
-            (self.weights in (None, "charge"), "weights must be None or 'charge'"),
+            (self.weights in (None, *WEIGHTS), "weights must be None or 'charge'"),
             (self.health_sigma is None or self.health_sigma > 0, "health_sigma must be > 0"),
             (self.rate_factor >= 1 and self.width_factor >= 1,
              "rate_factor and width_factor must be >= 1"),
             (isinstance(self.selection, EventSelection), "selection must be an EventSelection"),
-            (self.solver in ("iterate", "cg", "direct"),
-             "solver must be 'iterate', 'cg' or 'direct'"),
+            (self.solver in SOLVERS, f"solver must be one of {', '.join(SOLVERS)}"),
             (self.premodulation_shape in SHAPES,
              f"premodulation_shape must be one of {', '.join(SHAPES)}"),
         ]

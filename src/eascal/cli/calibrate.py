@@ -61,7 +61,8 @@ def add_parser(subparsers):
     add_options(g, WindowConfig, ("jump_sigma",))
     g.add_argument("--windows-output", type=Path, metavar="W.csv",
                    help="offsets against time, one row per window and detector")
-    add_options(p, CalibrationConfig, ("health_sigma",))
+    add_options(p, CalibrationConfig, ("health_sigma", "rate_factor", "width_factor",
+                                       "max_premodulation_steps"))
     add_source_arguments(p)
     add_selection_options(p)
     add_root_input_arguments(p)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["positive_int", "positive_float", "non_negative_float", "harmonic", "premodulation",
+__all__ = ["positive_int", "positive_float", "non_negative_float", "at_least_one", "harmonic", "premodulation",
            "zenith_range", "front_thickness", "health_sigma", "field_branch"]
 
 
@@ -67,6 +67,21 @@ def non_negative_float(text: str) -> float:
     value = _number(text)
     if not value >= 0:
         raise argparse.ArgumentTypeError(f"'{text}' must be >= 0")
+    return value
+
+
+def at_least_one(text: str) -> float:
+    """A number ≥ 1 (a factor above a median).
+
+    >>> at_least_one("1.5")
+    1.5
+    >>> at_least_one("0.5")
+    Traceback (most recent call last):
+    argparse.ArgumentTypeError: '0.5' must be >= 1
+    """
+    value = _number(text)
+    if not value >= 1:
+        raise argparse.ArgumentTypeError(f"'{text}' must be >= 1")
     return value
 
 
