@@ -8,15 +8,40 @@ with the package's own simulator, reconstruction and calibration.
 - Fig. 5 (Sec. 3.2): the true pre-modulated azimuth with its fit, and the
   azimuth after the first calibration step fitted with Eq. 10-11.
 - ``numbers.md`` / ``numbers.json``: each number the paper states beside the
-  reproduced one, the tolerance the statistics give, and agree/disagree.
+  reproduced one, and agree/disagree.
 
 The Sec. 3.1 offsets are Gaussian (RMS 3 ns) with their plane replaced by the
 paper's CP, a = 3.97e-3, b = 7.34e-3, so that Fig. 3 can be compared number
 for number.
+
+Verdicts
+--------
+A row is of one of two kinds.
+
+- *arithmetic*: a closed form evaluated on the paper's own constants (the
+  zenith law's mode and ⟨1/sinθ⟩, θ0 and φ0 from a, b, p1 from the CP). It is
+  deterministic; it agrees when it rounds to the digits the paper prints.
+- *reproduced*: a number measured on a simulation. Each has a null
+  distribution, the sampling distribution of the number when the
+  implementation is right (an :class:`eascal.verdicts.Null`), and disagrees
+  when its p-value under that distribution is below
+  :data:`~eascal.verdicts.FALSE_ALARM_RATE`, i.e. when it falls outside the
+  acceptance region the row reports. A correct
+  implementation therefore disagrees on a given row with probability
+  FALSE_ALARM_RATE, whatever the number of showers.
+
+The nulls (:mod:`eascal.verdicts`) are Gaussian (two-sided z), Rice and the
+offset-normal angle for harmonic amplitudes and phases (Gaussian harmonic
+vectors, right at any signal-to-noise ratio), Rayleigh for a first harmonic
+that should vanish, a generalised χ² for RMS(true − found) against the
+statistical floor, and the exact law of the sample mean of the heavy-tailed
+1/sinθ. Use :func:`paper_checks` for the verdicts alone (no figures) and
+:func:`reproduce` for everything.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from dataclasses import dataclass, field
@@ -31,38 +56,67 @@ from .harmonics import (azimuthal_harmonics, cp_azimuth_pdf_integrated,
 from .scenarios import PAPER_EVENTS, PAPER_PREMODULATION, paper_config, paper_geometry
 from .simulation import draw_offsets, simulate, toy_characteristic_plane
 from .truth import offset_differences
+from .verdicts import (FALSE_ALARM_RATE, FloorRms, Gaussian, HarmonicPhase, InverseSineMean,
+                       Null, Rayleigh, Rice, first_harmonic_sigma_after_cp_step)
 from .zenith import ZenithLaw
 
 #: The CP of the paper's Sec. 3.1 simulation (mean reconstructed cosines).
 PAPER_CP = (3.97e-3, 7.34e-3)
 TOY_CPS = ((0.02, 0.4), (0.20, 1.2))
+#: The paper's zenith law (Sec. 2.1): pdf ∝ cos⁶θ sinθ on [0, π/2].
+PAPER_LAW = ZenithLaw(p=6.0)
 
 
+@dataclass(frozen=True)
+class Rounding:
+    """An arithmetic row: the value agrees when it rounds to the paper's
+    printed number, i.e. lies within half a unit of its last digit."""
+
+    printed: float
+    half_unit: float
+
+    def describe(self):
+        return f"rounds to the paper's digits (± {self.half_unit:.2g})"
+
+
+# -------------------------------------------------------- rows of the table
 @dataclass
 class Check:
-    """One number of the paper beside its reproduction."""
+    """One number of the paper beside its reproduction and the verdict."""
 
     quantity: str
     paper: str
     reproduced: float
     expected: float
-    tolerance: float
+    null: Null | Rounding = field(repr=False)
     source: str
+    kind: str = field(init=False)
+    low: float = field(init=False)
+    high: float = field(init=False)
+    p_value: float | None = field(init=False)
     agree: bool = field(init=False)
-    upper_bound: bool = False
 
     def __post_init__(self):
-        if self.upper_bound:
-            self.agree = bool(self.reproduced < self.expected)
+        if isinstance(self.null, Rounding):
+            self.kind, self.p_value = "arithmetic", None
+            self.low = self.null.printed - self.null.half_unit
+            self.high = self.null.printed + self.null.half_unit
+            self.agree = bool(self.low <= self.reproduced <= self.high)
         else:
-            self.agree = bool(abs(self.reproduced - self.expected) <= self.tolerance)
+            self.kind = "reproduced"
+            self.p_value = self.null.p_value(self.reproduced)
+            self.low, self.high = (float(v) for v in self.null.acceptance())
+            self.agree = bool(self.p_value >= FALSE_ALARM_RATE)
 
     def to_dict(self) -> dict:
-        return {"quantity": self.quantity, "paper": self.paper, "reproduced": self.reproduced,
-                "expected": self.expected, "tolerance": self.tolerance,
-                "upper_bound": self.upper_bound, "agree": self.agree, "source": self.source}
+        return {"quantity": self.quantity, "kind": self.kind, "paper": self.paper,
+                "reproduced": float(self.reproduced), "expected": float(self.expected),
+                "low": None if np.isinf(self.low) else self.low, "high": self.high,
+                "p_value": self.p_value, "distribution": self.null.describe(),
+                "agree": self.agree, "source": self.source}
 
 
+# ----------------------------------------------------------------- Fig. 1
 def offsets_with_plane(geometry, a, b, seed, spread_ns=3.0):
     """Gaussian offsets whose least-squares plane over the detectors is the CP
     (a, b): with every unit hit, this is the CP of every event (Eq. 3)."""
@@ -81,89 +135,279 @@ def _harmonics_of_pdf(pdf, orders):
             for n in orders]
 
 
-def reproduce(output, n_events: int = PAPER_EVENTS, seed: int = 1, log=print) -> dict:
-    """Regenerate Fig. 1-5 and the numbers of the paper into ``output``.
+def _phase_null(mean, g_true, fit, i=0) -> HarmonicPhase:
+    """Phase null of harmonic i of a binned fit: κ = g_true/σ, with σ the
+    tangential error σ(φ) g of the fit."""
+    return HarmonicPhase(mean, g_true / (fit.sigma_phases[i] * fit.amplitudes[i]))
 
-    Returns the numbers as written to ``numbers.json``.
-    """
+
+@dataclass
+class ToyRun:
+    """One Sec. 2.1 toy: the CP, the harmonic orders fitted and the fit."""
+
+    theta0: float
+    phi0: float
+    orders: tuple
+    toy: object
+    fit: object
+
+
+def run_toys(n_events: int, seed: int) -> list[ToyRun]:
+    """The two toy CPs of Fig. 1, fitted with harmonic 1 and 1-3."""
+    runs = []
+    for (theta0, phi0), orders in zip(TOY_CPS, ((1,), (1, 2, 3))):
+        toy = toy_characteristic_plane(n_events, theta0, phi0, seed=seed)
+        runs.append(ToyRun(theta0, phi0, orders, toy,
+                           fit_harmonics_binned(toy.phi_reconstructed, orders=orders)))
+    return runs
+
+
+def toy_exact_pdf(run: ToyRun, law: ZenithLaw = PAPER_LAW):
+    """Eq. 5 integrated over the zenith law for the toy's CP."""
+    return lambda phi: cp_azimuth_pdf_integrated(phi, run.theta0, run.phi0, law)
+
+
+@functools.cache
+def toy_exact_harmonics(theta0: float, phi0: float, orders: tuple, law: ZenithLaw = PAPER_LAW):
+    """g_n of Eq. 5 integrated over the law for a toy CP (deterministic, so
+    computed once per CP however many seeds are checked)."""
+    return _harmonics_of_pdf(lambda phi: cp_azimuth_pdf_integrated(phi, theta0, phi0, law), orders)
+
+
+def toy_checks(runs, law: ZenithLaw = PAPER_LAW) -> list[Check]:
+    """Fig. 1: each fitted harmonic against the exact Eq. 5, the phase
+    against φ0, and for the small CP the first-order Eq. 7."""
+    checks = []
+    for run in runs:
+        fit, cp = run.fit, f"CP ({run.theta0}, {run.phi0})"
+        g_exact = toy_exact_harmonics(run.theta0, run.phi0, run.orders, law)
+        for i, (n, g, sg, g_ex) in enumerate(zip(run.orders, fit.amplitudes,
+                                                  fit.sigma_amplitudes, g_exact)):
+            checks.append(Check(f"Fig. 1, {cp}: g{n}",
+                                "Eq. 7 for g1" if n == 1 else "\"higher harmonics needed\"",
+                                g, g_ex, Rice(g_ex, sg), "binned fit vs Eq. 5 integrated (exact)"))
+        checks.append(Check(f"Fig. 1, {cp}: phase −φ1 = φ0", f"{run.phi0}", -fit.phases[0],
+                            run.phi0, _phase_null(run.phi0, g_exact[0], fit), "binned fit"))
+        if run.theta0 == TOY_CPS[0][0]:
+            eq7 = np.sin(run.theta0) * law.mean_inv_sin
+            checks.append(Check(f"Fig. 1, {cp}: g1 vs Eq. 7", "fit agrees with Eq. 7",
+                                fit.amplitudes[0], eq7, Rice(eq7, fit.sigma_amplitudes[0]),
+                                "Eq. 7 with ⟨1/sinθ⟩ = 35π/32"))
+    return checks
+
+
+# ---------------------------------------------------- zenith-law numbers
+def arithmetic_checks(law: ZenithLaw = PAPER_LAW) -> list[Check]:
+    """The numbers that are closed forms on the paper's own constants."""
+    a_p, b_p = PAPER_CP
+    return [
+        Check("mode of the zenith pdf ∝ cos⁶θ sinθ (deg)", "~22", float(np.degrees(law.mode)),
+              22.0, Rounding(22.0, 0.5), "exact: arctan(1/√6)"),
+        Check("⟨1/sinθ⟩ of cos⁶θ sinθ", "3.44", law.mean_inv_sin, 3.44, Rounding(3.44, 0.005),
+              "exact: 35π/32"),
+        Check("θ0 from a = 3.97e-3, b = 7.34e-3 (Eq. 4)", "8.3e-3 rad",
+              float(np.arcsin(np.hypot(a_p, b_p))), 8.3e-3, Rounding(8.3e-3, 0.05e-3), "Eq. 4"),
+        Check("φ0 from a, b (Eq. 4)", "1.07 rad", float(np.arctan2(b_p, a_p)), 1.07,
+              Rounding(1.07, 0.005), "Eq. 4"),
+        Check("p1 = sinθ0⟨1/sinθ⟩ for the paper's CP", "0.029",
+              float(np.hypot(a_p, b_p) * law.mean_inv_sin), 0.029, Rounding(0.029, 0.0005),
+              "Eq. 7"),
+    ]
+
+
+# ---------------------------------------------------------- Sec. 3.1
+@dataclass
+class Sec31Run:
+    """The Sec. 3.1 simulation with the paper's CP, calibrated."""
+
+    geometry: object
+    offsets: np.ndarray
+    sim: object
+    result: object
+    phi_before: np.ndarray
+    phi_after: np.ndarray
+    fit_before: object
+    fit_after: object
+    space_angle_before: np.ndarray
+    space_angle_after: np.ndarray
+
+
+def _space_angles(l, m, ok, sim):
+    n = np.sqrt(np.maximum(1 - l ** 2 - m ** 2, 0))
+    return space_angle(l, m, n, sim.l, sim.m, sim.n)[ok]
+
+
+def run_sec31(n_events: int, seed: int) -> Sec31Run:
+    """Simulate Sec. 3.1 (offsets with the paper's CP) and calibrate."""
+    geometry = paper_geometry()
+    offsets = offsets_with_plane(geometry, *PAPER_CP, seed)
+    sim = simulate(geometry, paper_config(n_events=n_events, seed=seed), offsets_ns=offsets)
+    r = calibrate(sim.hits, geometry, CalibrationConfig())
+    phi_before = wrap_azimuth(np.arctan2(r.m_before, r.l_before)[r.ok_before])
+    phi_after = wrap_azimuth(np.arctan2(r.m_after, r.l_after)[r.ok_after])
+    return Sec31Run(geometry, offsets, sim, r, phi_before, phi_after,
+                    fit_harmonics_binned(phi_before, orders=(1,)),
+                    fit_harmonics_binned(phi_after, orders=(1,)),
+                    _space_angles(r.l_before, r.m_before, r.ok_before, sim),
+                    _space_angles(r.l_after, r.m_after, r.ok_after, sim))
+
+
+def _rms_check(quantity, paper, result, true_offsets, source) -> Check:
+    """RMS(true − found) against the floor of the result (its CP and
+    residual terms), under :class:`FloorRms`."""
+    _, rms = offset_differences(true_offsets, result.offsets_ns, result.ok)
+    terms = result.floor_terms_ns()
+    null = FloorRms(terms["cp"], terms["residual"], int(result.ok.sum()) - 3)
+    return Check(quantity, paper, rms, terms["total"], null, source)
+
+
+def sec31_checks(run: Sec31Run, law: ZenithLaw = PAPER_LAW) -> list[Check]:
+    """Sec. 3.1 and Fig. 2-4: the simulated zenith law, the CP, the RMS
+    against the floor, the azimuth before and after, the space angle."""
+    a_p, b_p = PAPER_CP
+    r, sim = run.result, run.sim
+    checks = [Check("⟨1/sinθ⟩ of the simulated showers", "3.44",
+                    float(np.mean(1 / np.sin(sim.theta))), law.mean_inv_sin,
+                    InverseSineMean(sim.theta.size, law.p, law.mean_inv_sin),
+                    "sample mean vs 35π/32")]
+    cp = r.characteristic_plane
+    for name, cosine, paper in (("a", "l", a_p), ("b", "m", b_p)):
+        checks.append(Check(f"CP {name} = ⟨{cosine}'⟩ of the uncalibrated data", f"{paper:.3g}",
+                            cp[name], paper, Gaussian(paper, cp[f"sigma_{name}"]),
+                            f"injected CP; σ = std({cosine}')/√N"))
+
+    scale = np.sqrt(PAPER_EVENTS / sim.theta.size)  # the floor scales as 1/√N
+    rms = _rms_check("RMS of offset − calibration (ns)", "< 2.3e-2 for 10⁶ showers", r,
+                     run.offsets, "")
+    rms.source = (f"floor of this run; the paper's 0.023 ns scaled by √(10⁶/N) = {scale:.2f} "
+                  f"is exceeded with probability {rms.null.sf(0.023 * scale):.2f}")
+    checks.append(rms)
+
+    p1 = np.hypot(a_p, b_p) * law.mean_inv_sin
+    fit = run.fit_before
+    checks.append(Check("Fig. 3: p1 before calibration", "compatible with 0.029",
+                        fit.amplitudes[0], p1, Rice(p1, fit.sigma_amplitudes[0]),
+                        "Eq. 7 with the injected CP and ⟨1/sinθ⟩ = 35π/32"))
+    phi0 = float(np.arctan2(b_p, a_p))
+    checks.append(Check("Fig. 3: p2 before calibration (rad)", "compatible with φ0 = 1.07",
+                        -fit.phases[0], phi0, _phase_null(phi0, p1, fit), "φ0 of the injected CP"))
+    h_after = azimuthal_harmonics(run.phi_after, orders=(1,))[0]
+    sigma_after = first_harmonic_sigma_after_cp_step(r.l_after[r.ok_after], r.m_after[r.ok_after])
+    checks.append(Check("Fig. 3: g1 after calibration", "modulation disappears",
+                        h_after.amplitude, 0.0, Rayleigh(sigma_after),
+                        "unbinned g1; σ of a CP-stepped azimuth, std(2cosφ − ⟨1/sinθ⟩l)/√N"))
+
+    # Fig. 4 as a number: after calibration the directions are shifted from
+    # the truth by the error of the CP alone. A CP step sets the mean
+    # calibrated cosines to (L, M) = 0, so that shift is minus the sample
+    # mean of the true (l, m): Gaussian per component with the CP error.
+    ok = r.ok_after
+    shift = np.hypot(np.mean(r.l_after[ok] - sim.l[ok]), np.mean(r.m_after[ok] - sim.m[ok]))
+    ratio = np.median(run.space_angle_after) / np.median(run.space_angle_before)
+    checks.append(Check("Fig. 4: direction shift left after calibration (rad)",
+                        "much closer after", float(shift), 0.0,
+                        Rayleigh(float(np.hypot(cp["sigma_a"], cp["sigma_b"]) / np.sqrt(2))),
+                        f"|⟨(l, m) − (l, m)_true⟩| after; before it is θ0 = "
+                        f"{np.hypot(a_p, b_p):.2g}; median space angle after / before = "
+                        f"{ratio:.3f}"))
+    return checks
+
+
+# ---------------------------------------------------------- Sec. 3.2
+@dataclass
+class Sec32Run:
+    """The Sec. 3.2 pre-modulated simulation, calibrated with the first CP
+    step alone and with the pre-modulation step."""
+
+    sim: object
+    offsets: np.ndarray
+    first_step: object
+    auto: object
+    phi_step: np.ndarray
+    fit_true: object
+    fit_step: object
+    k: float
+
+
+def run_sec32(n_events: int, seed: int, offsets) -> Sec32Run:
+    """Simulate Sec. 3.2 (seed + 1, the Sec. 3.1 offsets) and calibrate
+    without and with the pre-modulation step."""
+    geometry = paper_geometry()
+    sim = simulate(geometry, paper_config(premodulated=True, n_events=n_events, seed=seed + 1),
+                   offsets_ns=offsets)
+    first_step = calibrate(sim.hits, geometry, CalibrationConfig(premodulation="none"))
+    auto = calibrate(sim.hits, geometry, CalibrationConfig(premodulation="auto"))
+    phi_true = wrap_azimuth(np.arctan2(sim.m, sim.l))
+    phi_step = wrap_azimuth(np.arctan2(first_step.m_after, first_step.l_after)[first_step.ok_after])
+    s = np.sin(sim.theta)
+    return Sec32Run(sim, offsets, first_step, auto, phi_step,
+                    fit_harmonics_binned(phi_true, orders=(1, 2)),
+                    fit_harmonics_binned(phi_step, orders=(1, 2)),
+                    float(1 - 0.5 * s.mean() * (1 / s).mean()))
+
+
+def sec32_checks(run: Sec32Run) -> list[Check]:
+    """Sec. 3.2 and Fig. 5: the harmonics after the first step against
+    Eq. 10-11 for the injected sky, and the RMS with the pre-modulation step."""
+    (_, g1, phi1), (_, g2, _) = PAPER_PREMODULATION
+    fit, step = run.fit_step, run.first_step
+    # The step removes the sample mean of (l, m), and with it most of the
+    # sampling noise of the first harmonic (see first_harmonic_sigma_after_cp_step);
+    # the second harmonic keeps its own.
+    sigma1 = first_harmonic_sigma_after_cp_step(step.l_after[step.ok_after],
+                                                step.m_after[step.ok_after])
+    g1_step = run.k * g1
+    checks = [Check("Fig. 5: g1' after the first step", "g1' = g1[1 − ½⟨sinθ⟩⟨1/sinθ⟩]",
+                    fit.amplitudes[0], g1_step, Rice(g1_step, sigma1),
+                    f"Eq. 11 for the injected g1 = {g1}, k of the sample; σ of a CP-stepped "
+                    "azimuth"),
+              Check("Fig. 5: g2 after the first step", "g2 unchanged", fit.amplitudes[1], g2,
+                    Rice(g2, fit.sigma_amplitudes[1]), f"injected g2 = {g2}; σ of the fit"),
+              Check("Fig. 5: φ1 after the first step (rad)", "same phase φ1", fit.phases[0], phi1,
+                    HarmonicPhase(phi1, g1_step / sigma1), f"injected φ1 = {phi1}")]
+    checks.append(_rms_check("Sec. 3.2: RMS of offset − calibration with pre-modulation step (ns)",
+                             "results very similar to Sec. 3.1", run.auto, run.offsets,
+                             "floor of this run, with the pre-modulation term"))
+    return checks
+
+
+def paper_checks(n_events: int = PAPER_EVENTS, seed: int = 1) -> list[Check]:
+    """Every row of ``numbers.json``, without the figures."""
+    checks = toy_checks(run_toys(n_events, seed)) + arithmetic_checks()
+    sec31 = run_sec31(n_events, seed)
+    checks += sec31_checks(sec31)
+    offsets = sec31.offsets
+    del sec31  # the hits of one simulation at a time
+    return checks + sec32_checks(run_sec32(n_events, seed, offsets))
+
+
+# ----------------------------------------------------------------- figures
+def _fig1(out, runs, law):
     from .plotting import azimuth_panel, figure, fit_text, save
 
-    out = Path(output)
-    out.mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
-    law = ZenithLaw(p=6.0)
-    checks: list[Check] = []
-    scale = np.sqrt(PAPER_EVENTS / n_events)  # statistical errors scale as 1/√N
-
-    # ---------------------------------------------------------------- Fig. 1
     fig, axes = figure(2)
-    for ax, (theta0, phi0), orders in zip(axes, TOY_CPS, ((1,), (1, 2, 3))):
-        toy = toy_characteristic_plane(n_events, theta0, phi0, seed=seed)
-        fit = fit_harmonics_binned(toy.phi_reconstructed, orders=orders)
-        predicted_g1 = np.sin(theta0) * law.mean_inv_sin
-        exact = lambda phi, t0=theta0, p0=phi0: cp_azimuth_pdf_integrated(phi, t0, p0, law)
-        azimuth_panel(ax, fit, f"Sec. 2.1 toy: θ0 = {theta0} rad, φ0 = {phi0} rad",
+    for ax, run in zip(axes, runs):
+        predicted_g1 = np.sin(run.theta0) * law.mean_inv_sin
+        azimuth_panel(ax, run.fit, f"Sec. 2.1 toy: θ0 = {run.theta0} rad, φ0 = {run.phi0} rad",
                       label="reconstructed azimuth",
-                      prediction=exact, prediction_label="Eq. 5 integrated over θ (exact)",
-                      text=fit_text(fit) + f"\nEq. 7: g1 = sinθ0⟨1/sinθ⟩ = {predicted_g1:.4f}, "
-                      f"φ1 = −φ0 = {-phi0:+.3f}")
-        g_exact = _harmonics_of_pdf(exact, orders)
-        for n, g, sg, g_ex in zip(orders, fit.amplitudes, fit.sigma_amplitudes, g_exact):
-            checks.append(Check(f"Fig. 1, CP ({theta0}, {phi0}): g{n}",
-                                "Eq. 7 for g1" if n == 1 else "\"higher harmonics needed\"",
-                                g, g_ex, 3 * sg, "binned fit vs Eq. 5 integrated (exact)"))
-        checks.append(Check(f"Fig. 1, CP ({theta0}, {phi0}): phase −φ1 = φ0", f"{phi0}",
-                            -fit.phases[0], phi0, 3 * fit.sigma_phases[0], "binned fit"))
-        if theta0 == TOY_CPS[0][0]:
-            checks.append(Check("Fig. 1, CP (0.02, 0.4): g1 vs Eq. 7", "fit agrees with Eq. 7",
-                                fit.amplitudes[0], predicted_g1, 3 * fit.sigma_amplitudes[0],
-                                "Eq. 7 with ⟨1/sinθ⟩ = 35π/32"))
+                      prediction=toy_exact_pdf(run, law),
+                      prediction_label="Eq. 5 integrated over θ (exact)",
+                      text=fit_text(run.fit) + f"\nEq. 7: g1 = sinθ0⟨1/sinθ⟩ = {predicted_g1:.4f}, "
+                      f"φ1 = −φ0 = {-run.phi0:+.3f}")
     save(fig, out / "fig1_toy_cp")
-    log(f"  Fig. 1 done ({time.perf_counter() - t_start:.0f} s)")
 
-    # ---------------------------------------------------- zenith-law numbers
-    mode_deg = float(np.degrees(law.mode))
-    checks.append(Check("mode of the zenith pdf ∝ cos⁶θ sinθ (deg)", "~22", mode_deg, 22.0, 0.5,
-                        "exact: arctan(1/√6); paper rounds to 22"))
-    checks.append(Check("⟨1/sinθ⟩ of cos⁶θ sinθ", "3.44", law.mean_inv_sin, 3.44, 0.005,
-                        "exact: 35π/32; paper rounds to 3 digits"))
-    a_p, b_p = PAPER_CP
-    checks.append(Check("θ0 from a = 3.97e-3, b = 7.34e-3 (Eq. 4)", "8.3e-3 rad",
-                        float(np.arcsin(np.hypot(a_p, b_p))), 8.3e-3, 0.05e-3, "Eq. 4"))
-    checks.append(Check("φ0 from a, b (Eq. 4)", "1.07 rad", float(np.arctan2(b_p, a_p)), 1.07,
-                        0.005, "Eq. 4"))
-    checks.append(Check("p1 = sinθ0⟨1/sinθ⟩ for the paper's CP", "0.029",
-                        float(np.hypot(a_p, b_p) * law.mean_inv_sin), 0.029, 0.0005, "Eq. 7"))
 
-    # ---------------------------------------------------------- Sec. 3.1
-    geometry = paper_geometry()
-    offsets = offsets_with_plane(geometry, a_p, b_p, seed)
-    sim = simulate(geometry, paper_config(n_events=n_events, seed=seed), offsets_ns=offsets)
-    result = calibrate(sim.hits, geometry, CalibrationConfig())
-    log(f"  Sec. 3.1 simulated and calibrated in {result.passes} passes "
-        f"({time.perf_counter() - t_start:.0f} s)")
-    ok = result.ok
+def _fig2(out, run: Sec31Run):
+    from .plotting import figure, save
+
+    r, offsets = run.result, run.offsets
+    ok = r.ok
     truth = offsets - offsets[ok].mean()
-    diff_ok, rms = offset_differences(offsets, result.offsets_ns, ok)
+    diff_ok, rms = offset_differences(offsets, r.offsets_ns, ok)
     diff = np.full(offsets.size, np.nan)
     diff[ok] = diff_ok
-    s_theta = np.sin(sim.theta)
-    checks.append(Check("⟨1/sinθ⟩ of the simulated showers", "3.44", float((1 / s_theta).mean()),
-                        law.mean_inv_sin, 4 * float((1 / s_theta).std()) / np.sqrt(n_events),
-                        "sample mean vs 35π/32; 4 sample σ (the variance is infinite: "
-                        "σ grows slowly with N)"))
-    cp = result.characteristic_plane
-    for name, value, sigma, paper in (("a", cp["a"], cp["sigma_a"], a_p),
-                                      ("b", cp["b"], cp["sigma_b"], b_p)):
-        checks.append(Check(f"CP {name} = ⟨{'l' if name == 'a' else 'm'}'⟩ of the uncalibrated "
-                            "data", f"{paper:.3g}", value, paper, 3 * sigma,
-                            "injected CP; σ = std(l')/√N (CONVENTIONS §4)"))
-    checks.append(Check("RMS of offset − calibration (ns)", "< 2.3e-2 for 10⁶ showers", rms,
-                        0.023 * scale, 0.0, f"floor here {result.floor_ns:.4f} ns; bound "
-                        f"scaled by √(10⁶/N) = {scale:.2f}", upper_bound=True))
-
     fig, (ax1, ax2) = figure(2)
-    ids = geometry.detector_id
+    ids = run.geometry.detector_id
     ax1.bar(ids, truth, width=0.8, color="C0")
     ax1.set_xlabel("detector id")
     ax1.set_ylabel("injected offset Δ (ns, mean 0)")
@@ -172,16 +416,17 @@ def reproduce(output, n_events: int = PAPER_EVENTS, seed: int = 1, log=print) ->
     ax2.axhline(0, color="k", lw=0.5)
     ax2.set_xlabel("detector id")
     ax2.set_ylabel("offset − calibration (ps)")
-    ax2.set_title(f"RMS = {rms * 1e3:.1f} ps, floor {result.floor_ns * 1e3:.1f} ps "
-                  f"({n_events:.0e} showers)", fontsize=10)
+    ax2.set_title(f"RMS = {rms * 1e3:.1f} ps, floor {r.floor_ns * 1e3:.1f} ps "
+                  f"({run.sim.theta.size:.0e} showers)", fontsize=10)
     save(fig, out / "fig2_offsets")
 
-    # ---------------------------------------------------------------- Fig. 3
-    phi_before = wrap_azimuth(np.arctan2(result.m_before, result.l_before)[result.ok_before])
-    phi_after = wrap_azimuth(np.arctan2(result.m_after, result.l_after)[result.ok_after])
-    fit_before = fit_harmonics_binned(phi_before, orders=(1,))
-    fit_after = fit_harmonics_binned(phi_after, orders=(1,))
-    h_after = azimuthal_harmonics(phi_after, orders=(1,))[0]
+
+def _fig3(out, run: Sec31Run, law):
+    from .plotting import azimuth_panel, figure, save
+
+    cp = run.result.characteristic_plane
+    fit_before, fit_after = run.fit_before, run.fit_after
+    h_after = azimuthal_harmonics(run.phi_after, orders=(1,))[0]
     s0 = np.hypot(cp["a"], cp["b"])
     fig, (ax1, ax2) = figure(2)
     eq7 = lambda phi: cp_azimuth_pdf_integrated_first_order(phi, np.arcsin(s0), cp["phi0_rad"],
@@ -195,81 +440,87 @@ def reproduce(output, n_events: int = PAPER_EVENTS, seed: int = 1, log=print) ->
                   text=f"g1 = {h_after.amplitude:.4f} ± {h_after.sigma_amplitude:.4f}"
                   f"\nRayleigh P = {h_after.rayleigh_probability:.2f}")
     save(fig, out / "fig3_azimuth")
-    p1_expected = s0 * (1 / s_theta).mean()
-    checks.append(Check("Fig. 3: p1 before calibration", "compatible with 0.029",
-                        fit_before.amplitudes[0], p1_expected,
-                        3 * fit_before.sigma_amplitudes[0],
-                        "Eq. 7 with the measured CP and the sample ⟨1/sinθ⟩"))
-    checks.append(Check("Fig. 3: p2 before calibration (rad)", "compatible with φ0 = 1.07",
-                        -fit_before.phases[0], float(np.arctan2(b_p, a_p)),
-                        3 * fit_before.sigma_phases[0], "φ0 of the injected CP"))
-    checks.append(Check("Fig. 3: Rayleigh probability of g1 after calibration",
-                        "modulation disappears", h_after.rayleigh_probability, 1.0, 0.999,
-                        "agree when P > 1e-3 (no significant first harmonic)"))
 
-    # ---------------------------------------------------------------- Fig. 4
-    before = space_angle(result.l_before, result.m_before,
-                         np.sqrt(np.maximum(1 - result.l_before ** 2 - result.m_before ** 2, 0)),
-                         sim.l, sim.m, sim.n)[result.ok_before]
-    after = space_angle(result.l_after, result.m_after,
-                        np.sqrt(np.maximum(1 - result.l_after ** 2 - result.m_after ** 2, 0)),
-                        sim.l, sim.m, sim.n)[result.ok_after]
+
+def _fig4(out, run: Sec31Run):
+    from .plotting import figure, save
+
     fig, (ax1, ax2) = figure(2)
-    for ax, angles, title in ((ax1, before, "before calibration"), (ax2, after, "after calibration")):
+    for ax, angles, title in ((ax1, run.space_angle_before, "before calibration"),
+                              (ax2, run.space_angle_after, "after calibration")):
         deg = np.degrees(angles)
         ax.hist(deg, bins=100, range=(0, np.quantile(deg, 0.995)), color="C0")
         ax.set_xlabel("space angle true–reconstructed (deg)")
         ax.set_ylabel("showers per bin")
         ax.set_title(f"{title}: median {np.median(deg):.3f}°", fontsize=10)
     save(fig, out / "fig4_space_angle")
-    checks.append(Check("Fig. 4: median space angle after / before", "much closer after",
-                        float(np.median(after) / np.median(before)), 0.0, 0.5,
-                        "agree when the median shrinks by more than half"))
-    del sim, result
-    log(f"  Fig. 2-4 done ({time.perf_counter() - t_start:.0f} s)")
 
-    # ---------------------------------------------------------------- Fig. 5
-    sim = simulate(geometry, paper_config(premodulated=True, n_events=n_events, seed=seed + 1),
-                   offsets_ns=offsets)
-    first_step = calibrate(sim.hits, geometry, CalibrationConfig(premodulation="none"))
-    auto = calibrate(sim.hits, geometry, CalibrationConfig(premodulation="auto"))
-    phi_true = wrap_azimuth(np.arctan2(sim.m, sim.l))
-    phi_step = wrap_azimuth(np.arctan2(first_step.m_after, first_step.l_after)[first_step.ok_after])
-    fit_true = fit_harmonics_binned(phi_true, orders=(1, 2))
-    fit_step = fit_harmonics_binned(phi_step, orders=(1, 2))
-    s = np.sin(sim.theta)
-    k = 1 - 0.5 * s.mean() * (1 / s).mean()
-    (g1, g2), (p1, p2) = fit_true.amplitudes, fit_true.phases
+
+def _fig5(out, run: Sec32Run):
+    from .plotting import azimuth_panel, figure, fit_text, save
+
+    k = run.k
+    (g1, g2), (p1, p2) = run.fit_true.amplitudes, run.fit_true.phases
     eq10 = lambda phi: (1 + k * g1 * np.cos(phi + p1) + g2 * np.cos(2 * phi + p2)) / (2 * np.pi)
     fig, (ax1, ax2) = figure(2)
-    azimuth_panel(ax1, fit_true, "Sec. 3.2: true pre-modulated azimuth", label="true azimuth",
-                  text=fit_text(fit_true))
-    azimuth_panel(ax2, fit_step, "after the first calibration step (CP with ⟨l⟩ = ⟨m⟩ = 0)",
+    azimuth_panel(ax1, run.fit_true, "Sec. 3.2: true pre-modulated azimuth", label="true azimuth",
+                  text=fit_text(run.fit_true))
+    azimuth_panel(ax2, run.fit_step, "after the first calibration step (CP with ⟨l⟩ = ⟨m⟩ = 0)",
                   prediction=eq10, prediction_label="Eq. 10-11 from the true fit",
-                  text=fit_text(fit_step) + f"\nEq. 11: g1' = k g1 = {k * g1:.4f} (k = {k:.3f})")
+                  text=fit_text(run.fit_step) + f"\nEq. 11: g1' = k g1 = {k * g1:.4f} (k = {k:.3f})")
     save(fig, out / "fig5_premodulation")
-    # g1' and k·g1 are measured on the same showers: their difference is the
-    # fluctuation of the CP shift left by the first step, ⟨1/sinθ⟩·std(l)/√N.
-    shift_sigma = float((1 / s).mean() * np.std(sim.l) / np.sqrt(n_events))
-    for label, i, expected, paper in (("g1' after the first step", 0, k * g1,
-                                       "g1' = g1[1 − ½⟨sinθ⟩⟨1/sinθ⟩]"),
-                                      ("g2 after the first step", 1, g2, "g2 unchanged")):
-        checks.append(Check(f"Fig. 5: {label}", paper, fit_step.amplitudes[i], expected,
-                            3 * np.hypot(fit_step.sigma_amplitudes[i], shift_sigma),
-                            "fit after the first step vs Eq. 10-11 from the fit of the true "
-                            "azimuth; 3σ of the fit ⊕ the CP-shift fluctuation"))
-    checks.append(Check("Fig. 5: φ1 after the first step (rad)", "same phase φ1",
-                        fit_step.phases[0], p1,
-                        3 * np.hypot(fit_step.sigma_phases[0], shift_sigma / (k * g1)),
-                        "fit after the first step vs the fit of the true azimuth"))
-    _, rms_auto = offset_differences(offsets, auto.offsets_ns, auto.ok)
-    checks.append(Check("Sec. 3.2: RMS of offset − calibration with pre-modulation step (ns)",
-                        "results very similar to Sec. 3.1", rms_auto, 2.63 * auto.floor_ns, 0.0,
-                        f"floor {auto.floor_ns:.4f} ns; bound 2.63 floor: P(√(χ²₂/2) > 2.63) "
-                        "= 1e-3", upper_bound=True))
+
+
+def reproduce(output, n_events: int = PAPER_EVENTS, seed: int = 1, log=print) -> dict:
+    """Regenerate Fig. 1-5 and the numbers of the paper into ``output``.
+
+    Parameters
+    ----------
+    output : path-like
+        Directory for the figures (PNG and PDF), ``numbers.json`` and
+        ``numbers.md``; created if missing.
+    n_events : int, optional
+        Showers of each simulation (the paper's 10⁶ by default).
+    seed : int, optional
+        Seed of the toys and of Sec. 3.1; Sec. 3.2 uses seed + 1.
+    log : callable, optional
+        Receives progress lines.
+
+    Returns
+    -------
+    dict
+        The numbers as written to ``numbers.json``.
+    """
+    out = Path(output)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    law = PAPER_LAW
+
+    toys = run_toys(n_events, seed)
+    _fig1(out, toys, law)
+    checks = toy_checks(toys, law) + arithmetic_checks(law)
+    del toys
+    log(f"  Fig. 1 done ({time.perf_counter() - t_start:.0f} s)")
+
+    sec31 = run_sec31(n_events, seed)
+    log(f"  Sec. 3.1 simulated and calibrated in {sec31.result.passes} passes "
+        f"({time.perf_counter() - t_start:.0f} s)")
+    _fig2(out, sec31)
+    _fig3(out, sec31, law)
+    _fig4(out, sec31)
+    checks += sec31_checks(sec31, law)
+    offsets = sec31.offsets
+    del sec31
+    log(f"  Fig. 2-4 done ({time.perf_counter() - t_start:.0f} s)")
+
+    sec32 = run_sec32(n_events, seed, offsets)
+    _fig5(out, sec32)
+    checks += sec32_checks(sec32)
+    del sec32
     log(f"  Fig. 5 done ({time.perf_counter() - t_start:.0f} s)")
 
     numbers = {"n_events": n_events, "seed": seed, "wall_time_s": time.perf_counter() - t_start,
+               "false_alarm_rate": FALSE_ALARM_RATE,
                "premodulation": [list(h) for h in PAPER_PREMODULATION],
                "checks": [c.to_dict() for c in checks]}
     (out / "numbers.json").write_text(json.dumps(numbers, indent=2, allow_nan=False))
@@ -277,18 +528,45 @@ def reproduce(output, n_events: int = PAPER_EVENTS, seed: int = 1, log=print) ->
     return numbers
 
 
+def _interval(c) -> str:
+    if c["low"] is None:
+        return f"≤ {c['high']:.4g}"
+    if c["kind"] == "arithmetic":
+        return f"{0.5 * (c['low'] + c['high']):.4g} ± {0.5 * (c['high'] - c['low']):.2g}"
+    return f"[{c['low']:.4g}, {c['high']:.4g}]"
+
+
 def _markdown(numbers) -> str:
+    alpha = numbers["false_alarm_rate"]
+    verdict = lambda c: "agree" if c["agree"] else "**disagree**"
+    reproduced = [c for c in numbers["checks"] if c["kind"] == "reproduced"]
+    arithmetic = [c for c in numbers["checks"] if c["kind"] == "arithmetic"]
     lines = [f"# The paper's numbers, reproduced ({numbers['n_events']:,} showers, seed "
              f"{numbers['seed']})", "",
-             "| quantity | paper | reproduced | expected | tolerance | agree | source |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
-    for c in numbers["checks"]:
-        tol = f"< {c['expected']:.4g}" if c["upper_bound"] else f"± {c['tolerance']:.2g}"
+             "## Reproduced on the simulations", "",
+             f"Each number is compared with the paper's, or with the statistical floor, under its "
+             f"sampling distribution when the implementation is right (column distribution). It "
+             f"disagrees when its p-value is below the false-alarm rate α = {alpha:g}, i.e. "
+             f"outside the acceptance region: a correct implementation disagrees on a row with "
+             f"probability {alpha:g}, on one of the {len(reproduced)} with probability "
+             f"{1 - (1 - alpha) ** len(reproduced):.2g}.", "",
+             "| quantity | paper | reproduced | expected | acceptance | p-value | distribution "
+             "| agree | source |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for c in reproduced:
         lines.append(f"| {c['quantity']} | {c['paper']} | {c['reproduced']:.5g} | "
-                     f"{c['expected']:.5g} | {tol} | {'agree' if c['agree'] else '**disagree**'} | "
-                     f"{c['source']} |")
-    n_agree = sum(c["agree"] for c in numbers["checks"])
-    lines += ["", f"{n_agree} of {len(numbers['checks'])} agree. Tolerances are 3 standard "
-              "errors of the reproduced value unless the row says otherwise; rounding of the "
-              "paper's printed digits where the comparison is exact.", ""]
+                     f"{c['expected']:.5g} | {_interval(c)} | {c['p_value']:.2g} | "
+                     f"{c['distribution']} | {verdict(c)} | {c['source']} |")
+    lines += ["", "## Arithmetic on the paper's own constants", "",
+              "Closed forms evaluated exactly; no sampling. Each agrees when it rounds to the "
+              "digits the paper prints.", "",
+              "| quantity | paper | computed | agrees within | agree | source |",
+              "| --- | --- | --- | --- | --- | --- |"]
+    for c in arithmetic:
+        lines.append(f"| {c['quantity']} | {c['paper']} | {c['reproduced']:.5g} | "
+                     f"{_interval(c)} | {verdict(c)} | {c['source']} |")
+    n_rep = sum(c["agree"] for c in reproduced)
+    n_ari = sum(c["agree"] for c in arithmetic)
+    lines += ["", f"{n_rep} of {len(reproduced)} reproduced and {n_ari} of {len(arithmetic)} "
+              "arithmetic numbers agree.", ""]
     return "\n".join(lines)
