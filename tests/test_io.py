@@ -18,6 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from eascal import io
+from eascal.io import csvhits
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
@@ -777,7 +778,7 @@ def test_read_hits_csv_file_errors(tmp_path, geometry, text, column, words):
 
 def test_read_hits_csv_fault_in_a_later_batch(tmp_path, geometry, monkeypatch):
     # Batches of 3 rows, chunks of 2 hits: the bad row 10 is in the fourth batch.
-    monkeypatch.setattr(io, "_CSV_BATCH_ROWS", 3)
+    monkeypatch.setattr(csvhits, "_CSV_BATCH_ROWS", 3)
     rows = [f"{e},{10 + (e % 4)},{e}.5,1" for e in range(12)]
     rows[10] = "10,77,10.5,1"
     path = tmp_path / "h.csv"
@@ -798,16 +799,16 @@ def test_read_hits_csv_not_utf8(tmp_path, geometry):
 def test_write_hits_csv_interrupted_leaves_nothing(tmp_path, geometry, monkeypatch):
     target = tmp_path / "h.csv"
     target.write_text("old")
-    original = io._CsvHitsWriter._write
+    original = csvhits.CsvHitsWriter._write
 
     def write_then_interrupt(self, hits):
         self._file.write("1,10,0.0\n")  # something reached the temporary file
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(io._CsvHitsWriter, "_write", write_then_interrupt)
+    monkeypatch.setattr(csvhits.CsvHitsWriter, "_write", write_then_interrupt)
     with pytest.raises(KeyboardInterrupt):
         io.write_hits_csv(small_hits(geometry), geometry, target)
-    monkeypatch.setattr(io._CsvHitsWriter, "_write", original)
+    monkeypatch.setattr(csvhits.CsvHitsWriter, "_write", original)
     assert listing(tmp_path) == ["h.csv"]
     assert target.read_text() == "old"
 

@@ -18,6 +18,9 @@ uproot = pytest.importorskip("uproot")
 ak = pytest.importorskip("awkward")
 
 from eascal import io  # noqa: E402 - after the skip
+from eascal.io import formats  # noqa: E402
+from eascal.io import root as io_root  # noqa: E402
+from eascal.io.chunks import concatenate_hits  # noqa: E402
 from eascal.errors import InputError  # noqa: E402
 from eascal.geometry import ArrayGeometry  # noqa: E402
 from eascal.hits import Hits  # noqa: E402
@@ -64,7 +67,7 @@ def jagged(values, counts, dtype):
 
 @pytest.fixture(params=[1, 4, 1000], ids=lambda b: f"batch{b}")
 def batch_rows(request, monkeypatch):
-    monkeypatch.setattr(io, "_BATCH_ROWS", request.param)
+    monkeypatch.setattr(formats, "BATCH_ROWS", request.param)
     return request.param
 
 
@@ -103,7 +106,7 @@ def test_iter_hits_chunks_equal_read_hits(tmp_path, geometry, batch_rows, kind, 
     chunks = list(io.iter_hits(path, geometry, chunk_hits=chunk_hits, layout=layout))
     for chunk in chunks:
         assert chunk.n_hits <= chunk_hits or chunk.n_events == 1
-    assert_hits_equal(io._concatenate_hits(chunks), hits)
+    assert_hits_equal(concatenate_hits(chunks), hits)
 
 
 def test_default_layout_reads_charge_branch_when_present(tmp_path, geometry):
@@ -161,7 +164,7 @@ def test_write_hits_root_interrupted_leaves_nothing(tmp_path, geometry, monkeypa
     hits = random_hits(6, 50, geometry)
     target = tmp_path / "h.root"
     target.write_bytes(b"old")
-    monkeypatch.setattr(io, "_ROOT_BASKET_HITS", 10)  # several baskets
+    monkeypatch.setattr(io_root, "_ROOT_BASKET_HITS", 10)  # several baskets
     calls = []
     original = uproot.writing.writable.WritableTree.extend
 
@@ -247,7 +250,7 @@ def test_truncated_root_file(tmp_path, geometry, keep):
 def test_corrupt_basket(tmp_path, geometry, monkeypatch):
     # Baskets of 10 hits; garbage over the middle of the file, whose
     # directory (at the start and the end) is left intact.
-    monkeypatch.setattr(io, "_ROOT_BASKET_HITS", 10)
+    monkeypatch.setattr(io_root, "_ROOT_BASKET_HITS", 10)
     path = tmp_path / "h.root"
     io.write_hits_root(random_hits(11, 300, geometry), geometry, path)
     data = bytearray(path.read_bytes())

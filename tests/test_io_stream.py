@@ -20,6 +20,9 @@ import pyarrow.parquet as pq
 import pytest
 
 from eascal import io
+from eascal.io import chunks as io_chunks
+from eascal.io import csvhits, formats
+from eascal.io.validate import EventIdSet
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
@@ -79,8 +82,8 @@ def hit_columns(hits, geometry):
 def batch_rows(request, monkeypatch):
     """Rows read from the file at a time, small so that batches, row groups
     and chunks all end at different places."""
-    monkeypatch.setattr(io, "_BATCH_ROWS", request.param)
-    monkeypatch.setattr(io, "_CSV_BATCH_ROWS", request.param)
+    monkeypatch.setattr(formats, "BATCH_ROWS", request.param)
+    monkeypatch.setattr(csvhits, "_CSV_BATCH_ROWS", request.param)
     return request.param
 
 
@@ -356,7 +359,7 @@ def test_event_id_set_agrees_with_a_python_set():
     # The registry against the obvious model, on a mix of consecutive runs
     # (kept as ranges), sparse blocks (sorted arrays, merged) and repeats.
     rng = np.random.default_rng(12)
-    registry, model = io._EventIdSet(), set()
+    registry, model = EventIdSet(), set()
     pool = rng.permutation(np.arange(-5000, 5000))
     used = 0
     for step in range(200):
@@ -377,7 +380,7 @@ def test_event_id_set_agrees_with_a_python_set():
 
 
 def test_event_id_set_consecutive_ids_cost_nothing():
-    registry = io._EventIdSet()
+    registry = EventIdSet()
     for start in range(0, 10**6, 1000):
         registry.add(np.arange(start, start + 1000))
     assert registry.nbytes == 16  # one range
@@ -453,7 +456,7 @@ def test_read_hits_peak_is_result_plus_one_chunk(tmp_path, geometry, monkeypatch
     path = tmp_path / "h.parquet"
     io.write_hits(hits, geometry, path, row_group_size=2**15)
     chunk_hits = 2**14
-    monkeypatch.setattr(io, "_READ_CHUNK_HITS", chunk_hits)
+    monkeypatch.setattr(io_chunks, "_READ_CHUNK_HITS", chunk_hits)
     warm_up(tmp_path, geometry)
     tracemalloc.start()
     try:

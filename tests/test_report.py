@@ -122,7 +122,7 @@ def full_summary(summary, calibrated):
     summary["health"] = health
     summary["selection"] = {**(summary.get("selection") or {}), "max_zenith_deg": 60.0,
                             "cuts": {"chi2": 10.0}}
-    return json.loads(json.dumps(io._json_ready(summary)))
+    return json.loads(json.dumps(io.json_ready(summary)))
 
 
 def sections(page):
@@ -291,7 +291,7 @@ def test_windows_section_of_eascal_windows_renders(calibrated, summary):
     hits.time_ns[late] += 6.0
     windowed = calibrate_windows(hits, sim.geometry, CalibrationConfig(premodulation="auto"),
                                  WindowConfig(length_ns=10 ** 9))
-    summary["windows"] = json.loads(json.dumps(io._json_ready(windowed.summary())))
+    summary["windows"] = json.loads(json.dumps(io.json_ready(windowed.summary())))
     assert any(j["detector_id"] == 17 for j in summary["windows"]["jumps"])
     page = render_report(summary)
     assert "windows" in sections(page)

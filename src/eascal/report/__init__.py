@@ -42,7 +42,7 @@ import numpy as np
 
 from eascal import __version__
 from eascal.errors import InputError
-from eascal.io import _json_ready
+from eascal.io import json_ready as _json_ready
 
 __all__ = ["REQUIRED_KEYS", "check_summary", "load_summary", "render_report", "write_report"]
 

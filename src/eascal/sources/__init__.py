@@ -4,388 +4,116 @@
 every event with the current offsets and return a
 :class:`~eascal.reco.passes.PassStatistics` — per-detector residual sums and
 the sufficient statistics of the directions, which add over disjoint sets of
-events. A *pass source* runs them:
+events. A *pass source* (:class:`PassSource`) runs them:
 
-- :class:`MemorySource`: hits in memory (a :class:`~eascal.hits.Hits`; what
-  ``calibrate(hits, ...)`` uses). Keeps the per-event directions for plots.
-- :class:`ParquetSource`: a hits dataset (a Parquet file or directory, or
-  any other format :func:`eascal.io.iter_hits` reads) read again on every
-  pass, in chunks of whole events, memory bounded by the chunk size
-  (out-of-core).
+- :class:`MemorySource` (:mod:`eascal.sources.memory`): hits in memory (a
+  :class:`~eascal.hits.Hits`; what ``calibrate(hits, ...)`` uses). Keeps the
+  per-event directions for plots.
+- :class:`ParquetSource` (:mod:`eascal.sources.stream`): a hits dataset (a
+  Parquet file or directory, or any other format :func:`eascal.io.iter_hits`
+  reads) read again on every pass, in chunks of whole events, memory bounded
+  by the chunk size (out-of-core).
 - :class:`eascal.sources.distributed.DaskSource`: the partitions of a dataset on a
   ``dask.distributed`` cluster, reduced on the client.
 
 All give the same offsets to rounding (tests/test_sources.py, tests/test_distributed.py).
+:func:`as_source` turns what ``calibrate`` is given into a pass source.
 
-A source's methods, as :func:`~eascal.calib.calibration.calibrate` calls them:
-``check(geometry, config)`` fails early on what every pass would fail on;
-``run_pass(geometry, offsets, used, weights_mode, selection, shape,
-vectors=None)`` returns the :class:`~eascal.reco.passes.PassStatistics` of one
-pass (with ``vectors``, also the products of the normal matrix with them,
-computed in the same read: the 'cg' solver's deflation); the solvers also call
-``apply_operator(...)`` and ``normal_matrix(...)`` (:mod:`eascal.calib.solver`).
+The names of :mod:`eascal.sources.stream` are imported from here on first
+use, so that a calibration in memory does not import the file readers.
 """
 
 from __future__ import annotations
 
-import threading
-from dataclasses import dataclass, replace
-from pathlib import Path
+from typing import Protocol, runtime_checkable
 
-import numpy as np
-
-from eascal.errors import InputError
 from eascal.hits import Hits
-from eascal.reco.reconstruction import hit_weights
+from eascal.sources.memory import MemorySource
 
-#: Default hits per chunk of :class:`ParquetSource`: 4·10⁶ hits hold 48 MB of
-#: hit columns (80 MB with a charge); a calibration then peaks at ~0.35 GB
-#: above the interpreter whatever the dataset size, 10⁹ hits included
-#: (bench/out_of_core.py: ~100 MB fixed + ~60 B per chunk hit, the reader's
-#: int64 ids and the copies made while cutting chunks). Larger chunks are no
-#: faster on 2 cores.
-DEFAULT_CHUNK_HITS = 4_000_000
+__all__ = [
+    "PassSource", "as_source", "MemorySource", "ParquetSource", "DEFAULT_CHUNK_HITS",
+    "PassArguments", "HitRows", "chunk_weights", "check_stream_config", "reduce_in_order",
+    "pass_of_chunk", "prefetched",
+]
+
+#: Names of :mod:`eascal.sources.stream`, imported on first use (PEP 562).
+_STREAM = frozenset({"ParquetSource", "DEFAULT_CHUNK_HITS", "PassArguments", "HitRows",
+                     "chunk_weights", "check_stream_config", "reduce_in_order", "pass_of_chunk",
+                     "prefetched"})
 
 
-def as_source(data):
-    """A pass source for ``data``: itself if it is one, a MemorySource for Hits."""
+@runtime_checkable
+class PassSource(Protocol):
+    """What :func:`~eascal.calib.calibration.calibrate` needs of its data.
+
+    ``selection`` is the :class:`~eascal.reco.selection.EventSelection` of
+    the pass, ``weights`` the weights mode (None or ``"charge"``), ``offsets``
+    (ns) and ``used`` (bool) one entry per detector of ``geometry``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> isinstance(MemorySource(Hits(np.array([0]), np.zeros(0, np.int32), np.zeros(0),
+    ...                              np.zeros(0, np.int64))), PassSource)
+    True
+    >>> isinstance([1, 2, 3], PassSource)
+    False
+    """
+
+    def check(self, geometry, config) -> None:
+        """Fail early, before the first pass, on what every pass would fail on
+        (``config``: the :class:`~eascal.calib.config.CalibrationConfig`)."""
+
+    def run_pass(self, geometry, offsets, used, weights, selection, shape, vectors=None):
+        """The :class:`~eascal.reco.passes.PassStatistics` of one pass over
+        every event; ``shape`` is the zenith shape of the pre-modulation sums.
+        With ``vectors`` (k × n_detectors), also the products of the normal
+        matrix with them, computed in the same read (the 'cg' solver's
+        deflation, :mod:`eascal.calib.solver`)."""
+
+    def apply_operator(self, geometry, offsets, used, weights, selection, vectors):
+        """The normal matrix applied to ``vectors`` in one pass
+        (:func:`eascal.reco.normal.operator_products`)."""
+
+    def normal_matrix(self, geometry, offsets, used, weights, selection, variance):
+        """The dense normal matrix in one pass (:func:`eascal.reco.normal.normal_matrix`)."""
+
+
+def as_source(data) -> PassSource:
+    """A pass source for ``data``: itself if it is one, a MemorySource for Hits.
+
+    Raises
+    ------
+    TypeError
+        For anything else.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> hits = Hits(np.array([0, 1]), np.zeros(1, np.int32), np.zeros(1), np.array([7]))
+    >>> type(as_source(hits)).__name__
+    'MemorySource'
+    >>> as_source([1, 2, 3])
+    Traceback (most recent call last):
+    ...
+    TypeError: cannot calibrate list: need Hits or a pass source
+    """
     if isinstance(data, Hits):
         return MemorySource(data)
-    if hasattr(data, "run_pass"):
+    if isinstance(data, PassSource):
         return data
     raise TypeError(f"cannot calibrate {type(data).__name__}: need Hits or a pass source")
 
 
-class MemorySource:
-    """Passes over hits held in memory."""
+def __getattr__(name):
+    if name in _STREAM:
+        from eascal.sources import stream
 
-    def __init__(self, hits: Hits):
-        self.hits = hits
-        self._weights = {}
-        ne = hits.n_events
-        self._buffers = (np.empty(ne, dtype=np.int8), np.empty(ne), np.empty(ne))
-
-    def weights(self, mode):
-        if mode is None:
-            return None
-        if mode not in self._weights:
-            self._weights[mode] = hit_weights(self.hits, mode)
-        return self._weights[mode]
-
-    def check(self, geometry, config) -> None:
-        """Fail early on what every pass would fail on."""
-        self.weights(config.weights)
-
-    def run_pass(self, geometry, offsets, used, weights, selection, shape, vectors=None):
-        from eascal.reco.passes import calibration_pass
-
-        return calibration_pass(self.hits, geometry, offsets, used, self.weights(weights),
-                                self._buffers, selection, shape, vectors)
-
-    def apply_operator(self, geometry, offsets, used, weights, selection, vectors):
-        from eascal.reco.normal import operator_products
-
-        return operator_products(self.hits, geometry, offsets, used, self.weights(weights),
-                                 selection, vectors)
-
-    def normal_matrix(self, geometry, offsets, used, weights, selection, variance):
-        from eascal.reco.normal import normal_matrix
-
-        return normal_matrix(self.hits, geometry, offsets, used, self.weights(weights),
-                             selection, variance)
+        value = getattr(stream, name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'eascal.sources' has no attribute {name!r}")
 
 
-# ================================================================ chunks
-@dataclass(frozen=True)
-class PassArguments:
-    """The arguments of one pass, as :func:`calibrate` gave them (copies)."""
-
-    offsets: np.ndarray
-    used: np.ndarray
-    weights: str | None
-    selection: object
-    shape: str
-
-    @classmethod
-    def of(cls, offsets, used, weights, selection, shape) -> "PassArguments":
-        return cls(np.array(offsets, dtype=np.float64), np.array(used, dtype=bool), weights,
-                   selection, shape)
-
-
-class _Rows:
-    """Where hit ``i`` of a stream is: (file, row) for Parquet (a row per hit,
-    the files in order), else (path, None) and the hit index in the message."""
-
-    def __init__(self, path: Path, files=None, n_rows=None):
-        self.path = path
-        self.files = files
-        self.starts = None if n_rows is None else np.cumsum([0] + list(n_rows))
-
-    def where(self, i: int) -> tuple[Path, int | None, str]:
-        if self.starts is None:
-            return self.path, None, f" (hit {i})"
-        k = int(np.searchsorted(self.starts, i, side="right")) - 1
-        return self.files[k], int(i - self.starts[k]), ""
-
-
-def chunk_weights(chunk: Hits, args: "PassArguments", rows: _Rows, first_hit: int):
-    """Per-hit weights of a chunk as the kernels take them (None: unit
-    weights), after the checks of the charges that :func:`eascal.io.iter_hits`
-    cannot make (they depend on the use): a charge that cannot weight a fit,
-    or a negative particle count of the LDF core, names its file and row."""
-    charge = chunk.charge
-    if getattr(args.selection, "core", "centroid") == "ldf" and charge is not None:
-        bad = np.flatnonzero(~(charge >= 0))
-        if bad.size:
-            file, row, hit = rows.where(first_hit + int(bad[0]))
-            raise InputError(f"charge {charge[bad[0]]}{hit} is not a particle count (the core "
-                             "'ldf' needs charges >= 0)", file=file, column="charge", row=row)
-    mode = args.weights
-    if mode is None:
-        return None
-    if mode != "charge":
-        raise InputError(f"weights '{mode}' is not None or 'charge'")
-    bad = np.flatnonzero(~(charge > 0))
-    if bad.size:
-        file, row, hit = rows.where(first_hit + int(bad[0]))
-        raise InputError(f"charge {charge[bad[0]]}{hit} cannot weight a fit (weights 'charge' "
-                         "needs charges > 0)", file=file, column="charge", row=row)
-    return np.ascontiguousarray(charge, dtype=np.float64)
-
-
-def check_stream_config(geometry, config, *, path, has_charge: bool, detector_id) -> None:
-    """What every pass over a stream of chunks would fail on, from the schema."""
-    if not np.array_equal(np.asarray(detector_id), geometry.detector_id):
-        raise ValueError("the source was opened with another geometry than the one calibrated")
-    if config.weights == "charge" and not has_charge:
-        raise InputError("weights 'charge' needs a 'charge' column (or the source was opened "
-                         "with use_charge=False)", file=path)
-    selection = config.selection
-    core = getattr(selection, "core", "centroid")
-    if core == "given":
-        raise InputError("the core 'given' needs per-event cores: a calibration has none")
-    if core == "ldf" and not has_charge:
-        raise InputError("the core 'ldf' needs a 'charge' column (the particle counts)",
-                         file=path)
-
-
-def reduce_in_order(statistics):
-    """Merge PassStatistics (or any ``.merge``-able objects) left to right."""
-    total = None
-    for s in statistics:
-        total = s if total is None else total.merge(s)
-    if total is None:
-        raise InputError("no hits")
-    return total
-
-
-def pass_of_chunk(chunk: Hits, geometry, args: PassArguments, weights, vectors=None):
-    """The PassStatistics of one chunk, without its per-event arrays; with
-    ``vectors``, the solver's products in the same sweep (calibration_pass)."""
-    from eascal.reco.passes import calibration_pass
-
-    stats = calibration_pass(chunk, geometry, args.offsets, args.used, weights, None,
-                             args.selection, args.shape, vectors)
-    return replace(stats, status=None, l=None, m=None)
-
-
-def _prefetched(iterator, depth: int):
-    """``iterator`` run ``depth`` items ahead in a thread (0: as it is).
-
-    Reading (pyarrow, the checks of :mod:`eascal.io`) and the fits (numba,
-    GIL released) then overlap. Exceptions are re-raised in order, where
-    the item would have been; closing stops the thread at the next item.
-    """
-    if depth <= 0:
-        yield from iterator
-        return
-    import queue
-
-    q: queue.Queue = queue.Queue(maxsize=depth)
-    stop = threading.Event()
-    end = object()
-
-    def run():
-        try:
-            for item in iterator:
-                if stop.is_set():
-                    return
-                q.put((item, None))
-            q.put((end, None))
-        except BaseException as err:  # noqa: BLE001 - handed to the consumer
-            q.put((end, err))
-        finally:
-            close = getattr(iterator, "close", None)
-            if close is not None:
-                close()
-
-    thread = threading.Thread(target=run, name="eascal-prefetch", daemon=True)
-    thread.start()
-    try:
-        while True:
-            item, err = q.get()
-            if item is end:
-                if err is not None:
-                    raise err
-                return
-            yield item
-            item = None
-    finally:
-        stop.set()
-        while thread.is_alive():
-            try:  # unblock a put()
-                q.get_nowait()
-            except queue.Empty:
-                pass
-            thread.join(timeout=0.05)
-
-
-# =========================================================== out of core
-class ParquetSource:
-    """Passes that stream a hits dataset from disk, one chunk at a time.
-
-    Every pass reads the dataset with :func:`eascal.io.iter_hits` in chunks
-    of whole events, fits each chunk with
-    :func:`~eascal.reco.passes.calibration_pass` and merges the statistics in
-    chunk order. Memory is bounded by the chunk size, not the dataset:
-    about ``chunk_hits`` × 12 B (20 B with a charge) of hit columns for the
-    chunk being fitted, as much for each one read ahead (``prefetch``), and
-    the reader's buffers and copies (:func:`eascal.io.iter_hits`): measured,
-    ~100 MB + ~60 B × ``chunk_hits``, so ~0.35 GB above the interpreter with
-    the default 4·10⁶, whatever the dataset size (bench/out_of_core.py). The input is checked on
-    every pass as :func:`eascal.io.read_hits` checks it: bad rows raise the
-    same :class:`~eascal.errors.InputError`, naming the file and the row.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        A hits Parquet file or a directory of them (or a ``.root`` / ``.csv``
-        file: every format :func:`eascal.io.iter_hits` reads).
-    geometry : ArrayGeometry
-        The geometry of the calibration (maps detector ids to indices).
-    chunk_hits : int, optional
-        Most hits per chunk (an event with more is a chunk of its own).
-    use_charge : bool, optional
-        Read the charge column when present (needed by ``weights='charge'``
-        and by the conical-front fit's core).
-    layout : eascal.io.RootLayout, optional
-        Tree and branches of a ROOT file.
-    prefetch : int, optional
-        Chunks read ahead in a thread while the current one is fitted
-        (default 0: read and fit in turn. On 2 cores numba already uses both and
-        read-ahead gained nothing; it may on more, for one more chunk of memory).
-
-    Attributes
-    ----------
-    n_events, n_hits : int or None
-        Of the dataset, once a pass went through it (None before).
-    first_pass, last_pass : PassArguments or None
-        The arguments of the first and of the latest pass, to repeat them
-        (:meth:`directions`).
-
-    Raises
-    ------
-    InputError
-        At construction, for a missing file or a bad schema (as
-        :func:`eascal.io.iter_hits`).
-    """
-
-    def __init__(self, path, geometry, *, chunk_hits: int = DEFAULT_CHUNK_HITS,
-                 use_charge: bool = True, layout=None, prefetch: int = 0):
-        if int(chunk_hits) < 1:
-            raise InputError(f"chunk_hits must be at least 1, not {chunk_hits}")
-        self.path = Path(path)
-        self.geometry = geometry
-        self.chunk_hits = int(chunk_hits)
-        self.use_charge = bool(use_charge)
-        self.layout = layout
-        self.prefetch = int(prefetch)
-        stream = self._stream()  # the schema is checked here
-        try:
-            self.has_charge = stream.has_charge
-            self.format = stream.format
-            source = stream._source
-            if self.format == "parquet" or (self.format == "root" and not source.jagged):
-                self._rows = _Rows(self.path, source.files, source.n_rows if self.format ==
-                                   "parquet" else [source.num_entries])
-            else:
-                self._rows = _Rows(self.path)
-        finally:
-            stream.close()
-        self._detector_id = geometry.detector_id.copy()
-        self.n_events = self.n_hits = None
-        self.first_pass = self.last_pass = None
-
-    def __repr__(self) -> str:
-        return f"ParquetSource({str(self.path)!r}, chunk_hits={self.chunk_hits})"
-
-    def _stream(self):
-        from eascal import io
-
-        return io.iter_hits(self.path, self.geometry, chunk_hits=self.chunk_hits,
-                            use_charge=self.use_charge, layout=self.layout)
-
-    def chunks(self):
-        """(first hit, chunk) of one read of the dataset, in order."""
-        def located():
-            first = 0
-            with self._stream() as stream:
-                for chunk in stream:
-                    yield first, chunk
-                    first += chunk.n_hits
-        return _prefetched(located(), self.prefetch)
-
-    def check(self, geometry, config) -> None:
-        """Fail early, from the schema alone, on what every pass would fail on."""
-        check_stream_config(geometry, config, path=self.path, has_charge=self.has_charge,
-                            detector_id=self._detector_id)
-
-    def _map(self, fn, args: PassArguments):
-        """fn(chunk, weights) over the chunks, counting events and hits."""
-        n_events = n_hits = 0
-        for first, chunk in self.chunks():
-            weights = chunk_weights(chunk, args, self._rows, first)
-            yield fn(chunk, weights)
-            n_events += chunk.n_events
-            n_hits += chunk.n_hits
-        self.n_events, self.n_hits = n_events, n_hits
-
-    def run_pass(self, geometry, offsets, used, weights, selection, shape, vectors=None):
-        args = PassArguments.of(offsets, used, weights, selection, shape)
-        if self.first_pass is None:
-            self.first_pass = args
-        self.last_pass = args
-        return reduce_in_order(self._map(
-            lambda c, w: pass_of_chunk(c, geometry, args, w, vectors), args))
-
-    def apply_operator(self, geometry, offsets, used, weights, selection, vectors):
-        from eascal.reco.normal import operator_products
-
-        args = PassArguments.of(offsets, used, weights, selection, "flat")
-        return reduce_in_order(self._map(
-            lambda c, w: operator_products(c, geometry, args.offsets, args.used, w, selection,
-                                           vectors), args))
-
-    def normal_matrix(self, geometry, offsets, used, weights, selection, variance):
-        from eascal.reco.normal import normal_matrix
-
-        args = PassArguments.of(offsets, used, weights, selection, "flat")
-        return reduce_in_order(self._map(
-            lambda c, w: normal_matrix(c, geometry, args.offsets, args.used, w, selection,
-                                       variance), args))
-
-    def directions(self, passes):
-        """Per-event fits of one more read: for each chunk, ``(event_id,
-        [(status, l, m) for each PassArguments in passes])``; with
-        ``(source.first_pass, source.last_pass)`` the directions a
-        calibration in memory keeps (``l_before``, ``l_after``, …)."""
-        from eascal.reco.passes import calibration_pass
-
-        for first, chunk in self.chunks():
-            fits = []
-            for args in passes:
-                w = chunk_weights(chunk, args, self._rows, first)
-                s = calibration_pass(chunk, self.geometry, args.offsets, args.used, w, None,
-                                     args.selection, args.shape)
-                fits.append((s.status, s.l, s.m))
-            yield chunk.event_id, fits
+def __dir__():
+    return sorted(set(globals()) | _STREAM)

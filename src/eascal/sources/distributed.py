@@ -33,15 +33,24 @@ from pathlib import Path
 
 import numpy as np
 
+from eascal import io
 from eascal.errors import InputError
-from eascal.sources import (DEFAULT_CHUNK_HITS, PassArguments, _Rows, check_stream_config,
-                      chunk_weights, pass_of_chunk, reduce_in_order)
+from eascal.io import DEFAULT_CHUNK_HITS
+from eascal.io.parquet import (ParquetHitsSource, check_hits_schema, hits_directory_files,
+                               open_parquet)
+from eascal.sources.stream import (HitRows, PassArguments, check_stream_config, chunk_weights,
+                                   pass_of_chunk, reduce_in_order)
 
 DASK_INSTALL = "pip install 'eascal[dask]'"
 
 
 def import_distributed():
-    """The ``distributed`` module, or an InputError naming the install command."""
+    """The ``distributed`` module, or an InputError naming the install command.
+
+    >>> import pytest; _ = pytest.importorskip("distributed")  # the [dask] extra
+    >>> import_distributed().__name__
+    'distributed'
+    """
     try:
         import dask  # noqa: F401
         import distributed
@@ -54,7 +63,14 @@ def import_distributed():
 
 def local_client(n_workers: int):
     """A Client of a new LocalCluster on loopback: ``n_workers`` processes of
-    one thread, no dashboard. Close the client, then ``client.cluster``."""
+    one thread, no dashboard. Close the client, then ``client.cluster``.
+
+    >>> import pytest; _ = pytest.importorskip("distributed")  # the [dask] extra
+    >>> client = local_client(1)  # a worker process starts: a few seconds
+    >>> len(client.scheduler_info()["workers"])
+    1
+    >>> client.close(); client.cluster.close()
+    """
     distributed = import_distributed()
     cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=1,
                                        processes=True, host="127.0.0.1",
@@ -70,6 +86,9 @@ class Partition:
     ``rows`` None: the whole file (any format :func:`eascal.io.iter_hits`
     reads); else the rows ``[start, stop)`` of a Parquet file, read through
     the row groups that hold them, ``start`` and ``stop`` at event starts.
+
+    >>> Partition("hits/part-01.parquet", (0, 1000)).name
+    'part-01.parquet (rows 0-999)'
     """
 
     file: str
@@ -120,9 +139,23 @@ def plan_partitions(path, *, partition_hits: int | None = None) -> list[Partitio
     the next event (an event is never split; finding it reads the
     ``event_id`` column of a row group or two per cut). A single Parquet
     file: likewise. A ``.root`` or ``.csv`` file: one partition.
-    """
-    from eascal import io
 
+    Examples
+    --------
+    Three events of 2, 3 and 2 hits, cut after about 3 rows (so after the
+    first two events, the cut moved forward to where the third starts):
+
+    >>> import tempfile
+    >>> from eascal.geometry import ArrayGeometry
+    >>> from eascal.hits import Hits
+    >>> geometry = ArrayGeometry.square_grid(3, side=30.0)
+    >>> hits = Hits(np.array([0, 2, 5, 7]), np.array([0, 1, 0, 1, 2, 0, 1], np.int32),
+    ...             np.zeros(7), np.array([1, 2, 3]))
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     io.write_hits(hits, geometry, Path(d) / "h.parquet")
+    ...     print([p.rows for p in plan_partitions(Path(d) / "h.parquet", partition_hits=3)])
+    [(0, 5), (5, 7)]
+    """
     path = Path(path)
     if not path.exists():
         raise InputError("no such file or directory", file=path)
@@ -130,10 +163,10 @@ def plan_partitions(path, *, partition_hits: int | None = None) -> list[Partitio
         return [Partition(str(path))]
     if partition_hits is not None and int(partition_hits) < 1:
         raise InputError(f"partition_hits must be at least 1, not {partition_hits}")
-    files = io._hits_directory_files(path) if path.is_dir() else [path]
+    files = hits_directory_files(path) if path.is_dir() else [path]
     out = []
     for file in files:
-        with io._open_parquet(file) as pf:
+        with open_parquet(file) as pf:
             meta = pf.metadata
             n = meta.num_rows
             if partition_hits is None or n <= partition_hits:
@@ -155,75 +188,60 @@ def plan_partitions(path, *, partition_hits: int | None = None) -> list[Partitio
 def _partition_stream(partition: Partition, geometry, chunk_hits: int, use_charge: bool,
                       layout=None):
     """The io stream of a partition's chunks, where its rows are, its first row."""
-    from eascal import io
-
     file = Path(partition.file)
     if partition.rows is None:
         stream = io.iter_hits(file, geometry, chunk_hits=chunk_hits, use_charge=use_charge,
                               layout=layout)
-        source = stream._source
-        if stream.format == "parquet":
-            rows = _Rows(file, source.files, source.n_rows)
-        elif stream.format == "root" and not source.jagged:
-            rows = _Rows(file, [file], [source.num_entries])
-        else:
-            rows = _Rows(file)
-        return stream, rows, 0
-    source = _row_range_source(file, partition.rows)
+        return stream, HitRows(file, stream.source.files, stream.source.rows_per_file), 0
+    source = _RowRangeParquet(file, partition.rows)
     return (io.HitsStream(source, geometry, int(chunk_hits), use_charge),
-            _Rows(file, [file], [source.file_rows]), partition.first_row)
+            HitRows(file, [file], [source.file_rows]), partition.first_row)
 
 
-@functools.lru_cache(maxsize=None)
-def _row_range_class():
-    from eascal import io
+class _RowRangeParquet(ParquetHitsSource):
+    """Rows [a, b) of one Parquet file as an io source: the checks of
+    :func:`eascal.io.iter_hits`, rows numbered in the file."""
 
-    class RowRangeParquet(io._ParquetSource):
-        """Rows [a, b) of one Parquet file as an io source: the checks of
-        :func:`eascal.io.iter_hits`, rows numbered in the file."""
+    def __init__(self, file: Path, rows):
+        self.path = file
+        self.files = [file]
+        self.rows = rows
+        with open_parquet(file) as pf:
+            self.has_charge = [check_hits_schema(pf, file)]
+            self.file_rows = pf.metadata.num_rows
+        self.n_rows = [rows[1] - rows[0]]
 
-        def __init__(self, file: Path, rows):
-            self.path = file
-            self.files = [file]
-            self.rows = rows
-            with io._open_parquet(file) as pf:
-                self.has_charge = [io._check_hits_schema(pf, file)]
-                self.file_rows = pf.metadata.num_rows
-            self.n_rows = [rows[1] - rows[0]]
+    def record_batches(self, pf, file, columns, batch_rows):
+        meta = pf.metadata
+        a, b = self.rows
+        groups, pos, first = [], 0, None
+        for k in range(meta.num_row_groups):
+            n = meta.row_group(k).num_rows
+            if pos + n > a and pos < b:
+                groups.append(k)
+                first = pos if first is None else first
+            pos += n
+        pos = first
+        wrapped = _RowGroupFile(pf, groups)
+        for batch in ParquetHitsSource.record_batches(wrapped, file, columns, batch_rows):
+            lo, hi = max(a - pos, 0), min(b - pos, batch.num_rows)
+            pos += batch.num_rows
+            if hi > lo:
+                yield batch.slice(lo, hi - lo)
+            if pos >= b:
+                return
 
-        def _record_batches(self, pf, file, columns, batch_rows):
-            meta = pf.metadata
-            a, b = self.rows
-            groups, pos, first = [], 0, None
-            for k in range(meta.num_row_groups):
-                n = meta.row_group(k).num_rows
-                if pos + n > a and pos < b:
-                    groups.append(k)
-                    first = pos if first is None else first
-                pos += n
-            pos = first
-            wrapped = _RowGroupFile(pf, groups)
-            for batch in io._ParquetSource._record_batches(wrapped, file, columns, batch_rows):
-                lo, hi = max(a - pos, 0), min(b - pos, batch.num_rows)
-                pos += batch.num_rows
-                if hi > lo:
-                    yield batch.slice(lo, hi - lo)
-                if pos >= b:
-                    return
-
-        def batches(self, file, with_charge, batch_rows):
-            offset = self.rows[0]
-            try:
-                for raw in super().batches(file, with_charge, batch_rows):
-                    raw.first_row += offset
-                    yield raw
-            except InputError as err:
-                if err.row is None:
-                    raise
-                raise InputError(err.reason, file=err.file, column=err.column,
-                                 row=err.row + offset) from None
-
-    return RowRangeParquet
+    def batches(self, file, with_charge, batch_rows):
+        offset = self.rows[0]
+        try:
+            for raw in super().batches(file, with_charge, batch_rows):
+                raw.first_row += offset
+                yield raw
+        except InputError as err:
+            if err.row is None:
+                raise
+            raise InputError(err.reason, file=err.file, column=err.column,
+                             row=err.row + offset) from None
 
 
 class _RowGroupFile:
@@ -234,11 +252,6 @@ class _RowGroupFile:
 
     def iter_batches(self, **kwargs):
         return self._pf.iter_batches(row_groups=self._row_groups, **kwargs)
-
-
-def _row_range_source(file, rows):
-    """A RowRangeParquet (a subclass of io's Parquet source, made on first use)."""
-    return _row_range_class()(file, rows)
 
 
 # ================================================================= tasks
@@ -284,7 +297,7 @@ class _Loaded:
 
     partition: Partition
     chunks: list
-    rows: _Rows
+    rows: HitRows
 
 
 def _chunks_of(data, geometry, chunk_hits, use_charge, layout):
@@ -411,13 +424,33 @@ class DaskSource:
     InputError
         For a missing file, a bad schema, files of a directory that disagree on
         having a charge, or (here or on the first pass) dask not installed.
+
+    Examples
+    --------
+    A vertical shower (every detector of a 3 × 3 grid hit at the same time)
+    on a cluster in this process:
+
+    >>> import pytest; distributed = pytest.importorskip("distributed")  # the [dask] extra
+    >>> import tempfile
+    >>> from eascal.geometry import ArrayGeometry
+    >>> from eascal.hits import Hits
+    >>> from eascal.reco.selection import EventSelection
+    >>> geometry = ArrayGeometry.square_grid(3, side=30.0)
+    >>> hits = Hits(np.array([0, 9]), np.arange(9, dtype=np.int32), np.zeros(9), np.array([1]))
+    >>> with tempfile.TemporaryDirectory() as d, distributed.Client(
+    ...         processes=False, n_workers=1, threads_per_worker=1,
+    ...         dashboard_address=":0") as client:
+    ...     io.write_hits(hits, geometry, Path(d) / "h.parquet")
+    ...     with DaskSource(Path(d) / "h.parquet", geometry, client=client) as source:
+    ...         stats = source.run_pass(geometry, np.zeros(9), np.ones(9, bool), None,
+    ...                                 EventSelection(), "flat")
+    >>> int(stats.count.sum()), source.n_events, len(source.partitions)
+    (9, 1, 1)
     """
 
     def __init__(self, path_or_partitions, geometry, *, client=None,
                  chunk_hits: int = DEFAULT_CHUNK_HITS, partition_hits: int | None = None,
                  use_charge: bool = True, persist: bool = True, layout=None):
-        from eascal import io
-
         distributed = import_distributed()
         if int(chunk_hits) < 1:
             raise InputError(f"chunk_hits must be at least 1, not {chunk_hits}")
@@ -462,11 +495,9 @@ class DaskSource:
     def _auto_partition_hits(self, chunk_hits: int) -> int | None:
         """Rows per partition of a single Parquet file: two partitions per
         worker, of at least one chunk (None: not Parquet, one partition)."""
-        from eascal import io
-
         if io.hits_file_format(self.path) != "parquet":
             return None
-        with io._open_parquet(self.path) as pf:
+        with open_parquet(self.path) as pf:
             rows = pf.metadata.num_rows
         workers = max(1, len(self.client.scheduler_info().get("workers", {})))
         return max(chunk_hits, -(-rows // (2 * workers)))
@@ -565,12 +596,10 @@ class DaskSource:
 
 def _locate(partition: Partition, event_id: int):
     """First row of ``event_id`` in a Parquet partition (None elsewhere)."""
-    from eascal import io
-
     file = Path(partition.file)
     if io.hits_file_format(file) != "parquet":
         return None
-    with io._open_parquet(file, streaming=True) as pf:
+    with open_parquet(file, streaming=True) as pf:
         a, b = partition.rows if partition.rows is not None else (0, pf.metadata.num_rows)
         start = 0
         for batch in pf.iter_batches(columns=["event_id"]):

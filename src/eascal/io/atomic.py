@@ -1,0 +1,175 @@
+"""Outputs that appear whole or not at all.
+
+Use :func:`atomic_output` for one file and :func:`atomic_outputs` for a set
+of files that belong together (all or none). Both write into a temporary
+file next to the target, created at once (the one test of writability that
+also holds for root, read-only mounts and full inodes), flush it to disk
+and rename it onto the target. Every writer of :mod:`eascal.io` uses them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+from pathlib import Path
+
+from eascal.errors import InputError
+
+__all__ = ["atomic_output", "atomic_outputs"]
+
+
+def _check_writable_target(path: Path) -> None:
+    """Raise InputError unless ``path`` can be created in its directory."""
+    directory = path.parent
+    if not directory.exists():
+        reason = f"directory '{directory}' does not exist"
+    elif not directory.is_dir():
+        reason = f"'{directory}' is not a directory"
+    elif path.is_dir():
+        reason = "the path is an existing directory"
+    else:
+        return
+    raise InputError(f"cannot write here: {reason}", file=path)
+
+
+def _reserve_temp(path: Path) -> Path:
+    """Create an empty temporary file next to ``path`` and return its name.
+
+    Creating it (rather than only checking permissions) is the one test of
+    writability that also holds for root, read-only mounts and full inodes.
+    The mode 0o666 lets the umask decide, as for any file the user creates.
+    """
+    _check_writable_target(path)
+    while True:
+        temp = path.with_name(f".{path.name}.tmp-{secrets.token_hex(4)}")
+        try:
+            fd = os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        except OSError as err:
+            raise InputError(f"cannot write here: {err.strerror or err}", file=path) from None
+        os.close(fd)
+        return temp
+
+
+def _sync(path: Path) -> None:
+    """Flush a finished file to disk, so that the rename never publishes a
+    file whose data is still only in the page cache when the machine stops."""
+    with open(path, "rb") as f:
+        os.fsync(f.fileno())
+
+
+def _remove_quietly(path: Path) -> None:
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(path)
+
+
+@contextlib.contextmanager
+def atomic_output(path):
+    """Write one file so that it appears whole or not at all.
+
+    Yields a temporary path in the directory of ``path`` (named
+    ``.{name}.tmp-XXXXXXXX``, already created and empty); write the output
+    there. On normal exit the temporary file is flushed and renamed onto
+    ``path`` (``os.replace``: atomic on POSIX, an old file is replaced). On any
+    exception, including ``KeyboardInterrupt`` and ``OSError`` such as a full
+    disk, the temporary file is removed, ``path`` is left as it was, and the
+    exception propagates.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary file to write into.
+
+    Raises
+    ------
+    InputError
+        Before anything is written, when the directory of ``path`` does not
+        exist, is not a directory, or does not accept a new file.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     target = Path(d) / "offsets.csv"
+    ...     with atomic_output(target) as tmp:
+    ...         _ = tmp.write_text("detector_id,offset_ns\\n")
+    ...         print(target.exists())
+    ...     print(target.read_text(), end="")
+    False
+    detector_id,offset_ns
+    """
+    target = Path(path)
+    temp = _reserve_temp(target)
+    try:
+        yield temp
+        _sync(temp)
+        os.replace(temp, target)
+    except BaseException:
+        _remove_quietly(temp)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_outputs(paths):
+    """Write several files all-or-nothing, like :func:`atomic_output`.
+
+    Yields one temporary path per target, in the same order. The targets are
+    replaced only if the block finishes; otherwise every temporary file is
+    removed and no target is touched. Should a rename itself fail (the block
+    having succeeded), the targets already renamed are removed too, so that
+    no incomplete set of outputs is left behind.
+
+    Parameters
+    ----------
+    paths : iterable of str or os.PathLike
+        The files to write; they must be distinct.
+
+    Yields
+    ------
+    list of pathlib.Path
+
+    Raises
+    ------
+    InputError
+        Before anything is written, when one of the targets cannot be created.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     try:
+    ...         with atomic_outputs([Path(d) / "a.txt", Path(d) / "b.txt"]) as (a, b):
+    ...             _ = a.write_text("a")
+    ...             raise KeyboardInterrupt  # before b is written: neither appears
+    ...     except KeyboardInterrupt:
+    ...         pass
+    ...     print(sorted(p.name for p in Path(d).iterdir()))
+    []
+    """
+    targets = [Path(p) for p in paths]
+    if len({os.path.abspath(t) for t in targets}) != len(targets):
+        raise ValueError("atomic_outputs needs distinct paths")
+    temps: list[Path] = []
+    renamed: list[Path] = []
+    try:
+        for target in targets:
+            temps.append(_reserve_temp(target))
+        yield list(temps)
+        for temp in temps:
+            _sync(temp)
+        for temp, target in zip(temps, targets):
+            os.replace(temp, target)
+            renamed.append(target)
+    except BaseException:
+        for temp in temps:
+            _remove_quietly(temp)
+        for target in renamed:
+            _remove_quietly(target)
+        raise

@@ -1,0 +1,465 @@
+"""Parquet files: the hits (a file or a directory of them) and the events file.
+
+- :func:`write_hits` writes one :class:`~eascal.hits.Hits`;
+  :class:`ParquetHitsWriter` is the writer :func:`~eascal.io.open_hits_writer`
+  makes for Parquet, :class:`ParquetHitsSource` the reader behind
+  :func:`~eascal.io.read_hits` and :func:`~eascal.io.iter_hits`.
+- :func:`read_events` / :func:`write_events`: the optional per-event file.
+- :func:`open_parquet`, :func:`check_hits_schema` and
+  :func:`hits_directory_files` open and check hits files for other readers
+  (the partitions of :mod:`eascal.sources.distributed`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from eascal.errors import InputError
+from eascal.geometry import ArrayGeometry
+from eascal.hits import Hits
+from eascal.io import formats
+from eascal.io.atomic import atomic_output
+from eascal.io.formats import (HIT_FIELDS, ROW_GROUP_ROWS, HitsFormat, HitsWriter,
+                               event_of_rows, open_hits_writer, register_format)
+from eascal.io.validate import (INT64_MAX, RawBatch, check_hit_types, existing_file,
+                                first_line, int64_values)
+
+__all__ = [
+    "open_parquet", "check_hits_schema", "hits_directory_files",
+    "ParquetHitsSource", "ParquetHitsWriter", "write_hits", "read_events", "write_events",
+]
+
+#: Read buffer of a streamed Parquet file.
+_PARQUET_BUFFER_BYTES = 1 << 20
+
+
+# ================================================================ opening
+def open_parquet(path: Path, *, streaming: bool = False) -> pq.ParquetFile:
+    """Open a Parquet file; a missing, truncated or corrupt one is an InputError.
+
+    ``streaming`` reads the column chunks through a small buffer instead of
+    pre-buffering whole row groups, so that :meth:`~pyarrow.parquet.ParquetFile.iter_batches`
+    holds about one batch (pre-buffering, the default, holds whole row groups
+    of every column read: ~90 MB for 2**20-row groups of hits).
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     _ = (Path(d) / "bad.parquet").write_bytes(b"PAR1 not really")
+    ...     open_parquet(Path(d) / "bad.parquet")
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: ...bad.parquet: not a readable Parquet file: ...
+    """
+    try:
+        if streaming:
+            return pq.ParquetFile(path, pre_buffer=False, buffer_size=_PARQUET_BUFFER_BYTES)
+        return pq.ParquetFile(path)
+    except (pa.ArrowException, OSError) as err:
+        raise InputError(f"not a readable Parquet file: {first_line(err)}", file=path) from None
+
+
+def _type_name(arrow_type: pa.DataType) -> str:
+    """Arrow type named the numpy way (Arrow says 'double' for float64)."""
+    names = {pa.float16(): "float16", pa.float32(): "float32", pa.float64(): "float64"}
+    return names.get(arrow_type, str(arrow_type))
+
+
+def _numpy_type(arrow_type: pa.DataType) -> np.dtype | None:
+    """The numpy type of an Arrow integer or float type (None for any other)."""
+    if pa.types.is_integer(arrow_type) or pa.types.is_floating(arrow_type):
+        return np.dtype(arrow_type.to_pandas_dtype())
+    return None
+
+
+def _schema_fields(pf: pq.ParquetFile, path: Path, required: tuple[str, ...]) -> dict[str, pa.Field]:
+    """{name: field} of the top-level columns, checking that ``required``
+    exist and that the file has rows."""
+    schema = pf.schema_arrow
+    fields: dict[str, pa.Field] = {}
+    for field in schema:
+        if field.name in fields:
+            raise InputError("appears twice in the schema", file=path, column=field.name)
+        fields[field.name] = field
+    for name in required:
+        if name not in fields:
+            raise InputError(f"missing column (the file has: {', '.join(schema.names)})",
+                             file=path, column=name)
+    if pf.metadata.num_rows == 0:
+        raise InputError("no rows (empty file)", file=path)
+    return fields
+
+
+def check_hits_schema(pf: pq.ParquetFile, path: Path) -> bool:
+    """Check the columns and their types of a hits file; return whether it has a charge.
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     path = Path(d) / "h.parquet"
+    ...     pq.write_table(pa.table({"event_id": [1], "detector_id": [3], "time_ns": [0.5]}),
+    ...                    path)
+    ...     with open_parquet(path) as pf:
+    ...         print(check_hits_schema(pf, path))
+    False
+    """
+    fields = _schema_fields(pf, path, HIT_FIELDS[:3])
+    present = [name for name in HIT_FIELDS if name in fields]
+    check_hit_types({name: _numpy_type(fields[name].type) for name in present},
+                    {name: _type_name(fields[name].type) for name in present},
+                    {name: name for name in present}, path)
+    return "charge" in fields
+
+
+def _first_null_row(column: pa.ChunkedArray) -> int:
+    start = 0
+    for chunk in column.chunks:
+        if chunk.null_count:
+            return start + int(np.flatnonzero(chunk.is_null().to_numpy(zero_copy_only=False))[0])
+        start += len(chunk)
+    return -1
+
+
+def _read_column(pf: pq.ParquetFile, path: Path, name: str, dtype=None, *, safe=True) -> np.ndarray:
+    """One column as a numpy array, checked for nulls and cast to ``dtype``
+    (with ``safe``, a value that does not fit is an InputError naming its row).
+
+    Reading one column at a time keeps at most one column in Arrow memory
+    next to the numpy arrays already made. A column of one chunk without
+    nulls becomes a zero-copy (read-only) view; several chunks are joined by
+    one copy.
+    """
+    try:
+        column = pf.read(columns=[name], use_threads=True).column(0)
+    except (pa.ArrowException, OSError) as err:
+        raise InputError(f"cannot read the column: {first_line(err)}", file=path, column=name) from None
+    if column.null_count:
+        raise InputError("missing value (null)", file=path, column=name, row=_first_null_row(column))
+    if dtype is not None and column.type != dtype:
+        try:
+            column = column.cast(dtype, safe=safe)
+        except pa.ArrowInvalid as err:
+            # Among the integer types accepted, only uint64 can overflow int64.
+            values = column.to_numpy(zero_copy_only=False)
+            too_big = np.flatnonzero(values > INT64_MAX) if values.dtype == np.uint64 else []
+            raise InputError(f"does not fit {dtype}: {first_line(err)}", file=path, column=name,
+                             row=int(too_big[0]) if len(too_big) else None) from None
+    return column.to_numpy(zero_copy_only=False)
+
+
+def hits_directory_files(directory: Path) -> list[Path]:
+    """The ``*.parquet`` files of a directory, in the order of their names.
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     for name in ("part-10.parquet", "part-02.parquet", ".part-03.parquet", "notes.txt"):
+    ...         _ = (Path(d) / name).write_bytes(b"")
+    ...     print([p.name for p in hits_directory_files(Path(d))])
+    ['part-02.parquet', 'part-10.parquet']
+    """
+    # Hidden files are skipped as the shell's glob does: they are not data
+    # (editor backups, temporary files of a writer still at work).
+    files = sorted((p for p in directory.iterdir()
+                    if p.suffix == ".parquet" and not p.name.startswith(".") and p.is_file()),
+                   key=lambda p: p.name)
+    if not files:
+        raise InputError("no *.parquet files in this directory", file=directory)
+    return files
+
+
+# ================================================================= events
+def read_events(path) -> dict[str, np.ndarray]:
+    """Read the events Parquet file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Parquet file with ``event_id`` (any integer type, unique) and
+        optionally ``timestamp_ns`` (int64 ns, CONVENTIONS §1) and any other
+        columns (truth directions, energies, …).
+
+    Returns
+    -------
+    dict of str to ndarray
+        Every column, in file order; ``event_id`` as int64.
+
+    Raises
+    ------
+    InputError
+        For a missing or unreadable file, a missing ``event_id``, a column
+        of the wrong type (a float ``timestamp_ns`` included), an empty file,
+        a null in ``event_id`` or ``timestamp_ns``, or a repeated event id
+        (the message names both rows). Rows are 0-based rows of the file.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     write_events(Path(d) / "events.parquet", {"event_id": [7, 8], "theta": [0.1, 0.2]})
+    ...     events = read_events(Path(d) / "events.parquet")
+    >>> events["event_id"], events["theta"]
+    (array([7, 8]), array([0.1, 0.2]))
+    """
+    path = existing_file(path)
+    with open_parquet(path) as pf:
+        fields = _schema_fields(pf, path, ("event_id",))
+        if not pa.types.is_integer(fields["event_id"].type):
+            raise InputError(f"is {_type_name(fields['event_id'].type)}, expected an integer type",
+                             file=path, column="event_id")
+        if "timestamp_ns" in fields and fields["timestamp_ns"].type != pa.int64():
+            raise InputError(f"is {_type_name(fields['timestamp_ns'].type)}; absolute times "
+                             "must be int64 ns (a float64 resolves only ~0.24 µs at 1.7e9 s)",
+                             file=path, column="timestamp_ns")
+        columns = {}
+        for name in fields:
+            strict = name in ("event_id", "timestamp_ns")
+            if strict:
+                columns[name] = _read_column(pf, path, name, pa.int64())
+            else:
+                try:
+                    columns[name] = pf.read(columns=[name]).column(0).to_numpy(zero_copy_only=False)
+                except (pa.ArrowException, OSError) as err:
+                    raise InputError(f"cannot read the column: {first_line(err)}",
+                                     file=path, column=name) from None
+    event_id = columns["event_id"]
+    order = np.argsort(event_id, kind="stable")
+    repeat = np.flatnonzero(event_id[order][1:] == event_id[order][:-1])
+    if repeat.size:
+        k = repeat[np.argmin(order[repeat + 1])]
+        first, second = int(order[k]), int(order[k + 1])
+        raise InputError(f"event_id {event_id[second]} appears twice (rows {first} and {second})",
+                         file=path, column="event_id", row=second)
+    return columns
+
+
+def write_events(path, columns: dict[str, np.ndarray]) -> None:
+    """Write the events Parquet file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Written atomically (:func:`~eascal.io.atomic_output`).
+    columns : dict of str to array_like
+        1-D columns of one length; ``event_id`` (integers, written as int64)
+        is required, ``timestamp_ns`` must be int64 ns when present.
+
+    Raises
+    ------
+    ValueError
+        For a missing ``event_id``, columns of different lengths or not 1-D,
+        a non-integer ``event_id`` or a ``timestamp_ns`` that is not int64.
+
+    Examples
+    --------
+    >>> write_events("events.parquet", {"event_id": [1, 2], "timestamp_ns": [1.5, 2.5]})
+    Traceback (most recent call last):
+    ...
+    ValueError: timestamp_ns must be int64 ns (CONVENTIONS §1), not float64
+    """
+    arrays = {name: np.asarray(values) for name, values in columns.items()}
+    if "event_id" not in arrays:
+        raise ValueError("the events need an 'event_id' column")
+    if not np.issubdtype(arrays["event_id"].dtype, np.integer):
+        raise ValueError(f"event_id must be integers, not {arrays['event_id'].dtype}")
+    arrays["event_id"] = arrays["event_id"].astype(np.int64, copy=False)
+    if "timestamp_ns" in arrays and arrays["timestamp_ns"].dtype != np.int64:
+        raise ValueError(f"timestamp_ns must be int64 ns (CONVENTIONS §1), "
+                         f"not {arrays['timestamp_ns'].dtype}")
+    n = arrays["event_id"].shape
+    for name, values in arrays.items():
+        if values.ndim != 1 or values.shape != n:
+            raise ValueError(f"column {name!r} must be 1-D with one entry per event")
+    table = pa.table(arrays)
+    with atomic_output(path) as temp:
+        pq.write_table(table, temp)
+
+
+# ============================================================ hits source
+class ParquetHitsSource:
+    """A hits Parquet file, or a directory of them read in name order
+    (a :class:`~eascal.io.formats.HitsSource`).
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     path = Path(d) / "h.parquet"
+    ...     pq.write_table(pa.table({"event_id": [1, 1], "detector_id": [3, 4],
+    ...                              "time_ns": [0.5, 1.5], "charge": [2, 3]}), path)
+    ...     source = ParquetHitsSource(path)
+    ...     batch = next(source.batches(path, with_charge=True, batch_rows=10))
+    >>> source.count(), source.rows_per_file, batch.charge
+    (2, [2], array([2., 3.]))
+    """
+
+    format = "parquet"
+    jagged = False
+    names = {name: name for name in HIT_FIELDS}
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.files = hits_directory_files(path) if path.is_dir() else [path]
+        # Check every schema (footers only) before reading any data, so that
+        # a bad last file fails in a second rather than after the others.
+        self.has_charge, self.n_rows = [], []
+        for file in self.files:
+            with open_parquet(file) as pf:
+                self.has_charge.append(check_hits_schema(pf, file))
+                self.n_rows.append(pf.metadata.num_rows)
+
+    @property
+    def rows_per_file(self) -> list[int]:
+        return self.n_rows
+
+    def with_charge(self, use_charge: bool) -> bool:
+        with_charge = use_charge and any(self.has_charge)
+        if with_charge and not all(self.has_charge):
+            lacking = self.files[self.has_charge.index(False)]
+            having = self.files[self.has_charge.index(True)]
+            raise InputError(f"missing column, which {having.name} has: the files of a directory "
+                             "must share their columns (or read with use_charge=False)",
+                             file=lacking, column="charge")
+        return with_charge
+
+    def count(self, *, read: bool = False) -> int:
+        return int(sum(self.n_rows))
+
+    @staticmethod
+    def record_batches(pf, file: Path, columns: list[str], batch_rows: int):
+        """Arrow record batches of ``pf``; a read error is an InputError."""
+        batches = pf.iter_batches(batch_size=batch_rows, columns=columns, use_threads=True)
+        while True:
+            try:
+                batch = next(batches)
+            except StopIteration:
+                return
+            except (pa.ArrowException, OSError) as err:
+                raise InputError(f"not a readable Parquet file: {first_line(err)}",
+                                 file=file) from None
+            yield batch
+
+    def batches(self, file: Path, with_charge: bool, batch_rows: int):
+        names = ["detector_id", "event_id", "time_ns"] + (["charge"] if with_charge else [])
+        with open_parquet(file, streaming=True) as pf:
+            start = 0
+            for batch in self.record_batches(pf, file, names, batch_rows):
+                values = {}
+                for name in names:  # in this order, as read_hits has always checked them
+                    array = batch.column(name)
+                    if array.null_count:
+                        row = start + int(np.flatnonzero(
+                            array.is_null().to_numpy(zero_copy_only=False))[0])
+                        raise InputError("missing value (null)", file=file, column=name, row=row)
+                    if name == "charge" and array.type != pa.float64():
+                        # An integer charge beyond 2^53 may round, which is harmless.
+                        array = array.cast(pa.float64(), safe=False)
+                    values[name] = array.to_numpy(zero_copy_only=False)
+                    if name in ("event_id", "detector_id"):
+                        values[name] = int64_values(values[name], file=file, column=name,
+                                                    first_row=start)
+                yield RawBatch(values["event_id"], values["detector_id"], values["time_ns"],
+                               values.get("charge"), start)
+                start += batch.num_rows
+
+    def locate(self, event_id: int) -> tuple[Path, int]:
+        """File and row where ``event_id`` first appears (for an error message)."""
+        for file in self.files:
+            with open_parquet(file, streaming=True) as pf:
+                start = 0
+                for batch in self.record_batches(pf, file, ["event_id"], formats.BATCH_ROWS):
+                    ids = batch.column(0).to_numpy(zero_copy_only=False)
+                    found = np.flatnonzero(ids == event_id)
+                    if found.size:
+                        return file, start + int(found[0])
+                    start += batch.num_rows
+        raise AssertionError(f"event_id {event_id} was seen but is in no file")  # pragma: no cover
+
+
+# ============================================================ hits writer
+class ParquetHitsWriter(HitsWriter):
+    """The :class:`~eascal.io.formats.HitsWriter` of Parquet: one row group at a time.
+
+    >>> ParquetHitsWriter.format
+    'parquet'
+    """
+
+    format = "parquet"
+
+    def __init__(self, temp, geometry, *, row_group_size: int):
+        super().__init__(temp, geometry)
+        self._row_group_size = row_group_size
+        self._writer = None
+
+    @classmethod
+    def open(cls, temp, geometry, *, layout, row_group_size: int):
+        return cls(temp, geometry, row_group_size=row_group_size)
+
+    def _start(self) -> None:
+        id_type = pa.int32() if self._ids.dtype == np.int32 else pa.int64()
+        fields = [pa.field("event_id", pa.int64(), nullable=False),
+                  pa.field("detector_id", id_type, nullable=False),
+                  pa.field("time_ns", pa.float64(), nullable=False)]
+        if self.with_charge:
+            fields.append(pa.field("charge", pa.float64(), nullable=False))
+        self._schema = pa.schema(fields)
+        self._writer = pq.ParquetWriter(self._temp, self._schema)
+
+    def _write(self, hits: Hits) -> None:
+        for start in range(0, hits.n_hits, self._row_group_size):
+            stop = min(start + self._row_group_size, hits.n_hits)
+            columns = [event_of_rows(hits, start, stop),
+                       self._ids[hits.detector_index[start:stop]],
+                       hits.time_ns[start:stop]]
+            if self.with_charge:
+                columns.append(hits.charge[start:stop])
+            self._writer.write_table(pa.Table.from_arrays(columns, schema=self._schema),
+                                     row_group_size=self._row_group_size)
+
+    def _close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+
+
+def write_hits(hits: Hits, geometry: ArrayGeometry, path, *,
+               row_group_size: int = ROW_GROUP_ROWS) -> None:
+    """Write hits as one Parquet file of the data contract.
+
+    Columns: ``event_id`` int64 (repeated on every hit of the event),
+    ``detector_id`` (the geometry's ids; int32 when every id of the geometry
+    fits, else int64), ``time_ns`` float64 and ``charge`` float64 when
+    ``hits.charge`` is set. Rows follow ``hits``, so the rows of an event are
+    contiguous. The file is written one row group at a time, so the extra
+    memory is that of one row group whatever the size of ``hits``.
+
+    Parameters
+    ----------
+    hits : Hits
+    geometry : ArrayGeometry
+        The geometry that ``hits.detector_index`` refers to.
+    path : str or os.PathLike
+        Written atomically (:func:`~eascal.io.atomic_output`), as Parquet
+        whatever its suffix.
+    row_group_size : int, optional
+        Rows per Parquet row group.
+
+    Raises
+    ------
+    ValueError
+        For a detector index outside the geometry or a row group size < 1.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> geometry = ArrayGeometry([10, 11], [0.0, 5.0], [0.0, 0.0])
+    >>> hits = Hits(np.array([0, 2]), np.array([1, 0], np.int32), np.array([0.0, 1.5]),
+    ...             np.array([7]))
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     write_hits(hits, geometry, Path(d) / "h.parquet")
+    ...     print(pq.read_table(Path(d) / "h.parquet").to_pydict())
+    {'event_id': [7, 7], 'detector_id': [11, 10], 'time_ns': [0.0, 1.5]}
+    """
+    with open_hits_writer(path, geometry, format="parquet", row_group_size=row_group_size) as w:
+        w.write(hits)
+
+
+register_format(HitsFormat("parquet", (".parquet",), ParquetHitsSource, ParquetHitsWriter))
