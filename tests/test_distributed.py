@@ -32,7 +32,8 @@ from test_sources import TOL_NS, assert_same_result
 
 distributed = pytest.importorskip("distributed")
 
-from eascal.sources.distributed import DaskSource, Partition, import_distributed, plan_partitions  # noqa: E402
+from eascal.sources.distributed import (DaskSource, Partition, import_distributed,  # noqa: E402
+                                        local_client, plan_partitions)
 
 #: Hits per chunk within a partition: several chunks per partition.
 CHUNK = 10_000
@@ -40,13 +41,10 @@ CHUNK = 10_000
 
 @pytest.fixture(scope="module", params=[1, 2], ids=lambda n: f"{n}workers")
 def client(request):
-    cluster = distributed.LocalCluster(n_workers=request.param, threads_per_worker=1,
-                                       processes=True, host="127.0.0.1",
-                                       dashboard_address=None)
-    client = distributed.Client(cluster)
+    client = local_client(request.param)
     yield client
     client.close()
-    cluster.close()
+    client.cluster.close()
 
 
 @pytest.fixture(scope="module")
@@ -198,6 +196,33 @@ def test_check_fails_from_the_schema_alone(client, data, geometry, tmp_path):
         source.check(geometry, CalibrationConfig(weights="charge"))
     assert_input_error(info, path, text="'charge' column")
     assert source._data is None  # nothing was sent to the cluster
+
+
+def test_local_client_does_not_take_port_8787():
+    # The bug: the cluster of `eascal calibrate --workers` put its HTTP server
+    # on the fixed default port 8787, so that a second cluster on the machine
+    # warned "Port 8787 is already in use" (an error under these tests' config).
+    import socket
+    import warnings
+
+    holder = socket.socket()
+    try:
+        holder.bind(("127.0.0.1", 8787))
+        holder.listen()
+    except OSError:
+        pass  # already held (by another cluster): the case itself
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            client = local_client(1)
+        try:
+            assert ":8787/" not in client.dashboard_link
+            assert len(client.scheduler_info()["workers"]) == 1
+        finally:
+            client.close()
+            client.cluster.close()
+    finally:
+        holder.close()
 
 
 # ============================================================ without dask

@@ -63,7 +63,8 @@ def import_distributed():
 
 def local_client(n_workers: int):
     """A Client of a new LocalCluster on loopback: ``n_workers`` processes of
-    one thread, no dashboard. Close the client, then ``client.cluster``.
+    one thread, its HTTP server (dashboard) on a free port. Close the client,
+    then ``client.cluster``.
 
     >>> import pytest; _ = pytest.importorskip("distributed")  # the [dask] extra
     >>> client = local_client(1)  # a worker process starts: a few seconds
@@ -72,9 +73,12 @@ def local_client(n_workers: int):
     >>> client.close(); client.cluster.close()
     """
     distributed = import_distributed()
+    # ":0", any free port: None would mean the fixed default 8787, which a
+    # second cluster on the machine (another calibration) already holds, and
+    # distributed then warns that the port is in use.
     cluster = distributed.LocalCluster(n_workers=n_workers, threads_per_worker=1,
                                        processes=True, host="127.0.0.1",
-                                       dashboard_address=None)
+                                       dashboard_address=":0")
     return distributed.Client(cluster)
 
 
