@@ -20,7 +20,7 @@ from pathlib import Path
 
 from eascal import __version__
 from eascal.frame import cp_angle_errors
-from eascal.io import _json_ready
+from eascal.io import json_ready
 from eascal.report.figures import (azimuth_figure, offset_errorbars, offset_maps, report_style,
                                    space_angle_figure, windows_figure)
 from eascal.report.formatting import (escape, fixed, is_finite, number, probability, time_unit,
@@ -381,7 +381,7 @@ def render_report(summary: dict, *, generated_at: datetime | None = None) -> str
     >>> page.startswith("<!DOCTYPE html>"), page.count("<img "), "3 / 3" in page
     (True, 2, True)
     """
-    summary = _json_ready(summary)  # numpy arrays of the API, NaN as None, as in the JSON
+    summary = json_ready(summary)  # numpy arrays of the API, NaN as None, as in the JSON
     check_summary(summary)
     generated = (generated_at or datetime.now(timezone.utc)).astimezone(timezone.utc)
     det = Detectors(summary)

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from eascal.errors import InputError
-from eascal.io import _json_ready
+from eascal.io import json_ready
 
 __all__ = ["REQUIRED_KEYS", "Detectors", "check_summary", "failed_windows", "float_array",
            "load_summary"]
@@ -232,7 +232,7 @@ def check_summary(summary, file=None) -> None:
     eascal.errors.InputError: s.json: not an eascal summary: missing key 'characteristic_plane'
     """
     try:
-        _check(_json_ready(summary))
+        _check(json_ready(summary))
     except _Bad as bad:
         raise InputError(f"not an eascal summary: {bad}", file=file) from None
 
