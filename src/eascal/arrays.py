@@ -58,6 +58,9 @@ class Site:
         Longitude, degrees East (negative West).
     altitude_m : float
         Altitude above sea level, metres.
+
+    >>> PRESET_SITES["argo-ybj"]
+    Site(name='Yangbajing', latitude_deg=30.11, longitude_deg=90.53, altitude_m=4300.0)
     """
 
     name: str
@@ -176,6 +179,10 @@ def paper_grid() -> ArrayGeometry:
 
     Site: none (the paper's array is abstract).
 
+    >>> grid = paper_grid()
+    >>> grid.n_detectors, grid.x[:3].tolist(), grid.centroid()     # 4 m apart, centred
+    (100, [-18.0, -14.0, -10.0], (0.0, 0.0, 0.0))
+
     References
     ----------
     H.H. He, P. Bernardini, A.K. Calabrese Melcarne, S.Z. Chen,
@@ -269,6 +276,14 @@ def argo_ybj_like(granularity: str = "pad", guard_ring: bool = False) -> ArrayGe
         RPC within its cluster (0–11, row by row) and p the pad within its
         RPC (0–9, row by row). These are not the experiment's channel numbers.
 
+    >>> [argo_ybj_like(g).n_detectors for g in ("pad", "rpc", "cluster")]
+    [15600, 1560, 130]
+    >>> argo_ybj_like("cluster", guard_ring=True).n_detectors
+    154
+    >>> pads = argo_ybj_like()
+    >>> [round(float(np.diff(np.unique(v))[0]), 4) for v in (pads.x, pads.y)]   # pitch, m
+    [0.6367, 0.572]
+
     References
     ----------
     G. Aielli et al. (ARGO-YBJ), NIM A 562 (2006) 92: layout and RPCs;
@@ -337,6 +352,15 @@ def km2a_like(n_target: int = 5216, spacing: float = 15.0, *,
     first_id : int
         Id of the first detector; ids run row by row.
 
+    Seven detectors are a centre and its six neighbours:
+
+    >>> seven = km2a_like(7)
+    >>> sorted(np.hypot(seven.x, seven.y).round(6).tolist())
+    [0.0, 15.0, 15.0, 15.0, 15.0, 15.0, 15.0]
+    >>> full = km2a_like()
+    >>> full.n_detectors, round(float(np.hypot(full.x, full.y).max()))      # radius, m
+    (5216, 570)
+
     References
     ----------
     X.-H. Ma et al. (LHAASO), "Chapter 1 LHAASO Instruments and Detector
@@ -366,6 +390,10 @@ def km2a_muon_like(n_target: int = 1188, spacing: float = 30.0, *,
     on them. Give a distinct ``first_id`` to combine both in one geometry.
 
     Site: :data:`HAIZISHAN` (4410 m).
+
+    >>> muons = km2a_muon_like()
+    >>> muons.n_detectors, round(float(np.hypot(muons.x, muons.y).max()))   # radius, m
+    (1188, 542)
 
     References
     ----------
@@ -407,6 +435,14 @@ def hawc_like(n: int = 300, spacing: float = 9.1, *, first_id: int = 0) -> Array
         tank diameter, 7.3 m.
     first_id : int
         Id of the first tank; ids run row by row.
+
+    >>> tanks = hawc_like()          # extent with the tanks' own 7.3 m: 153 m × 149 m
+    >>> tanks.n_detectors, round(float(np.ptp(tanks.x)), 1), round(float(np.ptp(tanks.y)), 1)
+    (300, 145.6, 141.9)
+    >>> hawc_like(spacing=7.0)
+    Traceback (most recent call last):
+        ...
+    eascal.errors.InputError: tanks of 7.3 m diameter would overlap at a spacing of 7 m
 
     References
     ----------
@@ -455,6 +491,15 @@ def grapes3_like(n: int = 400, spacing: float = 8.0, *, first_id: int = 0) -> Ar
         Distance between neighbouring detectors, metres.
     first_id : int
         Id of the first detector; ids run row by row.
+
+    Two full rings, 3·2·3 + 1 = 19 detectors, have their corners 2 × 8 m out:
+
+    >>> hexagon = grapes3_like(19)
+    >>> round(float(np.hypot(hexagon.x, hexagon.y).max()), 9)
+    16.0
+    >>> default = grapes3_like()
+    >>> default.n_detectors, round(float(np.hypot(*default.centroid()[:2])), 9)
+    (400, 0.0)
 
     References
     ----------
@@ -509,6 +554,13 @@ def preset(name: str, **options) -> ArrayGeometry:
     ------
     InputError
         For an unknown name, listing the valid ones.
+
+    >>> preset("argo-ybj", granularity="cluster").n_detectors
+    130
+    >>> preset("lhaaso")
+    Traceback (most recent call last):
+        ...
+    eascal.errors.InputError: unknown array preset 'lhaaso'; valid presets: paper, argo-ybj, km2a, hawc, grapes3
     """
     try:
         builder = PRESETS[name]

@@ -21,6 +21,12 @@ class InputError(ValueError):
         The column concerned.
     row : int, optional
         The 0-based row of the file concerned.
+
+    >>> err = InputError("time is nan", file="hits.csv", column="time_ns", row=3)
+    >>> str(err), err.reason
+    ("hits.csv, column 'time_ns', row 3: time is nan", 'time is nan')
+    >>> str(InputError("a message over\\n    two lines"))             # always one line
+    'a message over two lines'
     """
 
     def __init__(self, message: str, *, file=None, column=None, row=None):
@@ -40,8 +46,34 @@ class InputError(ValueError):
 
 
 class ConvergenceWarning(UserWarning):
-    """The passes or the pre-modulation updates ran out before convergence."""
+    """The passes or the pre-modulation updates ran out before convergence.
+
+    Two passes are not enough for 3 × 3 detectors whose offsets start 3 ns off:
+
+    >>> import warnings
+    >>> from eascal import ArrayGeometry, CalibrationConfig, SimulationConfig, calibrate, simulate
+    >>> geometry = ArrayGeometry.square_grid(3, side=20.0)
+    >>> sim = simulate(geometry, SimulationConfig(n_events=2_000, seed=1))
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     result = calibrate(sim.hits, geometry, CalibrationConfig(max_passes=2, min_hits=10))
+    >>> result.converged, caught[0].category.__name__
+    (False, 'ConvergenceWarning')
+    >>> print(caught[0].message)
+    no convergence in 2 passes: the largest offset change of the last pass was 0.0337 ns (tolerance 0.001 ns)
+    """
 
 
 class IllConditionedWarning(UserWarning):
-    """The pre-modulation step amplifies the noise by 1/|k| with |k| < 0.1."""
+    """The pre-modulation step amplifies the noise by 1/|k| with |k| < 0.1.
+
+    A UserWarning of its own, so that it can be filtered apart:
+
+    >>> import warnings
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("error", IllConditionedWarning)
+    ...     warnings.warn("k = 0.05", IllConditionedWarning)
+    Traceback (most recent call last):
+        ...
+    eascal.errors.IllConditionedWarning: k = 0.05
+    """

@@ -33,6 +33,11 @@ def wrap_azimuth(phi):
     -------
     float or ndarray
         The same angles in [0, 2π). A value that rounds to 2π maps to 0.
+
+    >>> wrap_azimuth(-np.pi / 2) == 3 * np.pi / 2
+    True
+    >>> wrap_azimuth(np.array([-1e-20, 7.0])).tolist()      # −1e-20 mod 2π rounds to 2π
+    [0.0, 0.7168146928204138]
     """
     wrapped = np.mod(phi, TWO_PI)
     # np.mod returns exactly 2π for tiny negative inputs; fold it back to 0.
@@ -41,18 +46,34 @@ def wrap_azimuth(phi):
 
 
 def wrap_phase(phase):
-    """Wrap phases (rad) to (−π, π], the range used for harmonic phases."""
+    """Wrap phases (rad) to (−π, π], the range used for harmonic phases.
+
+    >>> wrap_phase([-np.pi, 3 * np.pi / 2]).tolist()        # −π is π; 3π/2 is −π/2
+    [3.141592653589793, -1.5707963267948966]
+    """
     return np.pi - np.mod(np.pi - np.asarray(phase, dtype=float), TWO_PI)
 
 
 def astronomical_azimuth(phi):
     """Turn the frame's azimuth (from East, counter-clockwise) into the
-    astronomical one (from North through East), in [0, 2π)."""
+    astronomical one (from North through East), in [0, 2π).
+
+    East, North and West of the frame (φ = 0, π/2, π):
+
+    >>> np.degrees(astronomical_azimuth([0.0, np.pi / 2, np.pi])).tolist()
+    [90.0, 0.0, 270.0]
+    """
     return wrap_azimuth(np.pi / 2.0 - np.asarray(phi, dtype=float))
 
 
 def direction_cosines(theta, phi):
-    """(l, m, n) of the arrival direction for zenith θ and azimuth φ (rad)."""
+    """(l, m, n) of the arrival direction for zenith θ and azimuth φ (rad).
+
+    A shower from 30° off the zenith, from the North:
+
+    >>> [round(float(v), 6) for v in direction_cosines(np.pi / 6, np.pi / 2)]
+    [0.0, 0.5, 0.866025]
+    """
     theta = np.asarray(theta, dtype=float)
     phi = np.asarray(phi, dtype=float)
     s = np.sin(theta)
@@ -60,7 +81,14 @@ def direction_cosines(theta, phi):
 
 
 def angles_from_cosines(l, m):
-    """Zenith and azimuth (rad) from the direction cosines l, m (l² + m² ≤ 1)."""
+    """Zenith and azimuth (rad) from the direction cosines l, m (l² + m² ≤ 1).
+
+    The inverse of :func:`direction_cosines`:
+
+    >>> theta, phi = angles_from_cosines(0.0, 0.5)
+    >>> round(float(np.degrees(theta)), 9), round(float(np.degrees(phi)), 9)
+    (30.0, 90.0)
+    """
     l = np.asarray(l, dtype=float)
     m = np.asarray(m, dtype=float)
     s = np.sqrt(l * l + m * m)
@@ -69,7 +97,15 @@ def angles_from_cosines(l, m):
 
 
 def space_angle(l1, m1, n1, l2, m2, n2):
-    """Angle (rad) between two unit vectors, accurate for small angles."""
+    """Angle (rad) between two unit vectors, accurate for small angles.
+
+    1 nrad from the zenith, where the arccos of the dot product gives 0:
+
+    >>> float(space_angle(0.0, 0.0, 1.0, np.sin(1e-9), 0.0, np.cos(1e-9)))
+    1e-09
+    >>> float(np.arccos(np.cos(1e-9)))
+    0.0
+    """
     cx = m1 * n2 - n1 * m2
     cy = n1 * l2 - l1 * n2
     cz = l1 * m2 - m1 * l2

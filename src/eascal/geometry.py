@@ -27,6 +27,14 @@ class ArrayGeometry:
         East and North positions, metres.
     z : array_like of float, optional
         Height, metres (0 when omitted).
+
+    Three detectors with ids 7, 8, 9:
+
+    >>> geometry = ArrayGeometry([7, 8, 9], [0.0, 10.0, 20.0], [0.0, 0.0, 30.0])
+    >>> geometry
+    ArrayGeometry(3 detectors, x ∈ [0.0, 20.0] m, y ∈ [0.0, 30.0] m)
+    >>> geometry.n_detectors, geometry.is_flat
+    (3, True)
     """
 
     detector_id: np.ndarray
@@ -69,6 +77,10 @@ class ArrayGeometry:
         ``ArrayGeometry.square_grid(10, side=40.0)`` is the array of the
         paper's Sec. 3.1: 10 × 10 units of 4 × 4 m² on 40 × 40 m².
         Ids run row by row from ``first_id``.
+
+        >>> grid = ArrayGeometry.square_grid(2, side=20.0)     # 2 × 2 cells of 10 m
+        >>> grid.x.tolist(), grid.y.tolist()
+        ([-5.0, 5.0, -5.0, 5.0], [-5.0, -5.0, 5.0, 5.0])
         """
         ny = nx if ny is None else ny
         side_y = side if side_y is None else side_y
@@ -82,7 +94,11 @@ class ArrayGeometry:
 
     @classmethod
     def from_grid_spec(cls, spec: str) -> "ArrayGeometry":
-        """Parse ``"NXxNY:SIDE"`` (e.g. ``"10x10:40"``) into a square grid."""
+        """Parse ``"NXxNY:SIDE"`` (e.g. ``"10x10:40"``) into a square grid.
+
+        >>> ArrayGeometry.from_grid_spec("10x10:40")
+        ArrayGeometry(100 detectors, x ∈ [-18.0, 18.0] m, y ∈ [-18.0, 18.0] m)
+        """
         try:
             dims, side = spec.split(":")
             nx, ny = (int(v) for v in dims.lower().split("x"))
@@ -110,6 +126,14 @@ class ArrayGeometry:
         ------
         InputError
             Naming the first row whose id is not in the geometry.
+
+        >>> geometry = ArrayGeometry([7, 8, 9], [0.0, 10.0, 20.0], [0.0, 0.0, 30.0])
+        >>> geometry.index_of([9, 7]).tolist()
+        [2, 0]
+        >>> geometry.index_of([9, 5], file="hits.csv")
+        Traceback (most recent call last):
+            ...
+        eascal.errors.InputError: hits.csv, column 'detector_id', row 1: detector_id 5 is not in the geometry
         """
         ids = np.asarray(detector_id)
         order = np.argsort(self.detector_id, kind="stable")
@@ -126,7 +150,12 @@ class ArrayGeometry:
         return order[pos_clipped].astype(np.int32)
 
     def centroid(self, mask=None):
-        """Mean (x, y, z) of the detectors selected by ``mask`` (all by default)."""
+        """Mean (x, y, z) of the detectors selected by ``mask`` (all by default).
+
+        >>> geometry = ArrayGeometry([7, 8, 9], [0.0, 10.0, 20.0], [0.0, 0.0, 30.0])
+        >>> geometry.centroid(), geometry.centroid([True, True, False])
+        ((10.0, 10.0, 0.0), (5.0, 0.0, 0.0))
+        """
         sel = slice(None) if mask is None else np.asarray(mask, dtype=bool)
         return float(self.x[sel].mean()), float(self.y[sel].mean()), float(self.z[sel].mean())
 

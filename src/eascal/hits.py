@@ -31,6 +31,15 @@ class Hits:
     event_id : ndarray of int64, shape (n_events,)
     charge : ndarray of float64, shape (n_hits,), or None
     timestamp_ns : ndarray of int64, shape (n_events,), or None
+
+    Two events, of 3 and 2 hits, on 3 detectors:
+
+    >>> hits = Hits.from_rows([5, 5, 5, 8, 8], [0, 1, 2, 0, 2], [0.0, 1.0, 2.0, 0.0, 0.5],
+    ...                       n_detectors=3)
+    >>> hits, hits.event_offsets.tolist(), hits.event_id.tolist()
+    (Hits(2 events, 5 hits), [0, 3, 5], [5, 8])
+    >>> hits.hits_per_event().tolist(), hits.detector_hit_counts(3).tolist()
+    ([3, 2], [2, 1, 2])
     """
 
     event_offsets: np.ndarray
@@ -112,6 +121,11 @@ class Hits:
             For an empty input, a non-finite time, an event whose rows are not
             contiguous, or a detector hit twice in one event; the message
             names the file and the row.
+
+        >>> Hits.from_rows([1, 2, 1], [0, 0, 1], [0.0, 0.0, 0.0], n_detectors=2, file="hits.csv")
+        Traceback (most recent call last):
+            ...
+        eascal.errors.InputError: hits.csv, column 'event_id', row 2: rows of event_id 1 are not contiguous ...
         """
         from eascal.kernels.hits import first_duplicate_hit
 
@@ -149,7 +163,14 @@ class Hits:
         return cls(offsets, detector_index, time_ns, run_ids.copy(), charge)
 
     def select_events(self, mask) -> "Hits":
-        """The events where ``mask`` is true, as a new :class:`Hits`."""
+        """The events where ``mask`` is true, as a new :class:`Hits`.
+
+        >>> hits = Hits.from_rows([5, 5, 5, 8, 8, 8], [0, 1, 2, 0, 1, 2],
+        ...                       [0.0, 1.0, 2.0, 0.0, 0.5, 1.0], n_detectors=3)
+        >>> later = hits.select_events([False, True])
+        >>> later.event_id.tolist(), later.time_ns.tolist()
+        ([8], [0.0, 0.5, 1.0])
+        """
         mask = np.asarray(mask, dtype=bool)
         counts = self.hits_per_event()[mask]
         offsets = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
@@ -165,7 +186,15 @@ class Hits:
 
 
 def first_repeated_run(run_ids: np.ndarray, starts: np.ndarray) -> int:
-    """First row of a run whose id was already used by an earlier run, or -1."""
+    """First row of a run whose id was already used by an earlier run, or -1.
+
+    Runs of ids 1, 2, 1 starting at rows 0, 3 and 5: event 1 comes back at row 5.
+
+    >>> first_repeated_run(np.array([1, 2, 1]), np.array([0, 3, 5]))
+    5
+    >>> first_repeated_run(np.array([1, 2]), np.array([0, 3]))
+    -1
+    """
     if run_ids.size < 2:
         return -1
     order = np.argsort(run_ids, kind="stable")

@@ -28,6 +28,15 @@ def fit_events(event_offsets, detector_index, time_ns, x, y, z, offsets=None, we
 
     Returns a dict of per-event ``status``, ``l``, ``m``, ``n``, ``t0``,
     ``chi2``, ``n_used`` and per-hit ``residuals`` (NaN where not used).
+
+    A plane front from l = 0.1, m = −0.2 on the corners of a 10 m square,
+    then an event of 2 hits:
+
+    >>> x, y, z = np.array([-5.0, 5.0, -5.0, 5.0]), np.array([-5.0, -5.0, 5.0, 5.0]), np.zeros(4)
+    >>> t = np.append(-(0.1 * x - 0.2 * y) / C_M_PER_NS, [0.0, 0.0])
+    >>> fit = fit_events(np.array([0, 4, 6]), np.array([0, 1, 2, 3, 0, 1]), t, x, y, z)
+    >>> fit["status"].tolist(), round(float(fit["l"][0]), 12), round(float(fit["m"][0]), 12)
+    ([0, 1], 0.1, -0.2)
     """
     n_det = x.size
     offsets = np.zeros(n_det) if offsets is None else np.asarray(offsets, dtype=float)
@@ -100,7 +109,19 @@ def calibration_pass(event_offsets, detector_index, time_ns, x, y, z, offsets, u
                      weight=None):
     """One calibration pass: fits, then per-detector residual sums over the
     hits of the events that fit. Returns (status, l, m, sum_wr, sum_wr2,
-    sum_w, count)."""
+    sum_w, count).
+
+    A vertical shower on the corners of a 10 m square, the last detector
+    1 ns late: the plane fit leaves its saddle part ±¼ ns in the residuals,
+    and the offset takes it out:
+
+    >>> x, y, z = np.array([-5.0, 5.0, -5.0, 5.0]), np.array([-5.0, -5.0, 5.0, 5.0]), np.zeros(4)
+    >>> args = (np.array([0, 4]), np.arange(4), np.array([0.0, 0.0, 0.0, 1.0]), x, y, z)
+    >>> calibration_pass(*args, np.zeros(4))[3].tolist()
+    [0.25, -0.25, -0.25, 0.25]
+    >>> calibration_pass(*args, np.array([0.0, 0.0, 0.0, 1.0]))[3].tolist()
+    [0.0, 0.0, 0.0, 0.0]
+    """
     fit = fit_events(event_offsets, detector_index, time_ns, x, y, z, offsets, weight, used)
     r = fit["residuals"]
     sel = np.isfinite(r)
