@@ -100,6 +100,10 @@ class HarmonicEstimate:
     rayleigh_probability : float
         exp(−N g_n²/4): chance that an isotropic sample of N events gives an
         amplitude ≥ g_n.
+
+    >>> est = azimuthal_harmonics([0.0, np.pi / 2], orders=(1,))[0]    # peak between the two
+    >>> est.A, est.B, est.phase == -np.pi / 4, round(est.rayleigh_probability, 6)    # 1/e
+    (1.0, 1.0, True, 0.367879)
     """
 
     order: int
@@ -175,6 +179,10 @@ def azimuthal_harmonics(phi, orders=(1, 2, 3)) -> list[HarmonicEstimate]:
     variance 2 is used instead. The azimuths are read in chunks, and cos nφ,
     sin nφ follow from cos φ, sin φ by the angle-addition rotation, so that
     only one pair of transcendental functions is evaluated per event.
+
+    >>> (h1,) = azimuthal_harmonics(np.array([0.5, 0.5, 0.0, 1.0, 1.5]) * np.pi, orders=(1,))
+    >>> round(h1.amplitude, 12), round(h1.phase / np.pi, 12)   # 2/5, peak at −φ_1 = π/2
+    (0.4, -0.5)
     """
     phi = _check_azimuths(phi)
     orders = _check_orders(orders)
@@ -190,6 +198,10 @@ def harmonics_of_directions(l, m, orders=(1, 2, 3)) -> list[HarmonicEstimate]:
     without computing the angles: cos φ = l/sinθ, sin φ = m/sinθ.
 
     Directions with l = m = 0 (vertical, no azimuth) are left out.
+
+    >>> l, m = [0.0, 0.1, 0.0, -0.3, 0.0, 0.0], [0.0, 0.0, 0.2, 0.0, -0.1, 0.05]  # vertical + 5
+    >>> [(h.n_events, round(h.amplitude, 12)) for h in harmonics_of_directions(l, m, (1,))]
+    [(5, 0.4)]
     """
     l = np.asarray(l, dtype=float)
     m = np.asarray(m, dtype=float)
@@ -279,6 +291,9 @@ def rayleigh_probability(amplitude, n_events):
     Returns
     -------
     float or ndarray
+
+    >>> rayleigh_probability([0.0, 0.2], 100).round(6).tolist()     # 1 and 1/e
+    [1.0, 0.367879]
     """
     g = np.asarray(amplitude, dtype=float)
     n = np.asarray(n_events, dtype=float)
@@ -348,6 +363,9 @@ def harmonic_pdf(phi, amplitudes, phases, orders=None):
     ------
     eascal.InputError
         If the density is negative somewhere on a fine grid of [0, 2π).
+
+    >>> (2 * np.pi * harmonic_pdf([0.0, np.pi / 2, np.pi], [0.5], [-np.pi / 2])).tolist()
+    [1.0, 1.5, 1.0]
     """
     g, ph, n = _harmonic_terms(amplitudes, phases, orders)
     _check_non_negative(g, ph, n)
@@ -371,6 +389,9 @@ def harmonic_cdf(phi, amplitudes, phases, orders=None):
     Returns
     -------
     float or ndarray
+
+    >>> harmonic_cdf([0.0, np.pi, 2 * np.pi], [0.5], [-np.pi / 2]).round(9).tolist()  # ½ + g/π
+    [0.0, 0.659154943, 1.0]
     """
     g, ph, n = _harmonic_terms(amplitudes, phases, orders)
     _check_non_negative(g, ph, n)
@@ -449,6 +470,13 @@ def cp_azimuth_pdf(phi_rec, theta, theta0, phi0):
         Density in 1/rad, normalised over φ' ∈ [0, 2π). It is infinite on the
         cone edge |sinψ| = 1/r for r > 1 (an integrable singularity); at θ = 0
         and θ0 > 0 it is a delta function at φ' = φ0, returned as 0 elsewhere.
+
+    Times 2π: 1 ± r at ψ = 0, π for r = 0.2; for r = 2, 2r at ψ = 0 and 0 at 90°:
+
+    >>> (2 * np.pi * cp_azimuth_pdf([0.0, np.pi], np.pi / 6, np.arcsin(0.1), 0.0)).round(9).tolist()
+    [1.2, 0.8]
+    >>> (2 * np.pi * cp_azimuth_pdf([0.0, np.pi / 2], np.arcsin(0.05), np.arcsin(0.1), 0.0)).tolist()
+    [4.0, 0.0]
     """
     theta = _check_angles("theta", theta)
     theta0 = _check_angles("theta0", theta0)
@@ -475,6 +503,10 @@ def cp_azimuth_pdf_first_order(phi_rec, theta, theta0, phi0):
     Returns
     -------
     float or ndarray
+
+    >>> [round(2 * np.pi * f(np.pi / 3, np.pi / 6, np.arcsin(0.1), 0.0), 6)   # r = 0.2, ψ = 60°
+    ...  for f in (cp_azimuth_pdf_first_order, cp_azimuth_pdf)]
+    [1.1, 1.101535]
     """
     theta = _check_angles("theta", theta, low_open=True)
     theta0 = _check_angles("theta0", theta0)
@@ -505,6 +537,9 @@ def cp_azimuth_pdf_integrated_first_order(phi_rec, theta0, phi0, mean_inv_sin):
     Returns
     -------
     float or ndarray
+
+    >>> round(2 * np.pi * cp_azimuth_pdf_integrated_first_order(0.0, np.arcsin(0.01), 0.0, 3.5), 9)
+    1.035
     """
     theta0 = _check_angles("theta0", theta0)
     g1 = np.sin(theta0) * mean_inv_sin
@@ -539,6 +574,15 @@ def cp_azimuth_pdf_integrated(phi_rec, theta0, phi0, zenith_law, *, epsrel=1e-10
     -------
     float or ndarray
         Density in 1/rad.
+
+    θ0 = 0.01 on the cos⁶θ law: normalised, g_1 just below Eq. 7's 0.01 · 35π/32 =
+    0.034361, and g_2 ≈ 7θ0²/2:
+
+    >>> from eascal.physics.zenith import ZenithLaw
+    >>> grid = np.linspace(0.0, 2 * np.pi, 256, endpoint=False)
+    >>> f = 2 * np.pi * cp_azimuth_pdf_integrated(grid, 0.01, 0.0, ZenithLaw())
+    >>> [round(float(np.mean(f * np.cos(n * grid))) * min(n + 1, 2), 6) for n in (0, 1, 2)]
+    [1.0, 0.034358, 0.00035]
     """
     from scipy.integrate import quad_vec
 
@@ -605,6 +649,9 @@ def premodulation_mean_cosines(g1, phi1, mean_sin):
     Returns
     -------
     (mean_l, mean_m) : tuple of float or ndarray
+
+    >>> [round(v, 12) for v in premodulation_mean_cosines(0.1, -np.pi / 2, 0.5)]  # peak North
+    [0.0, 0.025]
     """
     g1 = np.asarray(g1, dtype=float)
     phi1 = np.asarray(phi1, dtype=float)
@@ -635,6 +682,9 @@ def first_harmonic_after_cp_step(g1, mean_sin, mean_inv_sin):
     Returns
     -------
     float or ndarray
+
+    >>> first_harmonic_after_cp_step(0.05, 0.5, 2.0)    # one zenith: half of g_1 is left
+    0.025
     """
     out = np.asarray(g1, dtype=float) * (1.0 - 0.5 * mean_sin * mean_inv_sin)
     return out if out.ndim else float(out)
@@ -668,6 +718,11 @@ class HarmonicFit:
         χ² survival probability of chi2 with ndof degrees of freedom.
     valid : bool
         MIGRAD converged and HESSE gave an accurate covariance.
+
+    >>> fit = fit_harmonics_binned(np.random.default_rng(2).uniform(0, 2 * np.pi, 10_000), (1, 2), 36)
+    >>> grid = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+    >>> fit.ndof, fit.n_events, round(float(np.mean(fit.model(grid))) * 2 * np.pi, 12)
+    (31, 10000, 1.0)
     """
 
     orders: tuple
@@ -732,6 +787,14 @@ def fit_harmonics_binned(phi, orders=(1,), bins=72) -> HarmonicFit:
     eascal.InputError
         No azimuths, a non-finite one, bad orders, or fewer bins than needed
         for one degree of freedom.
+
+    33,000 azimuths of g_1 = 0.2 peaking at 1 rad (φ_1 = −1), drawn by rejection:
+
+    >>> rng = np.random.default_rng(1)
+    >>> phi = rng.uniform(0.0, 2 * np.pi, 40_000)
+    >>> fit = fit_harmonics_binned(phi[rng.random(phi.size) < (1 + 0.2 * np.cos(phi - 1.0)) / 1.2])
+    >>> [round(v, 3) for v in fit.amplitudes + fit.sigma_amplitudes + fit.phases + fit.sigma_phases]
+    [0.206, 0.008, -1.014, 0.037]
     """
     from iminuit import Minuit
     from iminuit.cost import BinnedNLL

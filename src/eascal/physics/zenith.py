@@ -69,6 +69,17 @@ class ZenithLaw:
     ⟨sinθ⟩ = 35π/256, ⟨1/sinθ⟩ = 35π/32 = 3.436, ⟨sin²θ⟩ = 2/9. The variance
     of 1/sinθ is infinite for every p (pdf ∝ θ near the zenith), so sample
     means of 1/sinθ converge slowly; prefer :attr:`mean_inv_sin`.
+
+    Examples
+    --------
+    The moments of the paper's law against their closed forms:
+
+    >>> law = ZenithLaw()
+    >>> ratios = law.mean_sin / (35 * np.pi / 256), law.mean_inv_sin / (35 * np.pi / 32)
+    >>> [round(float(v), 12) for v in (*ratios, 9 * law.mean_sin2)]
+    [1.0, 1.0, 2.0]
+    >>> round(float(np.degrees(law.mode)), 2), round(float(law.premodulation_k), 6)  # 1 − 1225π²/16384
+    (22.21, 0.262069)
     """
 
     p: float = 6.0
@@ -128,6 +139,11 @@ class ZenithLaw:
         Returns
         -------
         float or ndarray
+
+        >>> round(ZenithLaw().pdf(np.pi / 3) / (7 / 64 * 3 ** 0.5 / 2), 12)   # 7 cos⁶θ sinθ
+        1.0
+        >>> ZenithLaw(6.0, np.pi / 4).pdf(np.pi / 3)
+        0.0
         """
         theta = np.asarray(theta, dtype=float)
         inside = (theta >= 0.0) & (theta <= self.theta_max)
@@ -148,6 +164,9 @@ class ZenithLaw:
         Returns
         -------
         float or ndarray
+
+        >>> ZenithLaw().cdf(np.pi / 3), 1 - 0.5 ** 7
+        (0.9921875, 0.9921875)
         """
         theta = np.clip(np.asarray(theta, dtype=float), 0.0, self.theta_max)
         num = -np.expm1((self.p + 1.0) * _log_cos(theta))
@@ -170,6 +189,9 @@ class ZenithLaw:
         -------
         float or ndarray
             Zenith angles (rad) in [0, θmax].
+
+        >>> round(ZenithLaw().ppf(1 - 0.5 ** 7) / (np.pi / 3), 12)
+        1.0
         """
         u = np.asarray(u, dtype=float)
         if np.any(~((u >= 0.0) & (u <= 1.0))):
@@ -194,6 +216,12 @@ class ZenithLaw:
         Returns
         -------
         ndarray of shape (n,)
+
+        ⟨sinθ⟩ of 100,000 draws (σ = 0.0006) against the closed form 35π/256:
+
+        >>> law = ZenithLaw()
+        >>> round(float(np.mean(np.sin(law.sample(100_000, rng=1)))), 3), round(float(law.mean_sin), 3)
+        (0.43, 0.43)
         """
         if int(n) != n or n < 0:
             raise InputError(f"zenith law: cannot draw {n} angles")

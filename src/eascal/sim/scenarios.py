@@ -23,7 +23,12 @@ DEMO_SEED = 1
 
 
 def paper_geometry() -> ArrayGeometry:
-    """10 × 10 units on 40 × 40 m² (Sec. 3.1)."""
+    """10 × 10 units on 40 × 40 m² (Sec. 3.1).
+
+    >>> geometry = paper_geometry()
+    >>> geometry.n_detectors, float(geometry.x.min()), float(geometry.x.max())   # 4 m apart
+    (100, -18.0, 18.0)
+    """
     n, side = PAPER_GRID
     return ArrayGeometry.square_grid(n, side=side)
 
@@ -31,7 +36,14 @@ def paper_geometry() -> ArrayGeometry:
 def paper_config(*, premodulated: bool = False, n_events: int = PAPER_EVENTS,
                  seed: int = DEMO_SEED, jitter_ns: float = DEMO_JITTER_NS,
                  hit_probability: float = 1.0) -> SimulationConfig:
-    """The simulation of Sec. 3.1, or of Sec. 3.2 with ``premodulated``."""
+    """The simulation of Sec. 3.1, or of Sec. 3.2 with ``premodulated``.
+
+    >>> paper_config().harmonics, paper_config(premodulated=True).harmonics   # (n, g_n, φ_n)
+    ((), ((1, 0.05, 0.3), (2, 0.02, 1.2)))
+    >>> config = paper_config(n_events=2_000)
+    >>> config.n_events, config.zenith_index, config.offset_spread_ns, config.jitter_ns
+    (2000, 6.0, 3.0, 1.0)
+    """
     return SimulationConfig(n_events=n_events, zenith_index=6.0, theta_max_deg=90.0,
                             harmonics=PAPER_PREMODULATION if premodulated else (),
                             offset_spread_ns=3.0, offset_distribution="gaussian",

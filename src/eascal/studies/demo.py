@@ -25,7 +25,14 @@ from eascal.calib.truth import offset_differences
 
 @dataclass(frozen=True)
 class Comparison:
-    """A calibration compared with the truth of its simulation."""
+    """A calibration compared with the truth of its simulation.
+
+    With the RMS and the floor of the paper's Sec. 3.1, 0.023 and 0.018 ns:
+
+    >>> c = Comparison(true_cp=(0.0032, 1.1), found_cp=(0.0031, 1.1), rms_ns=0.023, floor_ns=0.018)
+    >>> round(c.rms_ns / c.floor_ns, 2)
+    1.28
+    """
 
     true_cp: tuple[float, float]     # θ0, φ0 (rad) of the uncalibrated data
     found_cp: tuple[float, float]
@@ -35,7 +42,17 @@ class Comparison:
 
 def compare(sim: Simulation, result: CalibrationResult) -> Comparison:
     """Truth against result: offsets over the calibrated detectors, CP over
-    the events fitted in the first pass (a_true = ⟨l' − l⟩, Eq. 4)."""
+    the events fitted in the first pass (a_true = ⟨l' − l⟩, Eq. 4).
+
+    >>> from eascal import ArrayGeometry, SimulationConfig
+    >>> geometry = ArrayGeometry.square_grid(3, side=20.0)
+    >>> sim = simulate(geometry, SimulationConfig(n_events=2_000, seed=2))
+    >>> c = compare(sim, calibrate(sim.hits, geometry, CalibrationConfig(min_hits=10)))
+    >>> round(c.true_cp[0] * 1e3, 1), round(c.found_cp[0] * 1e3, 1)     # θ0, mrad
+    (18.3, 19.4)
+    >>> round(c.rms_ns, 3), round(c.floor_ns, 3)
+    (0.211, 0.191)
+    """
     _, rms = offset_differences(sim.true_offsets_ns, result.offsets_ns, result.ok)
     sel = result.ok_before
     a = float(np.mean(result.l_before[sel] - sim.l[sel]))
@@ -51,7 +68,17 @@ def _harmonic(h) -> str:
 
 
 def run_demo(n_events: int = 1_000_000, seed: int = 1, out=print) -> list[tuple]:
-    """Run the three calibrations and print the table; returns its rows."""
+    """Run the three calibrations and print the table; returns its rows.
+
+    Each row is (scenario, :class:`Comparison`, CalibrationResult, wall time):
+
+    >>> lines = []
+    >>> rows = run_demo(n_events=2_000, out=lines.append)
+    >>> [(label, result.passes) for label, _, result, _ in rows]
+    [('Sec. 3.1 uniform φ', 2), ('Sec. 3.2 pre-modulated, none', 2), ('Sec. 3.2 pre-modulated, auto', 5)]
+    >>> print(lines[0])
+    eascal demo: 2,000 showers on 10 × 10 units over 40 × 40 m², ..., seed 1
+    """
     geometry = paper_geometry()
     rows = []
     out(f"eascal demo: {n_events:,} showers on 10 × 10 units over 40 × 40 m², zenith pdf "

@@ -85,6 +85,16 @@ def harmonics_by_zenith(l, m, edges_deg=DEFAULT_EDGES_DEG, *, theta=None) -> dic
     0.01, in s). The edge term is not small (for the cos⁶θ law it changes
     the sign of the slope with θ); summed over all bins it vanishes. Its
     sampling noise is neglected in the fit.
+
+    Examples
+    --------
+    A uniform azimuth at θ = 30° shifted by e_x = 0.01: A1 = e_x/sinθ = 0.02.
+
+    >>> phi = np.linspace(0.0, 2 * np.pi, 1000, endpoint=False)
+    >>> l, m = 0.5 * np.cos(phi) + 0.01, 0.5 * np.sin(phi)
+    >>> bins = harmonics_by_zenith(l, m, (25.0, 35.0), theta=np.full(1000, np.pi / 6))
+    >>> bins["n_events"].tolist(), bins["A1"].round(4).tolist(), bins["cp_shape"].round(9).tolist()
+    ([1000], [0.02], [2.0])
     """
     from eascal.physics.harmonics import harmonics_of_directions
 
@@ -186,6 +196,17 @@ def decompose_first_harmonic(by_zenith: dict, shape: str = "flat") -> dict:
         (correlation of c and p); ``chi2_x``, ``chi2_y``, ``ndof`` (per
         component); ``shape``; and the per-bin model parts ``cp_part_A``,
         ``cp_part_B``, ``physical_part_A``, ``physical_part_B``.
+
+    Examples
+    --------
+    Three bins of A1 = 0.01 ⟨1/sinθ⟩ + 0.03, B1 = −0.002 ⟨1/sinθ⟩, exactly:
+
+    >>> inv_sin, sigma = np.array([4.0, 2.0, 1.5]), np.full(3, 1e-3)
+    >>> bins = {"cp_shape": inv_sin, "A1": 0.01 * inv_sin + 0.03, "B1": -0.002 * inv_sin,
+    ...         "sigma_A1": sigma, "sigma_B1": sigma}
+    >>> fit = decompose_first_harmonic(bins)
+    >>> [round(fit[k], 9) for k in ("cp_x", "physical_x", "cp_y")], fit["ndof"]
+    ([0.01, 0.03, -0.002], 1)
     """
     if shape not in _SHAPES:
         raise InputError(f"shape must be one of {_SHAPES}, not {shape!r}")
@@ -282,6 +303,20 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
         without thickness); per scenario the
         decomposition (flat and sinθ cosθ shapes) beside the true CP shift
         (mean reconstructed − true cosines); the figure paths; wall time.
+
+    Examples
+    --------
+    A small run (several seconds): the plane fit of conical fronts leaves a
+    bias that grows with the distance from the centre.
+
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     numbers = study(tmp, n_events=1_000, n_realistic=1_000)
+    ...     sorted(os.listdir(tmp))
+    ['bias_vs_distance.png', 'harmonics_by_zenith.png']
+    >>> plane = numbers["realistic"]["plane"]
+    >>> plane["converged"], plane["n_calibrated"], round(plane["bias_slope_ns_per_m"], 2)
+    (True, 100, 0.04)
     """
     from pathlib import Path
 
