@@ -97,7 +97,25 @@ def calibrate(hits, geometry: ArrayGeometry,
 
 def converge(state: CalibrationState) -> None:
     """Passes until no offset changes by more than the tolerance, or the
-    passes run out (``state.converged`` says which)."""
+    passes run out (``state.converged`` says which).
+
+    On this jitter-free sample the first update is already exact (the second
+    moves no offset by more than 1e-13 ns); with one pass allowed the state
+    is left unconverged:
+
+    >>> from eascal import SimulationConfig, simulate
+    >>> from eascal.progress import progress_bar
+    >>> from eascal.sources import as_source
+    >>> sim = simulate(ArrayGeometry.square_grid(3, side=30.0), SimulationConfig(n_events=3_000, seed=2))
+    >>> for passes in (10, 1):
+    ...     config = CalibrationConfig(max_passes=passes, min_hits=10)
+    ...     state = CalibrationState.start(as_source(sim.hits), sim.geometry, config)
+    ...     state.bar = progress_bar("calibrating", enabled=False)
+    ...     converge(state)
+    ...     print(state.converged, state.passes, [round(c, 2) for c in state.changes])
+    True 2 [5.45, 0.0]
+    False 1 [5.45]
+    """
     state.converged = False
     while state.passes < state.config.max_passes:
         steps.run_pass(state)

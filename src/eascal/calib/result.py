@@ -66,6 +66,21 @@ class CalibrationResult:
     l_before, m_before, ok_before, l_after, m_after, ok_after : ndarray or None
         Direction cosines of the first and the last pass, for plots (None
         when the passes streamed the data).
+
+    Examples
+    --------
+    With 1 ns of jitter both terms of the floor show; the residual one is
+    1 ns · √(1 − 3/9) / √3000 = 0.015 ns (the plane fit takes 3 of the 9
+    degrees of freedom of each shower):
+
+    >>> from eascal import SimulationConfig, calibrate, simulate
+    >>> geometry = ArrayGeometry.square_grid(3, side=30.0)
+    >>> sim = simulate(geometry, SimulationConfig(n_events=3_000, jitter_ns=1.0, seed=2))
+    >>> result = calibrate(sim.hits, geometry, CalibrationConfig(min_hits=10))
+    >>> {term: round(v, 3) for term, v in result.floor_terms_ns().items()}
+    {'total': 0.235, 'cp': 0.234, 'residual': 0.015}
+    >>> result.summary()["detector_counts"]["ok"], result.event_counts["fitted"]
+    (9, 3000)
     """
 
     geometry: ArrayGeometry
@@ -156,7 +171,22 @@ class CalibrationResult:
 
 
 def calibration_result(state) -> CalibrationResult:
-    """The :class:`CalibrationResult` of a calibration's final state."""
+    """The :class:`CalibrationResult` of a calibration's final state.
+
+    What :func:`eascal.calib.calibrate` returns, from the state it converged:
+
+    >>> from eascal import SimulationConfig, simulate
+    >>> from eascal.calib.driver import CalibrationState, calibrate, converge
+    >>> from eascal.progress import progress_bar
+    >>> from eascal.sources import as_source
+    >>> geometry, config = ArrayGeometry.square_grid(4, side=30.0), CalibrationConfig(min_hits=10)
+    >>> sim = simulate(geometry, SimulationConfig(n_events=2_000, jitter_ns=0.5, seed=6))
+    >>> state = CalibrationState.start(as_source(sim.hits), geometry, config)
+    >>> state.bar = progress_bar("calibrating", enabled=False)
+    >>> converge(state); result = calibration_result(state)
+    >>> result.converged, np.array_equal(result.offsets_ns, calibrate(sim.hits, geometry, config).offsets_ns)
+    (True, True)
+    """
     config, geometry, last, first = state.config, state.geometry, state.last, state.first
     used, updates = state.used, state.updates
     auto = config.premodulation == "auto" and bool(updates)
@@ -195,6 +225,19 @@ def detector_errors(state, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ``cov`` is the covariance of the CP (a, b). Positions are relative to the
     gauge's origin: the centroid of the calibrated detectors, or the reference
     detector.
+
+    Four detectors 10 m apart, σ(a) = σ(b) = 0.1 mrad, residual term 0.1 ns:
+    against a reference detector its term adds in quadrature to every other's,
+    and the CP term grows with the distance from it.
+
+    >>> from types import SimpleNamespace
+    >>> from eascal.frame import C_M_PER_NS
+    >>> last = SimpleNamespace(residual_term_variance=lambda: np.full(4, 0.01))
+    >>> state = SimpleNamespace(geometry=ArrayGeometry.square_grid(2, side=20.0), used=np.ones(4, bool),
+    ...                         reference=0, last=last, solver_covariance=lambda: None)
+    >>> sigma_cp, sigma_res = detector_errors(state, np.diag([1e-8, 1e-8]))
+    >>> (sigma_cp * C_M_PER_NS * 1e4).round(6).tolist(), sigma_res.round(6).tolist()
+    ([0.0, 10.0, 10.0, 14.142136], [0.0, 0.141421, 0.141421, 0.141421])
     """
     geometry, used, ref, last = state.geometry, state.used, state.reference, state.last
     if ref is None:

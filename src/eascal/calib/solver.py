@@ -68,7 +68,18 @@ def gauge_basis(geometry: ArrayGeometry, used, diagonal=None, apply=None) -> np.
     the gauge and the CP condition: 1, x, y about the centroid of the used
     detectors, and z when it is not determined (see the module docstring;
     needs ``apply``, a function v ↦ A v on the used detectors, and A's
-    ``diagonal`` to decide; without them z is not tested)."""
+    ``diagonal`` to decide; without them z is not tested).
+
+    On the corners of a square only the saddle pattern is left to the data:
+    a detector 1 ns late shows as ±¼ ns.
+
+    >>> q = gauge_basis(ArrayGeometry.square_grid(2, side=10.0), np.ones(4, bool))
+    >>> q.shape, np.allclose(q.T @ q, np.eye(3))
+    ((4, 3), True)
+    >>> late = np.array([0.0, 0.0, 0.0, 1.0])
+    >>> (late - q @ (q.T @ late)).round(6).tolist()
+    [0.25, -0.25, -0.25, 0.25]
+    """
     xc, yc, zc = geometry.centroid(used)
     cols = [np.ones(int(used.sum())), geometry.x[used] - xc, geometry.y[used] - yc]
     q, _ = np.linalg.qr(np.column_stack(cols))
@@ -93,7 +104,12 @@ class Step:
     """A solver step: the change of the offsets (all detectors; 0 where not
     used), the change of the mean fitted (l, m) it causes, the data passes it
     took, and (direct only) the covariance of the non-plane part of the
-    offsets of the used detectors."""
+    offsets of the used detectors.
+
+    >>> step = Step(delta=np.array([0.5, -0.5, 0.0]), mean_dl=0.0, mean_dm=0.0, passes=1, iterations=1)
+    >>> float(np.abs(step.delta).max()), step.covariance is None
+    (0.5, True)
+    """
 
     delta: np.ndarray
     mean_dl: float
@@ -108,7 +124,16 @@ def coarse_basis(geometry: ArrayGeometry, used, q, degree: int = None) -> np.nda
     """Smooth offset patterns for the deflation of :func:`cg_step`: the 2-D
     polynomials of total degree ≤ ``degree`` in the used detectors' positions
     (scaled to [−1, 1]), with the gauge directions ``q`` projected out,
-    orthonormal (n_used × k)."""
+    orthonormal (n_used × k).
+
+    On 10 × 10 detectors, the 45 polynomials of degree ≤ 8 less 1, x and y:
+
+    >>> geometry, used = ArrayGeometry.square_grid(10, side=40.0), np.ones(100, bool)
+    >>> q = gauge_basis(geometry, used)
+    >>> z = coarse_basis(geometry, used, q)
+    >>> z.shape, np.allclose(z.T @ z, np.eye(42)), np.allclose(q.T @ z, 0.0)
+    ((100, 42), True, True)
+    """
     degree = COARSE_DEGREE if degree is None else degree
     x = geometry.x[used]
     y = geometry.y[used]
@@ -147,6 +172,21 @@ def cg_step(source, geometry, offsets, used, weights, selection, b, precondition
     step a residual iteration would still take, is below ``tolerance_ns``/10
     everywhere, or after ``max_iterations`` data passes. ``on_iteration``, if
     given, is called after each product with the :class:`Step` so far.
+
+    Half the detectors hit per shower, no jitter: the step finds the true
+    offsets, up to the gauge and the plane, within the tolerance (1 ps):
+
+    >>> from eascal import SimulationConfig, simulate
+    >>> from eascal.reco.selection import EventSelection
+    >>> from eascal.sources import as_source
+    >>> grid = ArrayGeometry.square_grid(5, side=30.0)
+    >>> sim = simulate(grid, SimulationConfig(n_events=3_000, hit_probability=0.5, seed=4))
+    >>> source, args = as_source(sim.hits), (np.zeros(25), np.ones(25, bool), None, EventSelection())
+    >>> first = source.run_pass(grid, *args, "flat")
+    >>> step = cg_step(source, grid, *args, first.sum_wr, first.sum_w, 1e-3, 50)
+    >>> error, q = step.delta - sim.true_offsets_ns, gauge_basis(grid, args[1])
+    >>> float(np.abs(error - q @ (q.T @ error)).max()) < 1e-3, step.passes, step.iterations
+    (True, 4, 3)
     """
     nd = geometry.n_detectors
     idx = np.flatnonzero(used)
@@ -235,7 +275,14 @@ def _cg_result(nd, idx, x, dir_x, n_ok, it, passes) -> Step:
 @dataclass(frozen=True, eq=False)
 class OffsetCovariance:
     """Covariance A⁺ B A⁺ of the non-plane part of the offsets of the used
-    detectors (mean gauge), kept as its factors: C = K B K with K = (PAP)⁺."""
+    detectors (mean gauge), kept as its factors: C = K B K with K = (PAP)⁺.
+
+    Two independent offsets of variance 4 and 9: their difference has 13.
+
+    >>> covariance = OffsetCovariance(k=np.eye(2), kb=np.diag([4.0, 9.0]))
+    >>> covariance.variances().tolist(), covariance.variances(ref=0).tolist()
+    ([4.0, 9.0], [0.0, 13.0])
+    """
 
     k: np.ndarray
     kb: np.ndarray          # K B
@@ -253,7 +300,22 @@ class OffsetCovariance:
 def direct_step(source, geometry, offsets, used, weights, selection, b, variance) -> Step:
     """Dense Cholesky solution of the projected A δ = b; with ``variance``
     (of one time per detector) also the covariance A⁺ B A⁺ of the non-plane
-    part of the offsets (:class:`OffsetCovariance`)."""
+    part of the offsets (:class:`OffsetCovariance`).
+
+    Without jitter one step is exact, up to the gauge and the plane:
+
+    >>> from eascal import SimulationConfig, simulate
+    >>> from eascal.reco.selection import EventSelection
+    >>> from eascal.sources import as_source
+    >>> geometry = ArrayGeometry.square_grid(3, side=20.0)
+    >>> sim = simulate(geometry, SimulationConfig(n_events=2_000, seed=3))
+    >>> source, args = as_source(sim.hits), (np.zeros(9), np.ones(9, bool), None, EventSelection())
+    >>> step = direct_step(source, geometry, *args, source.run_pass(geometry, *args, "flat").sum_wr, None)
+    >>> error = step.delta - sim.true_offsets_ns
+    >>> q = gauge_basis(geometry, args[1])
+    >>> float(np.abs(error - q @ (q.T @ error)).max()) < 1e-9, step.passes, step.covariance
+    (True, 1, None)
+    """
     from scipy.linalg import cho_factor, cho_solve, lapack
 
     nd = geometry.n_detectors

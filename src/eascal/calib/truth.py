@@ -82,6 +82,17 @@ def truth_section(result, event_id, true_offsets_ns, true_event_id, true_l, true
     directions are looked up by ``true_event_id``. The result must hold the
     per-event directions (a calibration in memory); for streamed passes see
     :func:`truth_section_of_chunks`.
+
+    >>> from eascal import ArrayGeometry, SimulationConfig, calibrate, simulate
+    >>> geometry = ArrayGeometry.square_grid(3, side=20.0)
+    >>> sim = simulate(geometry, SimulationConfig(n_events=2_000, jitter_ns=1.0, seed=4))
+    >>> truth = (sim.true_offsets_ns, sim.hits.event_id, sim.l, sim.m, sim.n)
+    >>> section = truth_section(calibrate(sim.hits, geometry), sim.hits.event_id, *truth)
+    >>> angles = section["space_angle_deg"]          # the CP's tilt gone, the jitter's left
+    >>> round(angles["median_before"], 2), round(angles["median_after"], 2)
+    (2.13, 1.49)
+    >>> round(section["rms_true_minus_found_ns"], 3)
+    0.232
     """
     if result.l_before is None:
         raise ValueError("the result has no per-event directions (streamed passes): "
@@ -103,6 +114,22 @@ def truth_section_of_chunks(result, chunks, true_offsets_ns, true_event_id, true
     :mod:`eascal.sources` source yields (one more read of the data). Only the
     space angles are kept (8 bytes per event and pass), and the section is
     the same as in memory.
+
+    The directions of a calibration in memory, fed in two chunks:
+
+    >>> from eascal import ArrayGeometry, SimulationConfig, calibrate, simulate
+    >>> geometry = ArrayGeometry.square_grid(3, side=20.0)
+    >>> sim = simulate(geometry, SimulationConfig(n_events=2_000, jitter_ns=1.0, seed=5))
+    >>> r = calibrate(sim.hits, geometry)
+    >>> truth = (sim.true_offsets_ns, sim.hits.event_id, sim.l, sim.m, sim.n)
+    >>> fits = [(np.where(ok, 0, 1), l, m) for ok, l, m in ((r.ok_before, r.l_before, r.m_before),
+    ...                                                     (r.ok_after, r.l_after, r.m_after))]
+    >>> chunks = [(sim.hits.event_id[s], [tuple(v[s] for v in fit) for fit in fits])
+    ...           for s in (slice(0, 700), slice(700, None))]
+    >>> streamed = truth_section_of_chunks(r, chunks, *truth)["space_angle_deg"]
+    >>> in_memory = truth_section(r, sim.hits.event_id, *truth)["space_angle_deg"]
+    >>> all(np.array_equal(streamed[k], in_memory[k]) for k in in_memory)
+    True
     """
     from eascal.reco.reconstruction import STATUS_OK
 

@@ -148,6 +148,20 @@ class WindowedCalibration:
         detector_id, window (the later one), delta_ns, sigma_ns, significance,
         at_split (the windows are separated by a user split point).
     config : WindowConfig
+
+    A calibrated window of one detector, then a window without events (the
+    result needs only ``status`` and ``n_hits`` for the table):
+
+    >>> from types import SimpleNamespace
+    >>> done = SimpleNamespace(status=np.array(["ok"]), n_hits=np.array([120]))
+    >>> windowed = WindowedCalibration(np.array([0, 3600, 7200]) * 10**9, np.array([150, 0]),
+    ...                                [done, None], {1: "no events"}, np.array([[0.25], [np.nan]]),
+    ...                                np.array([[0.05], [np.nan]]), [], WindowConfig(3600 * 10**9))
+    >>> rows = windowed.table_rows(ArrayGeometry([10], [0.0], [0.0]))
+    >>> [(row["start_utc"], float(row["offset_ns"]), row["status"]) for row in rows]
+    [('1970-01-01T00:00:00Z', 0.25, 'ok'), ('1970-01-01T01:00:00Z', nan, 'window_failed')]
+    >>> windowed.summary()["failures"]
+    {'1': 'no events'}
     """
 
     edges_ns: np.ndarray
@@ -234,6 +248,25 @@ def calibrate_windows(hits: Hits, geometry: ArrayGeometry, config: CalibrationCo
     ------
     InputError
         When the hits have no timestamps.
+
+    One shower a second for 4,000 s in 30 min windows; the centre detector
+    jumps by 2 ns at 1,800 s, i.e. 2 × 8/9 = 1.78 ns once both windows have
+    zero mean (found to within its 0.03 ns error):
+
+    >>> import dataclasses
+    >>> from eascal import SimulationConfig, simulate
+    >>> geometry = ArrayGeometry.square_grid(3, side=20.0)
+    >>> sim = simulate(geometry, SimulationConfig(n_events=4_000, jitter_ns=1.0, seed=1))
+    >>> late = np.repeat(np.arange(4_000) >= 1_800, sim.hits.hits_per_event())
+    >>> late &= sim.hits.detector_index == 4
+    >>> hits = dataclasses.replace(sim.hits, time_ns=sim.hits.time_ns + 2.0 * late,
+    ...                            timestamp_ns=np.arange(4_000) * 10**9)
+    >>> windows = WindowConfig(length_ns=parse_window("30min"))
+    >>> windowed = calibrate_windows(hits, geometry, CalibrationConfig(), windows)
+    >>> windowed.n_events.tolist()
+    [1800, 1800, 400]
+    >>> [(j["detector_id"], j["window"], round(j["delta_ns"], 2)) for j in windowed.jumps]
+    [(4, 1, 1.77)]
     """
     if hits.timestamp_ns is None:
         raise InputError("time windows need event timestamps (an events file with timestamp_ns)")
@@ -280,6 +313,14 @@ def attach_timestamps(hits: Hits, event_id, timestamp_ns, *, file=None) -> Hits:
     ------
     InputError
         Naming the first event of the hits that the events file lacks.
+
+    >>> hits = Hits.from_rows([1, 1, 1, 2, 2, 2], [0, 1, 2, 0, 1, 2], np.zeros(6), n_detectors=3)
+    >>> attach_timestamps(hits, [2, 1], np.array([20, 10])).timestamp_ns.tolist()
+    [10, 20]
+    >>> attach_timestamps(hits, [1], np.array([10]), file="events.csv")
+    Traceback (most recent call last):
+        ...
+    eascal.errors.InputError: events.csv, column 'event_id': event_id 2 of the hits has no timestamp
     """
     import dataclasses
 
@@ -304,7 +345,21 @@ WINDOW_COLUMNS = ("window", "start_ns", "stop_ns", "start_utc", "n_events", "det
 
 def write_window_table(path, windowed: WindowedCalibration, geometry: ArrayGeometry) -> None:
     """Offsets against time as CSV, one row per window and detector
-    (offset and σ empty where there is none), written atomically."""
+    (offset and σ empty where there is none), written atomically.
+
+    >>> import pathlib, tempfile
+    >>> from eascal import SimulationConfig, simulate
+    >>> geometry = ArrayGeometry.square_grid(2, side=10.0)
+    >>> hits = simulate(geometry, SimulationConfig(n_events=1_000, seed=5)).hits   # 4 kHz: one run
+    >>> windowed = calibrate_windows(hits, geometry, CalibrationConfig(), WindowConfig())
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     write_window_table(pathlib.Path(tmp) / "offsets.csv", windowed, geometry)
+    ...     lines = (pathlib.Path(tmp) / "offsets.csv").read_text().splitlines()
+    >>> lines[0]
+    'window,start_ns,stop_ns,start_utc,n_events,detector_id,offset_ns,sigma_ns,n_hits,status'
+    >>> len(lines), lines[1].split(",")[3:6], lines[1].split(",")[-2:]
+    (5, ['2026-01-01T00:00:00Z', '1000', '0'], ['1000', 'ok'])
+    """
     import csv
 
     from eascal.io import atomic_output
