@@ -52,14 +52,28 @@ _IU = np.triu_indices(6)
 
 
 def n_blocks(n_events: int) -> int:
-    """Blocks of the sums: fixed by the number of events alone."""
+    """Blocks of the sums: fixed by the number of events alone.
+
+    >>> n_blocks(1_000), n_blocks(100_000), n_blocks(10**8)     # 4096 events each, ≤ 256
+    (1, 24, 256)
+    """
     return int(max(1, min(n_events // 4096, 256)))
 
 
 @dataclass(frozen=True, eq=False)
 class DirectionMoments:
     """Sums over the events of one pass (see the module docstring); ``sums``
-    is one row of :mod:`eascal.kernels.moments`."""
+    is one row of :mod:`eascal.kernels.moments`.
+
+    Three fitted events and one that failed its fit (status 1, no direction):
+
+    >>> status = np.array([0, 0, 0, 1], dtype=np.int8)
+    >>> moments = DirectionMoments.of(status, [0.1, 0.0, -0.1, np.nan], [0.0, 0.2, 0.1, np.nan])
+    >>> moments.n_ok, [round(v, 12) for v in moments.mean_lm], moments.status_counts.tolist()
+    (3, [0.0, 0.1], [3, 1, 0, 0, 0, 0, 0])
+    >>> moments.merge(moments).n_ok, int(moments.histogram.sum())
+    (6, 3)
+    """
 
     shape: str
     sums: np.ndarray

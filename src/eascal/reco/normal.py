@@ -28,7 +28,13 @@ DENSE_BYTES = 1 << 30
 class OperatorProducts:
     """A v for each vector v (rows of ``product``), the summed change of the
     fitted (l, m) that each causes (``directions``), the diagonal of A and
-    the number of fitted events. Adds over disjoint sets of events."""
+    the number of fitted events. Adds over disjoint sets of events.
+
+    >>> products = OperatorProducts(np.ones((1, 3)), np.zeros((1, 2)), np.ones(3), 10)
+    >>> both = products.merge(products)
+    >>> both.product.tolist(), both.n_ok
+    ([[2.0, 2.0, 2.0]], 20)
+    """
 
     product: np.ndarray
     directions: np.ndarray
@@ -43,7 +49,13 @@ class OperatorProducts:
 
 @dataclass(frozen=True, eq=False)
 class NormalMatrix:
-    """A and B (see the module docstring), dense, and the fitted events."""
+    """A and B (see the module docstring), dense, and the fitted events.
+
+    >>> normal = NormalMatrix(np.eye(2), None, np.zeros((2, 2)), 5)
+    >>> both = normal.merge(normal)
+    >>> both.matrix.tolist(), both.covariance, both.n_ok
+    ([[2.0, 0.0], [0.0, 2.0]], None, 10)
+    """
 
     matrix: np.ndarray
     covariance: np.ndarray | None    # None when no variance was given
@@ -73,7 +85,21 @@ def _kernel_inputs(hits, geometry, offsets, used, weights, selection):
 def operator_products(hits: Hits, geometry: ArrayGeometry, offsets, used, weights,
                       selection: EventSelection, vectors) -> OperatorProducts:
     """One data pass: fit every event with ``offsets`` and apply A to ``vectors``
-    (k × n_detectors; entries of unused detectors are ignored)."""
+    (k × n_detectors; entries of unused detectors are ignored).
+
+    One shower on the corners of a square: A is the projector on the saddle
+    pattern (1, −1, −1, 1)/2, and an offset of 1 ns on the last detector (its
+    times taken 1 ns earlier) turns the fitted l and m by c × 0.05 ns/m:
+
+    >>> geometry = ArrayGeometry.square_grid(2, side=20.0)
+    >>> hits = Hits.from_rows([0, 0, 0, 0], [0, 1, 2, 3], np.zeros(4), n_detectors=4)
+    >>> out = operator_products(hits, geometry, np.zeros(4), np.ones(4, bool), None,
+    ...                         EventSelection(), [0.0, 0.0, 0.0, 1.0])
+    >>> out.product.round(6).tolist(), out.diagonal.round(6).tolist(), out.n_ok
+    ([[0.25, -0.25, -0.25, 0.25]], [0.25, 0.25, 0.25, 0.25], 1)
+    >>> (out.directions / 0.05).round(9).tolist()
+    [[0.299792458, 0.299792458]]
+    """
     from eascal.kernels import solver as k
 
     vectors = np.ascontiguousarray(np.atleast_2d(vectors), dtype=np.float64)
@@ -93,7 +119,18 @@ def operator_products(hits: Hits, geometry: ArrayGeometry, offsets, used, weight
 def normal_matrix(hits: Hits, geometry: ArrayGeometry, offsets, used, weights,
                   selection: EventSelection, variance=None) -> NormalMatrix:
     """One data pass: A and, with ``variance`` (the variance of one time of
-    each detector, ns²), B; dense, n_detectors² each."""
+    each detector, ns²), B; dense, n_detectors² each.
+
+    The matrix of :func:`operator_products`' example, whole: p pᵀ/4 with the
+    saddle pattern p = (1, −1, −1, 1):
+
+    >>> geometry = ArrayGeometry.square_grid(2, side=20.0)
+    >>> hits = Hits.from_rows([0, 0, 0, 0], [0, 1, 2, 3], np.zeros(4), n_detectors=4)
+    >>> normal = normal_matrix(hits, geometry, np.zeros(4), np.ones(4, bool), None, EventSelection())
+    >>> p = np.array([1.0, -1.0, -1.0, 1.0])
+    >>> np.allclose(normal.matrix, np.outer(p, p) / 4), normal.covariance, normal.n_ok
+    (True, None, 1)
+    """
     from eascal.kernels import solver as k
 
     nd = geometry.n_detectors
@@ -116,7 +153,12 @@ def normal_matrix(hits: Hits, geometry: ArrayGeometry, offsets, used, weights,
 def spatial_rank(geometry: ArrayGeometry) -> np.ndarray:
     """Rank of each detector in a row-by-row order of the array (rows as
     tall as the median nearest-neighbour distance): near detectors get near
-    ranks."""
+    ranks.
+
+    >>> square = ArrayGeometry([0, 1, 2, 3], [10.0, 0.0, 10.0, 0.0], [0.0, 0.0, 10.0, 10.0])
+    >>> spatial_rank(square).tolist()          # south row west to east, then the north row
+    [1, 0, 3, 2]
+    """
     from scipy.spatial import cKDTree
 
     pts = np.column_stack((geometry.x, geometry.y))

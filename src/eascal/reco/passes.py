@@ -28,7 +28,20 @@ from eascal.reco.selection import STATUS_OK, EventSelection
 class PassStatistics:
     """What one pass over the data measures: per-detector residual sums, the
     sufficient statistics of the fitted directions, and (in memory only) the
-    per-event status and direction cosines."""
+    per-event status and direction cosines.
+
+    A vertical shower on the corners of a 10 m square, the last detector
+    1 ns late; the plane fit leaves its saddle part, ±¼ ns:
+
+    >>> geometry = ArrayGeometry.square_grid(2, side=20.0)
+    >>> hits = Hits.from_rows([0, 0, 0, 0], [0, 1, 2, 3], [0.0, 0.0, 0.0, 1.0], n_detectors=4)
+    >>> stats = calibration_pass(hits, geometry, np.zeros(4), np.ones(4, bool))
+    >>> stats.mean_residual().round(6).tolist(), stats.ok.tolist()
+    ([0.25, -0.25, -0.25, 0.25], [True])
+    >>> both = stats.merge(stats)                    # two such sets of events
+    >>> both.count.tolist(), both.moments.n_ok, both.status is None
+    ([2, 2, 2, 2], 2, True)
+    """
 
     sum_w: np.ndarray       # per detector
     sum_w2: np.ndarray
@@ -77,7 +90,11 @@ class PassStatistics:
 def n_blocks(n_events: int, n_detectors: int) -> int:
     """Blocks of events with per-detector partial sums: fixed by the data size
     alone (never by the thread count) so that results are reproducible to
-    the bit; ~1000 events each, at most ~32 MB of partial sums."""
+    the bit; ~1000 events each, at most ~32 MB of partial sums.
+
+    >>> n_blocks(500, 100), n_blocks(100_000, 100), n_blocks(10**8, 10**5)
+    (1, 97, 16)
+    """
     cap = max(16, int(32e6 // (40 * n_detectors)))
     return int(max(1, min(n_events // 1024, cap)))
 
@@ -92,6 +109,14 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     shape of the pre-modulation sums (:mod:`eascal.reco.moments`). With
     ``vectors`` (k × n_detectors), the same sweep also applies the normal
     matrix of the offsets to them (``products``; :mod:`eascal.calib.solver`).
+
+    The last detector of the square 1 ns late: with that offset the residuals vanish.
+
+    >>> geometry = ArrayGeometry.square_grid(2, side=20.0)
+    >>> hits = Hits.from_rows([0, 0, 0, 0], [0, 1, 2, 3], [0.0, 0.0, 0.0, 1.0], n_detectors=4)
+    >>> [calibration_pass(hits, geometry, offsets, np.ones(4, bool)).sum_wr.round(6).tolist()
+    ...  for offsets in (np.zeros(4), np.array([0.0, 0.0, 0.0, 1.0]))]
+    [[0.25, -0.25, -0.25, 0.25], [0.0, 0.0, 0.0, 0.0]]
     """
     from eascal.kernels import planefit
 

@@ -59,6 +59,15 @@ class EventFits:
     core_size : ndarray of float64 or None
         The LDF size N_e at that core and the final direction, with
         ``core='ldf'``; None otherwise.
+
+    >>> from eascal.frame import C_M_PER_NS
+    >>> geometry = ArrayGeometry.square_grid(2, side=20.0)
+    >>> t = np.append(-(0.1 * geometry.x - 0.2 * geometry.y) / C_M_PER_NS, [0.0, 0.0])
+    >>> fits = reconstruct(Hits.from_rows([7, 7, 7, 7, 8, 8], [0, 1, 2, 3, 0, 1], t, n_detectors=4), geometry)
+    >>> fits.ok.tolist(), round(float(np.degrees(fits.theta[0])), 4), round(float(np.degrees(fits.phi[0])), 4)
+    ([True, False], 12.921, 296.5651)
+    >>> {name: n for name, n in fits.status_counts().items() if n}
+    {'ok': 1, 'too_few_hits': 1}
     """
 
     status: np.ndarray
@@ -96,6 +105,10 @@ def kernel_arrays(geometry: ArrayGeometry, offsets=None, used=None):
     """x, y, z, offsets and the used-detector mask as the kernels take them.
 
     Detectors whose offset is NaN (not calibrated) are not used.
+
+    >>> x, y, z, offsets, used = kernel_arrays(ArrayGeometry.square_grid(2, side=2.0), [0.0, np.nan, 1.0, 2.0])
+    >>> offsets.tolist(), used.tolist()
+    ([0.0, 0.0, 1.0, 2.0], [True, False, True, True])
     """
     n_det = geometry.n_detectors
     off = np.zeros(n_det) if offsets is None else np.ascontiguousarray(offsets, dtype=np.float64)
@@ -107,7 +120,16 @@ def kernel_arrays(geometry: ArrayGeometry, offsets=None, used=None):
 
 
 def hit_weights(hits: Hits, weights) -> np.ndarray:
-    """Per-hit weights as the kernels take them (size 0 for unit weights)."""
+    """Per-hit weights as the kernels take them (size 0 for unit weights).
+
+    >>> hits = Hits.from_rows([0, 0, 0], [0, 1, 2], np.zeros(3), [2.0, 1.0, 4.0], n_detectors=3)
+    >>> hit_weights(hits, None).size, hit_weights(hits, "charge").tolist()
+    (0, [2.0, 1.0, 4.0])
+    >>> hit_weights(hits, [1.0, -1.0, 1.0])
+    Traceback (most recent call last):
+        ...
+    eascal.errors.InputError: weight -1.0 of hit 1: weights must be finite and positive
+    """
     if weights is None:
         return np.empty(0)
     if isinstance(weights, str):
@@ -130,7 +152,14 @@ def hit_weights(hits: Hits, weights) -> np.ndarray:
 def front_arrays(hits: Hits, selection: EventSelection, cores=None):
     """(charge, cores) as the kernels take them: the per-hit charges (size 0
     without a charge column, or for a plane front) and one (x, y) row per
-    event when ``selection.core`` is 'given' (none otherwise)."""
+    event when ``selection.core`` is 'given' (none otherwise).
+
+    >>> hits = Hits.from_rows([0, 0, 0], [0, 1, 2], np.zeros(3), [2.0, 1.0, 4.0], n_detectors=3)
+    >>> [a.shape for a in front_arrays(hits, EventSelection())]                 # a plane front
+    [(0,), (0, 2)]
+    >>> front_arrays(hits, EventSelection(front_slope_ns_per_m=0.05))[0].tolist()   # a cone
+    [2.0, 1.0, 4.0]
+    """
     no_cores = np.empty((0, 2))
     if selection.core == "given":
         if cores is None:
@@ -185,6 +214,17 @@ def reconstruct(hits: Hits, geometry: ArrayGeometry, offsets=None, *, weights=No
     References
     ----------
     He et al., Astropart. Phys. 27 (2007) 528, Eq. 1.
+
+    Examples
+    --------
+    A plane front from l = 0.1, m = −0.2 on the corners of a 10 m square:
+
+    >>> from eascal.frame import C_M_PER_NS
+    >>> geometry = ArrayGeometry.square_grid(2, side=20.0)
+    >>> times = -(0.1 * geometry.x - 0.2 * geometry.y) / C_M_PER_NS       # t0 = 0
+    >>> fits = reconstruct(Hits.from_rows([1, 1, 1, 1], [0, 1, 2, 3], times, n_detectors=4), geometry)
+    >>> round(float(fits.l[0]), 12), round(float(fits.m[0]), 12), abs(float(fits.t0_ns[0])) < 1e-9
+    (0.1, -0.2, True)
     """
     from eascal.kernels import planefit
 
@@ -210,5 +250,9 @@ def reconstruct(hits: Hits, geometry: ArrayGeometry, offsets=None, *, weights=No
 
 
 def max_hits_per_event(hits: Hits) -> int:
-    """Size of the kernels' per-event work buffer."""
+    """Size of the kernels' per-event work buffer.
+
+    >>> max_hits_per_event(Hits.from_rows([1, 1, 1, 2, 2], [0, 1, 2, 0, 1], np.zeros(5), n_detectors=3))
+    3
+    """
     return int(max(1, hits.hits_per_event().max(initial=0)))
