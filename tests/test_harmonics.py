@@ -13,17 +13,19 @@ from scipy import integrate, stats
 from eascal.physics import harmonics as hm
 from eascal.errors import InputError
 from eascal.frame import wrap_phase
-from eascal.physics.harmonics import (
-    azimuthal_harmonics,
+from eascal.physics.cp_modulation import (
     cp_azimuth_pdf,
     cp_azimuth_pdf_first_order,
     cp_azimuth_pdf_integrated,
     cp_azimuth_pdf_integrated_first_order,
     first_harmonic_after_cp_step,
+    premodulation_mean_cosines,
+)
+from eascal.physics.harmonics import (
+    azimuthal_harmonics,
     fit_harmonics_binned,
     harmonic_cdf,
     harmonic_pdf,
-    premodulation_mean_cosines,
     rayleigh_probability,
 )
 from eascal.physics.zenith import ZenithLaw

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from eascal.physics.harmonics import _estimates
+from eascal.physics.harmonics import harmonic_estimates
 from eascal.kernels import moments as k
 from eascal.reco.reconstruction import STATUS_NAMES
 
@@ -184,4 +184,4 @@ class DirectionMoments:
         """Azimuthal harmonics 1-3 (as harmonics.harmonics_of_directions)."""
         h = np.zeros((max(ORDERS) + 1, 5))
         h[1:] = self.sums[k.HARMONIC:k.HARMONIC + 15].reshape(3, 5)
-        return _estimates(h, self.n_kept, ORDERS)
+        return harmonic_estimates(h, self.n_kept, ORDERS)

@@ -51,8 +51,9 @@ import numpy as np
 
 from eascal.calib import calibrate, CalibrationConfig
 from eascal.frame import C_M_PER_NS, space_angle, wrap_azimuth
-from eascal.physics.harmonics import (azimuthal_harmonics, cp_azimuth_pdf_integrated,
-                        cp_azimuth_pdf_integrated_first_order, fit_harmonics_binned)
+from eascal.physics.cp_modulation import (cp_azimuth_pdf_integrated,
+                                          cp_azimuth_pdf_integrated_first_order)
+from eascal.physics.harmonics import azimuthal_harmonics, fit_harmonics_binned
 from eascal.sim.scenarios import PAPER_EVENTS, PAPER_PREMODULATION, paper_config, paper_geometry
 from eascal.sim.simulation import draw_offsets, simulate, toy_characteristic_plane
 from eascal.calib.truth import offset_differences
