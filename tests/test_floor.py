@@ -43,7 +43,9 @@ import pytest
 from eascal import C_M_PER_NS, ArrayGeometry, InputError
 from eascal.physics import floor
 from eascal.calib import calibrate, CalibrationConfig
-from eascal.physics.floor import events_needed, expected_floor, plan_table
+from eascal.cli import plan
+from eascal.cli.plan import plan_table
+from eascal.physics.floor import events_needed, expected_floor
 from eascal.sim.simulation import SimulationConfig, simulate
 from eascal.physics.zenith import ZenithLaw
 
@@ -196,14 +198,12 @@ def test_plan_table(paper_geometry):
 
 # ------------------------------------------------------------------ CLI
 def _parse(argv):
-    parser = argparse.ArgumentParser(prog="eascal plan")
-    floor.add_arguments(parser)
-    return parser.parse_args(argv)
+    return plan.add_parser(argparse.ArgumentParser(prog="eascal").add_subparsers()).parse_args(argv)
 
 
 def test_cli_run_prints_and_writes_json(tmp_path, capsys, paper_geometry):
     out = tmp_path / "plan.json"
-    floor.run(_parse(["--grid", "10x10:40", "--target", "0.05", "--hit-probability", "0.5",
+    plan.run(_parse(["--grid", "10x10:40", "--target", "0.05", "--hit-probability", "0.5",
                       "--premodulation", "auto", "--json", str(out)]))
     n = events_needed(paper_geometry, 0.05, hit_probability=0.5, premodulation="auto")
     assert f"{n:,}".replace(",", " ") in capsys.readouterr().out
@@ -215,7 +215,7 @@ def test_cli_run_prints_and_writes_json(tmp_path, capsys, paper_geometry):
 
     geo = tmp_path / "g.csv"
     geo.write_text("detector_id,x,y\n1,0,0\n2,30,0\n3,0,30\n4,30,30\n")
-    floor.run(_parse(["--geometry", str(geo), "--target", "0.2", "--zenith-index", "4",
+    plan.run(_parse(["--geometry", str(geo), "--target", "0.2", "--zenith-index", "4",
                       "--theta-max", "60", "--jitter", "2"]))
     want = events_needed(ArrayGeometry([1, 2, 3, 4], [0, 30, 0, 30], [0, 0, 30, 30]), 0.2,
                          zenith_law=ZenithLaw(4.0, math.radians(60)), jitter_ns=2.0)
@@ -233,10 +233,12 @@ def test_cli_run_prints_and_writes_json(tmp_path, capsys, paper_geometry):
     ["--grid", "ten:40", "--target", "0.1"],
     ["--geometry", "/nonexistent/g.csv", "--target", "0.1"],
 ])
-def test_cli_bad_options_are_input_errors(tmp_path, argv):
+def test_cli_bad_options_are_input_errors(tmp_path, argv, capsys):
+    from eascal.cli import main
+
     out = tmp_path / "plan.json"
-    with pytest.raises(InputError):
-        floor.run(_parse(argv + ["--json", str(out)]))
+    assert main(["plan", *argv, "--json", str(out)]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not out.exists() and not list(tmp_path.iterdir())
 
 

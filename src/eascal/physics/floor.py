@@ -11,12 +11,13 @@ floor that :func:`eascal.calib.calibrate` will report
 (``CalibrationResult.floor_ns``, CONVENTIONS §4): the RMS over detectors of
 the per-detector statistical errors in the mean gauge. Once there are data,
 the floor that ``calibrate`` reports from them is the number to quote; this
-module is the plan. ``eascal plan`` is its command line.
+module is the plan. ``eascal plan`` (:mod:`eascal.cli.plan`) is its command
+line and prints it as a table.
 
 - :func:`expected_floor`: the floor and its terms at N showers.
 - :func:`events_needed`: the smallest N whose floor is ≤ a target.
-- :func:`plan_table`: both as a short human-readable table.
-- :func:`add_arguments`, :func:`run`: the ``eascal plan`` subcommand.
+- :func:`plan_summary`: both, with the detectors a calibration's ``min_hits``
+  would drop.
 
 The formulas (CONVENTIONS §4, docs/method.md §6)
 ------------------------------------------------
@@ -118,8 +119,8 @@ measures 0.0181 and 0.0285).
 
 What it does not model: a reference-detector gauge (the mean gauge only),
 event cuts other than "≥ 3 hits", detectors dropped for too few hits
-(``calibrate``'s ``min_hits``, default 100: :func:`plan_table` warns when a
-detector's expected hits fall below it), a zenith-dependent azimuth, and the
+(``calibrate``'s ``min_hits``: :func:`plan_summary` lists the detectors whose
+expected hits fall below it), a zenith-dependent azimuth, and the
 sample fluctuations of the quantities ``calibrate`` estimates (std(l): ~0.4/√N
 relative; the sample k with ``auto``: a few % at 10⁴-10⁵ showers, because
 ⟨1/sinθ⟩ has an infinite variance).
@@ -137,13 +138,7 @@ from eascal.frame import C_M_PER_NS
 from eascal.geometry import ArrayGeometry
 from eascal.physics.zenith import ZenithLaw
 
-__all__ = ["FloorPrediction", "expected_floor", "events_needed", "plan_table", "plan_summary",
-           "add_arguments", "run"]
-
-#: Default of ``CalibrationConfig.min_hits``: detectors with fewer hits get no offset.
-CALIBRATE_MIN_HITS = 100
-#: Fewest fitted events worth a calibration (``CalibrationConfig.min_events``).
-CALIBRATE_MIN_EVENTS = 100
+__all__ = ["FloorPrediction", "expected_floor", "events_needed", "plan_summary"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -492,10 +487,12 @@ def events_needed(geometry: ArrayGeometry, target_ns, *, zenith_law: ZenithLaw =
                        target)
 
 
-def plan_summary(geometry: ArrayGeometry, target_ns, *, other_targets=None,
+def plan_summary(geometry: ArrayGeometry, target_ns, *, min_hits: int, other_targets=None,
                  zenith_law: ZenithLaw = ZenithLaw(), jitter_ns: float = 1.0,
                  hit_probability=1.0, premodulation: str = "none") -> dict:
-    """The plan as a dict: events needed, the prediction there, other targets.
+    """The plan as a dict: events needed, the prediction there, other targets,
+    and the detectors expected to have fewer than ``min_hits`` hits there
+    (those a calibration with that ``min_hits`` would drop).
 
     ``other_targets`` (ns) default to ½, 2 and 5 times the target.
     """
@@ -505,130 +502,10 @@ def plan_summary(geometry: ArrayGeometry, target_ns, *, other_targets=None,
     prediction = unit.at(n)
     others = ([0.5 * target, 2.0 * target, 5.0 * target] if other_targets is None
               else [_check_target(t) for t in other_targets])
-    low = prediction.calibrated & (prediction.expected_hits < CALIBRATE_MIN_HITS)
+    low = prediction.calibrated & (prediction.expected_hits < min_hits)
     return {"target_ns": target, "events_needed": n, "prediction": prediction,
             "floor_per_sqrt_event_ns": math.sqrt(unit.floor2()),
             "other_targets": [{"target_ns": t, "events_needed": _events_for(unit, t)}
                               for t in others],
+            "min_hits": int(min_hits),
             "detectors_below_min_hits": [int(i) for i in prediction.geometry.detector_id[low]]}
-
-
-def _format_events(n: int) -> str:
-    return f"{n:,}".replace(",", " ")
-
-
-def plan_table(geometry: ArrayGeometry, target_ns, *, other_targets=None,
-               zenith_law: ZenithLaw = ZenithLaw(), jitter_ns: float = 1.0,
-               hit_probability=1.0, premodulation: str = "none") -> str:
-    """A short table: the events needed for ``target_ns``, the terms of the
-    floor there, and the events for a few other targets."""
-    return _format_table(plan_summary(geometry, target_ns, other_targets=other_targets,
-                                      zenith_law=zenith_law, jitter_ns=jitter_ns,
-                                      hit_probability=hit_probability,
-                                      premodulation=premodulation))
-
-
-def _format_table(plan: dict) -> str:
-    pr: FloorPrediction = plan["prediction"]
-    law = pr.zenith_law
-    prob = pr.hit_probability[pr.calibrated]
-    p_text = (f"{prob[0]:g}" if np.all(prob == prob[0])
-              else f"{prob.min():g}-{prob.max():g} (mean {prob.mean():.3g})")
-    imax = int(np.nanargmax(pr.sigma_ns))
-    lines = [
-        f"eascal plan: {int(pr.calibrated.sum())} detectors, zenith pdf ∝ cos^{law.p:g}θ sinθ "
-        f"on [0°, {math.degrees(law.theta_max):g}°], jitter {pr.jitter_ns:g} ns, "
-        f"hit probability {p_text} ({pr.hits_per_event:.3g} hits per fitted event), "
-        f"premodulation {pr.premodulation}",
-        "",
-        f"target floor {plan['target_ns']:.4g} ns  →  {_format_events(plan['events_needed'])} "
-        f"showers  (floor = {plan['floor_per_sqrt_event_ns']:.4g} ns/√N)",
-        "",
-        f"  at N = {_format_events(pr.n_events)}:",
-        f"    {'floor (RMS over detectors)':<34}{pr.total_ns:10.4g} ns",
-        f"    {'CP term':<34}{pr.cp_ns:10.4g} ns   σ_a = {math.sqrt(pr.cp_covariance[0, 0]):.3g}, "
-        f"σ_b = {math.sqrt(pr.cp_covariance[1, 1]):.3g}",
-        f"    {'residual term':<34}{pr.residual_ns:10.4g} ns",
-        f"    {'largest σ (detector ' + str(int(pr.geometry.detector_id[imax])) + ')':<34}"
-        f"{pr.sigma_ns[imax]:10.4g} ns",
-    ]
-    if pr.k is not None:
-        lines.append(f"    {'pre-modulation k':<34}{pr.k:10.4g}      (CP term × "
-                     f"{pr.coordinate_sd[0] / math.sqrt(0.5 * law.mean_sin2):.3g} vs none)")
-    if pr.fitted_fraction < 0.999:
-        lines.append(f"    {'events with ≥ 3 hits':<34}{100 * pr.fitted_fraction:10.4g} %")
-    lines += ["", f"  {'target (ns)':>12}  {'showers':>15}"]
-    rows = sorted([(plan["target_ns"], plan["events_needed"])]
-                  + [(o["target_ns"], o["events_needed"]) for o in plan["other_targets"]])
-    for t, n in rows:
-        lines.append(f"  {t:12.4g}  {_format_events(n):>15}")
-    fitted = pr.n_events * pr.fitted_fraction
-    if fitted < CALIBRATE_MIN_EVENTS:
-        lines += ["", f"  warning: only ~{fitted:.0f} fitted events at this N: the CP rests on a "
-                  f"mean over events, and calibrate refuses fewer than {CALIBRATE_MIN_EVENTS}"]
-    low = plan["detectors_below_min_hits"]
-    if low:
-        lines += ["", f"  warning: {len(low)} detector(s) expect fewer than {CALIBRATE_MIN_HITS} "
-                  f"hits at this N (first: {low[0]}); calibrate's --min-hits would drop them"]
-    lines += ["", "  The floor is E[RMS²]^½ of one calibration's error, not a bound: when the CP "
-              "term dominates, RMS/floor ~ √(χ²₂/2), above 1.27 in 20 % of runs."]
-    return "\n".join(lines)
-
-
-# ------------------------------------------------------------------ CLI
-def add_arguments(parser) -> None:
-    """Options of ``eascal plan``."""
-    parser.description = parser.description or (
-        "Predict the statistical floor of the calibration (CONVENTIONS §4) and the number of "
-        "showers needed to reach a target, without simulating anything.")
-    where = parser.add_mutually_exclusive_group(required=True)
-    where.add_argument("--grid", metavar="NXxNY:SIDE",
-                       help="square grid of units on a SIDE × SIDE m² area, e.g. 10x10:40")
-    where.add_argument("--geometry", metavar="G.csv", help="geometry CSV")
-    parser.add_argument("--target", required=True, type=float, metavar="NS",
-                        help="target floor (RMS over detectors of σ), ns")
-    parser.add_argument("--zenith-index", type=float, default=6.0, metavar="P",
-                        help="zenith pdf ∝ cos^P θ sinθ (default 6)")
-    parser.add_argument("--theta-max", type=float, default=90.0, metavar="DEG",
-                        help="largest zenith angle, degrees (default 90)")
-    parser.add_argument("--jitter", type=float, default=1.0, metavar="NS",
-                        help="Gaussian time resolution per hit, ns (default 1)")
-    parser.add_argument("--hit-probability", type=float, default=1.0, metavar="P",
-                        help="probability that a detector is hit in a shower (default 1)")
-    parser.add_argument("--premodulation", default="none", metavar="none|auto",
-                        help="without (none) or with (auto) the pre-modulation step "
-                        "(default none)")
-    parser.add_argument("--json", metavar="PATH", help="also write the plan as JSON")
-
-
-def run(args) -> None:
-    """``eascal plan``: print the table (and write the JSON)."""
-    from eascal import io
-
-    if args.premodulation not in ("none", "auto"):
-        raise InputError(f"--premodulation must be none or auto, not '{args.premodulation}'")
-    checks = [
-        (math.isfinite(args.target) and args.target > 0, f"--target must be > 0 ns, not {args.target}"),
-        (math.isfinite(args.zenith_index) and args.zenith_index > -1,
-         f"--zenith-index must be > -1, not {args.zenith_index}"),
-        (math.isfinite(args.theta_max) and 0 < args.theta_max <= 90,
-         f"--theta-max must be in (0, 90] degrees, not {args.theta_max}"),
-        (math.isfinite(args.jitter) and args.jitter >= 0, f"--jitter must be >= 0 ns, not {args.jitter}"),
-        (math.isfinite(args.hit_probability) and 0 < args.hit_probability <= 1,
-         f"--hit-probability must be in (0, 1], not {args.hit_probability}"),
-    ]
-    for ok, message in checks:
-        if not ok:
-            raise InputError(message)
-    geometry = (io.read_geometry(args.geometry) if args.geometry is not None
-                else ArrayGeometry.from_grid_spec(args.grid))
-    law = ZenithLaw(p=args.zenith_index, theta_max=math.radians(args.theta_max))
-    plan = plan_summary(geometry, args.target, zenith_law=law, jitter_ns=args.jitter,
-                        hit_probability=args.hit_probability, premodulation=args.premodulation)
-    text = _format_table(plan)
-    if args.json is not None:
-        data = dict(plan)
-        data["prediction"] = plan["prediction"].to_dict()
-        data["inputs"] = {"grid": args.grid, "geometry": args.geometry}
-        io.write_json(args.json, data)
-    print(text)
