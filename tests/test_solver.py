@@ -192,3 +192,26 @@ def test_cg_needs_far_fewer_passes_on_a_patchy_array():
     # Measured (seed 3): iterate 26 and 40 passes, cg 5 and 5.
     assert passes["cg"][1e-3] <= passes["iterate"][1e-3] / 4, passes
     assert passes["cg"][1e-4] <= passes["iterate"][1e-4] / 6, passes
+
+
+@pytest.mark.parametrize("n_side", [2, 3, 4, 6, 10])
+def test_coarse_basis_is_orthonormal_and_outside_the_gauge_on_small_arrays(n_side):
+    """Regression: with more deflation polynomials than an array of a few
+    detectors resolves (degree 8: 42 patterns beyond the plane), the unpivoted
+    QR gave columns that leaked into the gauge directions (|qᵀz| up to 0.28
+    on 3 × 3). The basis must be orthonormal, orthogonal to {1, x, y}, and
+    span every polynomial of total degree ≤ 8 outside the gauge (monomials of
+    the scaled positions here, an independent basis of the same space)."""
+    from eascal.calib.solver import COARSE_DEGREE, coarse_basis
+
+    g = ArrayGeometry.square_grid(n_side, side=30.0)
+    used = np.ones(g.n_detectors, bool)
+    q = gauge_basis(g, used)
+    z = coarse_basis(g, used, q)
+    assert np.abs(q.T @ z).max() < 1e-12
+    assert np.abs(z.T @ z - np.eye(z.shape[1])).max() < 1e-12
+    u, v = g.x / g.x.max(), g.y / g.y.max()
+    monomials = np.column_stack([u ** i * v ** (d - i) for d in range(COARSE_DEGREE + 1)
+                                 for i in range(d + 1)])
+    outside = monomials - q @ (q.T @ monomials)
+    assert np.abs(outside - z @ (z.T @ outside)).max() < 1e-8

@@ -151,10 +151,16 @@ def coarse_basis(geometry: ArrayGeometry, used, q, degree: int = None) -> np.nda
             cols.append(legendre.legval(u, ci) * legendre.legval(v, cj))
     if not cols:
         return np.zeros((x.size, 0))
-    z = _project(q, np.column_stack(cols))
-    z, r = np.linalg.qr(z)
+    projected = _project(q, np.column_stack(cols))
+    z, r = np.linalg.qr(projected)
     keep = np.abs(np.diag(r)) > 1e-8 * np.sqrt(x.size)
-    return z[:, keep]
+    if keep.all():
+        return z
+    # More patterns than the array resolves (a few detectors): the columns of
+    # an unpivoted QR past a dependent one are not confined to the projected
+    # space, so take its orthonormal basis from the singular vectors instead.
+    u, sv, _ = np.linalg.svd(projected, full_matrices=False)
+    return u[:, sv > 1e-8 * np.sqrt(x.size) * max(float(sv.max(initial=0.0)), 1.0)]
 
 
 def cg_step(source, geometry, offsets, used, weights, selection, b, precondition,
