@@ -3,7 +3,7 @@
 How the tests can tell "at the floor" from "close": the CP step makes the mean
 reconstructed cosines equal (L, M), so a calibration at the floor errs by
 exactly the plane −(ε_l x + ε_m y)/c with ε = (sample mean of the true l, m)
-− (L, M), plus the residual-step noise (CONVENTIONS §4). Both are known in a
+− (L, M), plus the residual-step noise (docs/conventions.md §4). Both are known in a
 simulation: we remove that plane and compare what is left with the residual
 term of the floor, and compare the RMS with the whole floor.
 """
@@ -57,7 +57,7 @@ def assert_at_floor(sim, result, rest_factor):
     assert rms < 3.7 * result.floor_ns
     # What is left is the residual-step noise, at the residual term of the
     # floor; with 100 detectors its RMS is known to ±7 % (χ²₁₀₀), and
-    # `rest_factor` allows for the approximation of CONVENTIONS §4 (see below).
+    # `rest_factor` allows for the approximation of docs/conventions.md §4 (see below).
     assert 0.7 * terms["residual"] < rest < rest_factor * terms["residual"]
     assert result.converged
 
@@ -65,16 +65,16 @@ def assert_at_floor(sim, result, rest_factor):
 def test_paper_scenario_reaches_the_floor(uniform_sim, paper_geometry):
     r = calibrate(uniform_sim.hits, paper_geometry, CalibrationConfig(tolerance_ns=1e-4))
     # Every unit in every event: the residual step is exact in one pass, the
-    # second confirms (CONVENTIONS §3).
+    # second confirms (docs/conventions.md §3).
     assert r.passes == 2
-    # CONVENTIONS §4: σ_a = std(l')/√N with std(l) = 1/3 for cos⁶θ, RMS of
+    # docs/conventions.md §4: σ_a = std(l')/√N with std(l) = 1/3 for cos⁶θ, RMS of
     # √(x² + y²) = √264 m on the 4 m grid → floor = 0.0181 ns·√(10⁶/N).
     assert r.floor_terms_ns()["cp"] == pytest.approx(0.0181 * np.sqrt(1e6 / N_EVENTS), rel=0.02)
     assert_at_floor(uniform_sim, r, rest_factor=1.3)
     # After calibration the azimuth is flat: Rayleigh probability not small.
     assert r.harmonics_after[0].rayleigh_probability > 1e-4
     # Before, it is the CP modulation of Eq. 7: A1 + iB1 = sinθ0⟨1/sinθ⟩ e^{iφ0}
-    # (φ_1 = −φ0, CONVENTIONS §2), with the true CP of the uncalibrated data.
+    # (φ_1 = −φ0, docs/conventions.md §2), with the true CP of the uncalibrated data.
     sel = r.ok_before
     a = np.mean(r.l_before[sel] - uniform_sim.l[sel])
     b = np.mean(r.m_before[sel] - uniform_sim.m[sel])
@@ -92,7 +92,7 @@ def test_partial_hits_with_jitter_reach_the_floor(paper_geometry, tilted_geometr
         r = calibrate(sim.hits, g, CalibrationConfig(tolerance_ns=1e-4))
         assert 3 <= r.passes < 20
         # With P = 0.3 each event fits ~30 hits, so each residual is shared
-        # with the other detectors of its events: the σ_res of CONVENTIONS §4
+        # with the other detectors of its events: the σ_res of docs/conventions.md §4
         # (std(r)/√n) is ~8 % low (1.082 ± 0.005 over 40 runs, test_floor.py),
         # and one run's RMS of 100 detectors scatters by ±7 %. Hence 1.5.
         assert_at_floor(sim, r, rest_factor=1.5)
@@ -133,7 +133,7 @@ def test_first_harmonic_after_the_cp_step_follows_eq10(premodulated_sim, paper_g
     # Eq. 10-11 with the sample's own ⟨sinθ⟩, ⟨1/sinθ⟩ (true zenith).
     s = np.sin(sim.theta)
     k = 1 - 0.5 * s.mean() * (1 / s).mean()
-    assert k == pytest.approx(0.262, abs=0.01)  # CONVENTIONS §2 for cos⁶θ
+    assert k == pytest.approx(0.262, abs=0.01)  # docs/conventions.md §2 for cos⁶θ
     # Measured and predicted g1' share the events: their difference is the
     # fluctuation of the CP shift, ~ std(l)/√N · ⟨1/sinθ⟩ ≈ 0.0016 here;
     # tolerance 4 √(2/N) = 0.008 also covers the higher orders of Eq. 5.

@@ -56,7 +56,7 @@ def test_calibrate_then_reconstruct(run_dir, tmp_path, capsys):
     d = (found - found.mean()) - (truth - truth.mean())
     s = json.loads(summary.read_text())
     floor = s["statistical_floor_ns"]["total"]
-    # RMS²/floor² ~ χ²₂/2 (CONVENTIONS §4): < 3.7 except with probability 1e-6.
+    # RMS²/floor² ~ χ²₂/2 (docs/conventions.md §4): < 3.7 except with probability 1e-6.
     assert np.sqrt(np.mean(d ** 2)) < 3.7 * floor
     assert s["premodulation"]["mode"] == "auto" and s["config"]["tolerance_ns"] == 1e-4
     assert s["inputs"]["n_events"] == 40000 and s["converged"]

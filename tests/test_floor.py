@@ -57,7 +57,7 @@ OFFSETS = np.random.default_rng(20070528).normal(0.0, 3.0, 100)  # same in every
 
 # ----------------------------------------------------------- closed forms
 def test_paper_scenario_numbers(paper_geometry):
-    """docs/method.md §6 (CONVENTIONS §4): 10 × 10 units on 40 × 40 m², cos⁶θ,
+    """docs/method.md §6 (docs/conventions.md §4): 10 × 10 units on 40 × 40 m², cos⁶θ,
     10⁶ showers, 1 ns jitter, every unit hit → 0.0181 ns, and 0.0284 ns with
     the pre-modulation step. ``eascal demo`` (seed 1) measures 0.0181 and
     0.0285 (the sample k and std(q) of one run)."""

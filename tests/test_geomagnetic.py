@@ -95,7 +95,7 @@ def test_igrf_matches_lanzhou_observatory_means():
 
 
 def test_field_points_down_in_the_north_and_up_in_the_south():
-    # Frame of CONVENTIONS §1: z is Up, so a field dipping into the ground has
+    # Frame of docs/conventions.md §1: z is Up, so a field dipping into the ground has
     # B_up < 0 and inclination > 0 (northern hemisphere), and the reverse in
     # the south; the horizontal field points North at both (D small).
     north = gm.field_enu(30.10, 90.52, 0.0, DATE)
@@ -225,7 +225,7 @@ def test_integrated_harmonics_match_cos6_closed_form(ybj_model):
 
 def test_predicted_harmonics_match_a_sampled_set(ybj_model, ybj_sample):
     # Pulls of the unbinned A_n, B_n (not g_n, which is biased near 0) against
-    # the quadrature; σ from the sample (CONVENTIONS §2).
+    # the quadrature; σ from the sample (docs/conventions.md §2).
     pred = gm.predicted_harmonics(ybj_model, LAW, (1, 2, 3))
     for est, a, b in zip(azimuthal_harmonics(ybj_sample.phi, (1, 2, 3)), pred.A, pred.B):
         assert abs(pull(est.A, a, est.sigma_A)) < 4.0

@@ -59,7 +59,7 @@ def draw_eq8(n, amplitudes, phases, rng):
 
 
 def shifted_azimuth(theta, phi, theta0, phi0):
-    """φ' after the CP shift l' = l + sinθ0 cosφ0, m' = m + sinθ0 sinφ0 (CONVENTIONS §1)."""
+    """φ' after the CP shift l' = l + sinθ0 cosφ0, m' = m + sinθ0 sinφ0 (docs/conventions.md §1)."""
     l = np.sin(theta) * np.cos(phi) + math.sin(theta0) * math.cos(phi0)
     m = np.sin(theta) * np.sin(phi) + math.sin(theta0) * math.sin(phi0)
     return np.mod(np.arctan2(m, l), TWO_PI)
@@ -79,7 +79,7 @@ def test_estimators_recover_a_known_eq8_distribution():
     estimates = azimuthal_harmonics(phi, orders=(1, 2, 3))
     assert [e.order for e in estimates] == [1, 2, 3]
     for est, g, ph in zip(estimates, amplitudes, phases):
-        # E[A_n] = g_n cos φ_n, E[B_n] = −g_n sin φ_n (CONVENTIONS §2).
+        # E[A_n] = g_n cos φ_n, E[B_n] = −g_n sin φ_n (docs/conventions.md §2).
         assert abs(est.A - g * math.cos(ph)) < 4 * est.sigma_A
         assert abs(est.B + g * math.sin(ph)) < 4 * est.sigma_B
         assert abs(est.amplitude - g) < 4 * est.sigma_amplitude
@@ -108,7 +108,7 @@ def test_pulls_over_repeated_small_samples_have_unit_spread():
 
 
 def test_isotropic_errors_are_sqrt_two_over_n():
-    # For uniform φ, var(2 cos nφ) = 2 (CONVENTIONS §2). The sample standard
+    # For uniform φ, var(2 cos nφ) = 2 (docs/conventions.md §2). The sample standard
     # deviation of 2 cos nφ over 10^5 events is good to ~0.2 %; allow 1 %.
     n = 100_000
     phi = np.random.default_rng(3).random(n) * TWO_PI
@@ -240,7 +240,7 @@ def test_cp_pdf_at_fixed_zenith_is_normalised(theta, theta0):
 @pytest.mark.parametrize("theta, theta0", [(0.15, 0.1), (0.05, 0.1)])
 def test_cp_pdf_at_fixed_zenith_matches_toy_monte_carlo(theta, theta0):
     # r = 0.67 and r = 2.0. The CP shift applied to 2·10^5 uniform azimuths
-    # (CONVENTIONS §1), binned in 90 bins; Pearson χ² against the bin
+    # (docs/conventions.md §1), binned in 90 bins; Pearson χ² against the bin
     # integrals of the density, p > 1e-3.
     phi0 = 1.2
     rng = np.random.default_rng(6)
@@ -323,7 +323,7 @@ def test_cp_pdf_broadcasts_and_validates():
 
 
 def test_eq7_is_eq8_with_phase_minus_phi0():
-    # CONVENTIONS §2: in Eq. 8 notation g1 = sinθ0 ⟨1/sinθ⟩ and φ1 = −φ0.
+    # docs/conventions.md §2: in Eq. 8 notation g1 = sinθ0 ⟨1/sinθ⟩ and φ1 = −φ0.
     theta0, phi0, inv = 0.02, 0.4, 35 * math.pi / 32
     phi = np.linspace(0, TWO_PI, 50)
     np.testing.assert_allclose(

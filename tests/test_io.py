@@ -197,7 +197,7 @@ def test_geometry_without_z_extra_columns_any_order(tmp_path):
     np.testing.assert_array_equal(g.detector_id, [7, 9])
     np.testing.assert_array_equal(g.x, [1.0, 300.0])
     np.testing.assert_array_equal(g.y, [2.5, -1.0])
-    np.testing.assert_array_equal(g.z, [0.0, 0.0])  # absent z → 0 (CONVENTIONS §5)
+    np.testing.assert_array_equal(g.z, [0.0, 0.0])  # absent z → 0 (docs/conventions.md §5)
 
 
 GEOMETRY_ERRORS = [
@@ -520,7 +520,7 @@ def test_write_hits_rejects_index_outside_geometry(tmp_path, geometry):
 def test_events_round_trip(tmp_path):
     columns = {
         "event_id": np.array([3, 1, 2], dtype=np.int64),
-        # 1.7e18 ns + 1: a float64 would lose the last ns (CONVENTIONS §1).
+        # 1.7e18 ns + 1: a float64 would lose the last ns (docs/conventions.md §1).
         "timestamp_ns": np.array([1_700_000_000_000_000_001, 2, -5], dtype=np.int64),
         "theta_true": np.array([0.1, 0.2, np.pi / 3]),
     }

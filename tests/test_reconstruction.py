@@ -26,7 +26,7 @@ def test_noiseless_showers_reconstruct_to_the_truth(request, geometry_name):
 def test_azimuth_convention_on_a_shower_from_the_north_east():
     # A shower from zenith 30°, azimuth 45° (North-East, counter-clockwise from
     # East): the front reaches the North-East corner first. Times written by
-    # hand from CONVENTIONS §1 for three detectors.
+    # hand from docs/conventions.md §1 for three detectors.
     g = ArrayGeometry([1, 2, 3], [0.0, 10.0, 0.0], [0.0, 0.0, 10.0])
     s = np.sin(np.radians(30.0)) / np.sqrt(2.0)   # l = m = sin30° cos45°
     t = np.array([0.0, -10.0 * s, -10.0 * s]) / C_M_PER_NS

@@ -10,7 +10,7 @@ from eascal.physics.zenith import ZenithLaw
 
 
 def test_noiseless_times_follow_the_plane_front(tilted_geometry):
-    # CONVENTIONS §1: t_j = t0 − (l x_j + m y_j + n z_j)/c + Δ_j, exactly.
+    # docs/conventions.md §1: t_j = t0 − (l x_j + m y_j + n z_j)/c + Δ_j, exactly.
     g = tilted_geometry
     sim = simulate(g, SimulationConfig(n_events=50, jitter_ns=0.0, seed=4))
     h = sim.hits
@@ -116,7 +116,7 @@ def test_timestamps_are_int64_and_increasing(paper_geometry):
 
 def test_toy_cp_first_harmonic_follows_eq7():
     # Sec. 2.1: θ0 = 0.02, φ0 = 0.4; Eq. 7: g1 = sinθ0 ⟨1/sinθ⟩ with
-    # ⟨1/sinθ⟩ = 35π/32 for cos⁶θ (CONVENTIONS §2), peak at φ0 (φ_1 = −φ0).
+    # ⟨1/sinθ⟩ = 35π/32 for cos⁶θ (docs/conventions.md §2), peak at φ0 (φ_1 = −φ0).
     toy = toy_characteristic_plane(1_000_000, 0.02, 0.4, seed=12)
     h1 = azimuthal_harmonics(toy.phi_reconstructed)[0]
     expected = np.sin(0.02) * 35 * np.pi / 32

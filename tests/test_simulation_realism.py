@@ -71,7 +71,7 @@ def nkg_mean_particles(r, size, cos_theta, realism):
 
 
 def plane_times(sim, event, detector):
-    """t0 − (u·r_j)/c + Δ_j: the plane front of CONVENTIONS §1."""
+    """t0 − (u·r_j)/c + Δ_j: the plane front of docs/conventions.md §1."""
     g = sim.geometry
     return (sim.t0_ns[event] - (sim.l[event] * g.x[detector] + sim.m[event] * g.y[detector]
                                 + sim.n[event] * g.z[detector]) / C_M_PER_NS

@@ -24,7 +24,7 @@ def _moment_by_quadrature(p, theta_max, k):
 
 # ------------------------------------------------------------ closed forms
 def test_paper_law_moments_match_conventions_closed_forms():
-    # CONVENTIONS §2 for pdf ∝ cos⁶θ sinθ on [0, π/2], from the Wallis integrals
+    # docs/conventions.md §2 for pdf ∝ cos⁶θ sinθ on [0, π/2], from the Wallis integrals
     # ∫cos⁶θ dθ = 5π/32, ∫cos⁶θ sin²θ dθ = 5π/256 and ∫u⁶(1 − u²) du = 2/63,
     # each times the normalisation 7.
     law = ZenithLaw()
@@ -37,7 +37,7 @@ def test_paper_law_moments_match_conventions_closed_forms():
 
 def test_paper_law_mode_is_arctan_inverse_sqrt_p():
     # d/dθ(cos⁶θ sinθ) = 0 at tan²θ = 1/6; the paper (Sec. 2.1) says "~22°",
-    # CONVENTIONS §2 says 22.2°.
+    # docs/conventions.md §2 says 22.2°.
     law = ZenithLaw()
     assert law.mode == pytest.approx(math.atan(1.0 / math.sqrt(6.0)), rel=1e-14)
     assert math.degrees(law.mode) == pytest.approx(22.208, abs=5e-4)
@@ -56,7 +56,7 @@ def test_mode_is_theta_max_when_the_density_rises_to_it():
 
 
 def test_premodulation_k_of_paper_law():
-    # k = 1 − ½ (35π/256)(35π/32) = 1 − 1225π²/16384 = 0.262 (CONVENTIONS §2).
+    # k = 1 − ½ (35π/256)(35π/32) = 1 − 1225π²/16384 = 0.262 (docs/conventions.md §2).
     law = ZenithLaw()
     assert law.premodulation_k == pytest.approx(1.0 - 1225.0 * math.pi**2 / 16384.0, rel=1e-12)
     assert round(law.premodulation_k, 3) == 0.262

@@ -7,7 +7,7 @@ from East towards North. A plane front reaches detector j at
 
     t_j = t0 − (l x_j + m y_j + n z_j) / c + Δ_j
 
-(CONVENTIONS §1; the paper's Eq. 1 with the sign of l, m turned so that they
+(docs/conventions.md §1; the paper's Eq. 1 with the sign of l, m turned so that they
 describe the arrival, not the propagation, direction).
 """
 

@@ -7,7 +7,7 @@ optional charge. Events carry their id and, optionally, an absolute int64
 timestamp in ns.
 
 Build :class:`Hits` from file rows with :meth:`Hits.from_rows`, which checks
-the structure the data contract asks for (CONVENTIONS §5).
+the structure the data contract asks for (docs/conventions.md §5).
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ def _event_sums(values, starts, n_events, nonempty):
 
 def fit_events(event_offsets, detector_index, time_ns, x, y, z, offsets=None, weight=None,
                used=None, *, max_iterations=200):
-    """Least-squares plane fit of every event (CONVENTIONS §1).
+    """Least-squares plane fit of every event (docs/conventions.md §1).
 
     Returns a dict of per-event ``status``, ``l``, ``m``, ``n``, ``t0``,
     ``chi2``, ``n_used`` and per-hit ``residuals`` (NaN where not used).

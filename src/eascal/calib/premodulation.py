@@ -60,7 +60,7 @@ def premodulation_step(moments: DirectionMoments) -> PremodulationUpdate:
     mismatch D = ⟨sinθ⟩⟨cosφ⟩ − ⟨l⟩ is k (L_true − L), with
     k = 1 − ½⟨sinθ⟩⟨1/sinθ⟩ (Eq. 10-11). The update is ΔL = D/k, likewise for
     M; from L = M = 0 the first one is the paper's g1 = g1'/k with Eq. 9
-    (CONVENTIONS §3). Repeating it removes the higher-order remainder; its
+    (docs/conventions.md §3). Repeating it removes the higher-order remainder; its
     fixed point, D = 0, does not depend on k. With the zenith shape
     'sincos' the condition is D = ⟨cosφ⟩⟨sinθ h⟩/⟨h⟩ − ⟨l⟩ = 0 instead and
     k = 1 − ½⟨1/sinθ⟩⟨sinθ h⟩/⟨h⟩ (:mod:`eascal.reco.moments`).
@@ -109,7 +109,7 @@ def premodulation_update(l, m, shape: str = "flat") -> PremodulationUpdate:
 
 
 def mean_cosines_covariance(l, m, response=None, shape: str = "flat") -> np.ndarray:
-    """Covariance of the error of the CP (a, b) (CONVENTIONS §4).
+    """Covariance of the error of the CP (a, b) (docs/conventions.md §4).
 
     Without the pre-modulation step (``response`` None) the error of
     a = ⟨l'⟩ − L is that of the sample mean of l: cov(l, m)/N. With it, the
@@ -118,7 +118,7 @@ def mean_cosines_covariance(l, m, response=None, shape: str = "flat") -> np.ndar
     from the influence q_i = l_i − ⟨cosφ⟩ sinθ_i − ⟨sinθ⟩ cosφ_i, with
     ``response`` = (k_l, k_m). This accounts for the correlation between the
     mean of l and the first harmonic, which a propagation of σ(g1') alone
-    (CONVENTIONS §4) ignores.
+    (docs/conventions.md §4) ignores.
 
     For the paper's sky, σ(⟨l⟩) = std(l)/√N with std(l) = √(⟨sin²θ⟩/2) = 1/3
     (⟨sin²θ⟩ = 2/9); the fixed point of the pre-modulation step costs 1.6×:

@@ -35,7 +35,7 @@ class CalibrationResult:
         measured times to calibrate them.
     sigma_ns, sigma_cp_ns, sigma_residual_ns : ndarray
         Total statistical error and its CP (with pre-modulation) and residual
-        terms (CONVENTIONS §4).
+        terms (docs/conventions.md §4).
     n_hits : ndarray
         Hits of each detector in the fitted events of the last pass.
     residual_rms_ns : ndarray
@@ -118,7 +118,7 @@ class CalibrationResult:
 
     @property
     def floor_ns(self) -> float:
-        """Statistical floor: RMS over calibrated detectors of σ (CONVENTIONS §4)."""
+        """Statistical floor: RMS over calibrated detectors of σ (docs/conventions.md §4)."""
         return float(np.sqrt(np.mean(self.sigma_ns[self.ok] ** 2)))
 
     def floor_terms_ns(self) -> dict:
@@ -128,7 +128,7 @@ class CalibrationResult:
                 "residual": float(np.sqrt(np.mean(self.sigma_residual_ns[ok] ** 2)))}
 
     def summary(self) -> dict:
-        """Machine-readable summary (the summary JSON of CONVENTIONS §5)."""
+        """Machine-readable summary (the summary JSON of docs/conventions.md §5)."""
         return {
             "characteristic_plane": self.characteristic_plane,
             "premodulation": self.premodulation,

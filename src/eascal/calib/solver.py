@@ -1,6 +1,6 @@
 """Global least-squares solution of the offsets (``CalibrationConfig(solver=...)``).
 
-The residual step of the paper (CONVENTIONS §3) moves each offset by the mean
+The residual step of the paper (docs/conventions.md §3) moves each offset by the mean
 residual of its detector: a Jacobi iteration on the normal equations of all
 events at once. Eliminating each event's (t0, l, m) leaves, for the offsets,
 
@@ -22,7 +22,7 @@ would be exactly null for a fit with a free fourth parameter n.
 eascal fixes the unobservable or nearly unobservable directions the paper's
 way: the solution is sought in the complement of span{1, x, y} (positions
 about the centroid of the calibrated detectors), the plane is then set by
-the CP condition ⟨l'⟩ = L, ⟨m'⟩ = M (CONVENTIONS §3, with the pre-modulation
+the CP condition ⟨l'⟩ = L, ⟨m'⟩ = M (docs/conventions.md §3, with the pre-modulation
 (L, M)) and the mean by the gauge. z is left to the data; should its part
 outside span{1, x, y} be undetermined (Rayleigh quotient below ``NULL_RTOL``
 of A's median diagonal), it joins the gauge directions.

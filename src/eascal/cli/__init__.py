@@ -12,7 +12,7 @@ their declarations in :mod:`eascal.options`), :mod:`~eascal.cli.inputs`
 options), :mod:`~eascal.cli.sources` (the passes over data larger than
 memory) and :mod:`~eascal.cli.exit_codes`.
 
-Exit codes (CONVENTIONS §5): 0 success; 2 bad input or usage, with one line
+Exit codes (docs/conventions.md §5): 0 success; 2 bad input or usage, with one line
 on stderr that names the file, column or row, and no output left behind; 1
 anything else. This module holds the parser, the dispatch and the one place
 that turns every failure into its exit code and one line.

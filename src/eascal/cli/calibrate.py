@@ -35,7 +35,7 @@ def add_parser(subparsers):
 
     p = subparsers.add_parser("calibrate", help=HELP,
                               description="Calibrate the detector time offsets with the residual "
-                              "and Characteristic Plane steps (CONVENTIONS §3).")
+                              "and Characteristic Plane steps (docs/conventions.md §3).")
     p.add_argument("hits", type=Path, metavar="HITS",
                    help="hits: a Parquet file or directory, a .root file or a .csv file")
     p.add_argument("--geometry", required=True, type=Path, metavar="G.csv")

@@ -1,4 +1,4 @@
-"""Files of the data contract (CONVENTIONS §5): read them, check them, write them.
+"""Files of the data contract (docs/conventions.md §5): read them, check them, write them.
 
 When to use what
 ----------------

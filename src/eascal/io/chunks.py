@@ -451,7 +451,7 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
               layout: RootLayout | None = None) -> Hits:
     """Read shower hits from a Parquet, ROOT or CSV file, or a directory of Parquet files.
 
-    Columns (CONVENTIONS §5): ``event_id`` (any integer type), ``detector_id``
+    Columns (docs/conventions.md §5): ``event_id`` (any integer type), ``detector_id``
     (any integer type, ids of ``geometry``), ``time_ns`` (float64 only) and
     optionally ``charge`` (any float or integer type); others are ignored.
     The rows of one event must be contiguous. A directory is read as the

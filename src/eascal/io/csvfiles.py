@@ -297,7 +297,7 @@ def write_offsets(path, detector_id, offset_ns, sigma_ns, n_hits, status) -> Non
     """Write the calibration result, one CSV row per detector.
 
     Columns are exactly ``detector_id,offset_ns,sigma_ns,n_hits,status``
-    (CONVENTIONS §5). Where ``status`` is not ``"ok"`` the offset and sigma
+    (docs/conventions.md §5). Where ``status`` is not ``"ok"`` the offset and sigma
     are left empty; a non-finite sigma is left empty too. Numbers are written
     with ``repr`` (full float64 precision).
 

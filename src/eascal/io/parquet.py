@@ -177,7 +177,7 @@ def read_events(path) -> dict[str, np.ndarray]:
     ----------
     path : str or os.PathLike
         Parquet file with ``event_id`` (any integer type, unique) and
-        optionally ``timestamp_ns`` (int64 ns, CONVENTIONS §1) and any other
+        optionally ``timestamp_ns`` (int64 ns, docs/conventions.md §1) and any other
         columns (truth directions, energies, …).
 
     Returns
@@ -256,7 +256,7 @@ def write_events(path, columns: dict[str, np.ndarray]) -> None:
     >>> write_events("events.parquet", {"event_id": [1, 2], "timestamp_ns": [1.5, 2.5]})
     Traceback (most recent call last):
     ...
-    ValueError: timestamp_ns must be int64 ns (CONVENTIONS §1), not float64
+    ValueError: timestamp_ns must be int64 ns (docs/conventions.md §1), not float64
     """
     arrays = {name: np.asarray(values) for name, values in columns.items()}
     if "event_id" not in arrays:
@@ -265,7 +265,7 @@ def write_events(path, columns: dict[str, np.ndarray]) -> None:
         raise ValueError(f"event_id must be integers, not {arrays['event_id'].dtype}")
     arrays["event_id"] = arrays["event_id"].astype(np.int64, copy=False)
     if "timestamp_ns" in arrays and arrays["timestamp_ns"].dtype != np.int64:
-        raise ValueError(f"timestamp_ns must be int64 ns (CONVENTIONS §1), "
+        raise ValueError(f"timestamp_ns must be int64 ns (docs/conventions.md §1), "
                          f"not {arrays['timestamp_ns'].dtype}")
     n = arrays["event_id"].shape
     for name, values in arrays.items():

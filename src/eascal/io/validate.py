@@ -1,4 +1,4 @@
-"""The checks of the data contract (CONVENTIONS §5) that every format shares.
+"""The checks of the data contract (docs/conventions.md §5) that every format shares.
 
 A hits reader (:mod:`eascal.io.formats`) turns its file into
 :class:`RawBatch` es (nulls checked, ids as int64), after checking the column

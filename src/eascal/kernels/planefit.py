@@ -1,6 +1,6 @@
 """Plane-front least-squares fit of one shower, and the per-pass kernels.
 
-Model (CONVENTIONS §1), for the used hits j of an event, in metres with
+Model (docs/conventions.md §1), for the used hits j of an event, in metres with
 τ_j = c (t_j − Δ̂_j − t_r) and positions taken from the first used hit r:
 
     τ_j + n z_j = T − l x_j − m y_j,   n = √(1 − l² − m²),   t0 = t_r + (T + u·r_r)/c

@@ -108,7 +108,7 @@ def count_hits(seed, n_events, hit_probability, counts):
 def fill_hits(seed, event_offsets, zenith_index, cos_theta_max, harm_order, harm_amp,
               harm_phase, harm_bound, t0_span, eff_table, eff_dtheta, eff_dphi, x, y, z,
               offsets, hit_probability, all_hit, jitter, detector_index, time_ns, l, m, n, t0):
-    """Times of the hits of every event on a plane front (CONVENTIONS §1):
+    """Times of the hits of every event on a plane front (docs/conventions.md §1):
 
         t_j = t0 − (l x_j + m y_j + n z_j)/c + Δ_j + σ_t·N(0, 1)
 

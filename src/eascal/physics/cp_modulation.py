@@ -78,7 +78,7 @@ def cp_azimuth_pdf(phi_rec, theta, theta0, phi0):
 
     The true azimuth is uniform and the CP (θ0, φ0) shifts the direction
     cosines, l' = l + sinθ0 cosφ0, m' = m + sinθ0 sinφ0, φ' = atan2(m', l')
-    (CONVENTIONS §1, Eq. 4). With ψ = φ' − φ0 and r = sinθ0 / sinθ:
+    (docs/conventions.md §1, Eq. 4). With ψ = φ' − φ0 and r = sinθ0 / sinθ:
 
     - r < 1 (Eq. 5): f(φ') = 1/2π [1 + r cosψ / √(1 − r² sin²ψ)];
     - r > 1 (the shifted circle leaves out the origin): two true azimuths

@@ -8,7 +8,7 @@ zenith law, time resolution and hit probability, with or without the
 pre-modulation step; and to see which term limits it, the sky (CP term) or
 the timing (residual term). It predicts, without simulating anything, the
 floor that :func:`eascal.calib.calibrate` will report
-(``CalibrationResult.floor_ns``, CONVENTIONS §4): the RMS over detectors of
+(``CalibrationResult.floor_ns``, docs/conventions.md §4): the RMS over detectors of
 the per-detector statistical errors in the mean gauge. Once there are data,
 the floor that ``calibrate`` reports from them is the number to quote; this
 module is the plan. ``eascal plan`` (:mod:`eascal.cli.plan`) is its command
@@ -19,7 +19,7 @@ line and prints it as a table.
 - :func:`plan_summary`: both, with the detectors a calibration's ``min_hits``
   would drop.
 
-The formulas (CONVENTIONS §4, docs/method.md §6)
+The formulas (docs/conventions.md §4, docs/method.md §6)
 ------------------------------------------------
 Positions x̃_j, ỹ_j are relative to the centroid of the calibrated detectors
 (the mean gauge of ``calibrate``); c = 0.299792458 m/ns; N_fit is the number

@@ -16,7 +16,7 @@ The field, from the IGRF (the optional ``ppigrf`` package,
 ``pip install 'eascal[geomagnetic]'``):
 
 - :func:`field_enu`: (B_east, B_north, B_up) in nT at a latitude, longitude,
-  altitude and date, in the frame of CONVENTIONS §1.
+  altitude and date, in the frame of docs/conventions.md §1.
 - :func:`inclination_deg`, :func:`declination_deg`, :func:`total_intensity`,
   :func:`field_azimuth`: the usual elements of a field vector.
 - :data:`YANGBAJING` (ARGO-YBJ), :data:`HAIZISHAN` (LHAASO): site presets.
@@ -228,7 +228,7 @@ def field_enu(latitude_deg, longitude_deg, altitude_m, date):
     Returns
     -------
     (B_east, B_north, B_up) : tuple of float or ndarray
-        nT, along x = East, y = North, z = Up of CONVENTIONS §1: the local
+        nT, along x = East, y = North, z = Up of docs/conventions.md §1: the local
         tangent plane of the ellipsoid (geodetic vertical). The inputs
         broadcast; scalars give floats. In the northern hemisphere the field
         points down, B_up < 0 (inclination > 0).
@@ -304,7 +304,7 @@ def declination_deg(b_east, b_north, b_up=None):
 
 
 def field_azimuth(b_east, b_north):
-    """Azimuth φ_B (rad) of the horizontal field in the frame of CONVENTIONS §1
+    """Azimuth φ_B (rad) of the horizontal field in the frame of docs/conventions.md §1
     (from East, counter-clockwise), in [0, 2π): φ_B = π/2 − D, the magnetic
     North. φ_B + π is the magnetic South."""
     return wrap_azimuth(np.arctan2(np.asarray(b_north, dtype=float), np.asarray(b_east, dtype=float)))
@@ -326,7 +326,7 @@ class GeomagneticEfficiency:
     ε(θ, φ) = 1 − η (B⊥/B)^p,   B⊥ = |B × û|,
 
     with û = (sinθ cosφ, sinθ sinφ, cosθ) the arrival direction
-    (CONVENTIONS §1). B⊥/B = sinχ, χ the angle between the axis and the field
+    (docs/conventions.md §1). B⊥/B = sinχ, χ the angle between the axis and the field
     (the same for û and −û). The charged secondaries are separated in the
     field, the lateral distribution gets wider and flatter and the trigger
     efficiency falls with B⊥ (Sec. 3.3; Ivanov et al. 1999); η is the loss for
@@ -469,7 +469,7 @@ class GeomagneticEfficiency:
         Parameters
         ----------
         theta, phi : float or array_like
-            Arrival zenith and azimuth (rad, CONVENTIONS §1); broadcast.
+            Arrival zenith and azimuth (rad, docs/conventions.md §1); broadcast.
 
         Returns
         -------
@@ -754,7 +754,7 @@ class PredictedHarmonics:
     ----------
     orders : tuple of int
     amplitudes, phases : tuple of float
-        g_n ≥ 0 and φ_n in (−π, π] (CONVENTIONS §2).
+        g_n ≥ 0 and φ_n in (−π, π] (docs/conventions.md §2).
     A, B : tuple of float
         Expectations of the unbinned estimators A_n = 2⟨cos nφ⟩ and
         B_n = 2⟨sin nφ⟩ (:func:`eascal.physics.harmonics.azimuthal_harmonics`).
@@ -799,7 +799,7 @@ def predicted_harmonics(model, zenith_law, orders=(1, 2, 3), *,
     f(φ) ∝ ∫ p(θ) ε(θ, φ) dθ, and
 
         A_n = 2 ∫∫ p ε cos nφ / ∫∫ p ε,   B_n = 2 ∫∫ p ε sin nφ / ∫∫ p ε,
-        g_n = √(A_n² + B_n²),   φ_n = atan2(−B_n, A_n)   (CONVENTIONS §2).
+        g_n = √(A_n² + B_n²),   φ_n = atan2(−B_n, A_n)   (docs/conventions.md §2).
 
     φ by the trapezoid rule on 512 points (exact for the p = 2 model), θ by
     adaptive Gauss–Kronrod (scipy ``quad_vec``).
@@ -952,7 +952,7 @@ def predicted_premodulation_bias(model, zenith_law) -> PremodulationBias:
 # ------------------------------------------------------------------ sampling
 @dataclass(frozen=True, eq=False)
 class SampledDirections:
-    """Arrival directions of detected showers (rad, CONVENTIONS §1)."""
+    """Arrival directions of detected showers (rad, docs/conventions.md §1)."""
 
     theta: np.ndarray
     phi: np.ndarray

@@ -1,6 +1,6 @@
 """Azimuthal harmonic analysis (Eq. 8).
 
-An azimuth distribution is written as in the paper's Eq. 8 (CONVENTIONS §2)
+An azimuth distribution is written as in the paper's Eq. 8 (docs/conventions.md §2)
 
     f(φ) = 1/2π [1 + Σ_n g_n cos(nφ + φ_n)],
 
@@ -61,7 +61,7 @@ _CHUNK = 1 << 18
 # ---------------------------------------------------------------- estimators
 @dataclass(frozen=True)
 class HarmonicEstimate:
-    """Unbinned estimate of one azimuthal harmonic (CONVENTIONS §2).
+    """Unbinned estimate of one azimuthal harmonic (docs/conventions.md §2).
 
     Attributes
     ----------
@@ -137,7 +137,7 @@ def azimuthal_harmonics(phi, orders=(1, 2, 3)) -> list[HarmonicEstimate]:
 
     Estimates g_n, φ_n of Eq. 8 by A_n = (2/N) Σ cos nφ_i and
     B_n = (2/N) Σ sin nφ_i, g_n = √(A_n² + B_n²), φ_n = atan2(−B_n, A_n)
-    (CONVENTIONS §2). Applied to reconstructed azimuths under a CP it measures
+    (docs/conventions.md §2). Applied to reconstructed azimuths under a CP it measures
     Eq. 7: g_1 = sinθ0 ⟨1/sinθ⟩, φ_1 = −φ0.
 
     Parameters

@@ -65,7 +65,7 @@ class ZenithLaw:
 
     Notes
     -----
-    For p = 6 and θmax = π/2 (CONVENTIONS §2): mode arctan(1/√6) = 22.21°,
+    For p = 6 and θmax = π/2 (docs/conventions.md §2): mode arctan(1/√6) = 22.21°,
     ⟨sinθ⟩ = 35π/256, ⟨1/sinθ⟩ = 35π/32 = 3.436, ⟨sin²θ⟩ = 2/9. The variance
     of 1/sinθ is infinite for every p (pdf ∝ θ near the zenith), so sample
     means of 1/sinθ converge slowly; prefer :attr:`mean_inv_sin`.

@@ -80,7 +80,7 @@ class PassStatistics:
             return self.sum_wr / self.sum_w
 
     def residual_term_variance(self) -> np.ndarray:
-        """σ²_res,j = var(r_j)/n_eff,j (CONVENTIONS §4), n_eff = (Σw)²/Σw²."""
+        """σ²_res,j = var(r_j)/n_eff,j (docs/conventions.md §4), n_eff = (Σw)²/Σw²."""
         with np.errstate(invalid="ignore", divide="ignore"):
             mean = self.sum_wr / self.sum_w
             var = np.maximum(self.sum_wr2 / self.sum_w - mean * mean, 0.0)

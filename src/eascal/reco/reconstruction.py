@@ -1,7 +1,7 @@
 """Plane-front reconstruction of every shower.
 
 :func:`reconstruct` fits each event with the weighted least-squares plane of
-CONVENTIONS §1 (paper Eq. 1 in this frame) and returns an :class:`EventFits`
+docs/conventions.md §1 (paper Eq. 1 in this frame) and returns an :class:`EventFits`
 with the direction cosines, angles, reference time, χ² and the status of each
 event. Non-flat arrays are handled exactly (see :mod:`eascal.kernels.planefit`
 for how the n = √(1 − l² − m²) iteration is solved). Events that cannot be

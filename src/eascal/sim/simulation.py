@@ -69,7 +69,7 @@ class ShowerRealism:
     normalised so that ∫ρ 2πr dr = N_e. It is hit when k ≥ 1, probability
     1 − exp(−μ_j) (times its ``hit_probability``, read as a detector
     efficiency); its k is the zero-truncated Poisson count and its charge.
-    The time of a shower hit is (CONVENTIONS §1 plus the front)
+    The time of a shower hit is (docs/conventions.md §1 plus the front)
 
         t_j = t0 − (u·r_j)/c + D(r_j) + δ_j + Δ_j + σ_t·N(0, 1),
 
@@ -765,7 +765,7 @@ def toy_characteristic_plane(n_events: int, theta0: float, phi0: float, *,
     """Directions reconstructed with respect to a CP (θ0, φ0), without an array.
 
     The direction cosines are shifted by the CP, l' = l + sinθ0 cosφ0 and
-    m' = m + sinθ0 sinφ0 (Eq. 4 in the frame of CONVENTIONS §1, where the
+    m' = m + sinθ0 sinφ0 (Eq. 4 in the frame of docs/conventions.md §1, where the
     paper, whose l, m give the propagation direction, subtracts).
 
     References

@@ -122,7 +122,7 @@ def run_demo(n_events: int = 1_000_000, seed: int = 1, out=print) -> list[tuple]
             f"{_harmonic(r.harmonics_after[0]):>26} {r.passes:>6} {elapsed:5.1f}s")
     out("")
     out("RMS(true−found) is over detectors, both offset sets with zero mean; floor = RMS of the "
-        "per-detector σ (CONVENTIONS §4). When the CP term dominates, RMS/floor is distributed as "
+        "per-detector σ (docs/conventions.md §4). When the CP term dominates, RMS/floor is distributed as "
         "√(χ²₂/2): it exceeds 1.27 (the paper's 0.023 vs 0.018 ns) in 20% of samples, 2 in 2%.")
     out("With pre-modulation, g1 after calibration is the true g1 = 0.05 (the azimuth is "
         "physically modulated); with 'none' the CP step wrongly removes ⟨l⟩, ⟨m⟩ (Eq. 9) and "
