@@ -104,6 +104,7 @@ def _declared_types():
 
 #: Text that each value type refuses.
 BAD_TEXT = {"positive_int": "0", "positive_float": "-1", "non_negative_float": "-0.5",
+            "at_least_one": "0.9",
             "harmonic": "1:0.05", "premodulation": "0.1", "zenith_range": "60",
             "front_thickness": "1:x", "health_sigma": "0", "field_branch": "energy=e"}
 

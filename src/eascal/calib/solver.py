@@ -180,7 +180,9 @@ def cg_step(source, geometry, offsets, used, weights, selection, b, precondition
     given, is called after each product with the :class:`Step` so far.
 
     Half the detectors hit per shower, no jitter: the step finds the true
-    offsets, up to the gauge and the plane, within the tolerance (1 ps):
+    offsets, up to the gauge and the plane, within the tolerance. On 5 × 5
+    detectors the deflation polynomials span every pattern outside the gauge,
+    so the coarse solve alone is exact: one pass, no CG iteration.
 
     >>> from eascal import SimulationConfig, simulate
     >>> from eascal.reco.selection import EventSelection
@@ -192,7 +194,7 @@ def cg_step(source, geometry, offsets, used, weights, selection, b, precondition
     >>> step = cg_step(source, grid, *args, first.sum_wr, first.sum_w, 1e-3, 50)
     >>> error, q = step.delta - sim.true_offsets_ns, gauge_basis(grid, args[1])
     >>> float(np.abs(error - q @ (q.T @ error)).max()) < 1e-3, step.passes, step.iterations
-    (True, 4, 3)
+    (True, 1, 0)
     """
     nd = geometry.n_detectors
     idx = np.flatnonzero(used)
