@@ -122,7 +122,7 @@ class HarmonicEstimate:
         return out
 
 
-def _check_orders(orders) -> tuple[int, ...]:
+def check_orders(orders) -> tuple[int, ...]:
     """Harmonic orders as a tuple of distinct positive ints."""
     try:
         values = tuple(int(n) for n in np.atleast_1d(orders))
@@ -177,7 +177,7 @@ def azimuthal_harmonics(phi, orders=(1, 2, 3)) -> list[HarmonicEstimate]:
     only one pair of transcendental functions is evaluated per event.
     """
     phi = _check_azimuths(phi)
-    orders = _check_orders(orders)
+    orders = check_orders(orders)
     sums = np.zeros((max(orders) + 1, 5))
     for start in range(0, phi.size, _CHUNK):
         x = phi[start:start + _CHUNK]
@@ -193,7 +193,7 @@ def harmonics_of_directions(l, m, orders=(1, 2, 3)) -> list[HarmonicEstimate]:
     """
     l = np.asarray(l, dtype=float)
     m = np.asarray(m, dtype=float)
-    orders = _check_orders(orders)
+    orders = check_orders(orders)
     sums = np.zeros((max(orders) + 1, 5))
     n_events = 0
     for start in range(0, l.size, _CHUNK):
@@ -296,7 +296,7 @@ def _harmonic_terms(amplitudes, phases, orders):
         raise InputError("harmonics need one phase per amplitude")
     if not (np.all(np.isfinite(g)) and np.all(np.isfinite(ph))):
         raise InputError("harmonic amplitudes and phases must be finite")
-    n = np.arange(1, g.size + 1) if orders is None else np.asarray(_check_orders(orders))
+    n = np.arange(1, g.size + 1) if orders is None else np.asarray(check_orders(orders))
     if n.size != g.size:
         raise InputError("harmonics need one order per amplitude")
     return g, ph, n
@@ -738,7 +738,7 @@ def fit_harmonics_binned(phi, orders=(1,), bins=72) -> HarmonicFit:
     from scipy.stats import chi2 as chi2_dist
 
     phi = wrap_azimuth(_check_azimuths(phi))
-    orders = _check_orders(orders)
+    orders = check_orders(orders)
     n_par = 2 * len(orders)
     if int(bins) != bins or bins < n_par + 2:
         raise InputError(f"a fit of {n_par} parameters needs at least {n_par + 2} bins")
