@@ -38,7 +38,9 @@ from eascal.reco.passes import calibration_pass
 from eascal.io import write_hits, write_json
 from eascal.kernels import simulate as simulate_kernels
 from eascal.sim.scenarios import paper_config, paper_geometry
-from eascal.sim.simulation import _efficiency_arrays, _harmonic_arrays, simulate
+from eascal.kernels.records import SimulatedDetectors
+from eascal.sim.directions import direction_law
+from eascal.sim.simulation import simulate
 
 import bandwidth
 import numpy_baseline
@@ -172,12 +174,10 @@ def fill_hits_arguments(geometry, config, sim, outputs) -> tuple:
     """Arguments of the ``fill_hits`` kernel, built as ``simulate()`` builds
     them, with the offsets of ``sim`` and the given output arrays."""
     probability = np.full(geometry.n_detectors, config.hit_probability)
-    order, amp, phase, bound = _harmonic_arrays(config.harmonics)
-    return (config.seed, sim.hits.event_offsets, float(config.zenith_index),
-            float(np.cos(np.radians(config.theta_max_deg))), order, amp, phase, bound,
-            float(config.t0_span_ns), *_efficiency_arrays(config), geometry.x, geometry.y,
-            geometry.z, sim.true_offsets_ns,
-            probability, bool(np.all(probability >= 1.0)), float(config.jitter_ns), *outputs)
+    detectors = SimulatedDetectors(geometry.x, geometry.y, geometry.z, sim.true_offsets_ns,
+                                   probability)
+    return (config.seed, sim.hits.event_offsets, direction_law(config), detectors,
+            bool(np.all(probability >= 1.0)), float(config.jitter_ns), *outputs)
 
 
 def bench_simulator(geometry, config, bw, settle_s):

@@ -11,7 +11,7 @@ import pytest
 
 from eascal import ArrayGeometry, InputError
 from eascal.calib.calibration import CalibrationConfig, calibrate
-from eascal.kernels import planefit
+from eascal.kernels import ldf, status
 from eascal.reco.reconstruction import EventSelection, reconstruct
 from eascal.sim.simulation import ShowerRealism, SimulationConfig, simulate
 
@@ -49,8 +49,8 @@ def test_selection_validation_and_defaults():
                 dict(front_slope_ns_per_m=ALPHA, fit_front_slope="yes")):
         with pytest.raises(InputError):
             EventSelection(**bad)
-    assert EventSelection(front_slope_ns_per_m=ALPHA).kernel_array().size == \
-        planefit.SELECTION_SIZE
+    assert EventSelection(front_slope_ns_per_m=ALPHA).kernel_array().ldf_table.size == \
+        ldf.LDF_TABLE_SIZE
 
 
 def test_ldf_table_matches_the_nkg_shape():
@@ -61,13 +61,13 @@ def test_ldf_table_matches_the_nkg_shape():
     from eascal.kernels.simulate import nkg_mean_particles
 
     sel = EventSelection(front_slope_ns_per_m=ALPHA, core="ldf").kernel_array()
-    table = sel[planefit.SEL_LDF_TABLE:]
-    r_min = sel[planefit.SEL_LDF_R_MIN]
+    table = sel.ldf_table
+    r_min = sel.ldf_r_min
     for r in np.geomspace(r_min * 1.001, 2e4, 997):
-        f, _ = planefit._nkg_shape(r, table, r_min)
+        f, _ = ldf.nkg_shape(r, table, r_min)
         want = nkg_mean_particles(r, 1.0, 1.2, 1.0 / 120.0)
         assert abs(f / want - 1.0) < 1e-3, r
-    assert planefit._nkg_shape(0.5 * r_min, table, r_min) == (table[0], 0.0)
+    assert ldf.nkg_shape(0.5 * r_min, table, r_min) == (table[0], 0.0)
 
 
 def test_ldf_core_is_closer_to_the_truth_than_the_centroid(thin_cone, grid):
@@ -149,8 +149,8 @@ def test_fitted_slope_statuses_and_exactness(grid):
     cores = (sim.core_x, sim.core_y)
     f4 = reconstruct(four, grid, selection=sel, cores=cores, residuals=True)
     plane = reconstruct(four, grid).status
-    assert (plane == planefit.OK).sum() > 250
-    assert (f4.status[plane == planefit.OK] == planefit.TOO_FEW_HITS).all()
+    assert (plane == status.OK).sum() > 250
+    assert (f4.status[plane == status.OK] == status.TOO_FEW_HITS).all()
     assert np.isnan(f4.residuals_ns).all()
 
 

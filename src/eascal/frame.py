@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 #: Speed of light in vacuum, metres per nanosecond.
-C_M_PER_NS = 0.299792458
+from eascal.kernels.constants import C_M_PER_NS  # noqa: F401 (its one home)
 
 TWO_PI = 2.0 * np.pi
 

@@ -12,8 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from eascal.frame import C_M_PER_NS
-
-OK, TOO_FEW_HITS, COLLINEAR, UNPHYSICAL = 0, 1, 2, 3
+from eascal.kernels.status import COLLINEAR, OK, TOO_FEW_HITS, UNPHYSICAL
 
 
 def _event_sums(values, starts, n_events, nonempty):

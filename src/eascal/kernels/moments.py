@@ -10,7 +10,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-N_STATUS = 7
+from .status import N_STATUS, OK
+
 N_BINS = 72
 N_ORDERS = 3
 # Offsets of the fields in a row.
@@ -52,7 +53,7 @@ def direction_sums(status, l, m, sincos, shift, out):
         for e in range(e_lo, e_hi):
             st = status[e]
             row[STATUS + st] += 1.0
-            if st != 0:
+            if st != OK:
                 continue
             le = l[e]
             me = m[e]

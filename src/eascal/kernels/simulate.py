@@ -7,6 +7,10 @@ The second half holds the kernels of the optional shower realism (core,
 NKG lateral density, curved and thick front, noise, trigger):
 :func:`count_realistic_hits` and :func:`fill_realistic_hits`, the two passes
 that make the hit arrays exact-size; their streams are listed there.
+
+The kernels take the records of eascal.kernels.records: the law of the
+directions (DirectionLaw), the detectors (SimulatedDetectors) and, for the
+realism, the showers (ShowerModel) and the detectors' quadtree (Quadtree).
 """
 
 import math
@@ -14,17 +18,19 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .constants import C_M_PER_NS
+from .records import FRONT_CONE, FRONT_PARABOLA
 from .rng import next_uniform, stream_key, uniform_at
 
-_C = 0.299792458  # m/ns, as eascal.frame.C_M_PER_NS (kernels import nothing of the package)
 _TWO_PI = 2.0 * np.pi
 
 
 @njit(cache=True, inline="always")
 def lookup_efficiency(table, dtheta, dphi, theta, phi):
-    """Bilinear lookup of ε(θ, φ) in ``table[i, j] = ε(i Δθ, j Δφ)`` (the uniform
-    grids of eascal.geomagnetic.efficiency_grid, both ends included; the
-    formula of eascal.geomagnetic.efficiency_table), θ in [0, θmax], φ in [0, 2π)."""
+    """Bilinear lookup of ε(θ, φ) in the table of a DirectionLaw,
+    ``table[i, j] = ε(i Δθ, j Δφ)`` (the uniform grids of
+    eascal.physics.efficiency.efficiency_grid, both ends included; the
+    formula of efficiency_table), θ in [0, θmax], φ in [0, 2π)."""
     x = theta / dtheta
     i = min(np.int64(x), table.shape[0] - 2)
     t = min(x - i, 1.0)
@@ -35,20 +41,29 @@ def lookup_efficiency(table, dtheta, dphi, theta, phi):
             + (1.0 - t) * w * table[i, j + 1] + t * w * table[i + 1, j + 1])
 
 
-@njit(cache=True, nogil=True)
-def sample_direction(seed, event, zenith_index, cos_theta_max, harm_order, harm_amp,
-                     harm_phase, harm_bound, t0_span, eff_table, eff_dtheta, eff_dphi):
-    """Arrival direction (l, m, n) and reference time t0 of one event.
+@njit(cache=True, nogil=True, inline="always")
+def sample_direction(seed, event, law):
+    """Arrival direction (l, m, n) and reference time t0 of one event, drawn
+    from ``law`` (a DirectionLaw).
 
     Zenith: pdf ∝ cos^p θ sinθ on [0, θmax], by the exact inverse cdf in cosθ.
     Azimuth: uniform, or 1/2π[1 + Σ g_k cos(n_k φ + φ_k)] (paper Eq. 8) by
     rejection under the bound 1 + Σ|g_k|.
-    Detection efficiency (when ``eff_table`` has at least 2 × 2 entries; an
+    Detection efficiency (when its table has at least 2 × 2 entries; an
     empty table: none): the drawn (θ, φ) is kept with probability ε(θ, φ)
     (:func:`lookup_efficiency`, bound 1), else both θ and φ are drawn again,
     so the directions have density ∝ p(θ) f(φ) ε(θ, φ). All from the event's
     stream 0; without a table the draws are those of no efficiency at all.
     """
+    return _sample_direction(seed, event, law.zenith_index, law.cos_theta_max, law.t0_span,
+                             law.harmonic_order, law.harmonic_amplitude, law.harmonic_phase,
+                             law.harmonic_bound, law.efficiency_table, law.efficiency_dtheta,
+                             law.efficiency_dphi)
+
+
+@njit(cache=True, nogil=True)
+def _sample_direction(seed, event, zenith_index, cos_theta_max, t0_span, harm_order, harm_amp,
+                      harm_phase, harm_bound, eff_table, eff_dtheta, eff_dphi):
     s = stream_key(seed, event, 0)
     use_eff = eff_table.shape[0] >= 2 and eff_table.shape[1] >= 2
     q = zenith_index + 1.0
@@ -71,8 +86,7 @@ def sample_direction(seed, event, zenith_index, cos_theta_max, harm_order, harm_
                 phi = _TWO_PI * u
         if not use_eff:
             break
-        eps = lookup_efficiency(eff_table, eff_dtheta, eff_dphi,
-                                math.atan2(sin_t, cos_t), phi)
+        eps = lookup_efficiency(eff_table, eff_dtheta, eff_dphi, math.atan2(sin_t, cos_t), phi)
         u, s = next_uniform(s)
         if u < eps:
             break
@@ -81,13 +95,10 @@ def sample_direction(seed, event, zenith_index, cos_theta_max, harm_order, harm_
 
 
 @njit(parallel=True, cache=True)
-def sample_directions(seed, n_events, zenith_index, cos_theta_max, harm_order, harm_amp,
-                      harm_phase, harm_bound, eff_table, eff_dtheta, eff_dphi, l, m, n, t0):
-    """Fill l, m, n, t0 for events 0 … n_events − 1."""
+def sample_directions(seed, n_events, law, l, m, n, t0):
+    """Fill l, m, n, t0 for events 0 … n_events − 1 (:func:`sample_direction`)."""
     for e in prange(n_events):
-        l[e], m[e], n[e], t0[e] = sample_direction(
-            seed, e, zenith_index, cos_theta_max, harm_order, harm_amp, harm_phase,
-            harm_bound, 0.0, eff_table, eff_dtheta, eff_dphi)
+        l[e], m[e], n[e], t0[e] = sample_direction(seed, e, law)
 
 
 @njit(parallel=True, cache=True)
@@ -105,22 +116,24 @@ def count_hits(seed, n_events, hit_probability, counts):
 
 
 @njit(parallel=True, cache=True)
-def fill_hits(seed, event_offsets, zenith_index, cos_theta_max, harm_order, harm_amp,
-              harm_phase, harm_bound, t0_span, eff_table, eff_dtheta, eff_dphi, x, y, z,
-              offsets, hit_probability, all_hit, jitter, detector_index, time_ns, l, m, n, t0):
+def fill_hits(seed, event_offsets, law, detectors, all_hit, jitter, detector_index, time_ns,
+              l, m, n, t0):
     """Times of the hits of every event on a plane front (CONVENTIONS §1):
 
         t_j = t0 − (l x_j + m y_j + n z_j)/c + Δ_j + σ_t·N(0, 1)
 
-    The hits of event e go to rows event_offsets[e]:event_offsets[e + 1],
+    Directions from ``law`` (a DirectionLaw); ``detectors`` (SimulatedDetectors)
+    hit with their ``hit_probability`` (every one when ``all_hit``); σ_t =
+    ``jitter``. The hits of event e go to rows event_offsets[e]:event_offsets[e + 1],
     ordered by detector index.
     """
+    # Only reads of the records in the parallel loop (see eascal.kernels.records).
+    x, y, z, offsets = detectors.x, detectors.y, detectors.z, detectors.offsets
+    hit_probability = detectors.hit_probability
     n_det = x.size
-    inv_c = 1.0 / _C
+    inv_c = 1.0 / C_M_PER_NS
     for e in prange(event_offsets.size - 1):
-        le, me, ne, te = sample_direction(seed, e, zenith_index, cos_theta_max, harm_order,
-                                          harm_amp, harm_phase, harm_bound, t0_span,
-                                          eff_table, eff_dtheta, eff_dphi)
+        le, me, ne, te = sample_direction(seed, e, law)
         l[e] = le
         m[e] = me
         n[e] = ne
@@ -162,7 +175,8 @@ def add_jitter(key, sigma, time_ns, start, stop):
 
 # ---------------------------------------------------------------------------
 # Shower realism (eascal.simulation.ShowerRealism): core, NKG lateral density,
-# curved and thick front, noise hits, trigger.
+# curved and thick front, noise hits, trigger. The showers' parameters are a
+# ShowerModel (eascal.kernels.records, filled by eascal.sim.simulation).
 #
 # Streams per *attempt* a (a shower proposed before the trigger; see .rng):
 # 0 direction and t0 (sample_direction), 1 which detectors the shower hits,
@@ -170,38 +184,13 @@ def add_jitter(key, sigma, time_ns, start, stop):
 # delays, 6 which detectors have noise, 7 noise times. The count and the fill
 # pass replay the same streams, so they agree hit for hit.
 #
-# Layout of the float64 array ``shower`` (filled by eascal.simulation):
-SH_CORE_X_LO = 0      # core rectangle, m
-SH_CORE_X_HI = 1
-SH_CORE_Y_LO = 2
-SH_CORE_Y_HI = 3
-SH_CORE_Z = 4         # height of the plane where the axis meets the ground, m
-SH_SIZE_MIN = 5       # N_min
-SH_SIZE_INDEX = 6     # γ of dN/dN_e ∝ N_e^−γ
-SH_SIZE_TAIL = 7      # (N_max/N_min)^(1−γ); 0 without an upper limit
-SH_DENSITY = 8        # A · C(s) / r_M², 1/m² per particle of N_e (area included)
-SH_AGE = 9            # s
-SH_INV_RM = 10        # 1 / r_M, 1/m
-SH_FRONT = 11         # 0 plane, 1 cone, 2 parabola
-SH_FRONT_COEF = 12    # α (ns/m) or β (ns/m²)
-SH_TAU0 = 13          # τ0, ns
-SH_INV_RTAU = 14      # 1 / r_τ, 1/m
-SH_TAU_INDEX = 15     # b of τ(r) = τ0 (1 + r/r_τ)^b
-SH_NOISE_RATE = 16    # noise rate per detector, 1/ns
-SH_NOISE_WINDOW = 17  # window width W, ns
-SH_CENTRE_X = 18      # point whose plane-front time centres the noise window, m
-SH_CENTRE_Y = 19
-SH_CENTRE_Z = 20
-SH_JITTER = 21        # σ_t, ns
-SH_SIZE = 22
-
-# The detectors are held in a quadtree (kernels below: ``tree``): square leaf
-# cells of side h over their bounding box, on a 2^L × 2^L grid from the
-# corner (x0, y0); the detectors sorted by the Morton (Z-order) code of their
-# leaf, code = interleaved bits of (cx, cy), x in the even bits. The node
-# (level λ, ix, iy) then holds the leaves [code·4^λ, (code + 1)·4^λ), i.e. the
-# detectors at positions leaf_start[code·4^λ]:leaf_start[(code + 1)·4^λ].
-# ``tree_f`` = (x0, y0, h, zspan), zspan = max |z_j − z_core|.
+# The detectors are held in a quadtree (a Quadtree record, kernels below:
+# ``tree``): square leaf cells of side h over their bounding box, on a
+# 2^L × 2^L grid from the corner (x0, y0); the detectors sorted by the Morton
+# (Z-order) code of their leaf, code = interleaved bits of (cx, cy), x in the
+# even bits. The node (level λ, ix, iy) then holds the leaves
+# [code·4^λ, (code + 1)·4^λ), i.e. the detectors at positions
+# leaf_start[code·4^λ]:leaf_start[(code + 1)·4^λ]. zspan = max |z_j − z_core|.
 
 _R_FLOOR = 0.1  # m: the NKG density diverges at r → 0 (s < 2); evaluated at max(r, 0.1 m)
 _SPLIT = 4.0  # a node whose bound gives more candidates than this is split in four
@@ -301,25 +290,23 @@ def zero_truncated_poisson(mu, s):
 
 
 @njit(cache=True, nogil=True)
-def realistic_event_setup(seed, attempt, zenith_index, cos_theta_max, harm_order, harm_amp,
-                          harm_phase, harm_bound, t0_span, eff_table, eff_dtheta, eff_dphi,
-                          shower):
-    """(l, m, n, t0, core_x, core_y, size) of one attempt.
+def realistic_event_setup(seed, attempt, law, shower):
+    """(l, m, n, t0, core_x, core_y, size) of one attempt: the direction
+    from ``law`` (:func:`sample_direction`), the core and the size from
+    ``shower`` (a ShowerModel).
 
     Core uniform in the rectangle; size N_e from dN/dN_e ∝ N_e^−γ on
     [N_min, N_max] by the exact inverse cdf (stream 3).
     """
-    le, me, ne, te = sample_direction(seed, attempt, zenith_index, cos_theta_max, harm_order,
-                                      harm_amp, harm_phase, harm_bound, t0_span,
-                                      eff_table, eff_dtheta, eff_dphi)
+    le, me, ne, te = sample_direction(seed, attempt, law)
     s = stream_key(seed, attempt, 3)
     u, s = next_uniform(s)
-    xc = shower[SH_CORE_X_LO] + u * (shower[SH_CORE_X_HI] - shower[SH_CORE_X_LO])
+    xc = shower.core_x_lo + u * (shower.core_x_hi - shower.core_x_lo)
     u, s = next_uniform(s)
-    yc = shower[SH_CORE_Y_LO] + u * (shower[SH_CORE_Y_HI] - shower[SH_CORE_Y_LO])
+    yc = shower.core_y_lo + u * (shower.core_y_hi - shower.core_y_lo)
     u, s = next_uniform(s)
-    size = shower[SH_SIZE_MIN] * (1.0 - u * (1.0 - shower[SH_SIZE_TAIL])) ** (
-        -1.0 / (shower[SH_SIZE_INDEX] - 1.0))
+    size = shower.size_min * (1.0 - u * (1.0 - shower.size_tail)) ** (
+        -1.0 / (shower.size_index - 1.0))
     return le, me, ne, te, xc, yc, size
 
 
@@ -330,10 +317,12 @@ def _axis_distance(dx, dy, dz, l, m, n):
 
 
 @njit(cache=True, nogil=True)
-def shower_hits(key, xc, yc, zc, l, m, n, size, shower, bound_table, px, py, pz, peff,
-                leaf_start, tree_f, levels, stack, out_pos, out_r, out_mu):
-    """Detectors hit by the shower's particles: detector j is hit with
-    probability ε_j (1 − exp(−μ_j)), μ_j = ρ_NKG(r_j) A cosθ, independently.
+def shower_hits(key, core, axis, size, shower, bound_table, tree, stack, out_pos, out_r,
+                out_mu):
+    """Detectors hit by the particles of the shower of ``core`` = (xc, yc, zc),
+    ``axis`` = (l, m, n) and size N_e = ``size`` (``shower``: the ShowerModel;
+    ``tree``: the Quadtree; ``stack``: its walk's scratch): detector j is hit
+    with probability ε_j (1 − exp(−μ_j)), μ_j = ρ_NKG(r_j) A cosθ, independently.
 
     Exact thinning at a cost per hit rather than per detector. A node of the
     quadtree whose detectors all lie at ground distance ≥ d from the core
@@ -352,16 +341,20 @@ def shower_hits(key, xc, yc, zc, l, m, n, size, shower, bound_table, px, py, pz,
     Fills out_pos (positions in tree order), out_r (axis distance) and out_mu
     (μ) for the hits; returns their number. Stream ``key`` (1).
     """
+    xc, yc, zc = core
+    l, m, n = axis
+    px, py, pz, peff, leaf_start = tree.x, tree.y, tree.z, tree.efficiency, tree.leaf_start
+    levels = tree.levels
     n_det = px.size
-    x0 = tree_f[0]
-    y0 = tree_f[1]
-    h = tree_f[2]
-    zspan = tree_f[3]
+    x0 = tree.x0
+    y0 = tree.y0
+    h = tree.side
+    zspan = tree.zspan
     cos_t = n
     sin_t = np.sqrt(max(0.0, 1.0 - n * n))
-    scale = size * cos_t * shower[SH_DENSITY]
-    age = shower[SH_AGE]
-    inv_rm = shower[SH_INV_RM]
+    scale = size * cos_t * shower.density
+    age = shower.age
+    inv_rm = shower.inv_moliere_radius
     limit = np.int64(n_det + 1)
     s = key
     count = 0
@@ -436,54 +429,59 @@ def noise_detectors(key, p_noise, n_det, out):
 
 
 @njit(parallel=True, cache=True)
-def count_realistic_hits(seed, attempt0, zenith_index, cos_theta_max, harm_order, harm_amp,
-                         harm_phase, harm_bound, t0_span, eff_table, eff_dtheta, eff_dphi,
-                         shower, px, py, pz, peff, tree_det, leaf_start, tree_f, levels,
-                         min_hits, shower_counts, total_counts):
-    """Count pass over attempts attempt0 … attempt0 + len(shower_counts) − 1:
+def count_realistic_hits(seed, attempt0, law, shower, tree, min_hits, shower_counts,
+                         total_counts):
+    """Count pass over attempts attempt0 … attempt0 + len(shower_counts) − 1
+    (directions from ``law``, showers from ``shower``, detectors in ``tree``):
     the shower hits of each, and, for those with at least ``min_hits``, the
     hits once the noise-only detectors are added."""
-    bound_table = nkg_bound_table(shower[SH_AGE], shower[SH_INV_RM])
-    n_det = px.size
+    bound_table = nkg_bound_table(shower.age, shower.inv_moliere_radius)
     n_att = shower_counts.size
     chunk = 256  # fixed: the scratch is per chunk, the results per attempt
-    p_noise = -np.expm1(-shower[SH_NOISE_RATE] * shower[SH_NOISE_WINDOW])
     for ci in prange((n_att + chunk - 1) // chunk):
-        pos = np.empty(n_det, dtype=np.int64)
-        rr = np.empty(n_det)
-        mu = np.empty(n_det)
-        noise = np.empty(n_det, dtype=np.int64)
-        mark = np.full(n_det, -1, dtype=np.int64)
-        stack = np.empty((4 * levels + 4, 4), dtype=np.int64)
-        for i in range(ci * chunk, min((ci + 1) * chunk, n_att)):
-            a = attempt0 + i
-            le, me, ne, te, xc, yc, size = realistic_event_setup(
-                seed, a, zenith_index, cos_theta_max, harm_order, harm_amp, harm_phase,
-                harm_bound, t0_span, eff_table, eff_dtheta, eff_dphi, shower)
-            ns = shower_hits(stream_key(seed, a, 1), xc, yc, shower[SH_CORE_Z], le, me, ne,
-                             size, shower, bound_table, px, py, pz, peff, leaf_start,
-                             tree_f, levels, stack, pos, rr, mu)
-            shower_counts[i] = ns
-            total = ns
-            if ns >= min_hits and p_noise > 0.0:
-                for k in range(ns):
-                    mark[tree_det[pos[k]]] = a
-                nn = noise_detectors(stream_key(seed, a, 6), p_noise, n_det, noise)
-                for k in range(nn):
-                    if mark[noise[k]] != a:
-                        total += 1
-            total_counts[i] = total
+        _count_chunk(seed, attempt0, law, shower, tree, bound_table, min_hits, ci * chunk,
+                     min((ci + 1) * chunk, n_att), shower_counts, total_counts)
+
+
+@njit(cache=True, nogil=True)
+def _count_chunk(seed, attempt0, law, shower, tree, bound_table, min_hits, lo, hi,
+                 shower_counts, total_counts):
+    """Attempts attempt0 + lo … attempt0 + hi − 1 of :func:`count_realistic_hits`."""
+    tree_det, levels = tree.detector, tree.levels
+    n_det = tree_det.size
+    p_noise = -np.expm1(-shower.noise_rate * shower.noise_window)
+    pos = np.empty(n_det, dtype=np.int64)
+    rr = np.empty(n_det)
+    mu = np.empty(n_det)
+    noise = np.empty(n_det, dtype=np.int64)
+    mark = np.full(n_det, -1, dtype=np.int64)
+    stack = np.empty((4 * levels + 4, 4), dtype=np.int64)
+    for i in range(lo, hi):
+        a = attempt0 + i
+        le, me, ne, _t0, xc, yc, size = realistic_event_setup(seed, a, law, shower)
+        ns = shower_hits(stream_key(seed, a, 1), (xc, yc, shower.core_z), (le, me, ne),
+                         size, shower, bound_table, tree, stack, pos, rr, mu)
+        shower_counts[i] = ns
+        total = ns
+        if ns >= min_hits and p_noise > 0.0:
+            for k in range(ns):
+                mark[tree_det[pos[k]]] = a
+            nn = noise_detectors(stream_key(seed, a, 6), p_noise, n_det, noise)
+            for k in range(nn):
+                if mark[noise[k]] != a:
+                    total += 1
+        total_counts[i] = total
 
 
 @njit(parallel=True, cache=True)
-def fill_realistic_hits(seed, attempts, event_offsets, zenith_index, cos_theta_max, harm_order,
-                        harm_amp, harm_phase, harm_bound, t0_span, eff_table, eff_dtheta,
-                        eff_dphi, shower, px, py, pz, peff, tree_det, leaf_start, tree_f,
-                        levels, x, y, z, offsets,
-                        detector_index, time_ns, charge, particles, is_noise,
-                        l, m, n, t0, core_x, core_y, size):
+def fill_realistic_hits(seed, attempts, event_offsets, law, shower, tree, detectors, out,
+                        truth):
     """Fill pass: the hits of event e (attempt ``attempts[e]``) go to rows
-    event_offsets[e]:event_offsets[e + 1], ordered by detector index.
+    event_offsets[e]:event_offsets[e + 1] of ``out`` (a ShowerHits), ordered
+    by detector index, its shower to row e of ``truth`` (a ShowerTruth).
+    Directions from ``law``, showers from ``shower``, the detectors'
+    positions and true offsets from ``detectors`` (SimulatedDetectors),
+    their efficiencies from ``tree``.
 
     Shower hit of detector j at axis distance r with k particles:
 
@@ -498,103 +496,114 @@ def fill_realistic_hits(seed, attempts, event_offsets, zenith_index, cos_theta_m
     charge = k (shower particles), 1 for a noise-only hit; particles = k
     (0 for a noise-only hit); is_noise: the time is a noise pulse's.
     """
-    bound_table = nkg_bound_table(shower[SH_AGE], shower[SH_INV_RM])
-    n_det = px.size
+    bound_table = nkg_bound_table(shower.age, shower.inv_moliere_radius)
     ne_all = attempts.size
-    inv_c = 1.0 / _C
     chunk = 64
-    rate = shower[SH_NOISE_RATE]
-    window = shower[SH_NOISE_WINDOW]
-    p_noise = -np.expm1(-rate * window)
-    front = shower[SH_FRONT]
-    coef = shower[SH_FRONT_COEF]
-    tau0 = shower[SH_TAU0]
-    inv_rtau = shower[SH_INV_RTAU]
-    tau_b = shower[SH_TAU_INDEX]
-    jitter = shower[SH_JITTER]
     for ci in prange((ne_all + chunk - 1) // chunk):
-        pos = np.empty(n_det, dtype=np.int64)
-        rr = np.empty(n_det)
-        mu = np.empty(n_det)
-        noise = np.empty(n_det, dtype=np.int64)
-        mark = np.full(n_det, -1, dtype=np.int64)
-        stack = np.empty((4 * levels + 4, 4), dtype=np.int64)
-        where = np.empty(n_det, dtype=np.int64)
-        ev_det = np.empty(n_det, dtype=np.int64)
-        ev_time = np.empty(n_det)
-        ev_k = np.empty(n_det, dtype=np.int64)
-        ev_noise = np.empty(n_det, dtype=np.bool_)
-        key_sort = np.empty(n_det, dtype=np.int64)
-        for e in range(ci * chunk, min((ci + 1) * chunk, ne_all)):
-            a = attempts[e]
-            le, me, nz, te, xc, yc, ne_size = realistic_event_setup(
-                seed, a, zenith_index, cos_theta_max, harm_order, harm_amp, harm_phase,
-                harm_bound, t0_span, eff_table, eff_dtheta, eff_dphi, shower)
-            l[e] = le
-            m[e] = me
-            n[e] = nz
-            t0[e] = te
-            core_x[e] = xc
-            core_y[e] = yc
-            size[e] = ne_size
-            ns = shower_hits(stream_key(seed, a, 1), xc, yc, shower[SH_CORE_Z], le, me, nz,
-                             ne_size, shower, bound_table, px, py, pz, peff, leaf_start,
-                             tree_f, levels, stack, pos, rr, mu)
-            s_k = stream_key(seed, a, 4)
-            s_d = stream_key(seed, a, 5)
-            for i in range(ns):
-                j = tree_det[pos[i]]
-                r = rr[i]
-                k, s_k = zero_truncated_poisson(mu[i], s_k)
-                t = te - (le * x[j] + me * y[j] + nz * z[j]) * inv_c + offsets[j]
-                if front == 1.0:
-                    t += coef * r
-                elif front == 2.0:
-                    t += coef * r * r
-                if tau0 > 0.0:
-                    growth = 1.0 + r * inv_rtau
-                    tau = tau0 * (growth if tau_b == 1.0 else growth ** tau_b)
-                    u, s_d = next_uniform(s_d)
-                    t -= tau / k * np.log(u)
-                ev_det[i] = j
-                ev_time[i] = t
-                ev_k[i] = k
-                ev_noise[i] = False
-                mark[j] = a
-                where[j] = i
-            if jitter > 0.0:
-                add_jitter(stream_key(seed, a, 2), jitter, ev_time, 0, ns)
-            total = ns
-            if p_noise > 0.0:
-                nn = noise_detectors(stream_key(seed, a, 6), p_noise, n_det, noise)
-                s_t = stream_key(seed, a, 7)
-                t_open = te - (le * shower[SH_CENTRE_X] + me * shower[SH_CENTRE_Y]
-                               + nz * shower[SH_CENTRE_Z]) * inv_c - 0.5 * window
-                for i in range(nn):
-                    j = noise[i]
-                    u, s_t = next_uniform(s_t)
-                    # first pulse of a Poisson process of rate ν, given one in [0, W)
-                    t = t_open - np.log1p(-u * p_noise) / rate + offsets[j]
-                    if mark[j] == a:
-                        w = where[j]
-                        if t < ev_time[w]:
-                            ev_time[w] = t
-                            ev_noise[w] = True
-                    else:
-                        ev_det[total] = j
-                        ev_time[total] = t
-                        ev_k[total] = 0
-                        ev_noise[total] = True
-                        total += 1
-            # order by detector index: sort (detector << 32 | row) in place
-            for i in range(total):
-                key_sort[i] = (ev_det[i] << 32) | i
-            key_sort[:total].sort()
-            h0 = event_offsets[e]
-            for i in range(total):
-                o = key_sort[i] & 0xFFFFFFFF
-                detector_index[h0 + i] = ev_det[o]
-                time_ns[h0 + i] = ev_time[o]
-                particles[h0 + i] = ev_k[o]
-                charge[h0 + i] = ev_k[o] if ev_k[o] > 0 else 1.0
-                is_noise[h0 + i] = ev_noise[o]
+        _fill_chunk(seed, attempts, event_offsets, law, shower, tree, detectors, out, truth,
+                    bound_table, ci * chunk, min((ci + 1) * chunk, ne_all))
+
+
+@njit(cache=True, nogil=True)
+def _fill_chunk(seed, attempts, event_offsets, law, shower, tree, detectors, out, truth,
+                bound_table, lo, hi):
+    """Events lo … hi − 1 of :func:`fill_realistic_hits`."""
+    x, y, z, offsets = detectors.x, detectors.y, detectors.z, detectors.offsets
+    detector_index, time_ns, charge = out.detector_index, out.time_ns, out.charge
+    particles, is_noise = out.particles, out.is_noise
+    l, m, n, t0 = truth.l, truth.m, truth.n, truth.t0
+    core_x, core_y, size = truth.core_x, truth.core_y, truth.size
+    tree_det, levels = tree.detector, tree.levels
+    n_det = tree_det.size
+    inv_c = 1.0 / C_M_PER_NS
+    rate = shower.noise_rate
+    window = shower.noise_window
+    p_noise = -np.expm1(-rate * window)
+    front = shower.front
+    coef = shower.front_coef
+    tau0 = shower.tau0
+    inv_rtau = shower.inv_tau_radius
+    tau_b = shower.tau_index
+    jitter = shower.jitter
+    pos = np.empty(n_det, dtype=np.int64)
+    rr = np.empty(n_det)
+    mu = np.empty(n_det)
+    noise = np.empty(n_det, dtype=np.int64)
+    mark = np.full(n_det, -1, dtype=np.int64)
+    stack = np.empty((4 * levels + 4, 4), dtype=np.int64)
+    where = np.empty(n_det, dtype=np.int64)
+    ev_det = np.empty(n_det, dtype=np.int64)
+    ev_time = np.empty(n_det)
+    ev_k = np.empty(n_det, dtype=np.int64)
+    ev_noise = np.empty(n_det, dtype=np.bool_)
+    key_sort = np.empty(n_det, dtype=np.int64)
+    for e in range(lo, hi):
+        a = attempts[e]
+        le, me, nz, te, xc, yc, ne_size = realistic_event_setup(seed, a, law, shower)
+        l[e] = le
+        m[e] = me
+        n[e] = nz
+        t0[e] = te
+        core_x[e] = xc
+        core_y[e] = yc
+        size[e] = ne_size
+        ns = shower_hits(stream_key(seed, a, 1), (xc, yc, shower.core_z), (le, me, nz),
+                         ne_size, shower, bound_table, tree, stack, pos, rr, mu)
+        s_k = stream_key(seed, a, 4)
+        s_d = stream_key(seed, a, 5)
+        for i in range(ns):
+            j = tree_det[pos[i]]
+            r = rr[i]
+            k, s_k = zero_truncated_poisson(mu[i], s_k)
+            t = te - (le * x[j] + me * y[j] + nz * z[j]) * inv_c + offsets[j]
+            if front == FRONT_CONE:
+                t += coef * r
+            elif front == FRONT_PARABOLA:
+                t += coef * r * r
+            if tau0 > 0.0:
+                growth = 1.0 + r * inv_rtau
+                tau = tau0 * (growth if tau_b == 1.0 else growth ** tau_b)
+                u, s_d = next_uniform(s_d)
+                t -= tau / k * np.log(u)
+            ev_det[i] = j
+            ev_time[i] = t
+            ev_k[i] = k
+            ev_noise[i] = False
+            mark[j] = a
+            where[j] = i
+        if jitter > 0.0:
+            add_jitter(stream_key(seed, a, 2), jitter, ev_time, 0, ns)
+        total = ns
+        if p_noise > 0.0:
+            nn = noise_detectors(stream_key(seed, a, 6), p_noise, n_det, noise)
+            s_t = stream_key(seed, a, 7)
+            t_open = te - (le * shower.centre_x + me * shower.centre_y
+                           + nz * shower.centre_z) * inv_c - 0.5 * window
+            for i in range(nn):
+                j = noise[i]
+                u, s_t = next_uniform(s_t)
+                # first pulse of a Poisson process of rate ν, given one in [0, W)
+                t = t_open - np.log1p(-u * p_noise) / rate + offsets[j]
+                if mark[j] == a:
+                    w = where[j]
+                    if t < ev_time[w]:
+                        ev_time[w] = t
+                        ev_noise[w] = True
+                else:
+                    ev_det[total] = j
+                    ev_time[total] = t
+                    ev_k[total] = 0
+                    ev_noise[total] = True
+                    total += 1
+        # order by detector index: sort (detector << 32 | row) in place
+        for i in range(total):
+            key_sort[i] = (ev_det[i] << 32) | i
+        key_sort[:total].sort()
+        h0 = event_offsets[e]
+        for i in range(total):
+            o = key_sort[i] & 0xFFFFFFFF
+            detector_index[h0 + i] = ev_det[o]
+            time_ns[h0 + i] = ev_time[o]
+            particles[h0 + i] = ev_k[o]
+            charge[h0 + i] = ev_k[o] if ev_k[o] > 0 else 1.0
+            is_noise[h0 + i] = ev_noise[o]

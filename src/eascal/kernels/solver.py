@@ -1,4 +1,4 @@
-"""Kernels of the global least-squares solver (eascal.solver).
+"""Kernels of the global least-squares solver (eascal.calib.solver).
 
 For the hits of one event that the fit uses, with weights W and the design
 of the linearised fit X (rows [1, x_j − (l/n) z_j, y_j − (m/n) z_j]: the
@@ -31,16 +31,22 @@ data size alone: the same bits for any number of threads.
 import numpy as np
 from numba import njit, prange
 
-from .planefit import OK, fit_event_selected, sum_event
-
-_C = 0.299792458
+from .constants import C_M_PER_NS
+from .eventfit import fit_event_selected
+from .passes import sum_event
+from .records import Detectors, EventHits, OperatorSums, PassSums
+from .status import OK
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _event_design(start, stop, detector_index, weight, x, y, z, used, rejected, rejecting, l, m,
-                  n, idx, wts, xs, ys):
-    """Detectors, weights and the two direction columns of the used hits;
-    returns their number and the inverse of G (upper triangle, 6 values)."""
+def _event_design(hits, detectors, start, stop, rejected, rejecting, axis, idx, wts, xs, ys):
+    """Detectors, weights and the two direction columns of the used hits
+    start … stop − 1 at the fitted direction ``axis`` = (l, m, n), into
+    ``idx``, ``wts``, ``xs``, ``ys``; returns their number and the inverse
+    of G (upper triangle, 6 values)."""
+    detector_index, weight = hits.detector_index, hits.weight
+    x, y, z, used = detectors.x, detectors.y, detectors.z, detectors.used
+    l, m, n = axis
     weighted = weight.size > 0
     k = 0
     gl = l / n
@@ -75,12 +81,14 @@ def _event_design(start, stop, detector_index, weight, x, y, z, used, rejected, 
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _apply_event(a, z_end, detector_index, weight, x, y, z, used, rejected, rejecting, le, me,
-                 ne, vectors, prod, dirs, diag, b, idx, wts, xs, ys):
-    """Add one fitted event's share of A v (each v of ``vectors``), of the
-    change of (l, m) and of diag A to row ``b`` of the sums."""
-    k, g0, gxx, gxy, gyy = _event_design(a, z_end, detector_index, weight, x, y, z, used,
-                                         rejected, rejecting, le, me, ne, idx, wts, xs, ys)
+def _apply_event(hits, detectors, start, stop, fit, vectors, products, b, work):
+    """Add the share of the event of hits start … stop − 1, fitted as
+    ``fit`` (an EventFit), of A v (each v of ``vectors``), of the change of
+    (l, m) and of diag A to row ``b`` of ``products`` (OperatorSums)."""
+    rejected, _corr, idx, wts, xs, ys = work
+    prod, dirs, diag = products.prod, products.dirs, products.diag
+    k, g0, gxx, gxy, gyy = _event_design(hits, detectors, start, stop, rejected,
+                                         fit.rejecting, (fit.l, fit.m, fit.n), idx, wts, xs, ys)
     for i in range(k):
         w = wts[i]
         lev = w * (g0 + xs[i] * (gxx * xs[i] + gxy * ys[i])
@@ -102,8 +110,8 @@ def _apply_event(a, z_end, detector_index, weight, x, y, z, used, rejected, reje
             prod[b, q, idx[i]] += wts[i] * r
         # Fitted data t − Δ − v: the x, y coefficients of the fit of −v are
         # −(δl, δm)/c.
-        dirs[b, q, 0] += _C * c1
-        dirs[b, q, 1] += _C * c2
+        dirs[b, q, 0] += C_M_PER_NS * c1
+        dirs[b, q, 1] += C_M_PER_NS * c2
 
 
 @njit(parallel=True, cache=True)
@@ -115,17 +123,17 @@ def apply_operator(event_offsets, detector_index, time_ns, weight, x, y, z, offs
     δl_e(v) is the change of the event's fitted l when the offsets change by
     +v (so a plane v = −(a x + b y)/c gives δl = −a on a flat array).
     """
-    n_events = event_offsets.size - 1
-    n_blocks = prod.shape[0]
+    hits = EventHits(event_offsets, detector_index, time_ns, weight, charge, cores)
+    detectors = Detectors(x, y, z, offsets, used)
+    products = OperatorSums(prod, dirs, diag, n_ok)
     none = np.empty((0, 0))
     none_i = np.empty((0, 0), dtype=np.int64)
+    no_sums = PassSums(none, none, none, none, none_i, none_i)
+    no_fits = (np.empty(0, dtype=np.int8), np.empty(0), np.empty(0))
+    n_blocks = prod.shape[0]
     for b in prange(n_blocks):
-        work = _work(max_hits)
-        for e in range((b * n_events) // n_blocks, ((b + 1) * n_events) // n_blocks):
-            _sweep_event(e, b, event_offsets, detector_index, time_ns, weight, x, y, z, offsets,
-                         used, selection, np.empty(0, dtype=np.int8), np.empty(0), np.empty(0),
-                         none, none, none, none, none_i, none_i, charge, cores, vectors, prod,
-                         dirs, diag, n_ok, False, work)
+        _sweep_block(hits, detectors, selection, max_hits, b, n_blocks, no_fits, no_sums,
+                     vectors, products, False)
 
 
 @njit(parallel=True, cache=True)
@@ -133,17 +141,27 @@ def calibration_pass_products(event_offsets, detector_index, time_ns, weight, x,
                               used, selection, max_hits, status, l, m, sum_w, sum_w2, sum_wr,
                               sum_wr2, count, rejected_count, charge, cores, vectors, prod,
                               dirs, diag, n_ok):
-    """planefit.calibration_pass and :func:`apply_operator` in one sweep: each
+    """passes.calibration_pass and :func:`apply_operator` in one sweep: each
     event is fitted once, its residuals summed and A applied to ``vectors``."""
-    n_events = event_offsets.size - 1
+    hits = EventHits(event_offsets, detector_index, time_ns, weight, charge, cores)
+    detectors = Detectors(x, y, z, offsets, used)
+    sums = PassSums(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count)
+    products = OperatorSums(prod, dirs, diag, n_ok)
     n_blocks = prod.shape[0]
     for b in prange(n_blocks):
-        work = _work(max_hits)
-        for e in range((b * n_events) // n_blocks, ((b + 1) * n_events) // n_blocks):
-            _sweep_event(e, b, event_offsets, detector_index, time_ns, weight, x, y, z, offsets,
-                         used, selection, status, l, m, sum_w, sum_w2, sum_wr, sum_wr2, count,
-                         rejected_count, charge, cores, vectors, prod, dirs, diag, n_ok, True,
-                         work)
+        _sweep_block(hits, detectors, selection, max_hits, b, n_blocks, (status, l, m), sums,
+                     vectors, products, True)
+
+
+@njit(cache=True, nogil=True)
+def _sweep_block(hits, detectors, selection, max_hits, b, n_blocks, fits, sums, vectors,
+                 products, residuals):
+    """Block ``b`` of ``n_blocks`` of both kernels above (:func:`_sweep_event`)."""
+    n_events = hits.event_offsets.size - 1
+    work = _work(max_hits)
+    for e in range((b * n_events) // n_blocks, ((b + 1) * n_events) // n_blocks):
+        _sweep_event(hits, detectors, selection, e, b, fits, sums, vectors, products,
+                     residuals, work)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -155,28 +173,23 @@ def _work(max_hits):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _sweep_event(e, b, event_offsets, detector_index, time_ns, weight, x, y, z, offsets, used,
-                 selection, status, l, m, sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count,
-                 charge, cores, vectors, prod, dirs, diag, n_ok, residuals, work):
-    """Event ``e`` of both kernels above: the fit, (with ``residuals``) the
-    sums of a calibration pass, and the products, into row ``b``."""
-    rejected, corr, idx, wts, xs, ys = work
-    a = event_offsets[e]
-    z_end = event_offsets[e + 1]
-    st, le, me, ne, te, nu, c2, nr, rejecting, correcting = fit_event_selected(
-        a, z_end, detector_index, time_ns, weight, x, y, z, offsets, used, selection,
-        rejected, False, corr, charge, cores, e)
+def _sweep_event(hits, detectors, selection, e, b, fits, sums, vectors, products, residuals,
+                 work):
+    """Event ``e`` of both kernels above: the fit, (with ``residuals``) its
+    (status, l, m) into ``fits`` and the sums of a calibration pass, and the
+    products, into row ``b``."""
+    rejected, corr = work[0], work[1]
+    fit = fit_event_selected(hits, detectors, selection, e, rejected, corr, False)
     if residuals:
-        status[e] = st
-        l[e] = le
-        m[e] = me
-        sum_event(a, z_end, b, st, nr, rejecting, correcting, le, me, ne, te, detector_index,
-                  time_ns, weight, weight.size > 0, x, y, z, offsets, used, rejected, corr, sum_w,
-                  sum_w2, sum_wr, sum_wr2, count, rejected_count)
-    if st == OK:
-        n_ok[b] += 1
-        _apply_event(a, z_end, detector_index, weight, x, y, z, used, rejected, rejecting, le,
-                     me, ne, vectors, prod, dirs, diag, b, idx, wts, xs, ys)
+        status, l, m = fits
+        status[e] = fit.status
+        l[e] = fit.l
+        m[e] = fit.m
+        sum_event(hits, detectors, e, b, fit, rejected, corr, sums)
+    if fit.status == OK:
+        products.n_ok[b] += 1
+        _apply_event(hits, detectors, hits.event_offsets[e], hits.event_offsets[e + 1], fit,
+                     vectors, products, b, work)
 
 
 @njit(parallel=True, cache=True)
@@ -195,84 +208,93 @@ def accumulate_normal_matrix(event_offsets, detector_index, time_ns, weight, x, 
     The event's hits are visited in detector order, so that j ≥ i writes the
     upper triangle and every row is walked forwards.
     """
-    n_events = event_offsets.size - 1
+    hits = EventHits(event_offsets, detector_index, time_ns, weight, charge, cores)
+    detectors = Detectors(x, y, z, offsets, used)
     n_blocks = mat.shape[0]
-    want_cov = variance.size > 0
     for b in prange(n_blocks):
-        rejected = np.empty(max_hits, dtype=np.bool_)
-        corr = np.empty(max_hits)
-        idx = np.empty(max_hits, dtype=np.int64)
-        wts = np.empty(max_hits)
-        xs = np.empty(max_hits)
-        ys = np.empty(max_hits)
-        p_x = np.empty(max_hits)      # G⁻¹-rotated columns: h_ij = w_i w_j (g0 + xs_i p_x_j + ys_i p_y_j)
-        p_y = np.empty(max_hits)
-        sv = np.empty(max_hits)
-        e_lo = (b * n_events) // n_blocks
-        e_hi = ((b + 1) * n_events) // n_blocks
-        for e in range(e_lo, e_hi):
-            a = event_offsets[e]
-            z_end = event_offsets[e + 1]
-            st, le, me, ne, te, nu, c2, nr, rejecting, correcting = fit_event_selected(
-                a, z_end, detector_index, time_ns, weight, x, y, z, offsets, used, selection,
-                rejected, False, corr, charge, cores, e)
-            if st != OK:
-                continue
-            n_ok[b] += 1
-            k, g0, gxx, gxy, gyy = _event_design(a, z_end, detector_index, weight, x, y, z, used,
-                                                 rejected, rejecting, le, me, ne, idx, wts, xs, ys)
-            for i in range(k):
-                p_x[i] = rank[idx[i]]
-            order = np.argsort(p_x[:k])
-            idx[:k] = idx[:k][order]
-            wts[:k] = wts[:k][order]
-            xs[:k] = xs[:k][order]
-            ys[:k] = ys[:k][order]
-            # K = Uᵀ S U, for the U G⁻¹ K G⁻¹ Uᵀ term of B.
-            k00 = k01 = k02 = k11 = k12 = k22 = 0.0
-            for i in range(k):
-                p_x[i] = gxx * xs[i] + gxy * ys[i]
-                p_y[i] = gxy * xs[i] + gyy * ys[i]
-                response[b, 0, idx[i]] += _C * p_x[i] * wts[i]
-                response[b, 1, idx[i]] += _C * p_y[i] * wts[i]
+        _normal_matrix_block(hits, detectors, selection, max_hits, b, n_blocks, variance, rank,
+                             mat, cov, response, n_ok)
+
+
+@njit(cache=True, nogil=True)
+def _normal_matrix_block(hits, detectors, selection, max_hits, b, n_blocks, variance, rank, mat,
+                         cov, response, n_ok):
+    """Block ``b`` of ``n_blocks`` of :func:`accumulate_normal_matrix`."""
+    event_offsets = hits.event_offsets
+    n_events = event_offsets.size - 1
+    want_cov = variance.size > 0
+    rejected = np.empty(max_hits, dtype=np.bool_)
+    corr = np.empty(max_hits)
+    idx = np.empty(max_hits, dtype=np.int64)
+    wts = np.empty(max_hits)
+    xs = np.empty(max_hits)
+    ys = np.empty(max_hits)
+    # G⁻¹-rotated columns: h_ij = w_i w_j (g0 + xs_i p_x_j + ys_i p_y_j).
+    p_x = np.empty(max_hits)
+    p_y = np.empty(max_hits)
+    sv = np.empty(max_hits)
+    e_lo = (b * n_events) // n_blocks
+    e_hi = ((b + 1) * n_events) // n_blocks
+    for e in range(e_lo, e_hi):
+        fit = fit_event_selected(hits, detectors, selection, e, rejected, corr, False)
+        if fit.status != OK:
+            continue
+        n_ok[b] += 1
+        k, g0, gxx, gxy, gyy = _event_design(hits, detectors, event_offsets[e],
+                                             event_offsets[e + 1], rejected, fit.rejecting,
+                                             (fit.l, fit.m, fit.n), idx, wts, xs, ys)
+        for i in range(k):
+            p_x[i] = rank[idx[i]]
+        order = np.argsort(p_x[:k])
+        idx[:k] = idx[:k][order]
+        wts[:k] = wts[:k][order]
+        xs[:k] = xs[:k][order]
+        ys[:k] = ys[:k][order]
+        # K = Uᵀ S U, for the U G⁻¹ K G⁻¹ Uᵀ term of B.
+        k00 = k01 = k02 = k11 = k12 = k22 = 0.0
+        for i in range(k):
+            p_x[i] = gxx * xs[i] + gxy * ys[i]
+            p_y[i] = gxy * xs[i] + gyy * ys[i]
+            response[b, 0, idx[i]] += C_M_PER_NS * p_x[i] * wts[i]
+            response[b, 1, idx[i]] += C_M_PER_NS * p_y[i] * wts[i]
+            if want_cov:
+                s = variance[idx[i]]
+                sv[i] = s
+                w2 = s * wts[i] * wts[i]
+                k00 += w2
+                k01 += w2 * xs[i]
+                k02 += w2 * ys[i]
+                k11 += w2 * xs[i] * xs[i]
+                k12 += w2 * xs[i] * ys[i]
+                k22 += w2 * ys[i] * ys[i]
+        # G⁻¹ K G⁻¹ (symmetric), for B's last term.
+        m00 = g0 * k00 * g0
+        m01 = g0 * (k01 * gxx + k02 * gxy)
+        m02 = g0 * (k01 * gxy + k02 * gyy)
+        q11 = k11 * gxx + k12 * gxy
+        q12 = k11 * gxy + k12 * gyy
+        q21 = k12 * gxx + k22 * gxy
+        q22 = k12 * gxy + k22 * gyy
+        m11 = gxx * q11 + gxy * q21
+        m12 = gxx * q12 + gxy * q22
+        m22 = gxy * q12 + gyy * q22
+        for i in range(k):
+            di = rank[idx[i]]
+            wi = wts[i]
+            row = mat[b, di]
+            row[di] += wi
+            if want_cov:
+                crow = cov[b, di]
+                crow[di] += wi * wi * sv[i]
+                # (G⁻¹ K G⁻¹ X_i) for the V K Vᵀ term.
+                t0 = m00 + m01 * xs[i] + m02 * ys[i]
+                t1 = m01 + m11 * xs[i] + m12 * ys[i]
+                t2 = m02 + m12 * xs[i] + m22 * ys[i]
+            for j in range(i, k):
+                dj = rank[idx[j]]
+                wj = wts[j]
+                h = wi * wj * (g0 + xs[i] * p_x[j] + ys[i] * p_y[j])
+                row[dj] -= h
                 if want_cov:
-                    s = variance[idx[i]]
-                    sv[i] = s
-                    w2 = s * wts[i] * wts[i]
-                    k00 += w2
-                    k01 += w2 * xs[i]
-                    k02 += w2 * ys[i]
-                    k11 += w2 * xs[i] * xs[i]
-                    k12 += w2 * xs[i] * ys[i]
-                    k22 += w2 * ys[i] * ys[i]
-            # G⁻¹ K G⁻¹ (symmetric), for B's last term.
-            m00 = g0 * k00 * g0
-            m01 = g0 * (k01 * gxx + k02 * gxy)
-            m02 = g0 * (k01 * gxy + k02 * gyy)
-            q11 = k11 * gxx + k12 * gxy
-            q12 = k11 * gxy + k12 * gyy
-            q21 = k12 * gxx + k22 * gxy
-            q22 = k12 * gxy + k22 * gyy
-            m11 = gxx * q11 + gxy * q21
-            m12 = gxx * q12 + gxy * q22
-            m22 = gxy * q12 + gyy * q22
-            for i in range(k):
-                di = rank[idx[i]]
-                wi = wts[i]
-                row = mat[b, di]
-                row[di] += wi
-                if want_cov:
-                    crow = cov[b, di]
-                    crow[di] += wi * wi * sv[i]
-                    # (G⁻¹ K G⁻¹ X_i) for the V K Vᵀ term.
-                    t0 = m00 + m01 * xs[i] + m02 * ys[i]
-                    t1 = m01 + m11 * xs[i] + m12 * ys[i]
-                    t2 = m02 + m12 * xs[i] + m22 * ys[i]
-                for j in range(i, k):
-                    dj = rank[idx[j]]
-                    wj = wts[j]
-                    h = wi * wj * (g0 + xs[i] * p_x[j] + ys[i] * p_y[j])
-                    row[dj] -= h
-                    if want_cov:
-                        crow[dj] += (wi * wj * (t0 + t1 * xs[j] + t2 * ys[j])
-                                     - (wi * sv[i] + wj * sv[j]) * h)
+                    crow[dj] += (wi * wj * (t0 + t1 * xs[j] + t2 * ys[j])
+                                 - (wi * sv[i] + wj * sv[j]) * h)

@@ -93,7 +93,7 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     ``vectors`` (k × n_detectors), the same sweep also applies the normal
     matrix of the offsets to them (``products``; :mod:`eascal.calib.solver`).
     """
-    from eascal.kernels import planefit
+    from eascal.kernels import passes as kernels
 
     x, y, z, off, use = kernel_arrays(geometry, offsets, used)
     w = np.empty(0) if weights is None else weights
@@ -110,7 +110,7 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
             selection.kernel_array(), max_hits_per_event(hits), status, l, m)
     products = None
     if vectors is None:
-        planefit.calibration_pass(*args, *sums, count, rejected, charge, cores)
+        kernels.calibration_pass(*args, *sums, count, rejected, charge, cores)
     else:
         products, prod_arrays = _product_arrays(vectors, nb, nd)
         sums = [s[:prod_arrays[0].shape[0]] for s in sums]

@@ -186,7 +186,7 @@ def reconstruct(hits: Hits, geometry: ArrayGeometry, offsets=None, *, weights=No
     ----------
     He et al., Astropart. Phys. 27 (2007) 528, Eq. 1.
     """
-    from eascal.kernels import planefit
+    from eascal.kernels import passes as kernels
 
     x, y, z, off, use = kernel_arrays(geometry, offsets, used)
     w = hit_weights(hits, weights)
@@ -198,10 +198,10 @@ def reconstruct(hits: Hits, geometry: ArrayGeometry, offsets=None, *, weights=No
     res = np.empty(hits.n_hits if residuals else 0)
     charge, core_xy = front_arrays(hits, selection, cores)
     alpha, core_x, core_y, size = (np.empty(ne) for _ in range(4))
-    planefit.reconstruct_events(hits.event_offsets, hits.detector_index, hits.time_ns, w,
-                                x, y, z, off, use, selection.kernel_array(),
-                                max_hits_per_event(hits), status, l, m, n, t0, chi2, n_used,
-                                n_rejected, res, charge, core_xy, alpha, core_x, core_y, size)
+    kernels.reconstruct_events(hits.event_offsets, hits.detector_index, hits.time_ns, w,
+                               x, y, z, off, use, selection.kernel_array(),
+                               max_hits_per_event(hits), status, l, m, n, t0, chi2, n_used,
+                               n_rejected, res, charge, core_xy, alpha, core_x, core_y, size)
     cone = bool(selection.front_slope_ns_per_m)
     return EventFits(status, l, m, n, t0, chi2, n_used, n_rejected, res if residuals else None,
                      front_slope_ns_per_m=alpha if selection.fit_front_slope else None,

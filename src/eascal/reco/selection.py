@@ -15,12 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from eascal.errors import InputError
-
-
-#: Names of the event status codes of :mod:`eascal.kernels.planefit`.
-STATUS_NAMES = ("ok", "too_few_hits", "collinear", "unphysical", "cut_hits", "cut_chi2",
-                "cut_zenith")
-STATUS_OK = 0
+from eascal.kernels.status import STATUS_NAMES, STATUS_OK  # noqa: F401 (their home)
 
 
 def _finite(v) -> bool:
@@ -181,37 +176,48 @@ class EventSelection:
             if not ok:
                 raise InputError(message)
 
-    def kernel_array(self) -> np.ndarray:
-        """The ``selection`` array of :mod:`eascal.kernels.planefit`."""
-        from eascal.kernels import planefit as k
+    def kernel_array(self):
+        """The selection as the kernels take it: an
+        :class:`eascal.kernels.records.Selection` (options in the kernels'
+        units, the NKG shape of the LDF core tabulated).
 
-        sel = np.empty(k.SELECTION_SIZE)
-        sel[k.SEL_REJECT_K] = -1.0 if self.reject_sigma is None else self.reject_sigma
-        sel[k.SEL_REJECT_ITER] = self.reject_iterations
-        sel[k.SEL_MIN_HITS] = self.min_hits
-        sel[k.SEL_MAX_CHI2_NDF] = np.inf if self.max_chi2_ndf is None else self.max_chi2_ndf
-        sel[k.SEL_SIGMA_T] = self.time_resolution_ns
-        # Zenith range as a range of n = cosθ, with a margin of one ulp-ish so
-        # that the default [0°, 90°] cuts nothing.
-        sel[k.SEL_COS_MIN] = -1.0 if self.zenith_max_deg >= 90 else np.cos(np.radians(self.zenith_max_deg))
-        sel[k.SEL_COS_MAX] = 2.0 if self.zenith_min_deg <= 0 else np.cos(np.radians(self.zenith_min_deg))
-        # α = 0 is the plane: the kernels then skip the corrections entirely.
-        sel[k.SEL_FRONT_SLOPE] = -1.0 if not self.front_slope_ns_per_m else self.front_slope_ns_per_m
-        sel[k.SEL_FRONT_ITER] = self.front_iterations
-        sel[k.SEL_FIT_SLOPE] = 1.0 if self.fit_front_slope else -1.0
-        sel[k.SEL_CORE_LDF] = 1.0 if self.core == "ldf" else -1.0
-        sel[k.SEL_LDF_AGE] = self.ldf_age
-        sel[k.SEL_LDF_INV_RM] = 1.0 / self.ldf_moliere_radius_m
-        sel[k.SEL_LDF_DENSITY] = self.ldf_detector_area_m2 * nkg_normalisation(
-            self.ldf_age) / self.ldf_moliere_radius_m ** 2
-        sel[k.SEL_LDF_ITER] = self.ldf_iterations
-        sel[k.SEL_LDF_R_MIN] = self.ldf_min_radius_m
-        sel[k.SEL_THICK_TAU] = -1.0 if not self.front_thickness_ns else self.front_thickness_ns
-        sel[k.SEL_THICK_R] = self.front_thickness_radius_m
-        sel[k.SEL_THICK_B] = self.front_thickness_index
-        k.ldf_table(self.ldf_age, 1.0 / self.ldf_moliere_radius_m, self.ldf_min_radius_m,
-                    sel[k.SEL_LDF_TABLE:])
-        return sel
+        >>> sel = EventSelection(reject_sigma=3.0, zenith_max_deg=60.0).kernel_array()
+        >>> sel.reject_k, round(sel.cos_min, 12), sel.front_slope, sel.ldf_table.size
+        (3.0, 0.5, -1.0, 1793)
+        """
+        from eascal.kernels.ldf import LDF_TABLE_SIZE, ldf_table
+        from eascal.kernels.records import Selection
+
+        inv_rm = 1.0 / self.ldf_moliere_radius_m
+        table = np.empty(LDF_TABLE_SIZE)
+        ldf_table(float(self.ldf_age), inv_rm, float(self.ldf_min_radius_m), table)
+        return Selection(
+            reject_k=-1.0 if self.reject_sigma is None else float(self.reject_sigma),
+            reject_iterations=int(self.reject_iterations),
+            min_hits=int(self.min_hits),
+            max_chi2_ndf=np.inf if self.max_chi2_ndf is None else float(self.max_chi2_ndf),
+            sigma_t=float(self.time_resolution_ns),
+            # Zenith range as a range of n = cosθ, with a margin beyond [0, 1]
+            # so that the default [0°, 90°] cuts nothing.
+            cos_min=-1.0 if self.zenith_max_deg >= 90 else float(np.cos(np.radians(
+                self.zenith_max_deg))),
+            cos_max=2.0 if self.zenith_min_deg <= 0 else float(np.cos(np.radians(
+                self.zenith_min_deg))),
+            # α = 0 is the plane: the kernels then skip the corrections entirely.
+            front_slope=-1.0 if not self.front_slope_ns_per_m else float(
+                self.front_slope_ns_per_m),
+            front_iterations=int(self.front_iterations),
+            fit_slope=bool(self.fit_front_slope),
+            core_ldf=self.core == "ldf",
+            ldf_inv_moliere_radius=inv_rm,
+            ldf_density=float(self.ldf_detector_area_m2 * nkg_normalisation(self.ldf_age)
+                              / self.ldf_moliere_radius_m ** 2),
+            ldf_iterations=int(self.ldf_iterations),
+            ldf_r_min=float(self.ldf_min_radius_m),
+            ldf_table=table,
+            thickness_tau0=-1.0 if not self.front_thickness_ns else float(self.front_thickness_ns),
+            thickness_radius=float(self.front_thickness_radius_m),
+            thickness_index=float(self.front_thickness_index))
 
     def to_dict(self) -> dict:
         from dataclasses import asdict

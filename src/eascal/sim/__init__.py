@@ -2,6 +2,8 @@
 
 - :mod:`eascal.sim.simulation`: :func:`simulate`, the paper's fast
   geometrical simulation and its realistic variant.
+- :mod:`eascal.sim.directions`: the law of the simulated arrival directions
+  (zenith law, Eq. 8 harmonics, efficiency) as the kernels take it.
 - :mod:`eascal.sim.scenarios`: the paper's scenarios (Sec. 3.1, 3.2).
 """
 

@@ -41,6 +41,9 @@ from eascal.errors import InputError
 from eascal.frame import angles_from_cosines
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
+from eascal.kernels.records import (FRONT_CONE, FRONT_PARABOLA, FRONT_PLANE, Quadtree,
+                                    ShowerHits, ShowerModel, ShowerTruth, SimulatedDetectors)
+from eascal.sim.directions import direction_law, harmonic_density
 
 #: 2026-01-01T00:00:00Z in ns since the Unix epoch: start of simulated runs.
 DEFAULT_START_NS = 1_767_225_600_000_000_000
@@ -345,39 +348,6 @@ def _describe_model(model):
     return repr(model)
 
 
-#: Nodes of the efficiency table in θ (over [0, θmax]) and φ (over [0, 2π]).
-_EFFICIENCY_GRID = (91, 361)
-
-
-def _efficiency_arrays(config: SimulationConfig):
-    """(table, Δθ, Δφ) for the kernels: ``config.efficiency`` tabulated on the
-    uniform grids of :func:`eascal.physics.geomagnetic.efficiency_grid` up to θmax;
-    an empty table when there is no efficiency."""
-    if config.efficiency is None:
-        return np.zeros((0, 0)), 0.0, 0.0
-    from eascal.physics.geomagnetic import efficiency_grid, efficiency_table
-
-    theta_grid, phi_grid = efficiency_grid(*_EFFICIENCY_GRID,
-                                           theta_max=math.radians(config.theta_max_deg))
-    table = efficiency_table(config.efficiency, theta_grid, phi_grid)
-    return (table, float(theta_grid[1] - theta_grid[0]), float(phi_grid[1] - phi_grid[0]))
-
-
-def harmonic_density(phi, harmonics) -> np.ndarray:
-    """1 + Σ g_n cos(nφ + φ_n): 2π times the azimuth pdf of Eq. 8."""
-    f = np.ones_like(np.asarray(phi, dtype=float))
-    for n, g, p in harmonics:
-        f = f + g * np.cos(n * phi + p)
-    return f
-
-
-def _harmonic_arrays(harmonics):
-    order = np.array([h[0] for h in harmonics], dtype=np.float64)
-    amp = np.array([h[1] for h in harmonics], dtype=np.float64)
-    phase = np.array([h[2] for h in harmonics], dtype=np.float64)
-    return order, amp, phase, 1.0 + float(amp.sum())
-
-
 @dataclass(frozen=True, eq=False)
 class Simulation:
     """Simulated hits and their truth.
@@ -481,6 +451,12 @@ def simulate(geometry: ArrayGeometry, config: SimulationConfig = SimulationConfi
     ----------
     He et al. 2007, Sec. 3.1 (plane front, every unit hit) and Sec. 3.2
     (pre-modulated azimuth). For the realism see :class:`ShowerRealism`.
+
+    Examples
+    --------
+    >>> sim = simulate(ArrayGeometry.square_grid(3, side=10.0), SimulationConfig(n_events=5))
+    >>> sim.hits.n_events, sim.hits.n_hits  # every detector hit (hit_probability 1)
+    (5, 45)
     """
     from eascal.kernels import simulate as kern
 
@@ -514,12 +490,9 @@ def simulate(geometry: ArrayGeometry, config: SimulationConfig = SimulationConfi
     detector_index = np.empty(n_hits, dtype=np.int32)
     time_ns = np.empty(n_hits, dtype=np.float64)
     l, m, n, t0 = (np.empty(ne) for _ in range(4))
-    order, amp, phase, bound = _harmonic_arrays(config.harmonics)
-    kern.fill_hits(config.seed, event_offsets, float(config.zenith_index),
-                   float(np.cos(np.radians(config.theta_max_deg))), order, amp, phase, bound,
-                   float(config.t0_span_ns), *_efficiency_arrays(config),
-                   geometry.x, geometry.y, geometry.z, offsets, prob,
-                   all_hit, float(config.jitter_ns), detector_index, time_ns, l, m, n, t0)
+    detectors = SimulatedDetectors(geometry.x, geometry.y, geometry.z, offsets, prob)
+    kern.fill_hits(config.seed, event_offsets, direction_law(config), detectors, all_hit,
+                   float(config.jitter_ns), detector_index, time_ns, l, m, n, t0)
 
     hits = Hits(event_offsets, detector_index, time_ns, np.arange(ne, dtype=np.int64),
                 None, _event_timestamps(config, ne))
@@ -546,9 +519,11 @@ class _Quadtree:
     tree_f: np.ndarray
     levels: int
 
-    def kernel_args(self) -> tuple:
-        return (self.px, self.py, self.pz, self.peff, self.tree_det, self.leaf_start,
-                self.tree_f, self.levels)
+    def kernel_args(self) -> Quadtree:
+        """The quadtree as the kernels take it."""
+        x0, y0, side, zspan = (float(v) for v in self.tree_f)
+        return Quadtree(self.px, self.py, self.pz, self.peff, self.tree_det, self.leaf_start,
+                        x0, y0, side, zspan, self.levels)
 
 
 def _morton(cx: np.ndarray, cy: np.ndarray, levels: int) -> np.ndarray:
@@ -588,35 +563,28 @@ def _quadtree(geometry: ArrayGeometry, efficiency: np.ndarray, z_core: float) ->
                      int(levels))
 
 
-def _shower_parameters(geometry: ArrayGeometry, config: SimulationConfig) -> np.ndarray:
-    from eascal.kernels import simulate as kern
-
+def _shower_model(geometry: ArrayGeometry, config: SimulationConfig) -> ShowerModel:
+    """The showers of ``config.realism`` on ``geometry`` as the kernels take them."""
     r = config.realism
-    p = np.zeros(kern.SH_SIZE)
-    p[kern.SH_CORE_X_LO] = geometry.x.min() - r.core_margin_m
-    p[kern.SH_CORE_X_HI] = geometry.x.max() + r.core_margin_m
-    p[kern.SH_CORE_Y_LO] = geometry.y.min() - r.core_margin_m
-    p[kern.SH_CORE_Y_HI] = geometry.y.max() + r.core_margin_m
     cx, cy, cz = geometry.centroid()
-    p[kern.SH_CORE_Z] = cz
-    p[kern.SH_SIZE_MIN] = r.size_min
-    p[kern.SH_SIZE_INDEX] = r.size_index
-    p[kern.SH_SIZE_TAIL] = (0.0 if r.size_max is None
-                            else (r.size_max / r.size_min) ** (1.0 - r.size_index))
-    p[kern.SH_DENSITY] = r.detector_area_m2 * r.nkg_normalisation / r.moliere_radius_m ** 2
-    p[kern.SH_AGE] = r.age
-    p[kern.SH_INV_RM] = 1.0 / r.moliere_radius_m
-    p[kern.SH_FRONT] = {"plane": 0.0, "cone": 1.0, "parabola": 2.0}[r.front]
-    p[kern.SH_FRONT_COEF] = {"plane": 0.0, "cone": r.front_slope_ns_per_m,
-                             "parabola": r.front_curvature_ns_per_m2}[r.front]
-    p[kern.SH_TAU0] = r.thickness_ns
-    p[kern.SH_INV_RTAU] = 1.0 / r.thickness_radius_m
-    p[kern.SH_TAU_INDEX] = r.thickness_index
-    p[kern.SH_NOISE_RATE] = r.noise_rate_hz * 1e-9
-    p[kern.SH_NOISE_WINDOW] = r.noise_window_ns
-    p[kern.SH_CENTRE_X], p[kern.SH_CENTRE_Y], p[kern.SH_CENTRE_Z] = cx, cy, cz
-    p[kern.SH_JITTER] = config.jitter_ns
-    return p
+    front, coef = {"plane": (FRONT_PLANE, 0.0),
+                   "cone": (FRONT_CONE, r.front_slope_ns_per_m),
+                   "parabola": (FRONT_PARABOLA, r.front_curvature_ns_per_m2)}[r.front]
+    tail = 0.0 if r.size_max is None else (r.size_max / r.size_min) ** (1.0 - r.size_index)
+    values = {
+        "core_x_lo": geometry.x.min() - r.core_margin_m,
+        "core_x_hi": geometry.x.max() + r.core_margin_m,
+        "core_y_lo": geometry.y.min() - r.core_margin_m,
+        "core_y_hi": geometry.y.max() + r.core_margin_m,
+        "core_z": cz, "size_min": r.size_min, "size_index": r.size_index, "size_tail": tail,
+        "density": r.detector_area_m2 * r.nkg_normalisation / r.moliere_radius_m ** 2,
+        "age": r.age, "inv_moliere_radius": 1.0 / r.moliere_radius_m, "front_coef": coef,
+        "tau0": r.thickness_ns, "inv_tau_radius": 1.0 / r.thickness_radius_m,
+        "tau_index": r.thickness_index, "noise_rate": r.noise_rate_hz * 1e-9,
+        "noise_window": r.noise_window_ns, "centre_x": cx, "centre_y": cy, "centre_z": cz,
+        "jitter": config.jitter_ns}
+    # Floats throughout (a field's type is part of the kernels' signature).
+    return ShowerModel(front=front, **{k: float(v) for k, v in values.items()})
 
 
 #: Showers drawn without a single trigger after which :func:`simulate` gives up.
@@ -641,15 +609,10 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
     if realism.min_hits > n_det:
         raise InputError(f"shower realism: min_hits = {realism.min_hits} exceeds the "
                          f"{n_det} detectors: no shower can trigger")
-    shower = _shower_parameters(geometry, config)
-    tree = _quadtree(geometry, np.ascontiguousarray(efficiency, dtype=np.float64),
-                     float(shower[kern.SH_CORE_Z]))
-    order, amp, phase, bound = _harmonic_arrays(config.harmonics)
-    zi = float(config.zenith_index)
-    ctm = float(np.cos(np.radians(config.theta_max_deg)))
-    t0_span = float(config.t0_span_ns)
-    direction = (zi, ctm, order, amp, phase, bound, t0_span, *_efficiency_arrays(config))
-    tree_args = tree.kernel_args()
+    shower = _shower_model(geometry, config)
+    efficiency = np.ascontiguousarray(efficiency, dtype=np.float64)
+    tree = _quadtree(geometry, efficiency, shower.core_z).kernel_args()
+    law = direction_law(config)
 
     ne = int(config.n_events)
     kept, kept_counts = [], []
@@ -660,7 +623,7 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
     while n_kept < ne:
         shower_counts = np.empty(batch, dtype=np.int64)
         total_counts = np.empty(batch, dtype=np.int64)
-        kern.count_realistic_hits(config.seed, attempt0, *direction, shower, *tree_args,
+        kern.count_realistic_hits(config.seed, attempt0, law, shower, tree,
                                   int(realism.min_hits), shower_counts, total_counts)
         triggered = np.flatnonzero(shower_counts >= realism.min_hits)[: ne - n_kept]
         kept.append(attempt0 + triggered)
@@ -686,10 +649,11 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
     particles = np.empty(n_hits, dtype=np.int64)
     is_noise = np.empty(n_hits, dtype=np.bool_)
     l, m, n, t0, core_x, core_y, size = (np.empty(ne) for _ in range(7))
-    kern.fill_realistic_hits(config.seed, attempts, event_offsets, *direction, shower,
-                             *tree_args, geometry.x, geometry.y, geometry.z, offsets,
-                             detector_index, time_ns, charge, particles, is_noise,
-                             l, m, n, t0, core_x, core_y, size)
+    kern.fill_realistic_hits(config.seed, attempts, event_offsets, law, shower, tree,
+                             SimulatedDetectors(geometry.x, geometry.y, geometry.z, offsets,
+                                                efficiency),
+                             ShowerHits(detector_index, time_ns, charge, particles, is_noise),
+                             ShowerTruth(l, m, n, t0, core_x, core_y, size))
     hits = Hits(event_offsets, detector_index, time_ns, np.arange(ne, dtype=np.int64),
                 charge, _event_timestamps(config, ne))
     return Simulation(hits, geometry, offsets, l, m, n, t0, config, core_x=core_x,
@@ -701,17 +665,19 @@ def simulate_directions(n_events: int, *, zenith_index: float = 6.0,
                         theta_max_deg: float = 90.0, harmonics=(), seed: int = 1,
                         efficiency=None):
     """Arrival directions (l, m, n) drawn as in :func:`simulate` (with
-    ``efficiency``: those of detected showers, see ``SimulationConfig``)."""
+    ``efficiency``: those of detected showers, see ``SimulationConfig``).
+
+    >>> l, m, n = simulate_directions(1000, seed=3)
+    >>> bool(np.allclose(l * l + m * m + n * n, 1.0)), bool(n.min() >= 0.0)
+    (True, True)
+    """
     from eascal.kernels import simulate as kern
 
     config = SimulationConfig(n_events=n_events, zenith_index=zenith_index,
                               theta_max_deg=theta_max_deg, harmonics=harmonics, seed=seed,
                               efficiency=efficiency)
     l, m, n, t0 = (np.empty(n_events) for _ in range(4))
-    order, amp, phase, bound = _harmonic_arrays(config.harmonics)
-    kern.sample_directions(seed, n_events, float(zenith_index),
-                           float(np.cos(np.radians(theta_max_deg))), order, amp, phase, bound,
-                           *_efficiency_arrays(config), l, m, n, t0)
+    kern.sample_directions(seed, n_events, direction_law(config), l, m, n, t0)
     return l, m, n
 
 
