@@ -4,8 +4,8 @@ from scipy import stats
 
 from eascal import C_M_PER_NS, ArrayGeometry, InputError
 from eascal.physics.harmonics import azimuthal_harmonics
-from eascal.sim.simulation import (SimulationConfig, draw_offsets, simulate, simulate_directions,
-                               toy_characteristic_plane)
+from eascal.sim.simulation import (SimulationConfig, draw_offsets, harmonic_density, simulate,
+                                   simulate_directions, toy_characteristic_plane)
 from eascal.physics.zenith import ZenithLaw
 
 
@@ -135,6 +135,25 @@ def test_toy_cp_first_harmonic_follows_eq7():
 def test_bad_configuration(kwargs, message):
     with pytest.raises(InputError, match=message):
         SimulationConfig(**kwargs)
+
+
+@pytest.mark.parametrize("harmonic", [(1, np.nan, 0.0), (1, 0.1, np.inf), (2, np.inf, 0.0)])
+def test_non_finite_harmonic_used_to_hang_the_simulator(harmonic):
+    """A NaN amplitude or phase passed the old checks (NaN < 0 is false) and
+    left the azimuth rejection loop of the kernel without an exit."""
+    with pytest.raises(InputError, match="finite"):
+        SimulationConfig(harmonics=(harmonic,))
+
+
+def test_repeated_harmonic_orders_add_up():
+    """Two terms of one order are one harmonic, Σ g e^{iφ}: their validation
+    and density are those of the sum (g = 0.4 + 0.6 at φ = 0 here)."""
+    phi = np.linspace(0.0, 2 * np.pi, 7)
+    np.testing.assert_allclose(harmonic_density(phi, ((1, 0.4, 0.0), (1, 0.6, 0.0))),
+                               1.0 + np.cos(phi), atol=1e-15)
+    SimulationConfig(harmonics=((1, 0.5, 0.0), (1, 0.5, 0.0)))  # 1 + cos φ >= 0: valid
+    with pytest.raises(InputError, match="negative azimuth density"):
+        SimulationConfig(harmonics=((1, 0.6, 0.0), (1, 0.6, 0.0)))
 
 
 def test_given_offsets_must_fit_the_geometry():

@@ -2,7 +2,8 @@
 
 :class:`eascal.sim.simulation.SimulationConfig` draws zeniths from
 pdf ∝ cos^p θ sinθ on [0, θmax], pre-modulates the azimuth by the harmonics
-of Eq. 8 (:func:`harmonic_density`) and keeps a shower with its
+of Eq. 8 (:func:`harmonic_density`, 2π times
+:func:`eascal.physics.harmonics.harmonic_pdf`) and keeps a shower with its
 detection efficiency ε(θ, φ) (:mod:`eascal.physics.efficiency`), tabulated on
 a 1° grid. :func:`direction_law` packs the three into the kernels'
 :class:`eascal.kernels.records.DirectionLaw`.
@@ -14,7 +15,9 @@ import math
 
 import numpy as np
 
+from eascal.frame import TWO_PI
 from eascal.kernels.records import DirectionLaw
+from eascal.physics.harmonics import harmonic_pdf
 
 
 #: Nodes of the efficiency table in θ (over [0, θmax]) and φ (over [0, 2π]).
@@ -36,11 +39,31 @@ def _efficiency_table(config) -> tuple:
 
 
 def harmonic_density(phi, harmonics) -> np.ndarray:
-    """1 + Σ g_n cos(nφ + φ_n): 2π times the azimuth pdf of Eq. 8."""
-    f = np.ones_like(np.asarray(phi, dtype=float))
+    """1 + Σ g_n cos(nφ + φ_n): 2π times the azimuth pdf of Eq. 8,
+    :func:`eascal.physics.harmonics.harmonic_pdf`, for the (n, g_n, φ_n) of
+    ``SimulationConfig.harmonics`` (none: 1; repeated orders add up).
+
+    Raises InputError where harmonic_pdf does: the density negative.
+
+    >>> float(harmonic_density(np.pi, ((1, 0.5, 0.0), (2, 0.1, np.pi))))
+    0.4
+    """
+    if not harmonics:
+        return np.ones_like(np.asarray(phi, dtype=float))
+    orders, amplitudes, phases = _eq8_terms(harmonics)
+    return TWO_PI * np.asarray(harmonic_pdf(phi, amplitudes, phases, orders))
+
+
+def _eq8_terms(harmonics):
+    """(orders, amplitudes, phases) of harmonic_pdf, which takes each order
+    once: the terms of a repeated order are summed as g e^{iφ}."""
+    terms = {}
     for n, g, p in harmonics:
-        f = f + g * np.cos(n * phi + p)
-    return f
+        terms.setdefault(int(n), []).append((float(g), float(p)))
+    for n, parts in terms.items():
+        c = sum(g * complex(math.cos(p), math.sin(p)) for g, p in parts)
+        terms[n] = parts[0] if len(parts) == 1 else (abs(c), math.atan2(c.imag, c.real))
+    return list(terms), [g for g, _ in terms.values()], [p for _, p in terms.values()]
 
 
 def _azimuth_harmonics(harmonics) -> tuple:

@@ -318,11 +318,20 @@ class SimulationConfig:
         for ok, message in checks:
             if not ok:
                 raise InputError(message)
-        for n, g, _ in self.harmonics:
+        for n, g, p in self.harmonics:
             if n < 1 or g < 0:
                 raise InputError(f"harmonic {n}:{g}: the order must be >= 1 and the amplitude >= 0")
+            if not (math.isfinite(g) and math.isfinite(p)):
+                raise InputError(f"harmonic {n}:{g}:{p}: the amplitude and the phase must be "
+                                 "finite")
         grid = np.linspace(0.0, 2 * np.pi, 4096, endpoint=False)
-        if harmonic_density(grid, self.harmonics).min() < 0:
+        # harmonic_pdf raises on a negative density on its own grid; these
+        # 4096 points catch dips between its nodes.
+        try:
+            negative = bool(self.harmonics) and harmonic_density(grid, self.harmonics).min() < 0
+        except InputError:
+            negative = True
+        if negative:
             raise InputError("the harmonics give a negative azimuth density somewhere")
 
     def to_dict(self) -> dict:
