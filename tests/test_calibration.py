@@ -214,6 +214,41 @@ def test_pass_agrees_with_the_numpy_reference(tilted_geometry):
     np.testing.assert_allclose(p.sum_wr2, s_r2, rtol=1e-9)
 
 
+def test_pass_leverage_sample_agrees_with_numpy(tilted_geometry):
+    """Σ w and Σ w h over the leverage sample: h from the linearised design
+    [1, x − (l/n) z, y − (m/n) z] of each sampled event, in numpy."""
+    from eascal.kernels.planefit import LEVERAGE_BITS
+
+    g = tilted_geometry
+    sim = simulate(g, SimulationConfig(n_events=5_000, jitter_ns=1.0, hit_probability=0.3,
+                                       seed=39))
+    weights = np.random.default_rng(2).exponential(1.0, sim.hits.n_hits) + 0.1
+    used = np.ones(g.n_detectors, bool)
+    used[3] = False
+    p = calibration_pass(sim.hits, g, np.zeros(g.n_detectors), used, weights)
+    # The events whose frac(φ · event_id) < 2^-LEVERAGE_BITS: ⌊2^64/φ⌋ = 0x9E37…
+    with np.errstate(over="ignore"):
+        hashed = sim.hits.event_id.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)
+    sampled = (hashed >> np.uint64(64 - LEVERAGE_BITS)) == 0
+    assert 0.02 < sampled.mean() < 0.043                      # 1/32
+    want_w, want_wh = np.zeros(g.n_detectors), np.zeros(g.n_detectors)
+    off = sim.hits.event_offsets
+    for e in np.flatnonzero(sampled & p.ok):
+        hit = np.arange(off[e], off[e + 1])
+        d = sim.hits.detector_index[hit]
+        hit, d = hit[used[d]], d[used[d]]
+        w = weights[hit]
+        n = np.sqrt(1 - p.l[e] ** 2 - p.m[e] ** 2)
+        x = np.column_stack((np.ones(d.size), g.x[d] - p.l[e] / n * g.z[d],
+                             g.y[d] - p.m[e] / n * g.z[d]))
+        lever = w * np.einsum("ij,jk,ik->i", x, np.linalg.inv(x.T @ (w[:, None] * x)), x)
+        np.add.at(want_w, d, w)
+        np.add.at(want_wh, d, w * lever)
+    np.testing.assert_allclose(p.lever_w, want_w, rtol=1e-12)
+    np.testing.assert_allclose(p.lever_wh, want_wh, rtol=1e-9)
+    assert p.lever_w[3] == 0.0
+
+
 def _concatenate(a: Hits, b: Hits) -> Hits:
     return Hits(np.concatenate((a.event_offsets, b.event_offsets[1:] + a.n_hits)),
                 np.concatenate((a.detector_index, b.detector_index)),

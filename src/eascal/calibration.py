@@ -175,6 +175,10 @@ class PassStatistics:
     l: np.ndarray | None = None
     m: np.ndarray | None = None
     products: object | None = None     # solver.OperatorProducts of the pass's vectors
+    # Per detector, over the hits of the leverage sample (kernels.planefit):
+    # Σ w and Σ w h, h the hit's leverage in its event's fit (eascal.floor).
+    lever_w: np.ndarray | None = None
+    lever_wh: np.ndarray | None = None
 
     @property
     def ok(self) -> np.ndarray:
@@ -191,10 +195,14 @@ class PassStatistics:
         products = None
         if self.products is not None and other.products is not None:
             products = self.products.merge(other.products)
+        lever = {}
+        if self.lever_w is not None and other.lever_w is not None:
+            lever = {"lever_w": self.lever_w + other.lever_w,
+                     "lever_wh": self.lever_wh + other.lever_wh}
         return PassStatistics(self.sum_w + other.sum_w, self.sum_w2 + other.sum_w2,
                               self.sum_wr + other.sum_wr, self.sum_wr2 + other.sum_wr2,
                               self.count + other.count, self.rejected + other.rejected,
-                              self.moments.merge(other.moments), products=products)
+                              self.moments.merge(other.moments), products=products, **lever)
 
     def mean_residual(self) -> np.ndarray:
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -211,7 +219,8 @@ class PassStatistics:
 def n_blocks(n_events: int, n_detectors: int) -> int:
     """Blocks of events with per-detector partial sums: fixed by the data size
     alone (never by the thread count) so that results are reproducible to
-    the bit; ~1000 events each, at most ~32 MB of partial sums."""
+    the bit; ~1000 events each, at most ~32 MB of partial sums (a third more
+    with the two of the leverage sample)."""
     cap = max(16, int(32e6 // (40 * n_detectors)))
     return int(max(1, min(n_events // 1024, cap)))
 
@@ -243,8 +252,14 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     args = (hits.event_offsets, hits.detector_index, hits.time_ns, w, x, y, z, off, use,
             selection.kernel_array(), max_hits_per_event(hits), status, l, m)
     products = None
+    lever = {}
     if vectors is None:
-        planefit.calibration_pass(*args, *sums, count, rejected, charge, cores)
+        # The leverage sample, for the residual term of σ (eascal.floor).
+        lever_w, lever_wh = np.zeros((nb, nd)), np.zeros((nb, nd))
+        planefit.calibration_pass(*args, *sums, count, rejected, charge, cores,
+                                  np.ascontiguousarray(hits.event_id, dtype=np.int64),
+                                  lever_w, lever_wh)
+        lever = {"lever_w": lever_w.sum(axis=0), "lever_wh": lever_wh.sum(axis=0)}
     else:
         products, prod_arrays = _product_arrays(vectors, nb, nd)
         sums = [s[:prod_arrays[0].shape[0]] for s in sums]
@@ -261,7 +276,8 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     if weights is None:
         sum_w = sum_w2 = count.astype(np.float64)
     return PassStatistics(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected.sum(axis=0),
-                          DirectionMoments.of(status, l, m, shape), status, l, m, products)
+                          DirectionMoments.of(status, l, m, shape), status, l, m, products,
+                          **lever)
 
 
 def _product_arrays(vectors, nb, nd):

@@ -60,6 +60,12 @@ detector, 0 for a detector not hit, under the NKG lateral distribution,
 with the plane fit's direction; once per event, kept through the rejection
 rounds. Its cost is a few passes over all used detectors per event.
 
+Leverages (:func:`add_leverages`): for the residual term of σ
+(eascal.floor), :func:`calibration_pass` also sums per detector w and w h,
+h the hit's leverage in its event's fit, over a fixed 1/32 of the events
+(:func:`leverage_sampled`, a hash of the event id: the same events for any
+source, chunking or thread count).
+
 :func:`fit_event_selected` keeps its arguments and return tuple;
 :func:`fit_event_selected_front` returns, in addition, the slope, the core
 and the LDF size.
@@ -103,6 +109,14 @@ SEL_THICK_B = 18        # b of τ(ρ)
 SEL_LDF_TABLE = 19      # the tabulated NKG shape (ldf_table), LDF_TABLE_SIZE entries
 
 SELECTION_SIZE = SEL_LDF_TABLE + 64 * 28 + 1  # = SEL_LDF_TABLE + LDF_TABLE_SIZE
+
+# Leverage sample of calibration_pass: the events whose frac(φ · event_id) is below
+# 2^−LEVERAGE_BITS, φ the golden ratio (Fibonacci hashing: the multiplication by
+# ⌊2^64/φ⌋ modulo 2^64 keeps the top bits), i.e. a fixed 1/32 of them, chosen by
+# the event alone so that every source, chunking and thread count samples the
+# same events.
+LEVERAGE_BITS = 5
+_FIBONACCI = 0x9E3779B97F4A7C15
 
 # det(S) below this fraction of trace(S)² means the hit pattern is a line.
 _COLLINEAR_RTOL = 1e-10
@@ -849,9 +863,12 @@ def reconstruct_events(event_offsets, detector_index, time_ns, weight, x, y, z, 
 @njit(parallel=True, cache=True)
 def calibration_pass(event_offsets, detector_index, time_ns, weight, x, y, z, offsets, used,
                      selection, max_hits, status, l, m, sum_w, sum_w2, sum_wr, sum_wr2,
-                     count, rejected_count, charge, cores):
+                     count, rejected_count, charge, cores, event_id, lever_w, lever_wh):
     """One pass of the calibration: fit every event with times t − Δ̂ and
-    accumulate, per detector, the residuals of the events that pass.
+    accumulate, per detector, the residuals of the events that pass; and,
+    when ``lever_w`` has rows, over the passing events of the leverage sample
+    (:func:`leverage_sampled` of ``event_id``), Σ w and Σ w h of the hits
+    (:func:`add_leverages`).
 
     The per-detector sums have one row per block of consecutive events; the
     blocks are fixed by the data size alone, so that the caller's ordered
@@ -861,6 +878,7 @@ def calibration_pass(event_offsets, detector_index, time_ns, weight, x, y, z, of
     n_blocks = sum_w.shape[0]
     weighted = weight.size > 0
     n_corr = max_hits if selection[SEL_FRONT_SLOPE] > 0.0 else 0
+    sampling = lever_w.shape[0] > 0
     for b in prange(n_blocks):
         rejected = np.empty(max_hits, dtype=np.bool_)
         corr = np.empty(n_corr)
@@ -878,6 +896,12 @@ def calibration_pass(event_offsets, detector_index, time_ns, weight, x, y, z, of
             sum_event(a, z_end, b, st, nr, rejecting, correcting, le, me, ne, te,
                       detector_index, time_ns, weight, weighted, x, y, z, offsets, used,
                       rejected, corr, sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count)
+            # Σ w h over every event would cost as much per hit as the
+            # residual sums (+30 % on the pass); σ needs only the ratio
+            # Σ w h / Σ w of each detector, which a fixed sample gives (+1 %).
+            if sampling and st == OK and leverage_sampled(event_id[e]):
+                add_leverages(a, z_end, b, detector_index, weight, weighted, x, y, z, used,
+                              rejected, rejecting, le / ne, me / ne, lever_w, lever_wh)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -908,3 +932,73 @@ def sum_event(a, z_end, b, st, nr, rejecting, correcting, le, me, ne, te, detect
         else:  # sum_w = sum_w2 = count, filled by the caller
             sum_wr[b, d] += r
             sum_wr2[b, d] += r * r
+
+
+@njit(cache=True, nogil=True, inline="always")
+def leverage_sampled(event_id):
+    """Whether the event is in the leverage sample (see LEVERAGE_BITS)."""
+    hashed = np.uint64(event_id) * np.uint64(_FIBONACCI)
+    return (hashed >> np.uint64(64 - LEVERAGE_BITS)) == 0
+
+
+# Reassociation and contraction let LLVM schedule the moment sums freely: the
+# result still depends only on the event's own hits (the same bits for any
+# thread count), and the residual sums of the pass are not in this function.
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def add_leverages(a, z_end, b, detector_index, weight, weighted, x, y, z, used, rejected,
+                  rejecting, gl, gm, lever_w, lever_wh):
+    """Add w and w h of each used hit of one fitted event to row ``b``.
+
+    h is the hit's leverage, the diagonal of the weighted hat matrix
+    X G⁻¹ Xᵀ W of the event's linearised fit, whose design rows are
+    [1, u, v] = [1, x − (l/n) z, y − (m/n) z] (``gl`` = l/n, ``gm`` = m/n;
+    as :mod:`eascal.kernels.solver`): with centred columns G⁻¹ =
+    diag(1/Σw, S⁻¹), S the weighted centred moments of (u, v), so
+    h = w (1/Σw + ξᵀ S⁻¹ ξ), ξ = (u − ū, v − v̄). Σ w − Σ w h over all events
+    would be the diagonal of the normal matrix A of the offsets. The moments
+    are taken about the first used hit, then centred, as in the fit, so that
+    no digits are lost to the positions' origin.
+    """
+    u0 = v0 = 0.0
+    first = True
+    sw = su = sv = suu = suv = svv = 0.0
+    for h in range(a, z_end):
+        d = detector_index[h]
+        if not used[d] or (rejecting and rejected[h - a]):
+            continue
+        u = x[d] - gl * z[d]
+        v = y[d] - gm * z[d]
+        if first:
+            u0 = u
+            v0 = v
+            first = False
+        w = weight[h] if weighted else 1.0
+        du = u - u0
+        dv = v - v0
+        sw += w
+        su += w * du
+        sv += w * dv
+        suu += w * du * du
+        suv += w * du * dv
+        svv += w * dv * dv
+    mu = su / sw
+    mv = sv / sw
+    suu -= su * mu
+    suv -= su * mv
+    svv -= sv * mv
+    det = suu * svv - suv * suv
+    g0 = 1.0 / sw
+    gxx = svv / det
+    gxy = -suv / det
+    gyy = suu / det
+    u0 += mu
+    v0 += mv
+    for h in range(a, z_end):
+        d = detector_index[h]
+        if not used[d] or (rejecting and rejected[h - a]):
+            continue
+        w = weight[h] if weighted else 1.0
+        du = x[d] - gl * z[d] - u0
+        dv = y[d] - gm * z[d] - v0
+        lever_w[b, d] += w
+        lever_wh[b, d] += w * w * (g0 + du * (gxx * du + gxy * dv) + dv * (gxy * du + gyy * dv))
