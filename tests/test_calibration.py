@@ -90,10 +90,10 @@ def test_partial_hits_with_jitter_reach_the_floor(paper_geometry, tilted_geometr
         r = calibrate(sim.hits, g, CalibrationConfig(tolerance_ns=1e-4))
         assert 3 <= r.passes < 20
         # With P = 0.3 each event fits ~30 hits, so each residual is shared
-        # with the other detectors of its events: the σ_res of CONVENTIONS §4
-        # (std(r)/√n) is ~8 % low (1.082 ± 0.005 over 40 runs, test_floor.py),
-        # and one run's RMS of 100 detectors scatters by ±7 %. Hence 1.5.
-        assert_at_floor(sim, r, rest_factor=1.5)
+        # with the other detectors of its events; the residual term accounts
+        # for it (docs/method.md §6, to ~1 % on the tilted grid too), and one
+        # run's RMS of 100 detectors scatters by ±7 %.
+        assert_at_floor(sim, r, rest_factor=1.3)
 
 
 def test_premodulation_auto_recovers_and_none_fails(premodulated_sim, paper_geometry):

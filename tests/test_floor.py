@@ -21,16 +21,16 @@ Gaussian pulls is 1/√(2ν); the bands are 4 of those.
   per-run mean of pull² has variance 2 tr(ρ²)/D², so the pooled width has
   standard error 1/√(2νR) with ν = D²/tr(ρ²) independent samples per run:
   ν = 2 for a pure CP plane on this grid, a little more with the residual
-  term (computed below from the planner's covariance: ≈ 2.0). Hence ν ≈ 2R,
+  term (computed below from the planner's covariance: 2.0 to 2.3). Hence ν ≈ 2R,
   not DR: at R = 40 the band is ±0.32, not ±0.04.
 - (c) The part of each run's error that is not a plane (the error minus its
   least-squares fit a + b x + c y over the detectors) is what the residual
   step determines; its pulls against the residual term σ_res,j have
-  ν ≈ D − 3 per run. At P = 1 they must have width 1. At P = 0.3 the
-  residual term of ``calibrate`` is known to be ~20 % low
-  (docs/method.md §6, known limit (a)): that case is an expected failure,
-  and the test fails if the limit ever disappears (so that the marker is
-  removed).
+  ν ≈ D − 3 per run: the band is ±4/√(2 · 97 R) = ±0.045. They must have
+  width 1 with every unit hit and with partial hits (P = 0.3 and 0.1), where
+  the residual term accounts for the coupling of the detectors through the
+  event fits (docs/method.md §6, known limit (a)); there the width must also
+  be that of the direct solver's exact covariance on the same runs.
 """
 
 import argparse
@@ -131,6 +131,27 @@ def test_hit_statistics_against_enumeration():
     assert np.allclose(hit_fit, want_hit, atol=1e-15)
 
 
+def test_residual_term_is_the_projected_diagonal(paper_geometry):
+    """floor.residual_term_variance against Q⊥ diag(c) Q⊥ built densely, in
+    both gauges, and exact with every unit hit: s²(1 − H_jj)/n."""
+    g = paper_geometry
+    rng = np.random.default_rng(3)
+    s2, n = rng.uniform(0.5, 2.0, 100), rng.uniform(500, 5000, 100)
+    n2, lam, p = n * rng.uniform(1.0, 1.5, 100), rng.uniform(0.02, 0.3, 100), n / 6000
+    c = s2 * n2 / (n * n * (1 - (1 - p) * lam))
+    q_perp = np.eye(100) - _plane_projector(g)
+    cov = q_perp @ np.diag(c) @ q_perp
+    got = floor.residual_term_variance(s2, n, n2, lam, p, g.x, g.y)
+    np.testing.assert_allclose(got, np.diag(cov), rtol=1e-12)
+    ref = floor.residual_term_variance(s2, n, n2, lam, p, g.x, g.y, ref=42)
+    np.testing.assert_allclose(ref, np.diag(cov) - 2 * cov[:, 42] + cov[42, 42], rtol=1e-9,
+                               atol=1e-15)
+    assert ref[42] == 0.0
+    every = floor.residual_term_variance(np.ones(100), np.full(100, 1e4), np.full(100, 1e4),
+                                         np.diag(_plane_projector(g)), np.ones(100), g.x, g.y)
+    np.testing.assert_allclose(every, np.diag(q_perp) / 1e4, rtol=1e-12)
+
+
 def test_partial_and_per_detector_hit_probability(paper_geometry):
     g = paper_geometry
     p = np.full(g.n_detectors, 0.3)
@@ -143,9 +164,11 @@ def test_partial_and_per_detector_hit_probability(paper_geometry):
     j = 10 + int(np.argmin(np.hypot(g.x[10:] - xc, g.y[10:] - yc)))
     assert int(np.nanargmin(f.sigma_cp_ns)) == j
     assert f.hits_per_event == pytest.approx(27.0, rel=1e-6)
-    # Residual term ≈ σ_t √(1 − 3/n̄)/√(N P) for a uniform probability.
+    # Residual term ≈ σ_t √((1 − 3/D)/(N P (1 − (1 − P) 3/n̄))) for a uniform
+    # probability (the mean leverage 3/n̄ of a hit in its fit, 3/D with all D hit).
     u = expected_floor(g, 100_000, hit_probability=0.3)
-    assert u.residual_ns == pytest.approx(math.sqrt((1 - 3 / 30) / (0.3 * 100_000)), rel=0.01)
+    assert u.residual_ns == pytest.approx(
+        math.sqrt((1 - 3 / 100) / (0.3 * 100_000 * (1 - 0.7 * 3 / 30))), rel=0.01)
     # Few hits per event: only events with ≥ 3 hits are fitted.
     sparse = expected_floor(g, 100_000, hit_probability=0.03)
     assert sparse.fitted_fraction == pytest.approx(0.58, abs=0.01)  # ≈ Poisson(3): 0.577
@@ -291,7 +314,7 @@ def test_planned_floor_matches_calibrate(paper_geometry, hit_probability, premod
 
 # ---------------------------------------------------------------- pulls
 PULL_CONFIGS = {"P=1, none": (1.0, "none"), "P=1, auto": (1.0, "auto"),
-                "P=0.3, none": (0.3, "none")}
+                "P=0.3, none": (0.3, "none"), "P=0.1, none": (0.1, "none")}
 
 
 def _plane_projector(g):
@@ -383,7 +406,8 @@ def test_cp_pulls(pull_runs):
 def test_detector_pulls(pull_runs, paper_geometry):
     name, _, _, runs, plan = pull_runs
     nu = independent_per_run(paper_geometry, plan)
-    assert 2.0 <= nu < 2.2                            # CP-dominated: ~2 per run
+    # CP-dominated: ~2 per run; the residual term adds 0.34 at P = 0.1.
+    assert 2.0 <= nu < 2.4
     w = width(runs["detector"])
     assert abs(w - 1) < 4 / math.sqrt(2 * nu * R), (name, w, 1 / math.sqrt(2 * nu * R))
 
@@ -402,21 +426,18 @@ def test_reported_floor_matches_plan(pull_runs):
 
 @pytest.mark.slow
 def test_non_plane_pulls_against_the_residual_term(pull_runs, paper_geometry):
+    """The residual term against the non-planar part of the errors (docs/method.md §6)."""
     name, p, _, runs, _ = pull_runs
     nu = non_plane_independent_per_run(paper_geometry)
-    w = width(runs["non_plane"])
+    # A width from ν R Gaussian pulls (ν ≈ 97 per run) has the standard error
+    # 1/√(2νR) = 0.011; the band is 4 of them, ±0.045.
     band = 4 / math.sqrt(2 * nu * R)
-    w_direct = None
-    if p == 1.0:
-        assert abs(w - 1) < band, (name, w, band)
-    else:
-        # The direct solver's covariance is right where std(r)/√n is not.
+    w = width(runs["non_plane"])
+    assert abs(w - 1) < band, (name, w, band)
+    if p < 1.0:
+        # The direct solver's exact covariance A⁺ B A⁺ of the same runs: the
+        # same errors, so the two widths differ by the residual term's
+        # first-order model alone (+0.7 % at P = 0.1, 10 hits per event).
         w_direct = width(runs["non_plane_direct"])
         assert abs(w_direct - 1) < band, (name, w_direct, band)
-    if p < 1.0 and abs(w - 1) >= band:
-        pytest.xfail(f"{name}: non-plane pull width {w:.3f} ± {band / 4:.3f}: calibrate's "
-                     f"residual term std(r)/√n is low with partial hits (docs/method.md §6 (a)); "
-                     f"solver='direct': {w_direct:.3f}")
-    elif p < 1.0:
-        pytest.fail(f"{name}: width {w:.3f} is now 1 within ±{band:.3f}: the known limit (a) "
-                    "of docs/method.md §6 is gone; update this test")
+        assert w / w_direct == pytest.approx(1.0, abs=0.015), (name, w, w_direct)

@@ -138,9 +138,10 @@ def test_direct_covariance_is_the_sandwich_of_the_normal_equations(paper_geometr
     it = calibrate(partial_sim.hits, paper_geometry)
     res_direct = r.floor_terms_ns()["residual"]
     res_iter = it.floor_terms_ns()["residual"]
-    # std(r)/√n is low by ~8 % with partial hits (docs/method.md §6 (a)); the
-    # sandwich A⁺ B A⁺ is not (tests/test_floor.py checks it with pulls).
-    assert 1.03 < res_direct / res_iter < 1.15
+    # The sandwich A⁺ B A⁺ is exact; the default solver's residual term is
+    # its first-order model from the pass's leverages (docs/method.md §6),
+    # within 0.2 % at P = 0.4 (tests/test_floor.py checks both with pulls).
+    assert res_iter == pytest.approx(res_direct, rel=0.01)
     assert r.floor_terms_ns()["cp"] == pytest.approx(it.floor_terms_ns()["cp"], rel=1e-6)
 
 

@@ -209,7 +209,10 @@ class PassStatistics:
             return self.sum_wr / self.sum_w
 
     def residual_term_variance(self) -> np.ndarray:
-        """σ²_res,j = var(r_j)/n_eff,j (CONVENTIONS §4), n_eff = (Σw)²/Σw²."""
+        """σ²_res,j = var(r_j)/n_eff,j (CONVENTIONS §4), n_eff = (Σw)²/Σw²: the
+        residual term of solver 'cg'. It misses the coupling of the detectors
+        through the event fits with partial hits, which the default solver's
+        term (:func:`eascal.floor.calibrated_residual_variance`) includes."""
         with np.errstate(invalid="ignore", divide="ignore"):
             mean = self.sum_wr / self.sum_w
             var = np.maximum(self.sum_wr2 / self.sum_w - mean * mean, 0.0)
@@ -836,6 +839,11 @@ def _result(geometry, config, offsets, used, status_det, ref, first, last, passe
         r = None if ref is None else int(np.searchsorted(idx, ref))
         var_res = np.full(geometry.n_detectors, np.nan)
         var_res[idx] = np.maximum(covariance.variances(r), 0.0)
+    elif config.solver == "iterate":
+        # The non-planar part of the global least squares from the pass's
+        # leverages, not std(r)/√n: docs/method.md §6.
+        from .floor import calibrated_residual_variance
+        var_res = calibrated_residual_variance(last, geometry, used, ref)
     else:
         var_res = np.where(used, last.residual_term_variance(), np.nan)
         if ref is not None:

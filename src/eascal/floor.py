@@ -87,16 +87,23 @@ integrals over the law), which keeps each variance ≥ 0 (it is the φ-average
 of a square). For the paper's array this adds 0.2 % to var(q) at P = 1; it
 becomes a crude guess only when σ_fit approaches the typical sinθ.
 
-**Residual term.** σ_res,j = σ_t √(1 − h_j) / √(N e_j), e_j the
-probability that j is hit in a fitted event (N e_j its expected hits) and
-h_j = 1/n̄_j + d_jᵀ E[S]⁻¹ d_j the leverage of j in its fits, n̄_j the mean
-hits of a fitted event that includes j. With every unit hit this is exact,
-and its mean over detectors is 3/n (the "h ≈ 3/n" of docs/method.md §6), so
-for a uniform hit probability the RMS over detectors equals
-σ_t √(1 − 3/n̄)/√(N P). Like ``calibrate``'s std(r_j)/√n_j it ignores the
-correlations of the global least-squares solution with partial hits, which
-make the true residual-step error ~20 % larger at P = 0.3
-(docs/method.md §6, known limit (a)). The term is small next to the CP term.
+**Residual term.** :func:`residual_term_variance`, the formula ``calibrate``
+uses, at the expected hits and leverages: with e_j the probability that j is
+hit in a fitted event (N e_j its expected hits), q_j = e_j/f and
+h_j = 1/n̄_j + d_jᵀ E[S]⁻¹ d_j the leverage of j in its fits (n̄_j the mean
+hits of a fitted event that includes j),
+
+    σ²_res,j = [Q⊥ diag(c) Q⊥]_jj,   c_j = σ_t² / (N e_j (1 − (1 − q_j) h_j)),
+
+Q⊥ = I − H, H the projector onto {1, x, y} over the calibrated detectors:
+the non-planar part of the global least-squares solution that the residual
+step converges to (its derivation is in that function). With every unit hit
+it is σ_t²(1 − H_jj)/N, exact, and the mean of H_jj over detectors is 3/D
+(the "h ≈ 3/n" of docs/method.md §6); for a uniform hit probability h_j ≈
+3/n̄ and the RMS over detectors is ≈ σ_t √((1 − 3/D)/(N P (1 − (1 − P) 3/n̄))),
+8 % above a per-detector std(r_j)/√n_j at P = 0.3, which misses the
+coupling of the detectors through the event fits (docs/method.md §6, "Known
+limits" (a)). The term is small next to the CP term.
 
 **Total.** σ_j = √(σ_CP,j² + σ_res,j²) (the two are orthogonal, H versus
 I − H); the floor is the RMS of σ_j over the calibrated detectors. Every term
@@ -138,12 +145,17 @@ from .geometry import ArrayGeometry
 from .zenith import ZenithLaw
 
 __all__ = ["FloorPrediction", "expected_floor", "events_needed", "plan_table", "plan_summary",
-           "add_arguments", "run"]
+           "residual_term_variance", "calibrated_residual_variance", "add_arguments", "run"]
 
 #: Default of ``CalibrationConfig.min_hits``: detectors with fewer hits get no offset.
 CALIBRATE_MIN_HITS = 100
 #: Fewest fitted events worth a calibration (``CalibrationConfig.min_events``).
 CALIBRATE_MIN_EVENTS = 100
+#: Pseudo-hits at the pooled leverage in each detector's sampled leverage
+#: ratio (:func:`calibrated_residual_variance`): about the ratio of the
+#: spread of one hit's leverage to the spread of λ_j between detectors, so
+#: it weighs only where a detector has a handful of sampled hits.
+LEVERAGE_PRIOR_HITS = 2.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,6 +234,117 @@ class FloorPrediction:
                           "sigma_residual_ns": self.sigma_residual_ns,
                           "expected_hits": self.expected_hits},
         }
+
+
+# ------------------------------------------------------ the residual term
+def residual_term_variance(time_variance, hits, hits2, leverage, hit_fraction, x, y,
+                           ref=None) -> np.ndarray:
+    """σ²_res,j, the variance of the non-planar part of each offset: the one
+    formula of the residual term, for ``calibrate`` and for the planner.
+
+    Parameters
+    ----------
+    time_variance : array_like
+        s_j², the variance of one time of detector j, ns².
+    hits, hits2 : array_like
+        n_j = Σ w and Σ w² over j's hits in fitted events (both the hit
+        count for unit weights; expected values for the planner).
+    leverage : array_like
+        λ_j = Σ w h / Σ w, the mean leverage h of j's hits in their events'
+        fits (the diagonal of the fit's weighted hat matrix).
+    hit_fraction : array_like
+        P_j, the fraction of the fitted events in which j is hit.
+    x, y : array_like
+        Positions, m.
+    ref : int, optional
+        Index (into these arrays) of the reference detector of the gauge:
+        the variance of Δ_j − Δ_ref is returned. None: the mean gauge.
+
+    Returns
+    -------
+    ndarray
+        σ²_res,j, ns², one per detector given.
+
+    Notes
+    -----
+    The converged residual step (He et al. 2007, Eq. 3) is the least-squares
+    solution of all events at once, A Δ = b (:mod:`eascal.solver`, docs/method.md
+    §8), and for a common time variance s² the covariance of the non-planar part
+    of Δ is s² A⁺. A is dense; its diagonal is exact and cheap, A_jj = n_j − κ_j
+    with κ_j = λ_j n_j (unit weights). For hit patterns independent between
+    detectors, to first order in the leverages,
+
+        E[A] = N (Ď − Ď X (Xᵀ Ď X)⁻¹ Xᵀ Ď),   N Ď_j = D_j = n_j − (1 − P_j) κ_j,
+
+    X = [1, x, y]: the right diagonal, and the null space exactly {1, x, y}.
+    Its pseudo-inverse on the complement of {1, x, y} is exactly
+    Q⊥ Ď⁻¹ Q⊥ / N, Q⊥ = I − H and H the projector onto {1, x, y} over the
+    detectors given (Ď⁻¹ is a generalised inverse; the Penrose conditions
+    hold with Q⊥ X = 0). Hence (docs/method.md §6)
+
+        σ²_res,j = [Q⊥ diag(c) Q⊥]_jj = c_j (1 − 2 H_jj) + Σ_k H_jk² c_k,
+        c_k = s_k² / D_k.
+
+    With every unit hit (P = 1, D = n) it is s²(1 − H_jj)/n, exact; where the
+    showers light small patches (P_j → 0) c_j → s²/A_jj. The part of D_j
+    beyond A_jj, P_j κ_j, is the coupling of the detectors through the event
+    fits that a per-detector std(r)/√n misses (docs/method.md §6, "Known limits"
+    (a)). For a weighted fit the variance of a weighted mean of n_eff =
+    (Σw)²/Σw² times enters, c_k = s_k² (Σw²/Σw)/D_k; for detectors of different
+    s_k the formula is first order. ``sum(H_jk² c_k)`` is qᵀ(Σ c_k q_k q_kᵀ)q
+    with q an orthonormal basis of {1, x, y}: O(n) for any array.
+    """
+    s2, n, n2, lam, p = (np.asarray(v, dtype=float)
+                         for v in (time_variance, hits, hits2, leverage, hit_fraction))
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    c = s2 * n2 / (n * n * (1.0 - (1.0 - p) * lam))
+    q, _ = np.linalg.qr(np.column_stack((np.ones(x.size), x - x.mean(), y - y.mean())))
+    hq = q @ (q.T @ (c[:, None] * q))            # row j: Σ_k c_k H_jk q_k
+    variance = c * (1.0 - 2.0 * np.einsum("ij,ij->i", q, q)) + np.einsum("ij,ij->i", hq, q)
+    if ref is None:
+        return variance
+    # Δ_j − Δ_ref: C_jj − 2 C_jr + C_rr, C_jr = c_j δ_jr − (c_j + c_r) H_jr + Σ_k H_jk c_k H_kr.
+    h_r = q @ q[ref]
+    cross = -(c + c[ref]) * h_r + hq @ q[ref]
+    cross[ref] += c[ref]
+    relative = np.maximum(variance - 2.0 * cross + variance[ref], 0.0)
+    relative[ref] = 0.0          # exactly, not to the rounding
+    return relative
+
+
+def calibrated_residual_variance(stats, geometry: ArrayGeometry, used, ref=None) -> np.ndarray:
+    """The residual term σ²_res,j that ``calibrate`` reports (solver 'iterate'),
+    from the sums of its last pass (:class:`eascal.calibration.PassStatistics`).
+
+    :func:`residual_term_variance` with, per calibrated detector,
+    s_j² = Σ w (r − r̄)² / (Σ w (1 − λ_j)) (the leverage removed:
+    E[Σ w r²] = s² A_jj), λ_j from the pass's leverage sample and P_j its
+    hits over the fitted events. λ_j is the sample's ratio Σ w h / Σ w with
+    LEVERAGE_PRIOR_HITS pseudo-hits at the pooled ratio of all detectors: a
+    detector with few sampled hits then gets neither no leverage nor, from a
+    few 3-hit events (h = 1, r = 0), a leverage of 1 and an infinite s_j².
+    ``ref``: index of the reference detector in the geometry, or None (mean
+    gauge). NaN for the detectors not ``used``.
+    """
+    idx = np.flatnonzero(used)
+    n, n2, count = stats.sum_w[idx], stats.sum_w2[idx], stats.count[idx]
+    # Σ w (r − r̄)²: the offsets' own last change, r̄, is not noise.
+    rss = np.maximum(stats.sum_wr2[idx] - stats.sum_wr[idx] ** 2 / n, 0.0)
+    sampled_w, sampled_wh = stats.lever_w[idx], stats.lever_wh[idx]
+    if sampled_w.sum() > 0:
+        pooled = sampled_wh.sum() / sampled_w.sum()
+    else:   # no event sampled: the mean leverage of unit weights, 3 per event
+        pooled = 3.0 * stats.moments.n_ok / count.sum()
+    prior_w = LEVERAGE_PRIOR_HITS * n / count          # in units of j's mean weight
+    lam = (sampled_wh + prior_w * pooled) / (sampled_w + prior_w)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # λ = 1 only if every event has 3 hits: nothing is then measured.
+        s2 = np.where(lam < 1.0, rss / (n * (1.0 - lam)), 0.0)
+    r = None if ref is None else int(np.searchsorted(idx, ref))
+    out = np.full(geometry.n_detectors, np.nan)
+    out[idx] = residual_term_variance(s2, n, n2, lam, count / stats.moments.n_ok,
+                                      geometry.x[idx], geometry.y[idx], r)
+    return out
 
 
 # ------------------------------------------------------------- internals
@@ -388,10 +511,12 @@ def _unit(geometry, zenith_law, jitter_ns, hit_probability, premodulation) -> _U
     # CP term: positions from the (unweighted) centroid of the calibrated detectors.
     cx, cy = x - x.mean(), y - y.mean()
     var_cp = (cov[0, 0] * cx * cx + 2 * cov[0, 1] * cx * cy + cov[1, 1] * cy * cy) / C_M_PER_NS ** 2
-    # Residual term: σ_t²(1 − h_j)/(expected hits), h_j the leverage of j in its fits.
+    # Residual term: calibrate's formula at the expected hits and leverages
+    # (h_j, the leverage of j in its fits).
     lever = (1.0 / (n_bar + 1.0 - q)
              + s_inv[0, 0] * dx * dx + 2 * s_inv[0, 1] * dx * dy + s_inv[1, 1] * dy * dy)
-    var_res = jitter ** 2 * np.clip(1.0 - lever, 0.0, None) / hit_fit
+    var_res = residual_term_variance(np.full(p.size, jitter ** 2), hit_fit, hit_fit,
+                                     np.clip(lever, 0.0, 1.0), q, x, y)
 
     nd = geometry.n_detectors
     full = {}
