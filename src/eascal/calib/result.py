@@ -19,6 +19,7 @@ from eascal.calib.health import DETECTOR_STATUSES, residual_rms
 from eascal.calib.premodulation import cp_covariance
 from eascal.frame import wrap_phase
 from eascal.geometry import ArrayGeometry
+from eascal.physics.floor import calibrated_residual_variance
 from eascal.reco.moments import DirectionMoments
 from eascal.reco.selection import STATUS_NAMES, STATUS_OK
 
@@ -226,15 +227,20 @@ def detector_errors(state, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     gauge's origin: the centroid of the calibrated detectors, or the reference
     detector.
 
-    Four detectors 10 m apart, σ(a) = σ(b) = 0.1 mrad, residual term 0.1 ns:
-    against a reference detector its term adds in quadrature to every other's,
-    and the CP term grows with the distance from it.
+    The residual term is the solver's covariance ('direct'), the first-order
+    model of the pass's leverages ('iterate',
+    :func:`~eascal.physics.floor.calibrated_residual_variance`), or the
+    per-detector std(r)/√n ('cg'). Four detectors 10 m apart, σ(a) = σ(b) =
+    0.1 mrad, a 'cg' residual term of 0.1 ns: against a reference detector
+    its term adds in quadrature to every other's, and the CP term grows with
+    the distance from it.
 
     >>> from types import SimpleNamespace
     >>> from eascal.frame import C_M_PER_NS
     >>> last = SimpleNamespace(residual_term_variance=lambda: np.full(4, 0.01))
     >>> state = SimpleNamespace(geometry=ArrayGeometry.square_grid(2, side=20.0), used=np.ones(4, bool),
-    ...                         reference=0, last=last, solver_covariance=lambda: None)
+    ...                         reference=0, last=last, solver_covariance=lambda: None,
+    ...                         config=SimpleNamespace(solver="cg"))
     >>> sigma_cp, sigma_res = detector_errors(state, np.diag([1e-8, 1e-8]))
     >>> (sigma_cp * C_M_PER_NS * 1e4).round(6).tolist(), sigma_res.round(6).tolist()
     ([0.0, 10.0, 10.0, 14.142136], [0.0, 0.141421, 0.141421, 0.141421])
@@ -253,6 +259,10 @@ def detector_errors(state, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         r = None if ref is None else int(np.searchsorted(idx, ref))
         var_res = np.full(geometry.n_detectors, np.nan)
         var_res[idx] = np.maximum(covariance.variances(r), 0.0)
+    elif state.config.solver == "iterate":
+        # The non-planar part of the global least squares from the pass's
+        # leverages, not std(r)/√n: docs/method.md §6.
+        var_res = calibrated_residual_variance(last, geometry, used, ref)
     else:
         var_res = np.where(used, last.residual_term_variance(), np.nan)
         if ref is not None:

@@ -11,6 +11,12 @@ their parallel loops hand the records to one function per event or block
 per-detector sums have one row per block of consecutive events; the blocks
 are fixed by the data size alone, so that the caller's ordered reduction
 over rows gives the same bits for any number of threads.
+
+Leverages (:func:`add_leverages`): for the residual term of σ
+(eascal.physics.floor), :func:`calibration_pass` also sums per detector w and
+w h, h the hit's leverage in its event's fit, over a fixed 1/32 of the events
+(:func:`leverage_sampled`, a hash of the event id: the same events for any
+source, chunking or thread count).
 """
 
 import numpy as np
@@ -20,6 +26,15 @@ from .eventfit import fit_event_selected
 from .planefit import hit_time, residual
 from .records import Detectors, EventHits, FitColumns, PassSums
 from .status import CUT_HITS, OK
+
+
+# Leverage sample of calibration_pass: the events whose frac(φ · event_id) is below
+# 2^−LEVERAGE_BITS, φ the golden ratio (Fibonacci hashing: the multiplication by
+# ⌊2^64/φ⌋ modulo 2^64 keeps the top bits), i.e. a fixed 1/32 of them, chosen by
+# the event alone so that every source, chunking and thread count samples the
+# same events.
+LEVERAGE_BITS = 5
+_FIBONACCI = 0x9E3779B97F4A7C15
 
 
 @njit(parallel=True, cache=True)
@@ -81,32 +96,46 @@ def _reconstruct_event(hits, detectors, selection, e, rejected, corr, columns):
 @njit(parallel=True, cache=True)
 def calibration_pass(event_offsets, detector_index, time_ns, weight, x, y, z, offsets, used,
                      selection, max_hits, status, l, m, sum_w, sum_w2, sum_wr, sum_wr2,
-                     count, rejected_count, charge, cores):
+                     count, rejected_count, charge, cores, event_id, lever_w, lever_wh):
     """One pass of the calibration: fit every event with times t − Δ̂ and
     accumulate, per detector, the residuals of the events that pass
-    (:func:`sum_event`; rows of the sums: blocks of events, see above)."""
+    (:func:`sum_event`; rows of the sums: blocks of events, see above); and,
+    when ``lever_w`` has rows, over the passing events of the leverage sample
+    (:func:`leverage_sampled` of ``event_id``), Σ w and Σ w h of the hits
+    (:func:`add_leverages`)."""
     hits = EventHits(event_offsets, detector_index, time_ns, weight, charge, cores)
     detectors = Detectors(x, y, z, offsets, used)
     sums = PassSums(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count)
     n_blocks = sum_w.shape[0]
     for b in prange(n_blocks):
         _calibration_block(hits, detectors, selection, max_hits, b, n_blocks, status, l, m,
-                           sums)
+                           sums, event_id, lever_w, lever_wh)
 
 
 @njit(cache=True, nogil=True)
-def _calibration_block(hits, detectors, selection, max_hits, b, n_blocks, status, l, m, sums):
+def _calibration_block(hits, detectors, selection, max_hits, b, n_blocks, status, l, m, sums,
+                       event_id, lever_w, lever_wh):
     """Block ``b`` of ``n_blocks`` of :func:`calibration_pass`: its events'
     (status, l, m) and their sums into row b."""
     n_events = hits.event_offsets.size - 1
     rejected = np.empty(max_hits, dtype=np.bool_)
     corr = np.empty(max_hits if selection.front_slope > 0.0 else 0)
+    sampling = lever_w.shape[0] > 0
+    weighted = hits.weight.size > 0
     for e in range((b * n_events) // n_blocks, ((b + 1) * n_events) // n_blocks):
         fit = fit_event_selected(hits, detectors, selection, e, rejected, corr, False)
         status[e] = fit.status
         l[e] = fit.l
         m[e] = fit.m
         sum_event(hits, detectors, e, b, fit, rejected, corr, sums)
+        # Σ w h over every event would cost as much per hit as the residual
+        # sums (+30 % on the pass); σ needs only the ratio Σ w h / Σ w of
+        # each detector, which a fixed sample of the events gives (+1 %).
+        if sampling and fit.status == OK and leverage_sampled(event_id[e]):
+            add_leverages(hits.event_offsets[e], hits.event_offsets[e + 1], b,
+                          hits.detector_index, hits.weight, weighted, detectors.x,
+                          detectors.y, detectors.z, detectors.used, rejected, fit.rejecting,
+                          fit.l / fit.n, fit.m / fit.n, lever_w, lever_wh)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -148,3 +177,73 @@ def sum_event(hits, detectors, event, block, fit, rejected, corr, sums):
         else:  # sum_w = sum_w2 = count, filled by the caller
             sum_wr[b, d] += r
             sum_wr2[b, d] += r * r
+
+
+@njit(cache=True, nogil=True, inline="always")
+def leverage_sampled(event_id):
+    """Whether the event is in the leverage sample (see LEVERAGE_BITS)."""
+    hashed = np.uint64(event_id) * np.uint64(_FIBONACCI)
+    return (hashed >> np.uint64(64 - LEVERAGE_BITS)) == 0
+
+
+# Reassociation and contraction let LLVM schedule the moment sums freely: the
+# result still depends only on the event's own hits (the same bits for any
+# thread count), and the residual sums of the pass are not in this function.
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def add_leverages(a, z_end, b, detector_index, weight, weighted, x, y, z, used, rejected,
+                  rejecting, gl, gm, lever_w, lever_wh):
+    """Add w and w h of each used hit of one fitted event to row ``b``.
+
+    h is the hit's leverage, the diagonal of the weighted hat matrix
+    X G⁻¹ Xᵀ W of the event's linearised fit, whose design rows are
+    [1, u, v] = [1, x − (l/n) z, y − (m/n) z] (``gl`` = l/n, ``gm`` = m/n;
+    as :mod:`eascal.kernels.solver`): with centred columns G⁻¹ =
+    diag(1/Σw, S⁻¹), S the weighted centred moments of (u, v), so
+    h = w (1/Σw + ξᵀ S⁻¹ ξ), ξ = (u − ū, v − v̄). Σ w − Σ w h over all events
+    would be the diagonal of the normal matrix A of the offsets. The moments
+    are taken about the first used hit, then centred, as in the fit, so that
+    no digits are lost to the positions' origin.
+    """
+    u0 = v0 = 0.0
+    first = True
+    sw = su = sv = suu = suv = svv = 0.0
+    for h in range(a, z_end):
+        d = detector_index[h]
+        if not used[d] or (rejecting and rejected[h - a]):
+            continue
+        u = x[d] - gl * z[d]
+        v = y[d] - gm * z[d]
+        if first:
+            u0 = u
+            v0 = v
+            first = False
+        w = weight[h] if weighted else 1.0
+        du = u - u0
+        dv = v - v0
+        sw += w
+        su += w * du
+        sv += w * dv
+        suu += w * du * du
+        suv += w * du * dv
+        svv += w * dv * dv
+    mu = su / sw
+    mv = sv / sw
+    suu -= su * mu
+    suv -= su * mv
+    svv -= sv * mv
+    det = suu * svv - suv * suv
+    g0 = 1.0 / sw
+    gxx = svv / det
+    gxy = -suv / det
+    gyy = suu / det
+    u0 += mu
+    v0 += mv
+    for h in range(a, z_end):
+        d = detector_index[h]
+        if not used[d] or (rejecting and rejected[h - a]):
+            continue
+        w = weight[h] if weighted else 1.0
+        du = x[d] - gl * z[d] - u0
+        dv = y[d] - gm * z[d] - v0
+        lever_w[b, d] += w
+        lever_wh[b, d] += w * w * (g0 + du * (gxx * du + gxy * dv) + dv * (gxy * du + gyy * dv))
