@@ -185,6 +185,15 @@ class FloorPrediction:
         Mean hits of a fitted event.
     n_events, zenith_law, jitter_ns, hit_probability, premodulation, geometry
         The inputs used (``hit_probability`` per detector).
+
+    Examples
+    --------
+    >>> from eascal.geometry import ArrayGeometry
+    >>> p = expected_floor(ArrayGeometry.square_grid(3, side=20.0), 10000)
+    >>> p.hits_per_event, p.fitted_fraction, p.k
+    (9.0, 1.0, None)
+    >>> sorted(p.to_dict())
+    ['cp_ns', 'derived', 'detectors', 'floor_ns', 'inputs', 'n_events', 'residual_ns']
     """
 
     total_ns: float
@@ -290,6 +299,15 @@ def residual_term_variance(time_variance, hits, hits2, leverage, hit_fraction, x
     (Σw)²/Σw² times enters, c_k = s_k² (Σw²/Σw)/D_k; for detectors of different
     s_k the formula is first order. ``sum(H_jk² c_k)`` is qᵀ(Σ c_k q_k q_kᵀ)q
     with q an orthonormal basis of {1, x, y}: O(n) for any array.
+
+    Examples
+    --------
+    Four corners of a square, 100 unit hits each, every event hitting all:
+    s²(1 − H_jj)/n with H_jj = 3/4.
+
+    >>> residual_term_variance([1.0] * 4, [100] * 4, [100] * 4, [0.75] * 4, [1.0] * 4,
+    ...                        [0, 1, 0, 1], [0, 0, 1, 1]).tolist()
+    [0.0025, 0.0025, 0.0025, 0.0025]
     """
     s2, n, n2, lam, p = (np.asarray(v, dtype=float)
                          for v in (time_variance, hits, hits2, leverage, hit_fraction))
@@ -322,6 +340,21 @@ def calibrated_residual_variance(stats, geometry: ArrayGeometry, used, ref=None)
     few 3-hit events (h = 1, r = 0), a leverage of 1 and an infinite s_j².
     ``ref``: index of the reference detector in the geometry, or None (mean
     gauge). NaN for the detectors not ``used``.
+
+    Examples
+    --------
+    The four corners of :func:`residual_term_variance`'s example, as pass
+    sums with s² = 1 and λ = 3/4; the fifth detector is not used:
+
+    >>> from types import SimpleNamespace
+    >>> from eascal.geometry import ArrayGeometry
+    >>> g = ArrayGeometry([1, 2, 3, 4, 5], [0, 1, 0, 1, 5], [0, 0, 1, 1, 5])
+    >>> full = np.full(5, 100.0)
+    >>> stats = SimpleNamespace(sum_w=full, sum_w2=full, count=full, sum_wr=0 * full,
+    ...                         sum_wr2=25 + 0 * full, lever_w=full, lever_wh=75 + 0 * full,
+    ...                         moments=SimpleNamespace(n_ok=100))
+    >>> calibrated_residual_variance(stats, g, [True] * 4 + [False]).round(6).tolist()
+    [0.0025, 0.0025, 0.0025, 0.0025, nan]
     """
     idx = np.flatnonzero(used)
     n, n2, count = stats.sum_w[idx], stats.sum_w2[idx], stats.count[idx]
@@ -595,6 +628,19 @@ def expected_floor(geometry: ArrayGeometry, n_events, *, zenith_law: ZenithLaw =
     Notes
     -----
     The formulas and their approximations are in the module docstring.
+
+    Examples
+    --------
+    The floor falls as 1/√N:
+
+    >>> from eascal.geometry import ArrayGeometry
+    >>> g = ArrayGeometry.square_grid(3, side=20.0)
+    >>> round(expected_floor(g, 10000).total_ns, 4)
+    0.0861
+    >>> round(expected_floor(g, 40000).total_ns, 4)
+    0.0431
+    >>> round(float(expected_floor(g, 10000, premodulation="auto").k), 4)
+    0.2621
     """
     n = _check_events(n_events)
     return _unit(geometry, zenith_law, jitter_ns, hit_probability, premodulation).at(n)
@@ -608,6 +654,14 @@ def events_needed(geometry: ArrayGeometry, target_ns, *, zenith_law: ZenithLaw =
     floor(N)² = floor(1)²/N exactly (every term is a variance of a mean), so
     N = ⌈floor(1)²/target²⌉, checked against its neighbours for rounding.
     Options as in :func:`expected_floor`.
+
+    Examples
+    --------
+    >>> from eascal.geometry import ArrayGeometry
+    >>> g = ArrayGeometry.square_grid(3, side=20.0)
+    >>> n = events_needed(g, 0.1)
+    >>> n, expected_floor(g, n).total_ns <= 0.1 < expected_floor(g, n - 1).total_ns
+    (7415, True)
     """
     target = _check_target(target_ns)
     return _events_for(_unit(geometry, zenith_law, jitter_ns, hit_probability, premodulation),
@@ -622,6 +676,15 @@ def plan_summary(geometry: ArrayGeometry, target_ns, *, min_hits: int, other_tar
     (those a calibration with that ``min_hits`` would drop).
 
     ``other_targets`` (ns) default to ½, 2 and 5 times the target.
+
+    Examples
+    --------
+    >>> from eascal.geometry import ArrayGeometry
+    >>> s = plan_summary(ArrayGeometry.square_grid(3, side=20.0), 0.1, min_hits=10)
+    >>> s["events_needed"], [t["events_needed"] for t in s["other_targets"]]
+    (7415, [29660, 1854, 297])
+    >>> s["detectors_below_min_hits"]
+    []
     """
     target = _check_target(target_ns)
     unit = _unit(geometry, zenith_law, jitter_ns, hit_probability, premodulation)
