@@ -141,6 +141,21 @@ class ShowerRealism:
     K. Kamata, J. Nishimura, Prog. Theor. Phys. Suppl. 6 (1958) 93;
     K. Greisen, Ann. Rev. Nucl. Sci. 10 (1960) 63 (NKG density, Molière
     radius). J. Linsley, J. Phys. G 12 (1986) 51 (front thickness against r).
+
+    Examples
+    --------
+    At age 1, C(1) = Γ(3.5)/(2π Γ(2.5)) = 2.5/2π; the default cone lags by
+    5 ns at 100 m, and τ(r_τ) = 2 τ0:
+
+    >>> r = ShowerRealism(age=1.0)
+    >>> round(r.nkg_normalisation * 2 * np.pi, 12), float(r.front_delay_ns(100.0))
+    (2.5, 5.0)
+    >>> float(r.mean_particle_delay_ns(30.0))
+    2.0
+    >>> ShowerRealism(age=3.0)
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: shower realism: age must be in (0, 2]
     """
 
     core_margin_m: float = field(default=100.0, metadata=option(
@@ -286,6 +301,17 @@ class SimulationConfig:
         (default): every shower is detected. ``n_events`` counts detected
         showers (and, with ``realism``, triggered ones; ``n_attempts`` counts
         only showers that passed the efficiency).
+
+    Examples
+    --------
+    >>> SimulationConfig(n_events=10, harmonics=[(1, 0.05, 0)]).harmonics
+    ((1, 0.05, 0.0),)
+    >>> sorted(SimulationConfig().to_dict())[:3]
+    ['event_rate_hz', 'harmonics', 'hit_probability']
+    >>> SimulationConfig(harmonics=[(1, 1.5, 0.0)])
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: the harmonics give a negative azimuth density somewhere
     """
 
     n_events: int = field(default=1_000_000, metadata=option(
@@ -412,6 +438,15 @@ class Simulation:
         True where the hit's time is that of a noise pulse (with realism).
     n_attempts : int or None
         Showers drawn to get the ``n_events`` triggered ones (with realism).
+
+    Examples
+    --------
+    >>> from eascal.geometry import ArrayGeometry
+    >>> sim = simulate(ArrayGeometry.square_grid(3, side=20.0), SimulationConfig(n_events=2000))
+    >>> sim.true_offsets_ns.shape, sim.trigger_efficiency
+    ((9,), None)
+    >>> bool(np.allclose(np.cos(sim.theta), sim.n)), len(sim.truth_events()["l"])
+    (True, 2000)
     """
 
     hits: Hits
@@ -457,7 +492,18 @@ class Simulation:
 
 
 def draw_offsets(n_detectors: int, spread_ns: float, distribution: str, seed: int) -> np.ndarray:
-    """Detector offsets with RMS ``spread_ns``, Gaussian or uniform, seeded."""
+    """Detector offsets with RMS ``spread_ns``, Gaussian or uniform, seeded.
+
+    Examples
+    --------
+    Uniform on [−√3 s, √3 s]:
+
+    >>> o = draw_offsets(100_000, 3.0, "uniform", seed=1)
+    >>> round(float(o.std()), 2), bool(np.abs(o).max() <= 3.0 * np.sqrt(3.0))
+    (3.0, True)
+    >>> draw_offsets(3, 3.0, "gaussian", 1).tolist() == draw_offsets(3, 3.0, "gaussian", 1).tolist()
+    True
+    """
     rng = np.random.default_rng([seed, 0x0FF5E7])
     if distribution == "gaussian":
         return rng.normal(0.0, spread_ns, n_detectors)
@@ -720,7 +766,16 @@ def simulate_directions(n_events: int, *, zenith_index: float = 6.0,
 
 @dataclass(frozen=True, eq=False)
 class ToyCharacteristicPlane:
-    """The Sec. 2.1 toy: true and CP-shifted directions."""
+    """The Sec. 2.1 toy: true and CP-shifted directions.
+
+    Examples
+    --------
+    A CP at φ0 = 0 leaves the azimuths of vertical showers at φ0:
+
+    >>> toy = toy_characteristic_plane(3, 0.1, 0.0, zenith_index=1e6)
+    >>> np.round(np.cos(toy.phi_reconstructed), 2).tolist()
+    [1.0, 1.0, 1.0]
+    """
 
     theta0: float
     phi0: float
@@ -746,6 +801,15 @@ def toy_characteristic_plane(n_events: int, theta0: float, phi0: float, *,
     References
     ----------
     He et al. 2007, Sec. 2.1 and Fig. 1.
+
+    Examples
+    --------
+    The reconstructed cosines are shifted by sinθ0 (cosφ0, sinφ0):
+
+    >>> toy = toy_characteristic_plane(1000, 0.2, np.pi / 2)
+    >>> l, m, _ = simulate_directions(1000)
+    >>> bool(np.allclose(toy.m_reconstructed - m, np.sin(0.2)))
+    True
     """
     l, m, _ = simulate_directions(n_events, zenith_index=zenith_index,
                                   theta_max_deg=theta_max_deg, harmonics=harmonics, seed=seed)
