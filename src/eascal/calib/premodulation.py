@@ -24,6 +24,17 @@ class PremodulationUpdate:
     ``k_l``, ``k_m`` are the responses used for the step (see
     :func:`premodulation_update`); ``k`` = 1 − ½⟨sinθ⟩⟨1/sinθ⟩ is the paper's
     Eq. 10-11 value of the same quantity, reported and used for the warning.
+
+    Examples
+    --------
+    Two rings of uniform azimuth, sinθ = 0.2 and 0.6: no first harmonic, so
+    no step, and k = 1 − ½ · 0.4 · (5 + 5/3)/2 = 1/3:
+
+    >>> phi = np.tile(np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False), 2)
+    >>> sin_theta = np.repeat([0.2, 0.6], 8)
+    >>> u = premodulation_update(sin_theta * np.cos(phi), sin_theta * np.sin(phi))
+    >>> round(abs(u.delta_l), 12), round(u.k, 12), round(u.k_l, 4), round(u.mean_sin_theta, 12)
+    (0.0, 0.333333333333, 0.3333, 0.4)
     """
 
     delta_l: float

@@ -262,6 +262,18 @@ class PremodulationBias:
     bias_l, bias_m : float
         estimated − true: the CP (a, b) the calibration is left with, in
         direction cosine; offsets get a plane −(bias_l x + bias_m y)/c.
+
+    Examples
+    --------
+    The paper's cos⁶θ sky: ⟨sinθ⟩ = 0.4295, ⟨1/sinθ⟩ = 3.436, k = 0.262:
+
+    >>> from eascal.physics.efficiency import EastWestModulation
+    >>> from eascal.physics.zenith import ZenithLaw
+    >>> b = predicted_premodulation_bias(EastWestModulation(0.02), ZenithLaw())
+    >>> round(b.mean_sin, 4), round(b.mean_inv_sin, 3), round(b.k, 3)
+    (0.4295, 3.436, 0.262)
+    >>> b.to_dict()["k"] == b.k
+    True
     """
 
     mean_l: float
@@ -327,7 +339,14 @@ def predicted_premodulation_bias(model, zenith_law) -> PremodulationBias:
 
 @dataclass(frozen=True, eq=False)
 class SampledDirections:
-    """Arrival directions of detected showers (rad, docs/conventions.md §1)."""
+    """Arrival directions of detected showers (rad, docs/conventions.md §1).
+
+    Examples
+    --------
+    >>> d = SampledDirections(np.array([np.pi / 2, 0.0]), np.array([0.0, 1.0]), n_drawn=3)
+    >>> np.round(d.l, 12).tolist(), np.round(d.m, 12).tolist(), np.round(d.n, 12).tolist()
+    ([1.0, 0.0], [0.0, 0.0], [0.0, 1.0])
+    """
 
     theta: np.ndarray
     phi: np.ndarray
