@@ -66,6 +66,19 @@ class CalibrationConfig:
         (matrix-free, one data pass per iteration) or densely by Cholesky
         (one pass; a few thousand detectors at most). See :mod:`eascal.calib.solver`.
         'direct' also gives the covariance of the offsets from the same system.
+
+    Examples
+    --------
+    Given (L, M) become a tuple of floats (a list in the dictionary):
+
+    >>> CalibrationConfig(premodulation=[0, 0.01]).premodulation
+    (0.0, 0.01)
+    >>> CalibrationConfig(premodulation=(0, 0.01)).to_dict()["premodulation"]
+    [0.0, 0.01]
+    >>> CalibrationConfig(premodulation=(0.8, 0.8))
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: premodulation (0.8, 0.8): L, M must be two finite numbers with L² + M² < 1
     """
 
     premodulation: str | tuple = field(default="none", metadata=option(

@@ -112,7 +112,17 @@ class HarmonicEstimate:
 
 
 def check_orders(orders) -> tuple[int, ...]:
-    """Harmonic orders as a tuple of distinct positive ints."""
+    """Harmonic orders as a tuple of distinct positive ints.
+
+    Examples
+    --------
+    >>> check_orders(np.array([1.0, 2.0])), check_orders(3)
+    ((1, 2), (3,))
+    >>> check_orders([1, 1])
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: harmonic orders must be distinct positive integers, not [1, 1]
+    """
     try:
         values = tuple(int(n) for n in np.atleast_1d(orders))
         exact = all(int(n) == n for n in np.atleast_1d(orders))

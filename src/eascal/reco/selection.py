@@ -34,7 +34,16 @@ def _finite(v) -> bool:
 
 
 def nkg_normalisation(age: float) -> float:
-    """C(s) = Γ(4.5 − s) / (2π Γ(s) Γ(4.5 − 2s)) of the NKG density."""
+    """C(s) = Γ(4.5 − s) / (2π Γ(s) Γ(4.5 − 2s)) of the NKG density.
+
+    Examples
+    --------
+    At s = 1, Γ(3.5)/Γ(2.5) = 2.5, so C = 2.5/2π:
+
+    >>> from math import pi
+    >>> round(nkg_normalisation(1.0) * 2 * pi, 12)
+    2.5
+    """
     from math import gamma, pi
 
     return gamma(4.5 - age) / (2 * pi * gamma(age) * gamma(4.5 - 2 * age))
