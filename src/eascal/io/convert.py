@@ -40,6 +40,19 @@ class Conversion:
     n_events, n_hits, n_chunks : int
     has_charge : bool
         Whether the output has a charge.
+
+    Examples
+    --------
+    A CSV of two events with a charge, converted to another CSV:
+
+    >>> import tempfile
+    >>> geometry = ArrayGeometry.square_grid(2, side=10.0)
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     src = Path(tmp) / "in.csv"
+    ...     _ = src.write_text("event_id,detector_id,time_ns,charge\\n1,0,0.5,2\\n2,1,1.5,3\\n")
+    ...     done = convert(src, Path(tmp) / "out.csv", geometry)
+    >>> done.source_format, done.output_format, done.n_events, done.n_hits, done.has_charge
+    ('csv', 'csv', 2, 2, True)
     """
 
     source: Path

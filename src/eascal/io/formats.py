@@ -65,6 +65,18 @@ class HitsSource(Protocol):
     rows_per_file : list of int or None
         Rows of each file when every hit is one row of its file, the rows
         counted from 0 (Parquet, flat ROOT); None otherwise.
+
+    Examples
+    --------
+    The source of a CSV of three hits, from :func:`hits_source`:
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = Path(tmp) / "hits.csv"
+    ...     _ = path.write_text("event_id,detector_id,time_ns\\n1,0,0.5\\n1,1,1.5\\n2,2,2.5\\n")
+    ...     source = hits_source(path)
+    ...     source.format, source.count(read=True), source.jagged, source.names["time_ns"]
+    ('csv', 3, False, 'time_ns')
     """
 
     format: str
