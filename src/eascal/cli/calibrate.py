@@ -77,6 +77,15 @@ def calibration_config(args):
     ------
     InputError
         For options that CalibrationConfig or EventSelection refuse.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> config = calibration_config(p.parse_args(["h", "--geometry", "g", "--output", "o",
+    ...                                           "--min-hits", "7", "--premodulation", "auto"]))
+    >>> config.min_hits, config.premodulation, type(config.selection).__name__
+    (7, 'auto', 'EventSelection')
     """
     from eascal.calib.config import CalibrationConfig
     from eascal.cli.arguments import config_from_args

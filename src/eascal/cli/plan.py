@@ -131,7 +131,16 @@ def plan_table(geometry: ArrayGeometry, target_ns, *, other_targets=None,
 
 def format_plan(plan: dict, min_events: int) -> str:
     """The table of a :func:`~eascal.physics.floor.plan_summary`, warning below
-    ``min_events`` fitted events (see :func:`plan_table` for an example)."""
+    ``min_events`` fitted events (see :func:`plan_table` for an example).
+
+    Examples
+    --------
+    >>> from eascal import ArrayGeometry
+    >>> plan = plan_summary(ArrayGeometry.square_grid(3, side=20.0), 0.1, min_hits=10)
+    >>> text = format_plan(plan, min_events=10_000)
+    >>> "→  7 415 showers" in text, "warning: only ~7415 fitted events" in text
+    (True, True)
+    """
     pr: FloorPrediction = plan["prediction"]
     law = pr.zenith_law
     prob = pr.hit_probability[pr.calibrated]

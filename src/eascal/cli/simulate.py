@@ -67,6 +67,15 @@ def simulation_config(args):
     InputError
         For a realistic-shower option without ``--realistic``, or values the
         configurations refuse.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> config = simulation_config(p.parse_args(["--output", "run", "--events", "500",
+    ...                                          "--realistic", "--front", "plane"]))
+    >>> config.n_events, config.realism.front
+    (500, 'plane')
     """
     from eascal.cli.arguments import config_from_args, option_values
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
