@@ -10,7 +10,15 @@ import numpy as np
 
 
 def figure(ncols: int = 1, width: float = 5.2, height: float = 3.9):
-    """A figure with ``ncols`` axes side by side (Agg backend)."""
+    """A figure with ``ncols`` axes side by side (Agg backend).
+
+    Examples
+    --------
+    >>> fig, axes = figure(2)
+    >>> len(axes), fig.get_size_inches().tolist()
+    (2, [10.4, 3.9])
+    >>> import matplotlib.pyplot as plt; plt.close(fig)
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -22,7 +30,16 @@ def figure(ncols: int = 1, width: float = 5.2, height: float = 3.9):
 
 
 def save(fig, stem) -> list:
-    """Write ``stem.png`` and ``stem.pdf``; returns the paths."""
+    """Write ``stem.png`` and ``stem.pdf``; returns the paths.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     paths = save(figure()[0], os.path.join(tmp, "f"))
+    ...     [os.path.basename(p) for p in paths], all(os.path.getsize(p) > 0 for p in paths)
+    (['f.png', 'f.pdf'], True)
+    """
     import matplotlib.pyplot as plt
 
     paths = []
@@ -37,7 +54,21 @@ def save(fig, stem) -> list:
 def azimuth_panel(ax, fit, title, label="data", prediction=None, prediction_label=None,
                   text=None):
     """Histogram of a :class:`~eascal.physics.harmonics.HarmonicFit` with the fitted
-    model, an optional predicted density and a text box of parameters."""
+    model, an optional predicted density and a text box of parameters.
+
+    Examples
+    --------
+    Data, the fit and a uniform prediction: three entries in the legend.
+
+    >>> from eascal.physics.harmonics import fit_harmonics_binned
+    >>> fit = fit_harmonics_binned(np.random.default_rng(2).uniform(0, 2 * np.pi, 2000), (1,), 36)
+    >>> fig, (ax,) = figure()
+    >>> azimuth_panel(ax, fit, "uniform", prediction=lambda phi: 0 * phi + 1 / (2 * np.pi),
+    ...               prediction_label="uniform", text=fit_text(fit))
+    >>> len(ax.get_legend().get_texts()), [float(x) for x in ax.get_xlim()]
+    (3, [0.0, 360.0])
+    >>> import matplotlib.pyplot as plt; plt.close(fig)
+    """
     edges = fit.bin_edges
     width = np.diff(edges)
     centres = 0.5 * (edges[1:] + edges[:-1])
@@ -67,7 +98,16 @@ def azimuth_panel(ax, fit, title, label="data", prediction=None, prediction_labe
 
 
 def fit_text(fit, names=None) -> str:
-    """'g1 = … ± …' lines of a harmonic fit (φ in rad) with χ²/ndof."""
+    """'g1 = … ± …' lines of a harmonic fit (φ in rad) with χ²/ndof.
+
+    Examples
+    --------
+    >>> from eascal.physics.harmonics import fit_harmonics_binned
+    >>> fit = fit_harmonics_binned(np.random.default_rng(2).uniform(0, 2 * np.pi, 2000), (1, 2), 36)
+    >>> lines = fit_text(fit).splitlines()
+    >>> [line[:5] for line in lines], lines[-1].endswith(f"/{fit.ndof}")
+    (['g1 = ', 'g2 = ', 'χ²/nd'], True)
+    """
     lines = []
     for n, g, sg, p, sp in zip(fit.orders, fit.amplitudes, fit.sigma_amplitudes, fit.phases,
                                fit.sigma_phases):
