@@ -44,6 +44,18 @@ class Null:
     acceptance bounds, and ``describe``. Two-sided nulls alarm in both tails
     (p = 2 min(F, 1 − F)); ``upper_only`` ones only above (p = 1 − F), for
     numbers that the paper states as bounds.
+
+    Examples
+    --------
+    Two-sided p-values and acceptance bounds, here of :class:`Gaussian`:
+
+    >>> null = Gaussian(0.0, 1.0)
+    >>> round(null.p_value(1.959963984540054), 6), [round(v, 4) for v in null.acceptance()]
+    (0.05, [-3.2905, 3.2905])
+    >>> Null().describe()
+    Traceback (most recent call last):
+    ...
+    NotImplementedError
     """
 
     upper_only = False
@@ -112,7 +124,14 @@ def _root(f, lo, hi) -> float:
 @dataclass(frozen=True)
 class Gaussian(Null):
     """N(mean, sigma²), two-sided: a sample mean of a finite-variance
-    quantity."""
+    quantity.
+
+    Examples
+    --------
+    >>> null = Gaussian(1.0, 0.5)
+    >>> float(null.cdf(1.0)), round(null.p_value(2.0), 6), null.describe()
+    (0.5, 0.0455, 'Gaussian, σ = 0.5')
+    """
 
     mean: float
     sigma: float
@@ -134,7 +153,15 @@ class Gaussian(Null):
 class Rice(Null):
     """Amplitude |v| of a Gaussian 2-vector v of length nu and per-component
     σ: an azimuthal harmonic amplitude g_n = √(A_n² + B_n²). Tends to
-    N(nu, σ²) when nu ≫ σ, and keeps its upward bias σ²/2nu when not."""
+    N(nu, σ²) when nu ≫ σ, and keeps its upward bias σ²/2nu when not.
+
+    Examples
+    --------
+    With ν = 0 it is Rayleigh's, F(x) = 1 − exp(−x²/2σ²):
+
+    >>> round(float(Rice(0.0, 1.0).cdf(1.0)), 12) == round(1 - float(np.exp(-0.5)), 12)
+    True
+    """
 
     nu: float
     sigma: float
@@ -158,7 +185,18 @@ class HarmonicPhase(Null):
     of a harmonic whose true amplitude is kappa per-component standard errors
     (κ = g/σ) and whose true phase is ``mean``. Two-sided in the wrapped
     deviation ψ ∈ (−π, π]; tends to N(mean, 1/κ²) when κ ≫ 1 and to uniform
-    as κ → 0."""
+    as κ → 0.
+
+    Examples
+    --------
+    κ = 0 is uniform, P(|ψ| ≥ 3) = (π − 3)/π; at κ = 50 the bounds are the
+    Gaussian's ±3.29/κ:
+
+    >>> round(HarmonicPhase(0.0, 0.0).p_value(3.0), 9) == round(1 - 3 / np.pi, 9)
+    True
+    >>> [round(v, 3) for v in HarmonicPhase(0.0, 50.0).acceptance()]
+    [-0.066, 0.066]
+    """
 
     mean: float
     kappa: float
@@ -202,7 +240,17 @@ class HarmonicPhase(Null):
 class Rayleigh(Null):
     """Amplitude of a first harmonic whose true value is 0, each component of
     standard error sigma: P(g ≥ x) = exp(−x²/2σ²). Upper-only: "the
-    modulation disappears"."""
+    modulation disappears".
+
+    Examples
+    --------
+    >>> null = Rayleigh(1.0)
+    >>> round(null.p_value(2.0), 12) == round(float(np.exp(-2.0)), 12)
+    True
+    >>> lo, hi = null.acceptance()            # hi = √(2 ln 1000)
+    >>> float(lo), round(hi, 9) == round(float(np.sqrt(2 * np.log(1000))), 9)
+    (-inf, True)
+    """
 
     sigma: float
     upper_only = True
@@ -233,6 +281,15 @@ class FloorRms(Null):
     d = n − 3 components of w_res = residual²/d (n calibrated detectors).
     E[RMS²] = cp² + residual² = floor². With residual = 0 this is
     RMS/floor ~ √(χ²₂/2). Upper-only: the paper states a bound.
+
+    Examples
+    --------
+    Without a residual term, P(RMS > floor) = e⁻¹:
+
+    >>> round(float(FloorRms(1.0, 0.0, 7).sf(1.0)), 12) == round(float(np.exp(-1.0)), 12)
+    True
+    >>> round(float(FloorRms(1.0, 0.1, 7).sf(0.0)), 12), round(FloorRms(1.0, 0.1, 7).p_value(1.0), 4)
+    (1.0, 0.3716)
     """
 
     cp: float
@@ -292,6 +349,18 @@ def inverse_sine_excess_cf(s, p: float):
     Returns
     -------
     ndarray of complex
+
+    Examples
+    --------
+    For p = 1, f(x) = 2/x³ and the closed form is all there is; against
+    quadrature in u = 1/x:
+
+    >>> from scipy import integrate
+    >>> re = integrate.quad(lambda u: (np.cos(1 / u) - 1) * 2 * u, 0, 1, limit=500)[0]
+    >>> im = integrate.quad(lambda u: (np.sin(1 / u) - 1 / u) * 2 * u, 0, 1, limit=500)[0]
+    >>> z = complex(inverse_sine_excess_cf(np.array([1.0]), 1.0)[0])
+    >>> round(z.real - re, 6), round(z.imag - im, 6)
+    (0.0, 0.0)
     """
     c = p + 1.0
     s = np.asarray(s, dtype=float)
@@ -317,6 +386,15 @@ class InverseSineMean(Null):
     sinθ ≈ 1/(n y) moves it by y). The cdf is therefore the exact one,
     inverted from the characteristic function φ(t/n)ⁿ (Gil-Pelaez), with
     φ from :func:`inverse_sine_excess_cf`.
+
+    Examples
+    --------
+    The paper's cos⁶θ (⟨1/sinθ⟩ = 3.4361) over 10⁴ showers: the scale
+    √(7 ln n/2n), and acceptance bounds skewed upwards by the tail:
+
+    >>> null = InverseSineMean(10_000, 6.0, 3.4361)
+    >>> round(null.scale, 6), [round(v, 3) for v in null.acceptance()]
+    (0.056777, [3.274, 4.281])
     """
 
     n: int
@@ -388,6 +466,15 @@ def first_harmonic_sigma_after_cp_step(l, m) -> float:
     -------
     float
         √(½ (var q_A + var q_B)/N), q_B = 2 sinφ − ⟨1/sinθ⟩ m.
+
+    Examples
+    --------
+    √0.36 = 0.6 per √N for the paper's sky (√2 without the step):
+
+    >>> from eascal.sim.simulation import simulate_directions
+    >>> l, m, _ = simulate_directions(200_000, seed=2)
+    >>> round(first_harmonic_sigma_after_cp_step(l - l.mean(), m - m.mean()) * l.size ** 0.5, 2)
+    0.6
     """
     rho = np.hypot(l, m)
     k = np.mean(1.0 / rho)
