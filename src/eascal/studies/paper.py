@@ -71,7 +71,13 @@ PAPER_LAW = ZenithLaw(p=6.0)
 @dataclass(frozen=True)
 class Rounding:
     """An arithmetic row: the value agrees when it rounds to the paper's
-    printed number, i.e. lies within half a unit of its last digit."""
+    printed number, i.e. lies within half a unit of its last digit.
+
+    Examples
+    --------
+    >>> Rounding(3.44, 0.005).describe()
+    "rounds to the paper's digits (± 0.005)"
+    """
 
     printed: float
     half_unit: float
@@ -83,7 +89,20 @@ class Rounding:
 # -------------------------------------------------------- rows of the table
 @dataclass
 class Check:
-    """One number of the paper beside its reproduction and the verdict."""
+    """One number of the paper beside its reproduction and the verdict.
+
+    Examples
+    --------
+    An arithmetic row agrees within half a unit; a reproduced one at 3.5 σ
+    of a Gaussian null does not (p < FALSE_ALARM_RATE):
+
+    >>> row = Check("x", "1.0", 1.04, 1.0, Rounding(1.0, 0.05), "closed form")
+    >>> row.kind, row.agree, row.low, row.high
+    ('arithmetic', True, 0.95, 1.05)
+    >>> row = Check("y", "0", 3.5, 0.0, Gaussian(0.0, 1.0), "simulated")
+    >>> row.kind, row.agree, round(row.p_value, 6), row.to_dict()["distribution"]
+    ('reproduced', False, 0.000465, 'Gaussian, σ = 1')
+    """
 
     quantity: str
     paper: str
@@ -120,7 +139,18 @@ class Check:
 # ----------------------------------------------------------------- Fig. 1
 def offsets_with_plane(geometry, a, b, seed, spread_ns=3.0):
     """Gaussian offsets whose least-squares plane over the detectors is the CP
-    (a, b): with every unit hit, this is the CP of every event (Eq. 3)."""
+    (a, b): with every unit hit, this is the CP of every event (Eq. 3).
+
+    Examples
+    --------
+    The fitted slopes are −(a, b)/c:
+
+    >>> g = paper_geometry()
+    >>> off = offsets_with_plane(g, 3.97e-3, 7.34e-3, seed=1)
+    >>> design = np.column_stack([np.ones_like(g.x), g.x, g.y])
+    >>> (np.linalg.lstsq(design, off, rcond=None)[0][1:] * C_M_PER_NS).round(9).tolist()
+    [-0.00397, -0.00734]
+    """
     off = draw_offsets(geometry.n_detectors, spread_ns, "gaussian", seed)
     design = np.column_stack([np.ones_like(geometry.x), geometry.x, geometry.y])
     coef, *_ = np.linalg.lstsq(design, off, rcond=None)
@@ -144,7 +174,14 @@ def _phase_null(mean, g_true, fit, i=0) -> HarmonicPhase:
 
 @dataclass
 class ToyRun:
-    """One Sec. 2.1 toy: the CP, the harmonic orders fitted and the fit."""
+    """One Sec. 2.1 toy: the CP, the harmonic orders fitted and the fit.
+
+    Examples
+    --------
+    >>> run = run_toys(2000, seed=1)[1]
+    >>> run.theta0, run.phi0, run.orders, run.fit.n_events
+    (0.2, 1.2, (1, 2, 3), 2000)
+    """
 
     theta0: float
     phi0: float
@@ -154,7 +191,13 @@ class ToyRun:
 
 
 def run_toys(n_events: int, seed: int) -> list[ToyRun]:
-    """The two toy CPs of Fig. 1, fitted with harmonic 1 and 1-3."""
+    """The two toy CPs of Fig. 1, fitted with harmonic 1 and 1-3.
+
+    Examples
+    --------
+    >>> [(run.theta0, run.orders) for run in run_toys(2000, seed=1)]
+    [(0.02, (1,)), (0.2, (1, 2, 3))]
+    """
     runs = []
     for (theta0, phi0), orders in zip(TOY_CPS, ((1,), (1, 2, 3))):
         toy = toy_characteristic_plane(n_events, theta0, phi0, seed=seed)
@@ -164,20 +207,44 @@ def run_toys(n_events: int, seed: int) -> list[ToyRun]:
 
 
 def toy_exact_pdf(run: ToyRun, law: ZenithLaw = PAPER_LAW):
-    """Eq. 5 integrated over the zenith law for the toy's CP."""
+    """Eq. 5 integrated over the zenith law for the toy's CP.
+
+    Examples
+    --------
+    A density: its mean over [0, 2π) is 1/2π.
+
+    >>> pdf = toy_exact_pdf(run_toys(2000, seed=1)[0])
+    >>> round(float(np.mean(pdf(np.linspace(0, 2 * np.pi, 720, endpoint=False)))) * 2 * np.pi, 6)
+    1.0
+    """
     return lambda phi: cp_azimuth_pdf_integrated(phi, run.theta0, run.phi0, law)
 
 
 @functools.cache
 def toy_exact_harmonics(theta0: float, phi0: float, orders: tuple, law: ZenithLaw = PAPER_LAW):
     """g_n of Eq. 5 integrated over the law for a toy CP (deterministic, so
-    computed once per CP however many seeds are checked)."""
+    computed once per CP however many seeds are checked).
+
+    Examples
+    --------
+    For the small CP, close to Eq. 7's sinθ0⟨1/sinθ⟩ = 0.0687:
+
+    >>> [round(g, 4) for g in toy_exact_harmonics(0.02, 0.4, (1,))]
+    [0.0687]
+    """
     return _harmonics_of_pdf(lambda phi: cp_azimuth_pdf_integrated(phi, theta0, phi0, law), orders)
 
 
 def toy_checks(runs, law: ZenithLaw = PAPER_LAW) -> list[Check]:
     """Fig. 1: each fitted harmonic against the exact Eq. 5, the phase
-    against φ0, and for the small CP the first-order Eq. 7."""
+    against φ0, and for the small CP the first-order Eq. 7.
+
+    Examples
+    --------
+    >>> rows = toy_checks(run_toys(2000, seed=1))
+    >>> len(rows), rows[0].quantity, all(row.kind == "reproduced" for row in rows)
+    (7, 'Fig. 1, CP (0.02, 0.4): g1', True)
+    """
     checks = []
     for run in runs:
         fit, cp = run.fit, f"CP ({run.theta0}, {run.phi0})"
@@ -199,7 +266,14 @@ def toy_checks(runs, law: ZenithLaw = PAPER_LAW) -> list[Check]:
 
 # ---------------------------------------------------- zenith-law numbers
 def arithmetic_checks(law: ZenithLaw = PAPER_LAW) -> list[Check]:
-    """The numbers that are closed forms on the paper's own constants."""
+    """The numbers that are closed forms on the paper's own constants.
+
+    Examples
+    --------
+    >>> rows = arithmetic_checks()
+    >>> len(rows), all(row.agree for row in rows), round(float(rows[1].reproduced), 4)   # 35π/32
+    (5, True, 3.4361)
+    """
     a_p, b_p = PAPER_CP
     return [
         Check("mode of the zenith pdf ∝ cos⁶θ sinθ (deg)", "~22", float(np.degrees(law.mode)),
@@ -219,7 +293,14 @@ def arithmetic_checks(law: ZenithLaw = PAPER_LAW) -> list[Check]:
 # ---------------------------------------------------------- Sec. 3.1
 @dataclass
 class Sec31Run:
-    """The Sec. 3.1 simulation with the paper's CP, calibrated."""
+    """The Sec. 3.1 simulation with the paper's CP, calibrated.
+
+    Examples
+    --------
+    >>> run = run_sec31(2000, seed=1)
+    >>> run.phi_before.size, run.fit_before.orders, run.space_angle_after.size
+    (2000, (1,), 2000)
+    """
 
     geometry: object
     offsets: np.ndarray
@@ -239,7 +320,16 @@ def _space_angles(l, m, ok, sim):
 
 
 def run_sec31(n_events: int, seed: int) -> Sec31Run:
-    """Simulate Sec. 3.1 (offsets with the paper's CP) and calibrate."""
+    """Simulate Sec. 3.1 (offsets with the paper's CP) and calibrate.
+
+    Examples
+    --------
+    The CP found is the injected one within its error:
+
+    >>> cp = run_sec31(2000, seed=1).result.characteristic_plane
+    >>> abs(cp["a"] - PAPER_CP[0]) < 4 * cp["sigma_a"], abs(cp["b"] - PAPER_CP[1]) < 4 * cp["sigma_b"]
+    (True, True)
+    """
     geometry = paper_geometry()
     offsets = offsets_with_plane(geometry, *PAPER_CP, seed)
     sim = simulate(geometry, paper_config(n_events=n_events, seed=seed), offsets_ns=offsets)
@@ -264,7 +354,14 @@ def _rms_check(quantity, paper, result, true_offsets, source) -> Check:
 
 def sec31_checks(run: Sec31Run, law: ZenithLaw = PAPER_LAW) -> list[Check]:
     """Sec. 3.1 and Fig. 2-4: the simulated zenith law, the CP, the RMS
-    against the floor, the azimuth before and after, the space angle."""
+    against the floor, the azimuth before and after, the space angle.
+
+    Examples
+    --------
+    >>> rows = sec31_checks(run_sec31(2000, seed=1))
+    >>> len(rows), all(row.agree for row in rows)
+    (8, True)
+    """
     a_p, b_p = PAPER_CP
     r, sim = run.result, run.sim
     checks = [Check("⟨1/sinθ⟩ of the simulated showers", "3.44",
@@ -318,7 +415,14 @@ def sec31_checks(run: Sec31Run, law: ZenithLaw = PAPER_LAW) -> list[Check]:
 @dataclass
 class Sec32Run:
     """The Sec. 3.2 pre-modulated simulation, calibrated with the first CP
-    step alone and with the pre-modulation step."""
+    step alone and with the pre-modulation step.
+
+    Examples
+    --------
+    >>> run = run_sec32(2000, 1, offsets_with_plane(paper_geometry(), *PAPER_CP, seed=1))
+    >>> run.fit_true.orders, run.phi_step.size, round(run.k, 1)     # k ≈ 0.26 (Eq. 11)
+    ((1, 2), 2000, 0.3)
+    """
 
     sim: object
     offsets: np.ndarray
@@ -332,7 +436,14 @@ class Sec32Run:
 
 def run_sec32(n_events: int, seed: int, offsets) -> Sec32Run:
     """Simulate Sec. 3.2 (seed + 1, the Sec. 3.1 offsets) and calibrate
-    without and with the pre-modulation step."""
+    without and with the pre-modulation step.
+
+    Examples
+    --------
+    >>> run = run_sec32(2000, 1, offsets_with_plane(paper_geometry(), *PAPER_CP, seed=1))
+    >>> run.first_step.config.premodulation, run.auto.config.premodulation
+    ('none', 'auto')
+    """
     geometry = paper_geometry()
     sim = simulate(geometry, paper_config(premodulated=True, n_events=n_events, seed=seed + 1),
                    offsets_ns=offsets)
@@ -349,7 +460,15 @@ def run_sec32(n_events: int, seed: int, offsets) -> Sec32Run:
 
 def sec32_checks(run: Sec32Run) -> list[Check]:
     """Sec. 3.2 and Fig. 5: the harmonics after the first step against
-    Eq. 10-11 for the injected sky, and the RMS with the pre-modulation step."""
+    Eq. 10-11 for the injected sky, and the RMS with the pre-modulation step.
+
+    Examples
+    --------
+    >>> run = run_sec32(2000, 1, offsets_with_plane(paper_geometry(), *PAPER_CP, seed=1))
+    >>> rows = sec32_checks(run)
+    >>> len(rows), all(row.agree for row in rows)
+    (4, True)
+    """
     (_, g1, phi1), (_, g2, _) = PAPER_PREMODULATION
     fit, step = run.fit_step, run.first_step
     # The step removes the sample mean of (l, m), and with it most of the
@@ -373,7 +492,14 @@ def sec32_checks(run: Sec32Run) -> list[Check]:
 
 
 def paper_checks(n_events: int = PAPER_EVENTS, seed: int = 1) -> list[Check]:
-    """Every row of ``numbers.json``, without the figures."""
+    """Every row of ``numbers.json``, without the figures.
+
+    Examples
+    --------
+    >>> rows = paper_checks(2000, seed=1)
+    >>> len(rows), sorted({row.kind for row in rows})
+    (24, ['arithmetic', 'reproduced'])
+    """
     checks = toy_checks(run_toys(n_events, seed)) + arithmetic_checks()
     sec31 = run_sec31(n_events, seed)
     checks += sec31_checks(sec31)
@@ -491,6 +617,15 @@ def reproduce(output, n_events: int = PAPER_EVENTS, seed: int = 1, log=print) ->
     -------
     dict
         The numbers as written to ``numbers.json``.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     numbers = reproduce(tmp, 2000, log=lambda line: None)
+    ...     files = sorted(os.listdir(tmp))
+    >>> len(files), files[-2:], numbers["n_events"]
+    (12, ['numbers.json', 'numbers.md'], 2000)
     """
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
