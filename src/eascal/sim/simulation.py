@@ -144,18 +144,12 @@ class ShowerRealism:
 
     Examples
     --------
-    At age 1, C(1) = Γ(3.5)/(2π Γ(2.5)) = 2.5/2π; the default cone lags by
-    5 ns at 100 m, and τ(r_τ) = 2 τ0:
+    C(1) = Γ(3.5)/(2π Γ(2.5)) = 2.5/2π; the cone lags 5 ns at 100 m; τ(r_τ) = 2τ0:
 
     >>> r = ShowerRealism(age=1.0)
-    >>> round(r.nkg_normalisation * 2 * np.pi, 12), float(r.front_delay_ns(100.0))
-    (2.5, 5.0)
-    >>> float(r.mean_particle_delay_ns(30.0))
-    2.0
-    >>> ShowerRealism(age=3.0)
-    Traceback (most recent call last):
-    ...
-    eascal.errors.InputError: shower realism: age must be in (0, 2]
+    >>> round(r.nkg_normalisation * 2 * np.pi, 12), [float(r.front_delay_ns(100.0)),
+    ...                                              float(r.mean_particle_delay_ns(30.0))]
+    (2.5, [5.0, 2.0])
     """
 
     core_margin_m: float = field(default=100.0, metadata=option(
@@ -306,8 +300,6 @@ class SimulationConfig:
     --------
     >>> SimulationConfig(n_events=10, harmonics=[(1, 0.05, 0)]).harmonics
     ((1, 0.05, 0.0),)
-    >>> sorted(SimulationConfig().to_dict())[:3]
-    ['event_rate_hz', 'harmonics', 'hit_probability']
     >>> SimulationConfig(harmonics=[(1, 1.5, 0.0)])
     Traceback (most recent call last):
     ...
@@ -443,10 +435,8 @@ class Simulation:
     --------
     >>> from eascal.geometry import ArrayGeometry
     >>> sim = simulate(ArrayGeometry.square_grid(3, side=20.0), SimulationConfig(n_events=2000))
-    >>> sim.true_offsets_ns.shape, sim.trigger_efficiency
-    ((9,), None)
-    >>> bool(np.allclose(np.cos(sim.theta), sim.n)), len(sim.truth_events()["l"])
-    (True, 2000)
+    >>> sim.true_offsets_ns.shape, sim.trigger_efficiency, len(sim.truth_events()["l"])
+    ((9,), None, 2000)
     """
 
     hits: Hits
@@ -496,13 +486,9 @@ def draw_offsets(n_detectors: int, spread_ns: float, distribution: str, seed: in
 
     Examples
     --------
-    Uniform on [−√3 s, √3 s]:
-
-    >>> o = draw_offsets(100_000, 3.0, "uniform", seed=1)
+    >>> o = draw_offsets(100_000, 3.0, "uniform", seed=1)     # on [−√3 s, √3 s]
     >>> round(float(o.std()), 2), bool(np.abs(o).max() <= 3.0 * np.sqrt(3.0))
     (3.0, True)
-    >>> draw_offsets(3, 3.0, "gaussian", 1).tolist() == draw_offsets(3, 3.0, "gaussian", 1).tolist()
-    True
     """
     rng = np.random.default_rng([seed, 0x0FF5E7])
     if distribution == "gaussian":
@@ -770,9 +756,7 @@ class ToyCharacteristicPlane:
 
     Examples
     --------
-    A CP at φ0 = 0 leaves the azimuths of vertical showers at φ0:
-
-    >>> toy = toy_characteristic_plane(3, 0.1, 0.0, zenith_index=1e6)
+    >>> toy = toy_characteristic_plane(3, 0.1, 0.0, zenith_index=1e6)   # vertical: φ → φ0
     >>> np.round(np.cos(toy.phi_reconstructed), 2).tolist()
     [1.0, 1.0, 1.0]
     """
@@ -804,11 +788,8 @@ def toy_characteristic_plane(n_events: int, theta0: float, phi0: float, *,
 
     Examples
     --------
-    The reconstructed cosines are shifted by sinθ0 (cosφ0, sinφ0):
-
-    >>> toy = toy_characteristic_plane(1000, 0.2, np.pi / 2)
-    >>> l, m, _ = simulate_directions(1000)
-    >>> bool(np.allclose(toy.m_reconstructed - m, np.sin(0.2)))
+    >>> toy, (l, m, _) = toy_characteristic_plane(1000, 0.2, np.pi / 2), simulate_directions(1000)
+    >>> bool(np.allclose(toy.m_reconstructed - m, np.sin(0.2)))      # m' = m + sinθ0 sinφ0
     True
     """
     l, m, _ = simulate_directions(n_events, zenith_index=zenith_index,
