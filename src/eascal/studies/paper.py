@@ -327,8 +327,8 @@ def run_sec31(n_events: int, seed: int) -> Sec31Run:
     The CP found is the injected one within its error:
 
     >>> cp = run_sec31(2000, seed=1).result.characteristic_plane
-    >>> abs(cp["a"] - PAPER_CP[0]) < 4 * cp["sigma_a"], abs(cp["b"] - PAPER_CP[1]) < 4 * cp["sigma_b"]
-    (True, True)
+    >>> [bool(abs(cp[k] - v) < 4 * cp[f"sigma_{k}"]) for k, v in zip("ab", PAPER_CP)]
+    [True, True]
     """
     geometry = paper_geometry()
     offsets = offsets_with_plane(geometry, *PAPER_CP, seed)

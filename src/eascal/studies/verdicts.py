@@ -288,7 +288,8 @@ class FloorRms(Null):
 
     >>> round(float(FloorRms(1.0, 0.0, 7).sf(1.0)), 12) == round(float(np.exp(-1.0)), 12)
     True
-    >>> round(float(FloorRms(1.0, 0.1, 7).sf(0.0)), 12), round(FloorRms(1.0, 0.1, 7).p_value(1.0), 4)
+    >>> null = FloorRms(1.0, 0.1, 7)
+    >>> round(float(null.sf(0.0)), 12), round(null.p_value(1.0), 4)
     (1.0, 0.3716)
     """
 
