@@ -6,8 +6,9 @@ Each event is fitted by :func:`eascal.kernels.eventfit.fit_event_selected`
 under the ``selection`` record (eascal.kernels.records.Selection). The
 kernels take the hit and detector arrays as their callers hold them and
 pack them into the records of the fits (EventHits, Detectors) on entry;
-their parallel loops hand the records to one function per event or block
-(see eascal.kernels.records on why). The
+their parallel loops write only to the arrays they were given, or hand the
+records to a function per block of events (see eascal.kernels.records on
+why). The
 per-detector sums have one row per block of consecutive events; the blocks
 are fixed by the data size alone, so that the caller's ordered reduction
 over rows gives the same bits for any number of threads.
@@ -18,7 +19,7 @@ from numba import njit, prange
 
 from .eventfit import fit_event_selected
 from .planefit import hit_time, residual
-from .records import Detectors, EventHits, FitColumns, PassSums
+from .records import Detectors, EventHits, PassSums
 from .status import CUT_HITS, OK
 
 
@@ -34,48 +35,37 @@ def reconstruct_events(event_offsets, detector_index, time_ns, weight, x, y, z, 
     LDF size (see :func:`eascal.kernels.eventfit.fit_event_selected`)."""
     hits = EventHits(event_offsets, detector_index, time_ns, weight, charge, cores)
     detectors = Detectors(x, y, z, offsets, used)
-    columns = FitColumns(status, l, m, n, t0, chi2, n_used, n_rejected, residuals, alpha,
-                         core_x, core_y, size)
+    want_residuals = residuals.size > 0
     n_corr = max_hits if selection.front_slope > 0.0 else 0
+    # The loop writes only to the arrays it was given (eascal.kernels.records).
     for e in prange(event_offsets.size - 1):
-        _reconstruct_event(hits, detectors, selection, e, np.empty(max_hits, dtype=np.bool_),
-                           np.empty(n_corr), columns)
-
-
-@njit(cache=True, nogil=True)
-def _reconstruct_event(hits, detectors, selection, e, rejected, corr, columns):
-    """Event ``e`` of :func:`reconstruct_events` into row e of ``columns``
-    (FitColumns), with its work buffers ``rejected`` and ``corr``."""
-    detector_index, time_ns = hits.detector_index, hits.time_ns
-    x, y, z = detectors.x, detectors.y, detectors.z
-    offsets, used = detectors.offsets, detectors.used
-    residuals = columns.residuals
-    a = hits.event_offsets[e]
-    b = hits.event_offsets[e + 1]
-    fit = fit_event_selected(hits, detectors, selection, e, rejected, corr, True)
-    columns.status[e] = fit.status
-    columns.l[e] = fit.l
-    columns.m[e] = fit.m
-    columns.n[e] = fit.n
-    columns.t0[e] = fit.t0
-    columns.n_used[e] = fit.n_used
-    columns.n_rejected[e] = fit.n_rejected
-    columns.chi2[e] = fit.chi2
-    columns.alpha[e] = fit.alpha
-    columns.core_x[e] = fit.core_x
-    columns.core_y[e] = fit.core_y
-    columns.size[e] = fit.size
-    if residuals.size > 0:
-        fitted = fit.status == OK or fit.status >= CUT_HITS
-        rejecting, correcting = fit.rejecting, fit.correcting
-        for h in range(a, b):
-            d = detector_index[h]
-            if fitted and used[d] and not (rejecting and rejected[h - a]):
-                residuals[h] = residual(hit_time(time_ns, h, corr, h - a, correcting),
-                                        offsets[d], fit.t0, fit.l, fit.m, fit.n, x[d], y[d],
-                                        z[d])
-            else:
-                residuals[h] = np.nan
+        rejected = np.empty(max_hits, dtype=np.bool_)
+        corr = np.empty(n_corr)
+        a = event_offsets[e]
+        b = event_offsets[e + 1]
+        fit = fit_event_selected(hits, detectors, selection, e, rejected, corr, True)
+        status[e] = fit.status
+        l[e] = fit.l
+        m[e] = fit.m
+        n[e] = fit.n
+        t0[e] = fit.t0
+        n_used[e] = fit.n_used
+        n_rejected[e] = fit.n_rejected
+        chi2[e] = fit.chi2
+        alpha[e] = fit.alpha
+        core_x[e] = fit.core_x
+        core_y[e] = fit.core_y
+        size[e] = fit.size
+        if want_residuals:
+            fitted = fit.status == OK or fit.status >= CUT_HITS
+            for h in range(a, b):
+                d = detector_index[h]
+                if fitted and used[d] and not (fit.rejecting and rejected[h - a]):
+                    residuals[h] = residual(hit_time(time_ns, h, corr, h - a, fit.correcting),
+                                            offsets[d], fit.t0, fit.l, fit.m, fit.n, x[d], y[d],
+                                            z[d])
+                else:
+                    residuals[h] = np.nan
 
 
 @njit(parallel=True, cache=True)

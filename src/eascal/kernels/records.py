@@ -9,9 +9,9 @@ place:
 - the fits: :class:`EventHits` and :class:`Detectors` by the pass kernels
   from the arrays their callers give (:mod:`eascal.kernels.passes`,
   :mod:`eascal.kernels.solver`), :class:`Selection` by
-  ``EventSelection.kernel_array``; a fit returns an :class:`EventFit`, a
-  reconstruction fills :class:`FitColumns`, a calibration pass
-  :class:`PassSums` and the solver's :class:`OperatorSums`;
+  ``EventSelection.kernel_array``; a fit returns an :class:`EventFit`; a
+  calibration pass fills :class:`PassSums`, the solver's also
+  :class:`OperatorSums`;
 - the simulator (eascal.sim.simulation): :class:`DirectionLaw`,
   :class:`SimulatedDetectors`, and for the shower realism
   :class:`ShowerModel` and :class:`Quadtree`, filling :class:`ShowerHits`
@@ -21,10 +21,12 @@ The records are flat, scalars and arrays only: numba's parallel loops
 cannot take a record nested in another one. No parallel loop (``prange``)
 body writes to an array it reaches through a record: numba miscompiles such
 writes (lost or misplaced; numba issues 5872, 7135 and 10338, open in
-0.68.1), so the parallel kernels hand their records to a function that is
-not inlined, one per event or block of events, which writes; reading a
-record's arrays in the loop body is safe (the same memory). A field keeps
-its type: a float field given a Python int would compile a second
+0.68.1), so a parallel kernel writes in its loop only to the arrays it was
+given, or hands its records to a function that is not inlined, one per
+block of events, which writes. Reading a record's arrays in the loop body
+is safe (the same memory) but costs a reference count per read, so a cheap
+loop takes the fields it needs once, before it starts. A field keeps its
+type: a float field given a Python int would compile a second
 specialisation of every kernel, so the builders convert. Units are those of
 CONVENTIONS.md (m, ns).
 
@@ -111,7 +113,8 @@ class EventFit(NamedTuple):
 
 
 class PassSums(NamedTuple):
-    """Per-detector sums of a calibration pass, one row per block of events."""
+    """Per-detector sums of a calibration pass, one row per block of events
+    (eascal.kernels.passes.sum_event)."""
 
     sum_w: np.ndarray           # float64 (blocks, detectors)
     sum_w2: np.ndarray
@@ -119,25 +122,6 @@ class PassSums(NamedTuple):
     sum_wr2: np.ndarray
     count: np.ndarray           # int64 (blocks, detectors)
     rejected: np.ndarray        # int64: hits rejected by the robust fit
-
-
-class FitColumns(NamedTuple):
-    """The per-event results of a reconstruction (eascal.kernels.passes), and
-    the per-hit residuals (or size 0: none)."""
-
-    status: np.ndarray          # int8
-    l: np.ndarray
-    m: np.ndarray
-    n: np.ndarray
-    t0: np.ndarray
-    chi2: np.ndarray
-    n_used: np.ndarray          # int64
-    n_rejected: np.ndarray      # int64
-    residuals: np.ndarray       # per hit, or size 0
-    alpha: np.ndarray
-    core_x: np.ndarray
-    core_y: np.ndarray
-    size: np.ndarray
 
 
 class OperatorSums(NamedTuple):

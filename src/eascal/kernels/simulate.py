@@ -55,15 +55,24 @@ def sample_direction(seed, event, law):
     so the directions have density ∝ p(θ) f(φ) ε(θ, φ). All from the event's
     stream 0; without a table the draws are those of no efficiency at all.
     """
-    return _sample_direction(seed, event, law.zenith_index, law.cos_theta_max, law.t0_span,
-                             law.harmonic_order, law.harmonic_amplitude, law.harmonic_phase,
-                             law.harmonic_bound, law.efficiency_table, law.efficiency_dtheta,
-                             law.efficiency_dphi)
+    return _sample_direction(seed, event, *_law_arguments(law))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _law_arguments(law):
+    """The fields of a DirectionLaw in the order of :func:`_sample_direction`.
+    A parallel loop takes them once, before it starts: a field read in the
+    loop costs a reference count per event (12 % of sample_directions'
+    time, measured)."""
+    return (law.zenith_index, law.cos_theta_max, law.t0_span, law.harmonic_order,
+            law.harmonic_amplitude, law.harmonic_phase, law.harmonic_bound,
+            law.efficiency_table, law.efficiency_dtheta, law.efficiency_dphi)
 
 
 @njit(cache=True, nogil=True)
 def _sample_direction(seed, event, zenith_index, cos_theta_max, t0_span, harm_order, harm_amp,
                       harm_phase, harm_bound, eff_table, eff_dtheta, eff_dphi):
+    """:func:`sample_direction` on the fields of the law."""
     s = stream_key(seed, event, 0)
     use_eff = eff_table.shape[0] >= 2 and eff_table.shape[1] >= 2
     q = zenith_index + 1.0
@@ -97,8 +106,10 @@ def _sample_direction(seed, event, zenith_index, cos_theta_max, t0_span, harm_or
 @njit(parallel=True, cache=True)
 def sample_directions(seed, n_events, law, l, m, n, t0):
     """Fill l, m, n, t0 for events 0 … n_events − 1 (:func:`sample_direction`)."""
+    zi, ctm, t0s, ho, ha, hp, hb, et, ed, ep = _law_arguments(law)
     for e in prange(n_events):
-        l[e], m[e], n[e], t0[e] = sample_direction(seed, e, law)
+        l[e], m[e], n[e], t0[e] = _sample_direction(seed, e, zi, ctm, t0s, ho, ha, hp, hb, et,
+                                                    ed, ep)
 
 
 @njit(parallel=True, cache=True)
@@ -127,13 +138,14 @@ def fill_hits(seed, event_offsets, law, detectors, all_hit, jitter, detector_ind
     ``jitter``. The hits of event e go to rows event_offsets[e]:event_offsets[e + 1],
     ordered by detector index.
     """
-    # Only reads of the records in the parallel loop (see eascal.kernels.records).
+    # The records' fields once, before the parallel loop (see _law_arguments).
+    zi, ctm, t0s, ho, ha, hp, hb, et, ed, ep = _law_arguments(law)
     x, y, z, offsets = detectors.x, detectors.y, detectors.z, detectors.offsets
     hit_probability = detectors.hit_probability
     n_det = x.size
     inv_c = 1.0 / C_M_PER_NS
     for e in prange(event_offsets.size - 1):
-        le, me, ne, te = sample_direction(seed, e, law)
+        le, me, ne, te = _sample_direction(seed, e, zi, ctm, t0s, ho, ha, hp, hb, et, ed, ep)
         l[e] = le
         m[e] = me
         n[e] = ne
