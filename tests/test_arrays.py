@@ -243,11 +243,11 @@ def test_grapes3_count_and_area():
 
 # ------------------------------------------------------------------ presets
 def test_presets_and_sites_cover_the_same_names():
-    assert set(arrays.PRESETS) == {"paper", "argo-ybj", "km2a", "hawc", "grapes3"}
+    assert set(arrays.PRESETS) == {"paper", "argo-ybj", "km2a", "hawc", "grapes3", "hisparc"}
     assert set(arrays.PRESET_SITES) == set(arrays.PRESETS)
 
 
-@pytest.mark.parametrize("name", ["paper", "argo-ybj", "km2a", "hawc", "grapes3"])
+@pytest.mark.parametrize("name", ["paper", "argo-ybj", "km2a", "hawc", "grapes3", "hisparc"])
 def test_preset_builds_what_its_function_builds(name):
     g, ref = arrays.preset(name), arrays.PRESETS[name]()
     np.testing.assert_array_equal(g.detector_id, ref.detector_id)
@@ -277,6 +277,9 @@ def test_unknown_preset_is_an_input_error_naming_the_valid_ones(bad):
     lambda: arrays.grapes3_like(spacing=0.0),
     lambda: arrays.km2a_like(spacing=float("nan")),
     lambda: arrays.grapes3_like(spacing="eight"),
+    lambda: arrays.hisparc_like(n=1),
+    lambda: arrays.hisparc_like(n=11),
+    lambda: arrays.hisparc_like(side=-1.0),
 ])
 def test_bad_counts_and_spacings_are_input_errors(call):
     with pytest.raises(InputError):
@@ -285,7 +288,7 @@ def test_bad_counts_and_spacings_are_input_errors(call):
 
 # -------------------------------------------------------------------- sites
 def test_sites():
-    assert arrays.PRESET_SITES["paper"] is None
+    assert arrays.PRESET_SITES["paper"] is None and arrays.PRESET_SITES["hisparc"] is None
     for name, (lat, lon, alt) in {
         "argo-ybj": (30.11, 90.53, 4300.0),   # 30°06′38″ N, 90°31′50″ E
         "km2a": (29.36, 100.14, 4410.0),
@@ -296,3 +299,15 @@ def test_sites():
         assert (site.latitude_deg, site.longitude_deg, site.altitude_m) == (lat, lon, alt)
     with pytest.raises(dataclasses.FrozenInstanceError):
         arrays.YANGBAJING.altitude_m = 0.0
+
+
+def test_hisparc_station_is_a_10_m_triangle_with_its_centre():
+    """sapphire.clusters.Station's standard layout: sides of 10 m, the centre
+    detector (id 2) equidistant, 10/√3 m, from the three corners."""
+    g = arrays.hisparc_like()
+    corners = [0, 2, 3]
+    d = np.hypot(g.x[corners, None] - g.x[corners], g.y[corners, None] - g.y[corners])
+    np.testing.assert_allclose(d[np.triu_indices(3, 1)], 10.0)
+    np.testing.assert_allclose(np.hypot(g.x[corners] - g.x[1], g.y[corners] - g.y[1]),
+                               10.0 / np.sqrt(3.0))
+    assert arrays.hisparc_like(10).n_detectors == 10

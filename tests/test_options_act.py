@@ -308,8 +308,9 @@ def test_rate_and_width_factors_decide_the_health_exclusions(paper_geometry):
     the median hit count (to ±0.01: binomial counts of 7500 and 3000).
     Detector 55 with √3 ns of extra Gaussian noise on the 1 ns jitter: a
     residual RMS √(1 + 3) = 2 × the others' (measured 2.05; the fits' leverage
-    differs slightly). Both are far beyond the 5 robust σ of the array
-    (σ ≈ √3000 counts; ≈ 1/√6000 of the RMS), so the factors alone decide:
+    differs slightly; against its own geometry's σ √(1 − λ) 2.0). Both are
+    far beyond the evidence thresholds (σ ≈ √(3000 + 7500) counts; the RMS to
+    ~1 %), so the factors alone decide:
     rate_factor 2 and width_factor 1.5 exclude them, 3 and 3 keep them."""
     g = paper_geometry
     prob = np.full(g.n_detectors, 0.3)
@@ -324,7 +325,10 @@ def test_rate_and_width_factors_decide_the_health_exclusions(paper_geometry):
                                                    width_factor=1.5))
     assert strict.status[9] == "high_rate" and strict.status[55] == "wide_residuals"
     assert (strict.status == "ok").sum() == 98
-    found = {e["reason"]: e["value"] / e["median"] for e in strict.health}
+    # The high rate against the others' median; the width against what the
+    # detector's own geometry predicts, σ √(1 − λ) (the health entry's 'expected').
+    reference = {"high_rate": "median", "wide_residuals": "expected"}
+    found = {e["reason"]: e["value"] / e[reference[e["reason"]]] for e in strict.health}
     assert found["high_rate"] == pytest.approx(0.75 / 0.3, abs=0.06)  # 4σ
     assert found["wide_residuals"] == pytest.approx(2.0, rel=0.1)
     lenient = calibrate(noisy, g, CalibrationConfig(tolerance_ns=1e-4, rate_factor=3.0,

@@ -19,6 +19,9 @@ When to use what:
 - ``"hawc"`` / :func:`hawc_like`: 300 densely packed large water tanks.
 - ``"grapes3"`` / :func:`grapes3_like`: ~400 scintillators on an 8 m
   hexagonal grid.
+- ``"hisparc"`` / :func:`hisparc_like`: a station of 2 or 4 scintillators
+  (three on a 10 m triangle and one at its centre), the smallest arrays that
+  calibrate.
 
 :data:`PRESETS` maps each name to its builder and :func:`preset` builds one
 by name; :data:`PRESET_SITES` gives the :class:`Site` of each.
@@ -520,6 +523,49 @@ def grapes3_like(n: int = 400, spacing: float = 8.0, *, first_id: int = 0) -> Ar
     return _lattice_geometry(x, y, first_id)
 
 
+def hisparc_like(n: int = 4, side: float = 10.0, *, first_id: int = 1) -> ArrayGeometry:
+    """A station like HiSPARC's: scintillators a few metres apart.
+
+    ``n`` = 4: three detectors on the corners of an equilateral triangle of
+    side ``side`` and one at its centre, in HiSPARC's order (1 at the apex,
+    2 at the centre, 3 and 4 at the base); ``n`` = 2: two detectors ``side``
+    apart on the x axis (a two-detector station). Other ``n`` up to 10, not
+    HiSPARC layouts, extend the shape to test small arrays: n − 1 detectors
+    evenly on the triangle's circumcircle (radius side/√3) and one at the
+    centre (n = 3: the triangle alone). The origin is the centre.
+
+    References
+    ----------
+    sapphire (HiSPARC's analysis package) 3.1, ``sapphire.clusters.Station``:
+    the standard station's detectors at (0, a√3), (0, a√3/3), (−a, 0),
+    (a, 0) with a = 5 m, and ``BaseCluster._add_station``'s two-detector
+    example at (±5, 0).
+
+    >>> g = hisparc_like()
+    >>> g.n_detectors, np.round(np.hypot(g.x, g.y), 3).tolist()
+    (4, [5.774, 0.0, 5.774, 5.774])
+    >>> hisparc_like(2).x.tolist()
+    [-5.0, 5.0]
+    """
+    n = _check_count(n)
+    s = _check_spacing(side, what="side")
+    if not 2 <= n <= 10:
+        raise InputError(f"hisparc_like: n = {n}; a station has 2 to 10 detectors")
+    radius = s / math.sqrt(3.0)
+    if n == 2:
+        x, y = np.array([-0.5 * s, 0.5 * s]), np.zeros(2)
+    elif n == 4:
+        x = np.array([0.0, 0.0, -0.5 * s, 0.5 * s])
+        y = np.array([radius, 0.0, -0.5 * radius, -0.5 * radius])
+    else:
+        ring = n if n == 3 else n - 1
+        angle = np.pi / 2 + 2 * np.pi * np.arange(ring) / ring
+        x, y = radius * np.cos(angle), radius * np.sin(angle)
+        if n > 3:
+            x, y = np.append(x, 0.0), np.append(y, 0.0)
+    return ArrayGeometry(np.arange(first_id, first_id + n), x, y)
+
+
 # ------------------------------------------------------------------- presets
 #: Builders of the presets by name; each returns an :class:`ArrayGeometry`.
 PRESETS = {
@@ -528,15 +574,18 @@ PRESETS = {
     "km2a": km2a_like,
     "hawc": hawc_like,
     "grapes3": grapes3_like,
+    "hisparc": hisparc_like,
 }
 
-#: Site of each preset (None for the paper's abstract array).
+#: Site of each preset (None for the paper's abstract array and for HiSPARC,
+#: whose stations are spread over many sites).
 PRESET_SITES = {
     "paper": None,
     "argo-ybj": YANGBAJING,
     "km2a": HAIZISHAN,
     "hawc": SIERRA_NEGRA,
     "grapes3": OOTY,
+    "hisparc": None,
 }
 
 
@@ -546,7 +595,7 @@ def preset(name: str, **options) -> ArrayGeometry:
     Parameters
     ----------
     name : str
-        "paper", "argo-ybj", "km2a", "hawc" or "grapes3".
+        "paper", "argo-ybj", "km2a", "hawc", "grapes3" or "hisparc".
     **options
         Passed to the builder, e.g. ``preset("argo-ybj", granularity="rpc")``.
 
@@ -560,7 +609,7 @@ def preset(name: str, **options) -> ArrayGeometry:
     >>> preset("lhaaso")
     Traceback (most recent call last):
         ...
-    eascal.errors.InputError: unknown array preset 'lhaaso'; valid presets: paper, argo-ybj, km2a, hawc, grapes3
+    eascal.errors.InputError: unknown array preset 'lhaaso'; valid presets: paper, argo-ybj, km2a, hawc, grapes3, hisparc
     """
     try:
         builder = PRESETS[name]

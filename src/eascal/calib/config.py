@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from eascal.calib.health import FALSE_EXCLUSION_RATE
 from eascal.calib.solver import SOLVERS
 from eascal.errors import InputError
 from eascal.options import option
@@ -52,13 +53,20 @@ class CalibrationConfig:
     selection : EventSelection
         Hit rejection and event cuts of every pass.
     health_sigma : float, optional
-        Detector health: exclude a detector whose hit count, or whose residual
-        RMS once the offsets have converged, lies more than this many robust
-        standard deviations (1.4826 × MAD, at least the counting error) above
-        the median of the array *and* more than ``rate_factor`` (counts) or
-        ``width_factor`` (RMS) times the median. None: no health checks.
-    rate_factor, width_factor : float
-        See ``health_sigma``.
+        Detector health (:mod:`eascal.calib.health`): exclude a detector only
+        on evidence of at least this many standard deviations, and never
+        below the Bonferroni threshold of a FALSE_EXCLUSION_RATE (1e-3) chance
+        of excluding any healthy detector: a hit count above the other
+        detectors' median (counting error and their spread), or, once the
+        offsets have converged, a residual variance above what the
+        detector's own geometry predicts, σ²(1 − λ_j) (λ_j its mean leverage
+        in the fits, σ² pooled over the others). None: no health checks.
+    rate_factor : float
+        A high hit count must also be this many times the others' median.
+    width_factor : float
+        A detector with wide residuals must also have an own time RMS
+        (unfolded from its leverage in the fits) this many times the other
+        detectors' σ.
     solver : 'iterate', 'cg' or 'direct'
         The offset update of a pass: the paper's residual step (the mean
         residual of each detector), or a Gauss-Newton step that solves the
@@ -111,14 +119,16 @@ class CalibrationConfig:
         default_text="unit weights"))
     selection: EventSelection = EventSelection()
     health_sigma: float | None = field(default=5.0, metadata=option(
-        "--health-sigma", "exclude detectors whose hit count or residual RMS is more than S "
-        "robust σ above the array's median (and {rate_factor:g}× / {width_factor:g}× the "
-        "median); 'off' keeps all", type="health_sigma", metavar="S|off"))
+        "--health-sigma", "exclude a detector only on evidence of at least S σ (and never "
+        f"beyond a {FALSE_EXCLUSION_RATE:g} chance of excluding a healthy one): a hit count "
+        "above the other detectors' median, or a residual variance above what its geometry "
+        "predicts, σ²(1 − leverage); 'off' keeps all", type="health_sigma", metavar="S|off"))
     rate_factor: float = field(default=3.0, metadata=option(
-        "--rate-factor", "a high hit rate must also be this many times the array's median",
-        type="at_least_one", metavar="F"))
+        "--rate-factor", "a high hit count must also be this many times the other detectors' "
+        "median", type="at_least_one", metavar="F"))
     width_factor: float = field(default=1.5, metadata=option(
-        "--width-factor", "a wide residual RMS must also be this many times the array's median",
+        "--width-factor", "a detector with wide residuals must also time this many times "
+        "worse than the others (its own time RMS, unfolded from its leverage in the fits)",
         type="at_least_one", metavar="F"))
     solver: str = field(default="iterate", metadata=option(
         "--solver", "offset update of a pass: the paper's residual step (iterate), or the "

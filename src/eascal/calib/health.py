@@ -1,17 +1,55 @@
 """Detector health: which detectors get no offset, and why.
 
 A detector is excluded when it has no hits or fewer than ``min_hits``, when
-its hit count is an outlier high above the array's (``high_rate``: noise), or
-when, once the offsets have converged, its residual RMS is (``wide_residuals``:
-bad timing). An outlier lies more than ``health_sigma`` robust standard
-deviations (1.4826 × MAD, at least the counting error) above the median *and*
-more than ``rate_factor`` or ``width_factor`` times it
-(:class:`~eascal.calib.config.CalibrationConfig`).
+its hit count stands out above the other detectors' (``high_rate``: noise),
+or when, once the offsets have converged, its residuals are wider than its
+own geometry predicts (``wide_residuals``: bad timing).
+
+Each check is a one-sided test of the detector against what it should show,
+and excludes only on evidence of at least ``health_sigma`` standard
+deviations *and* never below the Bonferroni threshold that keeps the chance
+of excluding any healthy detector of the calibration at most
+:data:`FALSE_EXCLUSION_RATE` per check (:func:`evidence_threshold`); the
+effect must also be large, ``rate_factor`` or ``width_factor`` times the
+expectation (:class:`~eascal.calib.config.CalibrationConfig`):
+
+- ``wide_residuals``: with unit weights and a common time variance σ², a
+  hit of leverage h in its event's fit has E[r²] = σ²(1 − h); detector j's
+  residual sum of squares has the mean σ² n_j (1 − λ_j), λ_j the mean
+  leverage of its hits (:func:`eascal.physics.floor.mean_leverage`, from
+  the pass's leverage sample). A centre detector of a small station has
+  little leverage and therefore wide residuals: that is no fault. σ² is
+  pooled over the *other* detectors, so that a bad detector does not hide
+  itself. The statistic is the log of the ratio of measured to expected,
+  normal to a good approximation with the variance of a χ² of ν_j = n_j
+  (1 − λ_j) degrees of freedom (an upper bound: the exact ν is
+  (Σ(1 − h))²/Σ(1 − h)² ≥ Σ(1 − h)), that of the sampled λ_j
+  (Var(h) ≤ λ(1 − λ) for 0 ≤ h ≤ 1) and that of the pooled σ². Heavier
+  tails than a Gaussian's would make the test too eager (the pass sums hold
+  no Σ r⁴ to measure the kurtosis); ``width_factor`` is the guard against
+  that: the detector's own time RMS, unfolded from the fits (a wide
+  detector's residuals are shrunk by its leverage, E[r_j²] = (1 − h)((1 − h)
+  s_j² + h σ²)), must also be that many times the others' σ. On a
+  4-detector station a 4-hit event has a single residual degree of freedom,
+  shared by all four detectors: a bad one widens them all alike and cannot
+  be singled out (it is caught from 5 detectors on).
+- ``high_rate``: the hit count against the median of the others, in units
+  of √(spread² + count) (the others' robust spread, 1.4826 × MAD, at least
+  the counting error √median, and the count's own Poisson error), with a
+  Student-t threshold of k − 1 degrees of freedom for a spread estimated
+  from k other detectors: on a 4-detector station (k = 3) that asks for
+  ~45 σ, overwhelming evidence.
 """
 
 from __future__ import annotations
 
+from statistics import NormalDist
+
 import numpy as np
+
+#: Largest chance, per check and per calibration, of excluding at least one
+#: healthy detector (a Bonferroni bound over the detectors tested).
+FALSE_EXCLUSION_RATE = 1e-3
 
 #: Smallest residual-width difference the health check acts on, ns (10 ps:
 #: below any detector's time resolution).
@@ -21,34 +59,53 @@ WIDTH_RESOLUTION_NS = 0.01
 DETECTOR_STATUSES = ("ok", "no_hits", "too_few_hits", "high_rate", "wide_residuals")
 
 
-def high_outliers(values, used, n_sigma, factor, floor):
-    """Detectors (among ``used``) whose value exceeds the median by more than
-    ``n_sigma`` robust standard deviations — 1.4826 × MAD, at least
-    ``floor(median)`` — and is more than ``factor`` times the median.
+def evidence_threshold(n_tested: int, health_sigma: float, dof: float = np.inf) -> float:
+    """The one-sided threshold, in standard deviations, of a health check
+    over ``n_tested`` detectors: the larger of ``health_sigma`` and the
+    Bonferroni quantile at FALSE_EXCLUSION_RATE / n_tested (of a Student t
+    with ``dof`` degrees of freedom when the scale is itself estimated).
 
-    Returns the mask, the median and the robust standard deviation.
-
-    >>> values = np.array([100.0, 98.0, 103.0, 101.0, 400.0])
-    >>> mask, median, spread = high_outliers(values, values > 0, 5.0, 3.0, np.sqrt)
-    >>> mask.tolist(), median, round(float(spread), 3)
-    ([False, False, False, False, True], 101.0, 10.05)
+    >>> round(evidence_threshold(4, 1.0), 2), round(evidence_threshold(10**5, 5.0), 2)
+    (3.48, 5.61)
+    >>> round(evidence_threshold(4, 5.0, dof=2), 1)      # a spread from 3 detectors
+    44.7
     """
-    v = values[used]
-    median = float(np.median(v))
-    spread = max(1.4826 * float(np.median(np.abs(v - median))), floor(median))
-    return used & (values > median + n_sigma * spread) & (values > factor * median), median, spread
+    p = FALSE_EXCLUSION_RATE / max(int(n_tested), 1)
+    if np.isfinite(dof):
+        from scipy.stats import t
+
+        quantile = float(t.isf(p, dof))
+    else:
+        quantile = NormalDist().inv_cdf(1.0 - p)
+    return max(float(health_sigma), quantile)
 
 
 def high_rate(count: np.ndarray, config):
     """The ``high_rate`` check of the hit counts of a pass (see the module
-    docstring): the counting error √median sets the smallest scale.
+    docstring). Returns the mask, and per detector the others' median and
+    the scale (√(spread² + count)) of the test.
 
     >>> from eascal.calib.config import CalibrationConfig
-    >>> high_rate(np.array([1000, 990, 1010, 1005, 9000]), CalibrationConfig())[0].tolist()
+    >>> config = CalibrationConfig()
+    >>> high_rate(np.array([1000, 990, 1010, 1005, 9000]), config)[0].tolist()
     [False, False, False, False, True]
+    >>> high_rate(np.array([1000, 990, 1010, 3500]), config)[0].tolist()   # 3 others: ~45 σ needed
+    [False, False, False, False]
     """
-    return high_outliers(count.astype(float), count > 0, config.health_sigma,
-                         config.rate_factor, np.sqrt)
+    count = np.asarray(count)
+    used = count > 0
+    idx = np.flatnonzero(used)
+    median = np.full(count.size, np.nan)
+    scale = np.full(count.size, np.nan)
+    for j in idx:
+        others = count[idx[idx != j]].astype(float)
+        med = float(np.median(others))
+        spread = max(1.4826 * float(np.median(np.abs(others - med))), np.sqrt(med))
+        median[j], scale[j] = med, np.sqrt(spread ** 2 + count[j])
+    threshold = evidence_threshold(idx.size, config.health_sigma, dof=max(idx.size - 2, 1))
+    with np.errstate(invalid="ignore"):
+        mask = used & ((count - median) > threshold * scale) & (count > config.rate_factor * median)
+    return mask, median, scale
 
 
 def residual_rms(sum_wr2: np.ndarray, sum_w: np.ndarray) -> np.ndarray:
@@ -61,24 +118,61 @@ def residual_rms(sum_wr2: np.ndarray, sum_w: np.ndarray) -> np.ndarray:
 
 
 def wide_residuals(statistics, used, config):
-    """The ``wide_residuals`` check of a converged pass (None below 3 detectors).
+    """The ``wide_residuals`` check of a converged pass (None below 4 used
+    detectors: with 3, every fit goes through every hit). Returns the mask
+    and, per detector (NaN where not tested), the details: the expected RMS
+    σ_−j √(1 − λ_j) ('expected'), the evidence z ('z') and the detector's
+    own time RMS over the others' ('time_ratio'); see the module docstring.
 
-    The RMS of n residuals is known to ≈ RMS/√(2n); and no detector times to
-    better than WIDTH_RESOLUTION_NS, so widths closer than that (rounding
-    noise of noiseless simulations) are never outliers.
+    Five detectors, 10⁴ hits each, σ = 1 ns; the fifth has the leverage
+    0.5 of a station's centre (expected RMS 0.71 ns) and is healthy at
+    0.72 ns but wide at 1.5 ns (its own time RMS 2.8 σ):
 
     >>> from types import SimpleNamespace
     >>> from eascal.calib.config import CalibrationConfig
-    >>> rms = np.array([1.0, 1.02, 0.98, 1.01, 2.5])        # ns; detector 4 is 2.5× wider
-    >>> count = np.full(5, 1000)
-    >>> stats = SimpleNamespace(sum_wr2=rms ** 2 * count, sum_w=count * 1.0, count=count)
-    >>> wide_residuals(stats, np.ones(5, bool), CalibrationConfig())[0].tolist()
-    [False, False, False, False, True]
+    >>> n, lam = np.full(5, 1e4), np.array([0.8, 0.8, 0.8, 0.8, 0.5])
+    >>> def stats(rms):
+    ...     return SimpleNamespace(sum_w=n, sum_w2=n, count=n, sum_wr=0 * n, sum_wr2=rms ** 2 * n,
+    ...                            lever_w=n / 32, lever_wh=lam * n / 32, moments=SimpleNamespace(n_ok=1e4))
+    >>> rms = np.sqrt(1 - lam)
+    >>> checks = [wide_residuals(stats(np.r_[rms[:4], r]), np.ones(5, bool), CalibrationConfig())
+    ...           for r in (0.72, 1.5)]
+    >>> [c[0].tolist() for c in checks], round(float(checks[1][1]["time_ratio"][4]), 2)
+    ([[False, False, False, False, False], [False, False, False, False, True]], 2.83)
     """
-    if used.sum() < 3:
+    from eascal.physics.floor import LEVERAGE_PRIOR_HITS, mean_leverage
+
+    idx = np.flatnonzero(used & (statistics.count > 0))
+    if idx.size < 4:
         return None
-    rms = residual_rms(statistics.sum_wr2, statistics.sum_w)
-    n_median = float(np.median(statistics.count[used]))
-    return high_outliers(rms, used, config.health_sigma, config.width_factor,
-                         lambda med: max(med / np.sqrt(2.0 * max(n_median, 1.0)),
-                                         WIDTH_RESOLUTION_NS))
+    n, n2, count = statistics.sum_w[idx], statistics.sum_w2[idx], statistics.count[idx]
+    rss = np.maximum(statistics.sum_wr2[idx] - statistics.sum_wr[idx] ** 2 / n, 0.0)
+    lam = np.clip(mean_leverage(statistics, idx), 0.0, 1.0 - 1e-12)
+    expected = n * (1.0 - lam)                   # E[rss] / σ²
+    nu = np.maximum(n * n / n2 * (1.0 - lam), 1.0)
+    sampled = statistics.lever_w[idx] * count / n + LEVERAGE_PRIOR_HITS
+    var_log = 2.0 / nu + lam / (sampled * (1.0 - lam))   # of log rss_j and of log(1 − λ_j)
+    total_rss, total_expected = rss.sum(), expected.sum()
+    total_var = (expected ** 2 * var_log).sum()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        others = total_expected - expected
+        sigma2 = (total_rss - rss) / others      # σ² pooled over the other detectors
+        var_pool = (total_var - expected ** 2 * var_log) / others ** 2
+        ratio = rss / (sigma2 * expected)
+        z = np.log(ratio) / np.sqrt(var_log + var_pool)
+        # E[r_j²] = (1 − h)((1 − h) s_j² + h σ²) for a detector of time
+        # variance s_j² among others of σ² (H idempotent): its own RMS is
+        # that of the others times √((R − λ)/(1 − λ)), to first order in the
+        # spread of h about λ.
+        time_ratio = np.sqrt(np.maximum(ratio - lam, 0.0) / (1.0 - lam))
+        rms, rms_expected = np.sqrt(rss / n), np.sqrt(sigma2 * (1.0 - lam))
+    threshold = evidence_threshold(idx.size, config.health_sigma)
+    wide = (z > threshold) & (time_ratio > config.width_factor) \
+        & (rms - rms_expected > WIDTH_RESOLUTION_NS)
+    mask = np.zeros(used.size, dtype=bool)
+    mask[idx] = wide
+    details = {}
+    for name, values in (("expected", rms_expected), ("z", z), ("time_ratio", time_ratio)):
+        details[name] = np.full(used.size, np.nan)
+        details[name][idx] = values
+    return mask, details

@@ -87,9 +87,11 @@ def run_pass(state: CalibrationState) -> None:
 
 
 def drop(state: CalibrationState, mask: np.ndarray, reason: str, values: np.ndarray,
-         why: str, *, median: float | None = None, spread: float | None = None) -> None:
+         why: str, *, median: float | None = None, spread: float | None = None,
+         details: dict | None = None) -> None:
     """Exclude the detectors of ``mask`` for ``reason``: their status, a health
-    entry each with the ``values`` that decided it, no offset.
+    entry each with the ``values`` that decided it (and, per detector, the
+    entries of ``details``: name → array), no offset.
 
     A detector already marked (e.g. 'no_hits') keeps its status. The reference
     detector cannot be excluded: that is an InputError saying ``why``.
@@ -100,6 +102,8 @@ def drop(state: CalibrationState, mask: np.ndarray, reason: str, values: np.ndar
                  "reason": str(state.status[j]), "value": values[j].item()}
         if median is not None:
             entry.update(median=median, robust_sigma=spread)
+        for name, array in (details or {}).items():
+            entry[name] = array[j].item()
         state.health.append(entry)
     state.used &= ~mask
     state.offsets[~state.used] = 0.0
@@ -117,11 +121,11 @@ def first_pass_health(state: CalibrationState) -> bool:
     state.status[last.count == 0] = "no_hits"
     if state.config.health_sigma is None or (last.count > 0).sum() < 3:
         return False
-    noisy, median, spread = high_rate(last.count, state.config)
+    noisy, median, scale = high_rate(last.count, state.config)
     if not noisy.any():
         return False
-    drop(state, noisy, "high_rate", last.count, "has a high hit rate", median=median,
-         spread=spread)
+    drop(state, noisy, "high_rate", last.count, "has a high hit rate",
+         details={"median": median, "sigma": scale})
     return True
 
 
@@ -244,19 +248,18 @@ def release_chi2_cut(state: CalibrationState) -> bool:
 
 
 def drop_wide(state: CalibrationState) -> bool:
-    """Once the offsets are right, a wide residual distribution is the
-    detector's own (noise, bad timing): exclude it (checked once). True when
-    any was excluded (pass again)."""
+    """Once the offsets are right, residuals wider than the detector's
+    geometry predicts are its own (noise, bad timing): exclude it (checked
+    once). True when any was excluded (pass again)."""
     if state.width_checked:
         return False
     state.width_checked = True
     wide = wide_residuals(state.last, state.used, state.config)
     if wide is None or not wide[0].any():
         return False
-    flagged, median, spread = wide
+    flagged, details = wide
     rms = residual_rms(state.last.sum_wr2, state.last.sum_w)
-    drop(state, flagged, "wide_residuals", rms, "has wide residuals", median=median,
-         spread=spread)
+    drop(state, flagged, "wide_residuals", rms, "has wide residuals", details=details)
     return True
 
 

@@ -146,7 +146,7 @@ from eascal.geometry import ArrayGeometry
 from eascal.physics.zenith import ZenithLaw
 
 __all__ = ["FloorPrediction", "expected_floor", "events_needed", "plan_summary",
-           "residual_term_variance", "calibrated_residual_variance"]
+           "residual_term_variance", "calibrated_residual_variance", "mean_leverage"]
 
 #: Pseudo-hits at the pooled leverage in each detector's sampled leverage
 #: ratio (:func:`calibrated_residual_variance`): about the ratio of the
@@ -360,13 +360,7 @@ def calibrated_residual_variance(stats, geometry: ArrayGeometry, used, ref=None)
     n, n2, count = stats.sum_w[idx], stats.sum_w2[idx], stats.count[idx]
     # Σ w (r − r̄)²: the offsets' own last change, r̄, is not noise.
     rss = np.maximum(stats.sum_wr2[idx] - stats.sum_wr[idx] ** 2 / n, 0.0)
-    sampled_w, sampled_wh = stats.lever_w[idx], stats.lever_wh[idx]
-    if sampled_w.sum() > 0:
-        pooled = sampled_wh.sum() / sampled_w.sum()
-    else:   # no event sampled: the mean leverage of unit weights, 3 per event
-        pooled = 3.0 * stats.moments.n_ok / count.sum()
-    prior_w = LEVERAGE_PRIOR_HITS * n / count          # in units of j's mean weight
-    lam = (sampled_wh + prior_w * pooled) / (sampled_w + prior_w)
+    lam = mean_leverage(stats, idx)
     with np.errstate(invalid="ignore", divide="ignore"):
         # λ = 1 only if every event has 3 hits: nothing is then measured.
         s2 = np.where(lam < 1.0, rss / (n * (1.0 - lam)), 0.0)
@@ -375,6 +369,30 @@ def calibrated_residual_variance(stats, geometry: ArrayGeometry, used, ref=None)
     out[idx] = residual_term_variance(s2, n, n2, lam, count / stats.moments.n_ok,
                                       geometry.x[idx], geometry.y[idx], r)
     return out
+
+
+def mean_leverage(stats, idx) -> np.ndarray:
+    """λ_j = Σ w h / Σ w of the detectors ``idx`` from the leverage sample of
+    a pass (:class:`eascal.reco.passes.PassStatistics`), with
+    LEVERAGE_PRIOR_HITS pseudo-hits at the pooled ratio of all of them (see
+    :func:`calibrated_residual_variance`; also the expected residual
+    variance σ²(1 − λ_j) of the health check, :mod:`eascal.calib.health`).
+
+    >>> from types import SimpleNamespace
+    >>> full = np.full(2, 100.0)
+    >>> stats = SimpleNamespace(sum_w=full, count=full, lever_w=np.array([10.0, 0.0]),
+    ...                         lever_wh=np.array([5.0, 0.0]), moments=SimpleNamespace(n_ok=50))
+    >>> mean_leverage(stats, np.arange(2)).round(4).tolist()    # the second: the pooled 0.5
+    [0.5, 0.5]
+    """
+    n, count = stats.sum_w[idx], stats.count[idx]
+    sampled_w, sampled_wh = stats.lever_w[idx], stats.lever_wh[idx]
+    if sampled_w.sum() > 0:
+        pooled = sampled_wh.sum() / sampled_w.sum()
+    else:   # no event sampled: the mean leverage of unit weights, 3 per event
+        pooled = 3.0 * stats.moments.n_ok / count.sum()
+    prior_w = LEVERAGE_PRIOR_HITS * n / count          # in units of j's mean weight
+    return (sampled_wh + prior_w * pooled) / (sampled_w + prior_w)
 
 
 # ------------------------------------------------------------- internals
