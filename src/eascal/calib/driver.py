@@ -14,7 +14,10 @@
 4. Repeat (one pass = one read of all hits) until the largest change of Δ̂
    is below the tolerance; detectors with too few hits, a high hit rate or
    (once converged) wide residuals are excluded on the way.
-5. *Pre-modulation step* (Sec. 3.2, ``premodulation='auto'``): when the true
+5. *Two detectors* (a 2-detector geometry, or only two with ``min_hits``
+   hits): no plane fits; their relative offset is the mean time difference,
+   the CP condition on one baseline (:mod:`eascal.calib.pair`).
+6. *Pre-modulation step* (Sec. 3.2, ``premodulation='auto'``): when the true
    azimuth has a first harmonic, ⟨l⟩, ⟨m⟩ ≠ 0 (Eq. 9). A CP step that assumed
    them zero leaves g1' = k g1 with k = 1 − ½⟨sinθ⟩⟨1/sinθ⟩ (Eq. 10-11); we
    infer (L, M) from it and repeat (:mod:`eascal.calib.premodulation`).
@@ -76,9 +79,14 @@ def calibrate(hits, geometry: ArrayGeometry,
     >>> result.converged, result.passes, round(result.floor_ns, 3)
     (True, 3, 0.093)
     """
+    from eascal.calib.pair import pair_calibration, pair_of
     from eascal.progress import progress_bar
     from eascal.sources import as_source
 
+    pair = pair_of(hits, geometry, config)
+    if pair is not None:
+        # No plane through two hits: the CP condition on the one baseline.
+        return pair_calibration(hits, geometry, config, pair)
     state = CalibrationState.start(as_source(hits), geometry, config, on_update)
     state.source.check(geometry, config)
     state.bar = progress_bar("calibrating", unit="pass", enabled=progress)

@@ -1,0 +1,69 @@
+"""Two-detector stations (eascal.calib.pair): the relative offset from ⟨Δt⟩."""
+
+import numpy as np
+import pytest
+
+from eascal import ArrayGeometry, CalibrationConfig, Hits, SimulationConfig, calibrate, simulate
+from eascal.arrays import hisparc_like
+from eascal.errors import InputError
+
+
+def _difference_error(result, sim):
+    """Found minus true Δ_2 − Δ_1, ns."""
+    return (result.offsets_ns[1] - result.offsets_ns[0]) - (
+        sim.true_offsets_ns[1] - sim.true_offsets_ns[0])
+
+
+def test_two_detector_station_recovers_the_true_difference_over_seeds():
+    """A HiSPARC-like two-detector station (10 m), 5·10⁴ showers, P = 0.8,
+    2.5 ns: over 20 seeds the errors divided by the reported σ have mean 0
+    (to 4/√20 = 0.9) and an RMS of 1 (within [0.6, 1.5]: χ² of 20 dof at
+    the 0.1 % and 99.9 % points, 0.54-1.49)."""
+    g = hisparc_like(2)
+    pulls = []
+    for seed in range(1, 21):
+        sim = simulate(g, SimulationConfig(n_events=50_000, hit_probability=0.8, jitter_ns=2.5,
+                                           seed=seed))
+        result = calibrate(sim.hits, g)
+        assert result.status.tolist() == ["ok", "ok"] and result.converged
+        assert np.nanmean(result.offsets_ns) == pytest.approx(0.0, abs=1e-12)   # mean gauge
+        # The offsets are ∓ half of one difference: its σ is the sum of theirs.
+        sigma = result.sigma_ns.sum()
+        assert result.floor_ns == pytest.approx(sigma / 2.0)
+        pulls.append(_difference_error(result, sim) / sigma)
+    pulls = np.array(pulls)
+    assert abs(pulls.mean()) < 4.0 / np.sqrt(pulls.size)
+    assert 0.6 < np.sqrt(np.mean(pulls ** 2)) < 1.5
+
+
+def test_height_difference_is_corrected_with_the_mean_cos_zenith():
+    """Detector 2 one metre above detector 1: the front reaches it earlier
+    by ⟨cosθ⟩ · 1 m/c = 7/8 · 3.34 ns (cos⁶θ); uncorrected that would be a
+    2.9 ns error, here the error stays within 4 σ."""
+    g = ArrayGeometry([1, 2], [-5.0, 5.0], [0.0, 0.0], [0.0, 1.0])
+    sim = simulate(g, SimulationConfig(n_events=50_000, hit_probability=0.8, jitter_ns=2.5, seed=4))
+    result = calibrate(sim.hits, g)
+    assert abs(_difference_error(result, sim)) < 4.0 * result.sigma_ns.sum()
+
+
+def test_only_two_usable_detectors_of_a_station_are_calibrated_as_a_pair():
+    """A 4-detector station whose detectors 3 and 4 never fire: no plane
+    fits, the two live ones are a pair; the reference gauge is honoured."""
+    g = hisparc_like(4)
+    prob = np.array([0.8, 0.8, 0.0, 0.0])
+    sim = simulate(g, SimulationConfig(n_events=20_000, jitter_ns=2.5, seed=5), hit_probability=prob)
+    result = calibrate(sim.hits, g, CalibrationConfig(reference_detector=2))
+    assert result.status.tolist() == ["ok", "ok", "no_hits", "no_hits"]
+    assert result.offsets_ns[1] == 0.0 and result.sigma_ns[1] == 0.0
+    assert abs(_difference_error(result, sim)) < 4.0 * result.sigma_ns[0]
+    assert [e["reason"] for e in result.health] == ["no_hits", "no_hits"]
+    summary = result.summary()
+    assert summary["event_counts"]["pair"] > 10_000
+    assert summary["statistical_floor_ns"]["residual"] == 0.0
+
+
+def test_two_detector_station_refuses_auto_premodulation():
+    g = hisparc_like(2)
+    sim = simulate(g, SimulationConfig(n_events=1_000, seed=1))
+    with pytest.raises(InputError, match="two-detector"):
+        calibrate(sim.hits, g, CalibrationConfig(premodulation="auto"))
