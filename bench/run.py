@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python bench/run.py [--events N] [--json PATH]
+    .venv/bin/python bench/run.py [--events N] [--json PATH] [--scaling …] [--sapphire …]
 
 Prints a table on stdout (progress goes to stderr) and, with ``--json``, the
 same figures as JSON. See ``bench/README.md`` for what each figure means.
@@ -468,6 +468,18 @@ def print_report(scenario: dict, machine: dict, bw: dict, rows: list[Row],
 
 
 # ==================================================================== main
+def load_sapphire_bench():
+    """bench/sapphire.py as a module named ``bench_sapphire``: under its own
+    name it would shadow the sapphire package it compares with."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_sapphire", BENCH_DIR / "sapphire.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module        # its dataclass looks its module up
+    spec.loader.exec_module(module)
+    return module
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--events", type=int, default=1_000_000,
@@ -479,9 +491,16 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="then the scaling benchmark and the KM2A solver comparison "
                              "(bench/scaling.py): full sizes (default with the default "
                              "--events), small sizes (default otherwise), or none")
+    parser.add_argument("--sapphire", choices=("full", "quick", "none"), default=None,
+                        help="then eascal against sapphire, HiSPARC's method (bench/sapphire.py; "
+                             "needs hisparc-sapphire): 10 seeds of 5e4 showers per case "
+                             "(default with the default --events), of 5e3 (default otherwise), "
+                             "or none")
     args = parser.parse_args(argv)
     if args.scaling is None:
         args.scaling = "full" if args.events == 1_000_000 else "quick"
+    if args.sapphire is None:
+        args.sapphire = "full" if args.events == 1_000_000 else "quick"
     if args.events < 1:
         parser.error("--events must be at least 1")
     return args
@@ -521,13 +540,21 @@ def main(argv=None) -> int:
         sys.stdout.flush()
         scaling_out = scaling.run(quick=args.scaling == "quick")
         print(f"\nmake bench wall time {time.perf_counter() - start:.0f} s")
+    sapphire_out = None
+    if args.sapphire != "none":
+        progress(f"eascal vs sapphire ({args.sapphire})")
+        sys.stdout.flush()
+        side_by_side = load_sapphire_bench()
+        n_events = side_by_side.DAY["n_events"] if args.sapphire == "full" else 5_000
+        sapphire_out = [r.to_dict() for r in side_by_side.run(seeds=10, n_events=n_events)]
+        print(f"\nmake bench wall time {time.perf_counter() - start:.0f} s")
     if args.json is not None:
         write_json(args.json, {
             "scenario": scenario, "machine": machine, "bandwidth_bytes_per_s": bw,
             "settle_s": settle_s, "rows": [r.to_dict() for r in rows],
             "details": {"simulator": sim_details, "pass": pass_details,
                         "calibrate": cal_details, "parquet": pq_details},
-            "wall_time_s": elapsed, "scaling": scaling_out})
+            "wall_time_s": elapsed, "scaling": scaling_out, "sapphire": sapphire_out})
     return 0
 
 

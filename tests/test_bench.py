@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from eascal.kernels import simulate as simulate_kernels
 from eascal.sim.scenarios import paper_config, paper_geometry
@@ -116,3 +117,56 @@ def test_scaling_loglog_slope_and_out_of_core_rows(tmp_path):
     js = tmp_path / "ooc.json"
     js.write_text('[{"hits": 1e9, "calibrate_s": 300.0, "passes": 3}]')
     assert scaling.load_out_of_core(js)[0]["calibrate_s"] == 300.0
+
+
+# ------------------------------------------------ bench/sapphire.py
+def _sapphire_module():
+    """bench/sapphire.py, loaded as bench/run.py does (under its own name it
+    would shadow the sapphire package)."""
+    return _bench_module().load_sapphire_bench()
+
+
+def test_sapphire_bench_runs_at_tiny_size():
+    """Every case, 2 seeds of 2,000 showers: eascal calibrates every
+    detector, sapphire those of the stations (on the 10 × 10 array a few of
+    its fits fail at this size), and the table has a row per case."""
+    import io
+
+    side_by_side = _sapphire_module()
+    out = io.StringIO()
+    results = side_by_side.run(seeds=2, n_events=2_000, out=out)
+    assert [r.case for r in results] == list(side_by_side.CASES)
+    for r in results:
+        assert r.eascal_excluded == 0
+        assert r.sapphire_failed == 0 or r.case == "grid-10x10"
+        assert np.isfinite([r.eascal_error_ns, r.sapphire_error_ns, r.floor_ns]).all()
+        assert r.eascal_s > 0 and r.sapphire_s > 0
+    table = out.getvalue()
+    assert all(f"| {name} |" in table for name in side_by_side.CASES)
+
+
+def test_sapphire_offsets_recover_a_known_difference():
+    """Vertical showers on a 2-detector station, 2 ns jitter, detector 1
+    (the reference of a pair, as HiSPARC's) 5 ns early: sapphire's fit
+    finds 5 ns for detector 0 (σ of the mean 2√2/√2000 = 0.06 ns: within
+    0.25 ns)."""
+    from eascal import Hits
+    from eascal.arrays import hisparc_like
+
+    side_by_side = _sapphire_module()
+    rng = np.random.default_rng(1)
+    n = 2_000
+    t0 = rng.normal(0.0, 1.0, n)
+    times = (np.column_stack((t0, t0 - 5.0)) + rng.normal(0.0, 2.0, (n, 2))).ravel()
+    hits = Hits(np.arange(0, 2 * n + 1, 2), np.tile([0, 1], n).astype(np.int32), times,
+                np.arange(n))
+    offsets = side_by_side.sapphire_offsets(hits, hisparc_like(2))
+    assert offsets[1] == 0.0 and offsets[0] == pytest.approx(5.0, abs=0.25)
+
+
+def test_sapphire_bench_without_sapphire_names_the_install(monkeypatch):
+    side_by_side = _sapphire_module()
+    for name in ("sapphire", "sapphire.analysis", "sapphire.analysis.calibration"):
+        monkeypatch.setitem(sys.modules, name, None)
+    with pytest.raises(SystemExit, match=r"pip install -e '\.\[bench\]'"):
+        side_by_side.sapphire_calibration()
