@@ -32,11 +32,20 @@ def test_no_healthy_detector_of_a_station_is_excluded_over_20_seeds(n_detectors)
     structurally wider (less leverage in the fit). The checks allow at most
     FALSE_EXCLUSION_RATE per calibration, so 20 seeds exclude nothing with
     probability ≥ 1 − 20 · 2 · 1e-3 = 0.96 (measured: the largest evidence
-    of a healthy detector over these seeds is 0.7 σ, the threshold 5 σ)."""
+    of a healthy detector over these seeds is 0.7 σ, the threshold 5 σ).
+
+    At default settings the offsets are then at the floor: the mean over the
+    seeds of RMS(found − true)²/floor² is 1 (measured 0.99 and 1.00, with a
+    spread of 0.6 per seed: 0.14 for the mean of 20; the bounds are ±3.5 of
+    that)."""
+    ratios = []
     for seed in range(1, 21):
-        g, _, h = _station_day(n_detectors, seed)
+        g, sim, h = _station_day(n_detectors, seed)
         result = calibrate(h, g)
         assert (result.status == "ok").all(), (seed, result.health)
+        error = result.offsets_ns - sim.true_offsets_ns
+        ratios.append(np.mean((error - error.mean()) ** 2) / result.floor_ns ** 2)
+    assert 0.5 < np.mean(ratios) < 1.5
 
 
 def test_a_detector_with_4_ns_extra_jitter_is_caught_on_a_10_detector_station():
