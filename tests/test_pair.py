@@ -67,3 +67,27 @@ def test_two_detector_station_refuses_auto_premodulation():
     sim = simulate(g, SimulationConfig(n_events=1_000, seed=1))
     with pytest.raises(InputError, match="two-detector"):
         calibrate(sim.hits, g, CalibrationConfig(premodulation="auto"))
+
+
+def test_two_detector_station_through_the_command_line(tmp_path):
+    """simulate → calibrate with summary, report and truth: exit 0, both
+    detectors calibrated, the truth section within 4 σ of the difference."""
+    import json
+
+    from eascal.cli import main
+
+    (tmp_path / "g.csv").write_text("detector_id,x,y,z\n1,-5,0,0\n2,5,0,0\n")
+    sim_dir = tmp_path / "sim"
+    assert main(["simulate", "--geometry", str(tmp_path / "g.csv"), "--events", "20000",
+                 "--hit-probability", "0.8", "--jitter", "2.5", "--seed", "1",
+                 "--output", str(sim_dir)]) in (0, None)
+    out = [str(tmp_path / name) for name in ("off.csv", "s.json", "r.html")]
+    assert main(["calibrate", str(sim_dir / "hits.parquet"), "--geometry",
+                 str(sim_dir / "geometry.csv"), "--output", out[0], "--summary", out[1],
+                 "--report", out[2], "--truth", str(sim_dir)]) in (0, None)
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["detector_counts"]["ok"] == 2
+    sigma = summary["characteristic_plane"]["sigma_pair_difference_ns"]
+    # The mean-gauge RMS of (true − found) over two detectors is half the difference's error.
+    assert summary["truth"]["rms_true_minus_found_ns"] < 4.0 * sigma / 2.0
+    assert (tmp_path / "r.html").stat().st_size > 0

@@ -108,6 +108,28 @@ def pair_difference(hits: Hits, geometry: ArrayGeometry, j: int, k: int,
     return delta, float(dt.std(ddof=1) / np.sqrt(dt.size)), int(dt.size)
 
 
+def pair_plane(geometry: ArrayGeometry, j: int, k: int, delta: float, error: float) -> dict:
+    """The ``characteristic_plane`` of a pair: of the planes a x + b y that
+    the offsets' difference implies on the baseline (Δ_k − Δ_j =
+    −(a, b)·r_kj/c, the sign of Eq. 4's l' = l + a), the one along it, with
+    the errors of its two components; and the difference itself.
+
+    >>> from eascal.arrays import hisparc_like
+    >>> cp = pair_plane(hisparc_like(2), 0, 1, 1.0, 0.1)      # 1 ns over 10 m along x
+    >>> round(cp["a"], 5), cp["b"], round(cp["sigma_a"], 6)
+    (-0.02998, 0.0, 0.002998)
+    """
+    from eascal.calib.cp import plane_angles
+
+    dx, dy = geometry.x[k] - geometry.x[j], geometry.y[k] - geometry.y[j]
+    scale = -C_M_PER_NS / (dx * dx + dy * dy)
+    a, b = float(scale * delta * dx), float(scale * delta * dy)
+    theta0, phi0 = plane_angles(a, b)
+    return {"a": a, "b": b, "sigma_a": float(abs(scale * dx) * error),
+            "sigma_b": float(abs(scale * dy) * error), "theta0_rad": theta0, "phi0_rad": phi0,
+            "pair_difference_ns": delta, "sigma_pair_difference_ns": error}
+
+
 def pair_calibration(hits: Hits, geometry: ArrayGeometry, config: CalibrationConfig,
                      pair: tuple[int, int]) -> CalibrationResult:
     """The calibration of a two-detector station (or of the only two usable
@@ -156,13 +178,13 @@ def pair_calibration(hits: Hits, geometry: ArrayGeometry, config: CalibrationCon
                                   config.premodulation_shape)
     event_counts = {"total": hits.n_events, "fitted": 0,
                     "skipped_too_few_hits": hits.n_events, "pair": n_events}
-    nan = float("nan")
-    cp = {"a": nan, "b": nan, "sigma_a": nan, "sigma_b": nan, "theta0_rad": nan,
-          "phi0_rad": nan, "pair_difference_ns": delta, "sigma_pair_difference_ns": error}
+    cp = pair_plane(geometry, j, k, delta, error)
     pm = {"mode": config.premodulation if isinstance(config.premodulation, str) else "given",
           "shape": config.premodulation_shape, "L": premodulation[0], "M": premodulation[1]}
     used = np.zeros(nd, dtype=bool)
     used[[j, k]] = True
+    # Per-event directions as a calibration in memory has them: none fitted.
+    no_direction, no_fit = np.full(hits.n_events, np.nan), np.zeros(hits.n_events, dtype=bool)
     return CalibrationResult(
         geometry=geometry, offsets_ns=offsets, sigma_ns=sigma, sigma_cp_ns=sigma.copy(),
         sigma_residual_ns=np.where(used, 0.0, np.nan), n_hits=np.where(used, n_events, 0),
@@ -170,4 +192,6 @@ def pair_calibration(hits: Hits, geometry: ArrayGeometry, config: CalibrationCon
         health=health, status=status.astype(str), characteristic_plane=cp, premodulation=pm,
         harmonics_before=[], harmonics_after=[], harmonics_after_cp_step=None, passes=1,
         converged=True, max_change_ns=[], event_counts=event_counts, config=config,
-        moments_before=moments, moments_after=moments)
+        moments_before=moments, moments_after=moments,
+        **{f"{name}_{when}": values for when in ("before", "after")
+           for name, values in (("l", no_direction), ("m", no_direction), ("ok", no_fit))})

@@ -62,15 +62,21 @@ class _TrueDirections:
 
 
 def _section(result, true_offsets_ns, angles: dict, bins: int) -> dict:
-    top = float(np.quantile(np.concatenate(list(angles.values())), 0.995))
+    every = np.concatenate(list(angles.values()))
+    # No fitted event (a two-detector station): empty histograms, NaN medians.
+    top = float(np.quantile(every, 0.995)) if every.size else 1.0
     edges = np.linspace(0.0, top, bins + 1)
+
+    def median(values):
+        return float(np.median(values)) if values.size else float("nan")
+
     _, rms = offset_differences(true_offsets_ns, result.offsets_ns, result.ok)
     return {"rms_true_minus_found_ns": rms,
             "space_angle_deg": {"edges": edges,
                                 "before": np.histogram(angles["before"], edges)[0],
                                 "after": np.histogram(angles["after"], edges)[0],
-                                "median_before": float(np.median(angles["before"])),
-                                "median_after": float(np.median(angles["after"]))}}
+                                "median_before": median(angles["before"]),
+                                "median_after": median(angles["after"])}}
 
 
 def truth_section(result, event_id, true_offsets_ns, true_event_id, true_l, true_m,
