@@ -7,10 +7,16 @@ events would be a better CP estimate than over the physical ones.
 
 On a HiSPARC-like 4-detector station (eascal.arrays.hisparc_like), 5·10⁴
 showers per seed, P = 0.8, 2.5 ns jitter, each event is fitted by linear
-least squares with the *true* offsets removed (the calibration's fixed
-point), so that the true CP is (0, 0) and the error of the estimate is the
-mean itself. Prints, over the seeds, the mean and RMS of ⟨l'⟩, ⟨m'⟩ with and
-without the unphysical events, and their fraction.
+least squares with the *true* offsets removed, so that the true CP is
+(0, 0). The calibration's CP estimate is its fixed point: the plane (a, b)
+for which the mean of (l' − a, m' − b) over the events it keeps vanishes.
+Keeping every fitted event, that is the plain mean; dropping the events with
+(l' − a)² + (m' − b)² > 1, as ``calibrate`` does, it is found by iteration
+(the truncated mean at a = 0 alone would understate its error: a shift of
+the plane moves events across the unit circle, so the truncated mean follows
+a by less than a, and the fixed point amplifies its noise). Prints, over the
+seeds, the mean and RMS of (a, b) both ways, the paired difference of their
+squared errors, and the fraction of unphysical events.
 
     .venv/bin/python studies/unphysical_events_seeds.py [--seeds 100] [--events 50000]
 """
@@ -45,29 +51,47 @@ def linear_directions(hits, geometry, offsets):
     return np.concatenate(ls), np.concatenate(ms)
 
 
+def truncated_fixed_point(l, m, tolerance=1e-12, max_steps=200):
+    """The (a, b) at which the mean of (l − a, m − b) over the events with
+    (l − a)² + (m − b)² ≤ 1 vanishes: the CP step iterated to its fixed point."""
+    a = b = 0.0
+    for _ in range(max_steps):
+        dl, dm = l - a, m - b
+        kept = dl * dl + dm * dm <= 1.0
+        step_a, step_b = dl[kept].mean(), dm[kept].mean()
+        a, b = a + step_a, b + step_b
+        if abs(step_a) + abs(step_b) < tolerance:
+            break
+    return a, b
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=100)
     parser.add_argument("--events", type=int, default=50_000)
     args = parser.parse_args(argv)
     g = hisparc_like(4)
-    estimates = {"physical only": [], "all fitted": []}
+    estimates = {"dropped": [], "kept": []}
     fractions = []
     for seed in range(1, args.seeds + 1):
         sim = simulate(g, SimulationConfig(n_events=args.events, hit_probability=0.8,
                                            jitter_ns=2.5, seed=seed))
         l, m = linear_directions(sim.hits, g, sim.true_offsets_ns)
-        physical = l * l + m * m <= 1.0
-        fractions.append(1.0 - physical.mean())
-        estimates["physical only"].append((l[physical].mean(), m[physical].mean()))
-        estimates["all fitted"].append((l.mean(), m.mean()))
+        fractions.append(1.0 - np.mean(l * l + m * m <= 1.0))
+        estimates["dropped"].append(truncated_fixed_point(l, m))
+        estimates["kept"].append((l.mean(), m.mean()))
     print(f"{args.seeds} seeds of {args.events} showers; unphysical fraction of the fitted "
           f"events {np.mean(fractions):.4f}")
+    squared = {}
     for name, values in estimates.items():
         v = np.array(values)
         se = v.std(axis=0, ddof=1) / np.sqrt(len(v))
-        print(f"{name:14s}: mean (⟨l'⟩, ⟨m'⟩) = ({v[:, 0].mean():+.5f} ± {se[0]:.5f}, "
+        squared[name] = (v ** 2).sum(axis=1)
+        print(f"unphysical {name:7s}: mean (a, b) = ({v[:, 0].mean():+.5f} ± {se[0]:.5f}, "
               f"{v[:, 1].mean():+.5f} ± {se[1]:.5f}), RMS over both {np.sqrt(np.mean(v ** 2)):.6f}")
+    d = squared["dropped"] - squared["kept"]
+    print(f"paired: (a² + b²) dropped − kept = {d.mean():.3g} ± {d.std(ddof=1) / np.sqrt(d.size):.2g}"
+          f" (of {squared['kept'].mean():.3g})")
     return 0
 
 
