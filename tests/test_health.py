@@ -92,3 +92,12 @@ def test_high_rate_asks_for_overwhelming_evidence_on_small_stations():
     assert np.flatnonzero(high_rate(counts, config)[0]).tolist() == [7]
     # rate_factor acts: 4 × the median is asked for and 3.5 × is not enough.
     assert not high_rate(counts, CalibrationConfig(rate_factor=4.0))[0].any()
+
+
+def test_wide_residuals_with_the_cg_solver_whose_passes_have_no_leverage_sample():
+    """The 'cg' solver's fused passes carry no leverage sample: the check
+    takes one plain pass for it, and the 4 ns detector is caught as with
+    the default solver, the others kept."""
+    g, _, h = _station_day(10, seed=3, bad=0)
+    result = calibrate(h, g, CalibrationConfig(solver="cg"))
+    assert result.status.tolist() == ["wide_residuals"] + ["ok"] * 9

@@ -150,7 +150,8 @@ def wide_residuals(statistics, used, config):
     lam = np.clip(mean_leverage(statistics, idx), 0.0, 1.0 - 1e-12)
     expected = n * (1.0 - lam)                   # E[rss] / σ²
     nu = np.maximum(n * n / n2 * (1.0 - lam), 1.0)
-    sampled = statistics.lever_w[idx] * count / n + LEVERAGE_PRIOR_HITS
+    lever_w = statistics.lever_w[idx] if statistics.lever_w is not None else 0.0
+    sampled = lever_w * count / n + LEVERAGE_PRIOR_HITS       # sampled hits, prior included
     var_log = 2.0 / nu + lam / (sampled * (1.0 - lam))   # of log rss_j and of log(1 − λ_j)
     total_rss, total_expected = rss.sum(), expected.sum()
     total_var = (expected ** 2 * var_log).sum()

@@ -254,11 +254,20 @@ def drop_wide(state: CalibrationState) -> bool:
     if state.width_checked:
         return False
     state.width_checked = True
-    wide = wide_residuals(state.last, state.used, state.config)
+    stats = state.last
+    if stats.lever_w is None and state.used.sum() >= 4:
+        # The 'cg' solver's passes are fused with its operator products and
+        # sample no leverages, which the check needs: one plain pass.
+        config = state.config
+        stats = state.source.run_pass(state.geometry, state.offsets, state.used, config.weights,
+                                      state.selection, config.premodulation_shape)
+        state.passes += 1
+        state.bar.update(1)
+    wide = wide_residuals(stats, state.used, state.config)
     if wide is None or not wide[0].any():
         return False
     flagged, details = wide
-    rms = residual_rms(state.last.sum_wr2, state.last.sum_w)
+    rms = residual_rms(stats.sum_wr2, stats.sum_w)
     drop(state, flagged, "wide_residuals", rms, "has wide residuals", details=details)
     return True
 

@@ -377,6 +377,8 @@ def mean_leverage(stats, idx) -> np.ndarray:
     LEVERAGE_PRIOR_HITS pseudo-hits at the pooled ratio of all of them (see
     :func:`calibrated_residual_variance`; also the expected residual
     variance σ²(1 − λ_j) of the health check, :mod:`eascal.calib.health`).
+    A pass without a leverage sample (``lever_w`` None) gives every
+    detector the pooled value.
 
     >>> from types import SimpleNamespace
     >>> full = np.full(2, 100.0)
@@ -386,7 +388,10 @@ def mean_leverage(stats, idx) -> np.ndarray:
     [0.5, 0.5]
     """
     n, count = stats.sum_w[idx], stats.count[idx]
-    sampled_w, sampled_wh = stats.lever_w[idx], stats.lever_wh[idx]
+    if stats.lever_w is None:    # a pass without the sample (the 'cg' solver's fused pass)
+        sampled_w = sampled_wh = np.zeros(idx.size)
+    else:
+        sampled_w, sampled_wh = stats.lever_w[idx], stats.lever_wh[idx]
     if sampled_w.sum() > 0:
         pooled = sampled_wh.sum() / sampled_w.sum()
     else:   # no event sampled: the mean leverage of unit weights, 3 per event
