@@ -92,6 +92,12 @@ def test_high_rate_asks_for_overwhelming_evidence_on_small_stations():
     assert np.flatnonzero(high_rate(counts, config)[0]).tolist() == [7]
     # rate_factor acts: 4 × the median is asked for and 3.5 × is not enough.
     assert not high_rate(counts, CalibrationConfig(rate_factor=4.0))[0].any()
+    # Beyond LEAVE_ONE_OUT_MAX detectors the median of all stands for that of the others.
+    many = rng.poisson(1000, 200)
+    many[[3, 150]] = 3500, 1200
+    mask, median, _ = high_rate(many, config)
+    assert np.flatnonzero(mask).tolist() == [3]
+    assert median[3] == np.median(many)
 
 
 def test_wide_residuals_with_the_cg_solver_whose_passes_have_no_leverage_sample():

@@ -7,6 +7,7 @@
 - :mod:`eascal.calib.cp`: the Characteristic Plane, Eq. 3-4.
 - :mod:`eascal.calib.premodulation`: the pre-modulation step, Sec. 3.2.
 - :mod:`eascal.calib.health`: which detectors get no offset, and why.
+- :mod:`eascal.calib.pair`: two-detector stations, the offset from ⟨Δt⟩.
 - :mod:`eascal.calib.result`: :class:`CalibrationResult`, offsets with errors.
 - :mod:`eascal.calib.solver`: the global least-squares solvers ('cg', 'direct').
 - :mod:`eascal.calib.windows`: calibration per time window, jumps.

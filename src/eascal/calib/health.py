@@ -55,6 +55,11 @@ FALSE_EXCLUSION_RATE = 1e-3
 #: below any detector's time resolution).
 WIDTH_RESOLUTION_NS = 0.01
 
+#: Above this many detectors, ``high_rate`` takes the median and MAD of all
+#: of them rather than of the others (the same to O(1/D), and O(D) instead
+#: of O(D²)).
+LEAVE_ONE_OUT_MAX = 64
+
 #: Status of a detector: calibrated, or why not.
 DETECTOR_STATUSES = ("ok", "no_hits", "too_few_hits", "high_rate", "wide_residuals")
 
@@ -96,12 +101,19 @@ def high_rate(count: np.ndarray, config):
     used = count > 0
     idx = np.flatnonzero(used)
     median = np.full(count.size, np.nan)
-    scale = np.full(count.size, np.nan)
-    for j in idx:
-        others = count[idx[idx != j]].astype(float)
-        med = float(np.median(others))
-        spread = max(1.4826 * float(np.median(np.abs(others - med))), np.sqrt(med))
-        median[j], scale[j] = med, np.sqrt(spread ** 2 + count[j])
+    spread = np.full(count.size, np.nan)
+    if idx.size > LEAVE_ONE_OUT_MAX:
+        # Leaving one of many out moves the median and the MAD by O(1/D).
+        values = count[idx].astype(float)
+        median[idx] = np.median(values)
+        spread[idx] = 1.4826 * np.median(np.abs(values - median[idx][0]))
+    else:
+        for j in idx:
+            others = count[idx[idx != j]].astype(float)
+            median[j] = np.median(others)
+            spread[j] = 1.4826 * np.median(np.abs(others - median[j]))
+    with np.errstate(invalid="ignore"):
+        scale = np.sqrt(np.maximum(spread, np.sqrt(median)) ** 2 + count)
     threshold = evidence_threshold(idx.size, config.health_sigma, dof=max(idx.size - 2, 1))
     with np.errstate(invalid="ignore"):
         mask = used & ((count - median) > threshold * scale) & (count > config.rate_factor * median)

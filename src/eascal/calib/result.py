@@ -15,7 +15,7 @@ import numpy as np
 
 from eascal.calib.config import CalibrationConfig
 from eascal.calib.cp import characteristic_plane, plane_angles, plane_variance_ns2
-from eascal.calib.health import DETECTOR_STATUSES, residual_rms
+from eascal.calib.health import DETECTOR_STATUSES, FALSE_EXCLUSION_RATE, residual_rms
 from eascal.calib.premodulation import cp_covariance
 from eascal.frame import wrap_phase
 from eascal.geometry import ArrayGeometry
@@ -147,7 +147,8 @@ class CalibrationResult:
                        "criteria": {"min_hits": self.config.min_hits,
                                     "health_sigma": self.config.health_sigma,
                                     "rate_factor": self.config.rate_factor,
-                                    "width_factor": self.config.width_factor}},
+                                    "width_factor": self.config.width_factor,
+                                    "false_exclusion_rate": FALSE_EXCLUSION_RATE}},
             "selection": {**self.config.selection.to_dict(),
                           "rejected_hits": int(self.rejected_hits.sum())},
             "config": self.config.to_dict(),
