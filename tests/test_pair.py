@@ -91,3 +91,19 @@ def test_two_detector_station_through_the_command_line(tmp_path):
     # The mean-gauge RMS of (true − found) over two detectors is half the difference's error.
     assert summary["truth"]["rms_true_minus_found_ns"] < 4.0 * sigma / 2.0
     assert (tmp_path / "r.html").stat().st_size > 0
+
+
+def test_two_detector_station_needs_the_hits_in_memory(tmp_path):
+    """A MemorySource is in memory; a streamed source is one line of InputError."""
+    from eascal.io import write_hits
+    from eascal.sources import MemorySource, ParquetSource
+
+    g = hisparc_like(2)
+    sim = simulate(g, SimulationConfig(n_events=2_000, hit_probability=0.8, seed=2))
+    direct = calibrate(sim.hits, g)
+    assert np.array_equal(calibrate(MemorySource(sim.hits), g).offsets_ns, direct.offsets_ns)
+    path = tmp_path / "hits.parquet"
+    write_hits(sim.hits, g, path)
+    with pytest.raises(InputError, match="in memory") as err:
+        calibrate(ParquetSource(path, g), g)
+    assert "\n" not in str(err.value)

@@ -149,9 +149,10 @@ def pair_calibration(hits: Hits, geometry: ArrayGeometry, config: CalibrationCon
     if config.premodulation == "auto":
         raise InputError("premodulation 'auto' needs fitted directions: a two-detector "
                          "station takes 'none' or given L,M")
+    hits = getattr(hits, "hits", hits)           # a MemorySource holds its Hits
     if not isinstance(hits, Hits):
-        raise InputError("a two-detector calibration needs the hits in memory (Hits), "
-                         "not a streamed source")
+        raise InputError("a two-detector calibration needs the hits in memory: leave out "
+                         "--out-of-core, --chunk-hits, --workers and --scheduler")
     j, k = pair
     premodulation = config.premodulation if isinstance(config.premodulation, tuple) else (0.0, 0.0)
     delta, error, n_events = pair_difference(hits, geometry, j, k, premodulation)
