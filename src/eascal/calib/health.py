@@ -30,9 +30,10 @@ expectation (:class:`~eascal.calib.config.CalibrationConfig`):
   that: the detector's own time RMS, unfolded from the fits (a wide
   detector's residuals are shrunk by its leverage, E[r_j²] = (1 − h)((1 − h)
   s_j² + h σ²)), must also be that many times the others' σ. On a
-  4-detector station a 4-hit event has a single residual degree of freedom,
-  shared by all four detectors: a bad one widens them all alike and cannot
-  be singled out (it is caught from 5 detectors on).
+  4-detector station an event has at most one residual degree of freedom
+  (4 hits, 3 parameters), shared by all four detectors: a bad one widens
+  them all alike and cannot be singled out; on a 10-detector station it is
+  (tests/test_health.py).
 - ``high_rate``: the hit count against the median of the others, in units
   of √(spread² + count) (the others' robust spread, 1.4826 × MAD, at least
   the counting error √median, and the count's own Poisson error), with a
@@ -47,8 +48,9 @@ from statistics import NormalDist
 
 import numpy as np
 
-#: Largest chance, per check and per calibration, of excluding at least one
-#: healthy detector (a Bonferroni bound over the detectors tested).
+#: Largest chance, per check (``high_rate``, ``wide_residuals``) and per
+#: calibration, of excluding at least one healthy detector (a Bonferroni
+#: bound over the detectors tested; at most twice this over both checks).
 FALSE_EXCLUSION_RATE = 1e-3
 
 #: Smallest residual-width difference the health check acts on, ns (10 ps:
