@@ -1,6 +1,6 @@
 """``eascal simulate``: showers on an array (the paper's fast geometrical
-simulation, or realistic showers with ``--realistic``) written as the four
-files of a run."""
+simulation, realistic showers with ``--realistic``, or the ground particles of
+CORSIKA showers with ``--corsika FILE …``) written as the four files of a run."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 from eascal.cli.exit_codes import EXIT_OK
 from eascal.errors import InputError
 
-__all__ = ["HELP", "add_parser", "run", "simulation_config"]
+__all__ = ["HELP", "add_parser", "run", "simulation_config", "corsika_showers"]
 
 HELP = "simulate showers (the paper's fast geometrical simulation)"
 #: The files of a simulated run, in DIR.
@@ -55,6 +55,7 @@ def add_parser(subparsers):
                    "the options below)")
     add_options(g, ShowerRealism, ("front", "front_slope_ns_per_m", "noise_rate_hz",
                                    "core_margin_m", "size_min", "trigger_hits"), given_only=True)
+    _add_corsika_options(p)
     p.set_defaults(run=run)
     return p
 
@@ -81,7 +82,7 @@ def simulation_config(args):
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
 
     given = option_values(ShowerRealism, args)
-    if not args.realistic and given:
+    if not args.realistic and given and getattr(args, "corsika", None) is None:
         raise InputError("the realistic-shower options need --realistic")
     realism = ShowerRealism(**given) if args.realistic else None
     return config_from_args(SimulationConfig, args, realism=realism)
@@ -111,11 +112,17 @@ def run(args) -> int:
     geometry = (io.read_geometry(args.geometry) if args.geometry is not None
                 else ArrayGeometry.from_grid_spec(args.grid))
     config = simulation_config(args)
+    corsika = corsika_showers(args)
     out = args.output
     if out.exists() and not out.is_dir():
         raise InputError("exists and is not a directory", file=out)
     t = time.perf_counter()
-    sim = simulate(geometry, config)
+    if corsika is None:
+        sim = simulate(geometry, config)
+    else:
+        from eascal.sim.corsika_showers import simulate_corsika
+
+        sim = simulate_corsika(geometry, config, corsika)
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -136,6 +143,65 @@ def run(args) -> int:
     print(f"simulated {sim.hits.n_events} events, {sim.hits.n_hits} hits on "
           f"{geometry.n_detectors} detectors in {time.perf_counter() - t:.1f} s → {out}/")
     return EXIT_OK
+
+
+def _add_corsika_options(p) -> None:
+    """The options of ``--corsika`` (eascal.sim.corsika_showers.CorsikaShowers)."""
+    from eascal.cli.arguments import add_options
+    from eascal.sim.corsika_showers import CorsikaShowers
+
+    g = p.add_argument_group("CORSIKA showers (real fronts: the hits of the ground particles "
+                             "of CORSIKA showers, rotated, tilted to the zenith law, cores "
+                             "over the array; --core-margin and --trigger-hits apply too)")
+    g.add_argument("--corsika", nargs="+", type=Path, metavar="FILE",
+                   help="CORSIKA particle files (DATnnnnnn, thinned or not); needs corsikaio: "
+                   "pip install 'eascal[corsika]'")
+    add_options(g, CorsikaShowers, ("detector_area_m2", "particles"), given_only=True)
+
+
+def corsika_showers(args):
+    """The CorsikaShowers of the parsed options; None without ``--corsika``.
+
+    Raises
+    ------
+    InputError
+        For a CORSIKA option without ``--corsika``, ``--corsika`` with
+        ``--realistic`` or with a model-shower option.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> c = corsika_showers(p.parse_args(["--output", "run", "--corsika", "DAT000001",
+    ...                                   "--core-margin", "50", "--detector-area", "4"]))
+    >>> c.files, c.core_margin_m, c.detector_area_m2, c.particles
+    (('DAT000001',), 50.0, 4.0, 'charged')
+    >>> corsika_showers(p.parse_args(["--output", "run", "--corsika", "DAT000001",
+    ...                               "--front", "cone"]))
+    Traceback (most recent call last):
+    eascal.errors.InputError: --front does not apply to --corsika (the front is the showers' own)
+    """
+    from eascal.cli.arguments import option_values
+    from eascal.options import declared_options
+    from eascal.sim.corsika_showers import CorsikaShowers
+    from eascal.sim.simulation import ShowerRealism
+
+    given = option_values(CorsikaShowers, args)
+    files = getattr(args, "corsika", None)
+    if files is None:
+        if given:
+            raise InputError("the CORSIKA options need --corsika")
+        return None
+    if args.realistic:
+        raise InputError("--corsika and --realistic exclude each other: the CORSIKA showers "
+                         "replace the model showers")
+    realism = option_values(ShowerRealism, args)
+    shared = {name: realism.pop(name) for name in ("core_margin_m", "trigger_hits")
+              if name in realism}
+    if realism:
+        flags = ", ".join(declared_options(ShowerRealism)[name].flag for name in realism)
+        raise InputError(f"{flags} does not apply to --corsika (the front is the showers' own)")
+    return CorsikaShowers(tuple(str(f) for f in files), **given, **shared)
 
 
 def _remove_empty_dir(path: Path) -> None:
