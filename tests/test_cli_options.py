@@ -14,6 +14,7 @@ from eascal.cli import types as cli_types
 from eascal.cli.arguments import field_defaults, show_default
 from eascal.options import declared_options
 from eascal.reco.selection import EventSelection
+from eascal.sim.corsika_showers import CorsikaShowers
 from eascal.sim.scenarios import DEMO_JITTER_NS
 from eascal.sim.simulation import ShowerRealism, SimulationConfig
 
@@ -21,7 +22,7 @@ from eascal.sim.simulation import ShowerRealism, SimulationConfig
 COMMAND_CONFIGS = {
     "calibrate": (CalibrationConfig, EventSelection, WindowConfig),
     "reconstruct": (EventSelection,),
-    "simulate": (SimulationConfig, ShowerRealism),
+    "simulate": (SimulationConfig, ShowerRealism, CorsikaShowers),
 }
 CALIBRATE = ["calibrate", "HITS", "--geometry", "G", "--output", "O"]
 

@@ -33,6 +33,7 @@ Only the lowest observation level is kept.
 
 from __future__ import annotations
 
+import gc
 import math
 import warnings
 from dataclasses import dataclass
@@ -203,16 +204,27 @@ def _read_file(path: Path):
     corsikaio = _corsikaio()
     if not path.is_file():
         raise InputError("no such file", file=path)
-    errors = []
-    for thinning in (False, True):  # a thinned file has longer blocks; try both
-        try:
-            _, events = _events(corsikaio, path, thinning)
-            break
-        except (OSError, ValueError, EOFError, IndexError, KeyError, TypeError) as err:
-            errors.append(err)
-    else:
+    with corsikaio.io.open_compressed(path) as f:
+        head = f.read(8)
+    # A file starts with the run header, after a Fortran record marker or not.
+    if b"RUNH" not in (head[:4], head[4:8]):
+        raise InputError("not a CORSIKA particle file (it does not start with a run header)",
+                         file=path)
+    problems = []
+    with warnings.catch_warnings():
+        # corsikaio 0.6 opens the file before its constructor checks it and
+        # leaves it open when the check fails: closed here by the collector.
+        warnings.simplefilter("ignore", ResourceWarning)
+        for thinning in (False, True):  # a thinned file has longer blocks; try both
+            try:
+                _, events = _events(corsikaio, path, thinning)
+                break
+            except (OSError, ValueError, EOFError, IndexError, KeyError, TypeError) as err:
+                problems.append(f"{type(err).__name__}: {err}")
+        gc.collect()
+    if len(problems) == 2:
         raise InputError(f"not a CORSIKA particle file that corsikaio can read "
-                         f"({type(errors[-1]).__name__}: {errors[-1]})", file=path)
+                         f"({problems[-1]})", file=path)
     if not events:
         raise InputError("no shower in this CORSIKA file", file=path)
     return thinning, events
@@ -272,7 +284,7 @@ def read_corsika(paths) -> ShowerLibrary:
     ...     _ = bad.write_bytes(b"not corsika")
     ...     read_corsika([bad])                          # doctest: +ELLIPSIS
     Traceback (most recent call last):
-    eascal.errors.InputError: .../DAT000001: not a CORSIKA particle file that corsikaio can read (...)
+    eascal.errors.InputError: .../DAT000001: not a CORSIKA particle file (it does not start with a run header)
     """
     if isinstance(paths, (str, Path)):
         paths = [paths]
