@@ -8,6 +8,11 @@ figures.
 
 The paper adds no timing jitter; the demo adds 1 ns (a typical resolution),
 whose residual term, ~1 ns/√10⁶, is far below the CP term.
+
+- Real fronts (issue 11, docs/realism.md "Real CORSIKA fronts"):
+  :func:`corsika_scenario`, 10 × 10 detectors of 1 m² on a 15 m grid, cos⁶θ
+  sky, cores over the array plus the default margin, 1 ns jitter, 3 ns
+  offsets, 10⁵ showers sampled from CORSIKA files.
 """
 
 from __future__ import annotations
@@ -48,3 +53,29 @@ def paper_config(*, premodulated: bool = False, n_events: int = PAPER_EVENTS,
                             harmonics=PAPER_PREMODULATION if premodulated else (),
                             offset_spread_ns=3.0, offset_distribution="gaussian",
                             jitter_ns=jitter_ns, hit_probability=hit_probability, seed=seed)
+
+
+#: 10 × 10 detectors on a 15 m grid (135 m × 135 m between the outer ones).
+CORSIKA_GRID = (10, 150.0)
+CORSIKA_EVENTS = 100_000
+
+
+def corsika_scenario(files, *, n_events: int = CORSIKA_EVENTS, seed: int = DEMO_SEED,
+                     plane_front: bool = False):
+    """(geometry, SimulationConfig, CorsikaShowers) of the real-front case:
+    :data:`CORSIKA_GRID`, 1 m² detectors, the charged particles, cos⁶θ sky,
+    cores over the array plus the default margin, 1 ns jitter, Gaussian
+    offsets of RMS 3 ns; ``plane_front``: the control with every delay 0.
+
+    >>> geometry, config, corsika = corsika_scenario(["DAT000000"], n_events=10)
+    >>> geometry.n_detectors, float(geometry.x[1] - geometry.x[0]), config.zenith_index
+    (100, 15.0, 6.0)
+    >>> corsika.detector_area_m2, corsika.core_margin_m, corsika.particles
+    (1.0, 100.0, 'charged')
+    """
+    from eascal.sim.corsika_showers import CorsikaShowers
+
+    n, side = CORSIKA_GRID
+    config = paper_config(n_events=n_events, seed=seed)
+    return (ArrayGeometry.square_grid(n, side=side), config,
+            CorsikaShowers(tuple(str(f) for f in files), plane_front=plane_front))
