@@ -21,12 +21,13 @@ behind the shower's earliest ground particle, of the file's particles (all, as i
 quotes them, and the charged ones) and of the earliest charged particle of the sampled hits,
 in bins of the distance to the axis.
 
-The ``--core ldf`` variants run on the first ``--ldf-seeds`` seeds only (2 by default): the
-LDF core fit of 10⁵ of these showers takes ~6 min on the project's machine.
+The ``--core ldf`` variants run on the first ``--ldf-seeds`` seeds only (1 by default): an
+LDF-core calibration of 10⁵ of these showers takes ~10 min on the project's machine.
 
-Run (about 30 min at the documented size on the project's machine)::
+Run (about 8 min without the LDF rows, ``--ldf-seeds 0``, on the project's machine)::
 
-    .venv/bin/python studies/corsika_fronts.py
+    .venv/bin/python studies/corsika_fronts.py --ldf-seeds 0
+    .venv/bin/python studies/corsika_fronts.py --seeds 1 --only LDF     # the LDF rows
     .venv/bin/python studies/corsika_fronts.py --events 20000 --seeds 2   # quick check
 """
 
@@ -115,9 +116,11 @@ def main(argv=None) -> int:
                    help="CORSIKA particle files (default: sapphire's test shower 1_2)")
     p.add_argument("--events", type=int, default=100_000, help="showers per run (default 100000)")
     p.add_argument("--seeds", type=int, default=5, help="runs, seeds 1..SEEDS (default 5)")
-    p.add_argument("--ldf-seeds", type=int, default=2,
-                   help="runs of the --core ldf variants, seeds 1..N (default 2: an LDF "
-                   "calibration of 10^5 showers takes ~6 min here)")
+    p.add_argument("--ldf-seeds", type=int, default=1,
+                   help="runs of the --core ldf variants, seeds 1..N (default 1: an LDF "
+                   "calibration of 10^5 of these showers takes ~10 min here)")
+    p.add_argument("--only", metavar="TEXT",
+                   help="run only the variants whose label contains TEXT (e.g. LDF)")
     args = p.parse_args(argv)
 
     start = time.perf_counter()
@@ -129,11 +132,14 @@ def main(argv=None) -> int:
     notes = {label: [0, 0] for label in rows}  # runs with exclusions, runs not converged
     for seed in range(1, args.seeds + 1):
         for plane, table in ((False, variants), (True, CONTROLS)):
+            if args.only and not any(args.only in label for label, _ in table):
+                continue
             geometry, config, corsika = corsika_scenario(files, n_events=args.events, seed=seed,
                                                          plane_front=plane)
             sim = simulate_corsika(geometry, config, corsika, library=library)
             for label, flags in table:
-                if "ldf" in flags and seed > args.ldf_seeds:
+                if ("ldf" in flags and seed > args.ldf_seeds) or (args.only and args.only
+                                                                   not in label):
                     continue
                 value, excluded, converged = ratio(sim, geometry, config_of(flags))
                 rows[label].append(value)

@@ -179,7 +179,7 @@ def corsika_showers(args):
     >>> corsika_showers(p.parse_args(["--output", "run", "--corsika", "DAT000001",
     ...                               "--front", "cone"]))
     Traceback (most recent call last):
-    eascal.errors.InputError: --front does not apply to --corsika (the front is the showers' own)
+    eascal.errors.InputError: --front: not an option of --corsika (the CORSIKA showers bring their own front and sizes; they have no noise)
     """
     from eascal.cli.arguments import option_values
     from eascal.options import declared_options
@@ -200,7 +200,8 @@ def corsika_showers(args):
               if name in realism}
     if realism:
         flags = ", ".join(declared_options(ShowerRealism)[name].flag for name in realism)
-        raise InputError(f"{flags} does not apply to --corsika (the front is the showers' own)")
+        raise InputError(f"{flags}: not an option of --corsika (the CORSIKA showers bring their "
+                         "own front and sizes; they have no noise)")
     return CorsikaShowers(tuple(str(f) for f in files), **given, **shared)
 
 
