@@ -130,10 +130,14 @@ def test_reader_bad_files_are_one_line(tmp_path):
         read_corsika(empty)
 
 
-def test_reader_without_corsikaio_says_how_to_install(monkeypatch):
+def test_reader_without_corsikaio_says_how_to_install(monkeypatch, tmp_path, capsys):
     monkeypatch.setitem(sys.modules, "corsikaio", None)
     with pytest.raises(InputError, match=r"pip install 'eascal\[corsika\]'"):
         read_corsika(PLAIN)
+    out = tmp_path / "run"
+    assert main(["simulate", "--output", str(out), "--corsika", str(PLAIN)]) == 2
+    one_line_error(capsys, "pip install 'eascal[corsika]'")
+    assert not out.exists()
 
 
 # --- the sampling -------------------------------------------------------------------------
@@ -197,7 +201,7 @@ def test_rotations_and_tilts_keep_the_delay_statistics(plain):
     corsika = CorsikaShowers(trigger_hits=1)
     sim = simulate_corsika(GEOMETRY, SimulationConfig(n_events=4_000, offset_spread_ns=0.0,
                                                       seed=8), corsika, library=plain)
-    delay, rho, _, event = _plane_delays(sim)
+    delay, rho, _, _ = _plane_delays(sim)
     lib = plain.of_kinds("charged")
     rng = np.random.default_rng(3)
     for lo, hi in [(3.0, 10.0), (10.0, 20.0), (20.0, 40.0)]:

@@ -10,7 +10,7 @@ from pathlib import Path
 from eascal.cli.exit_codes import EXIT_OK
 from eascal.errors import InputError
 
-__all__ = ["HELP", "add_parser", "run", "simulation_config", "corsika_showers"]
+__all__ = ["HELP", "add_parser", "corsika_showers", "run", "simulation_config"]
 
 HELP = "simulate showers (the paper's fast geometrical simulation)"
 #: The files of a simulated run, in DIR.
@@ -179,7 +179,7 @@ def corsika_showers(args):
     >>> corsika_showers(p.parse_args(["--output", "run", "--corsika", "DAT000001",
     ...                               "--front", "cone"]))
     Traceback (most recent call last):
-    eascal.errors.InputError: --front: not an option of --corsika (the CORSIKA showers bring their own front and sizes; they have no noise)
+    eascal.errors.InputError: --front: not an option of --corsika (the CORSIKA showers bring ...)
     """
     from eascal.cli.arguments import option_values
     from eascal.options import declared_options

@@ -44,8 +44,17 @@ import numpy as np
 from eascal.errors import InputError
 from eascal.frame import C_M_PER_NS
 
-__all__ = ["ShowerLibrary", "read_corsika", "particle_kind", "shower_plane",
-           "delay_profile", "CHARGED", "PHOTON", "PROFILE_EDGES_M", "INSTALL_HINT"]
+__all__ = [
+    "CHARGED",
+    "INSTALL_HINT",
+    "PHOTON",
+    "PROFILE_EDGES_M",
+    "ShowerLibrary",
+    "delay_profile",
+    "particle_kind",
+    "read_corsika",
+    "shower_plane",
+]
 
 #: Particle kinds of :func:`particle_kind`.
 CHARGED, PHOTON, DROPPED = 0, 1, -1
@@ -162,7 +171,7 @@ class ShowerLibrary:
         """The shower of every particle."""
         return np.repeat(np.arange(self.n_showers), np.diff(self.start))
 
-    def select(self, keep) -> "ShowerLibrary":
+    def select(self, keep) -> ShowerLibrary:
         """The library with the particles where ``keep`` (a boolean mask) holds."""
         keep = np.asarray(keep, dtype=bool)
         start = np.zeros_like(self.start)
@@ -172,7 +181,7 @@ class ShowerLibrary:
                              self.kind[keep], self.weight[keep], self.energy_gev,
                              self.primary, self.zenith_rad, self.source)
 
-    def of_kinds(self, particles: str) -> "ShowerLibrary":
+    def of_kinds(self, particles: str) -> ShowerLibrary:
         """The particles that make hits: ``'charged'`` or ``'all'`` (photons too)."""
         return self if particles == "all" else self.select(self.kind == CHARGED)
 
@@ -284,7 +293,7 @@ def read_corsika(paths) -> ShowerLibrary:
     ...     _ = bad.write_bytes(b"not corsika")
     ...     read_corsika([bad])                          # doctest: +ELLIPSIS
     Traceback (most recent call last):
-    eascal.errors.InputError: .../DAT000001: not a CORSIKA particle file (it does not start with a run header)
+    eascal.errors.InputError: .../DAT000001: not a CORSIKA particle file (it does not start ...)
     """
     if isinstance(paths, (str, Path)):
         paths = [paths]

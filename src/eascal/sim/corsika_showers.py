@@ -55,10 +55,15 @@ from eascal.kernels.records import ShowerHits, ShowerTruth, SimulatedDetectors
 from eascal.options import option
 from eascal.sim.corsika import ShowerLibrary, read_corsika
 from eascal.sim.directions import direction_law
-from eascal.sim.simulation import (ShowerRealism, Simulation, SimulationConfig, _event_timestamps,
-                                   draw_offsets)
+from eascal.sim.simulation import (
+    ShowerRealism,
+    Simulation,
+    SimulationConfig,
+    _event_timestamps,
+    draw_offsets,
+)
 
-__all__ = ["CorsikaShowers", "simulate_corsika", "particle_grid", "PARTICLE_CHOICES"]
+__all__ = ["PARTICLE_CHOICES", "CorsikaShowers", "particle_grid", "simulate_corsika"]
 
 #: Which ground particles make hits.
 PARTICLE_CHOICES = ("charged", "all")
@@ -226,7 +231,8 @@ def simulate_corsika(geometry: ArrayGeometry, config: SimulationConfig, corsika:
                          f"{n_det} detectors: no shower can trigger")
     offsets = (draw_offsets(n_det, config.offset_spread_ns, config.offset_distribution,
                             config.seed) if offsets_ns is None
-               else _checked(offsets_ns, n_det, "offsets", "finite numbers", lambda a: np.all(np.isfinite(a))))
+               else _checked(offsets_ns, n_det, "offsets", "finite numbers",
+                             lambda a: np.all(np.isfinite(a))))
     efficiency = (np.full(n_det, float(config.hit_probability)) if hit_probability is None
                   else _checked(hit_probability, n_det, "hit_probability",
                                 "numbers in [0, 1]", lambda a: np.all((a >= 0) & (a <= 1))))
