@@ -65,6 +65,11 @@ VARIANTS = (
     ("reject 3σ", ("--reject-sigma", "3")),
     ("charge weights, cone 0.05, fitted slope",
      ("--weights", "charge", "--front-slope", "0.05", "--fit-front-slope")),
+    ("cg solver, cone 0.05, fitted slope",
+     ("--solver", "cg", "--front-slope", "0.05", "--fit-front-slope")),
+    ("chi2 cut 5, cone 0.05, fitted slope",
+     ("--max-chi2-ndf", "5", "--front-slope", "0.05", "--fit-front-slope")),
+    ("pre-modulation auto", ("--premodulation", "auto")),
 )
 #: The learned front profile (branch ``profile``): measured when EventSelection has it.
 PROFILE_VARIANTS = (("front profile learned", ("--front-profile", "learn")),)
@@ -119,9 +124,12 @@ def main(argv=None) -> int:
     p.add_argument("--ldf-seeds", type=int, default=1,
                    help="runs of the --core ldf variants, seeds 1..N (default 1: an LDF "
                    "calibration of 10^5 of these showers takes ~10 min here)")
-    p.add_argument("--only", metavar="TEXT",
-                   help="run only the variants whose label contains TEXT (e.g. LDF)")
+    p.add_argument("--only", nargs="+", metavar="TEXT",
+                   help="run only the variants whose label contains one of the TEXTs (e.g. LDF)")
     args = p.parse_args(argv)
+
+    def picked(label):
+        return not args.only or any(text in label for text in args.only)
 
     start = time.perf_counter()
     files = args.corsika or [sapphire_shower()]
@@ -132,14 +140,13 @@ def main(argv=None) -> int:
     notes = {label: [0, 0] for label in rows}  # runs with exclusions, runs not converged
     for seed in range(1, args.seeds + 1):
         for plane, table in ((False, variants), (True, CONTROLS)):
-            if args.only and not any(args.only in label for label, _ in table):
+            if args.only and not any(picked(label) for label, _ in table):
                 continue
             geometry, config, corsika = corsika_scenario(files, n_events=args.events, seed=seed,
                                                          plane_front=plane)
             sim = simulate_corsika(geometry, config, corsika, library=library)
             for label, flags in table:
-                if ("ldf" in flags and seed > args.ldf_seeds) or (args.only and args.only
-                                                                   not in label):
+                if ("ldf" in flags and seed > args.ldf_seeds) or not picked(label):
                     continue
                 value, excluded, converged = ratio(sim, geometry, config_of(flags))
                 rows[label].append(value)
