@@ -4,7 +4,12 @@
   geometrical simulation and its realistic variant.
 - :mod:`eascal.sim.directions`: the law of the simulated arrival directions
   (zenith law, Eq. 8 harmonics, efficiency) as the kernels take it.
-- :mod:`eascal.sim.scenarios`: the paper's scenarios (Sec. 3.1, 3.2).
+- :mod:`eascal.sim.scenarios`: the paper's scenarios (Sec. 3.1, 3.2) and the
+  real-front case of :func:`~eascal.sim.scenarios.corsika_scenario`.
+- :mod:`eascal.sim.corsika`: the ground particles of CORSIKA showers, read
+  from its particle files (``corsikaio``, optional).
+- :mod:`eascal.sim.corsika_showers`: :func:`simulate_corsika`, hits from those
+  particles (real fronts) on an array.
 """
 
 from eascal.sim.simulation import Simulation, SimulationConfig, simulate
