@@ -30,10 +30,10 @@ simulated event (:class:`CorsikaShowers` holds the options):
 **Thinning.** A particle of weight w stands for w particles spread around it.
 It is spread over the disc of area w·A cosθ around it and gives exactly one
 particle to every detector whose centre lies in that disc (for w = 1 the
-footprint itself). Over a random detector position its expected count is
-w·A cosθ/(area) per unit area, that of its w particles: charges and hit rates
-are unbiased on average; the w copies share one time and lie closer
-together than real ones would. Unthinned files have no such choice.
+footprint itself). Averaged over the detector's position it gives as many
+particles as its w copies would (the disc is w footprints large): the mean
+charge is unbiased, but the w copies share one time and the hit probability
+is not that of w independent particles. Unthinned files need no such choice.
 
 Everything is seeded as :func:`simulate`: a result depends on the seed alone,
 not on the number of threads (every attempt draws from its own streams;
