@@ -2,11 +2,15 @@
 
 :func:`fit_event_selected` fits the front of the :class:`Selection`
 (eascal.kernels.records): the plane of eascal.kernels.planefit, or the cone
-of eascal.kernels.front. Robust fits (``Selection.reject_k`` = k > 0)
-reject, iteratively, the hits whose residual exceeds k times the event's
-residual RMS, √(Σr²/(n − n_par)), n_par = 3 (4 with a fitted slope), and
-refit. Then the cuts, in this order: hits left, χ²/ndf, zenith (status
-codes: eascal.kernels.status).
+of eascal.kernels.front. Before any fit, a noise window
+(``Selection.noise_window`` = W > 0, :func:`noise_window`) keeps only the
+hits whose times t − Δ̂ lie in the W-wide window that holds the most of
+them, as KM2A and ARGO-YBJ filter the noise of their readout windows.
+Robust fits (``Selection.reject_k`` = k > 0) reject, iteratively, the hits
+whose residual exceeds k times the event's robust residual scale
+(:func:`robust_scale`: 1.4826 × MAD, never below σ_t; not the RMS, which
+the outliers themselves inflate), and refit. Then the cuts, in this order:
+hits left, χ²/ndf, zenith (status codes: eascal.kernels.status).
 """
 
 import numpy as np
@@ -18,6 +22,76 @@ from .planefit import fit_event, hit_time, residual
 from .records import EventFit
 from .status import CUT_CHI2, CUT_HITS, CUT_ZENITH, OK
 
+#: 1/Φ⁻¹(3/4): the MAD of a normal distribution times this is its σ.
+MAD_TO_SIGMA = 1.4826
+
+
+@njit(cache=True, nogil=True)
+def noise_window(hits, detectors, start, stop, width, rejected, work):
+    """Mark (``rejected`` true) the hits start … stop − 1 outside the densest
+    window: of all windows [τ_i, τ_i + ``width``] that start at a hit of a
+    used detector, τ = t − Δ̂ its time corrected by the current offset, the
+    one that holds the most hits of used detectors; of equal ones the
+    earliest. Every hit outside it (also of an unused detector) is marked,
+    every other one cleared. ``work`` holds at least stop − start floats.
+    O(n log n): one sort in ``work``, then two pointers. Returns (hits
+    marked, τ_lo of the window); an event without a used hit keeps all its
+    hits, τ_lo = −inf.
+    """
+    time_ns, detector_index = hits.time_ns, hits.detector_index
+    offsets, used = detectors.offsets, detectors.used
+    k = 0
+    for h in range(start, stop):
+        d = detector_index[h]
+        if used[d]:
+            work[k] = time_ns[h] - offsets[d]
+            k += 1
+    if k == 0:
+        for i in range(stop - start):
+            rejected[i] = False
+        return 0, -np.inf
+    work[:k].sort()
+    best = 0
+    lo = work[0]
+    j = 0
+    for i in range(k):
+        # The same test as below, τ − τ_lo ≤ W, so that both agree to the bit.
+        while j + 1 < k and work[j + 1] - work[i] <= width:
+            j += 1
+        if j - i + 1 > best:
+            best = j - i + 1
+            lo = work[i]
+    dropped = 0
+    for h in range(start, stop):
+        tau = time_ns[h] - offsets[detector_index[h]]
+        outside = outside_window(tau, lo, width)
+        rejected[h - start] = outside
+        if outside:
+            dropped += 1
+    return dropped, lo
+
+
+@njit(cache=True, nogil=True, inline="always")
+def outside_window(tau, lo, width):
+    """Whether a time τ = t − Δ̂ lies outside the window [lo, lo + width]."""
+    return tau < lo or tau - lo > width
+
+
+@njit(cache=True, nogil=True)
+def robust_scale(values, n, n_par, floor):
+    """1.4826 × MAD of ``values[:n]`` (reordered in place), times √(n/(n − n_par))
+    for the parameters the fit took from them, and at least ``floor``: the
+    scale of the hit rejection, which a few outliers cannot inflate."""
+    v = values[:n]
+    v.sort()
+    half = n // 2
+    med = v[half] if n % 2 else 0.5 * (v[half - 1] + v[half])
+    for i in range(n):
+        v[i] = abs(v[i] - med)
+    v.sort()
+    mad = v[half] if n % 2 else 0.5 * (v[half - 1] + v[half])
+    return max(MAD_TO_SIGMA * mad * np.sqrt(n / (n - n_par)), floor)
+
 
 @njit(cache=True, nogil=True)
 def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_chi2):
@@ -26,8 +100,11 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
     eascal.kernels.records). Returns an :class:`~eascal.kernels.records.EventFit`.
 
     ``rejected`` is a work buffer of at least as many entries as the event
-    has hits; with hit rejection on (``selection.reject_k`` > 0) it marks on
-    return the rejected hits (``EventFit.rejecting``), otherwise it is not
+    has hits; with a noise window or hit rejection on
+    (``selection.noise_window`` > 0 or ``selection.reject_k`` > 0) it marks
+    on return the hits dropped by the window (``EventFit.n_dropped`` of
+    them, those outside [``window_lo``, ``window_lo`` + ``window_width``] in
+    t − Δ̂) and those rejected (``EventFit.rejecting``), otherwise it is not
     touched (and means nothing). ``corr`` likewise, with a conical front
     (``selection.front_slope`` > 0: the only case that needs it, also with a
     fitted slope or an LDF core), holds on return the corrections α ρ of the
@@ -46,12 +123,19 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
     offsets, used = detectors.offsets, detectors.used
     weighted = weight.size > 0
     k = selection.reject_k
-    rejecting = k > 0.0
+    width = selection.noise_window
+    windowing = width > 0.0
+    rejecting = k > 0.0 or windowing
     correcting = selection.front_slope > 0.0
     fit_slope = correcting and selection.fit_slope
     use_ldf = correcting and selection.core_ldf
     n_par = 4 if fit_slope else 3
-    if rejecting:
+    n_dropped = 0
+    window_lo = -np.inf
+    work = np.empty(stop - start if rejecting else 0)
+    if windowing:
+        n_dropped, window_lo = noise_window(hits, detectors, start, stop, width, rejected, work)
+    elif rejecting:
         for i in range(stop - start):
             rejected[i] = False
     size = np.nan
@@ -73,18 +157,18 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
         st, l, m, n, t0, nu = fit_event(hits, detectors, start, stop, rejected, rejecting, corr,
                                         False)
     n_rejected = 0
-    rounds = selection.reject_iterations if rejecting else 0
+    rounds = selection.reject_iterations if k > 0.0 else 0
     for _ in range(rounds):
         if st != OK or nu <= n_par:
             break
-        s2 = 0.0
+        n_r = 0
         for h in range(start, stop):
             d = detector_index[h]
             if used[d] and not rejected[h - start]:
-                r = residual(hit_time(time_ns, h, corr, h - start, correcting), offsets[d], t0,
-                             l, m, n, x[d], y[d], z[d])
-                s2 += r * r
-        cut = k * np.sqrt(s2 / (nu - n_par))
+                work[n_r] = residual(hit_time(time_ns, h, corr, h - start, correcting),
+                                     offsets[d], t0, l, m, n, x[d], y[d], z[d])
+                n_r += 1
+        cut = k * robust_scale(work, n_r, n_par, selection.sigma_t)
         new = 0
         for h in range(start, stop):
             d = detector_index[h]
@@ -127,4 +211,4 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
         elif n < selection.cos_min or n > selection.cos_max:
             st = CUT_ZENITH
     return EventFit(st, l, m, n, t0, nu, chi2, n_rejected, rejecting, correcting, alpha, xc,
-                    yc, size)
+                    yc, size, n_dropped, window_lo, width if windowing else np.inf)

@@ -23,7 +23,7 @@ source, chunking or thread count).
 import numpy as np
 from numba import njit, prange
 
-from .eventfit import fit_event_selected
+from .eventfit import fit_event_selected, outside_window
 from .planefit import hit_time, residual
 from .records import Detectors, EventHits, PassSums
 from .status import CUT_HITS, OK
@@ -86,16 +86,19 @@ def reconstruct_events(event_offsets, detector_index, time_ns, weight, x, y, z, 
 @njit(parallel=True, cache=True)
 def calibration_pass(event_offsets, detector_index, time_ns, weight, x, y, z, offsets, used,
                      selection, max_hits, status, l, m, sum_w, sum_w2, sum_wr, sum_wr2,
-                     count, rejected_count, charge, cores, event_id, lever_w, lever_wh):
+                     count, rejected_count, charge, cores, event_id, lever_w, lever_wh,
+                     dropped_count, span):
     """One pass of the calibration: fit every event with times t − Δ̂ and
     accumulate, per detector, the residuals of the events that pass
     (:func:`sum_event`; rows of the sums: blocks of events, see above); and,
     when ``lever_w`` has rows, over the passing events of the leverage sample
     (:func:`leverage_sampled` of ``event_id``), Σ w and Σ w h of the hits
-    (:func:`add_leverages`)."""
+    (:func:`add_leverages`). ``dropped_count`` and ``span`` receive the
+    noise window's dropped hits per detector and the largest time span of
+    an event with dropped hits (see :func:`sum_event`)."""
     hits = EventHits(event_offsets, detector_index, time_ns, weight, charge, cores)
     detectors = Detectors(x, y, z, offsets, used)
-    sums = PassSums(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count)
+    sums = PassSums(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count, dropped_count, span)
     n_blocks = sum_w.shape[0]
     for b in prange(n_blocks):
         _calibration_block(hits, detectors, selection, max_hits, b, n_blocks, status, l, m,
@@ -130,22 +133,38 @@ def _calibration_block(hits, detectors, selection, max_hits, b, n_blocks, status
 
 @njit(cache=True, nogil=True, inline="always")
 def sum_event(hits, detectors, event, block, fit, rejected, corr, sums):
-    """Add the rejected hits and (when it passed) the residuals of event
-    ``event``, fitted as ``fit`` (an EventFit, with its ``rejected`` and
-    ``corr`` buffers), to row ``block`` of the per-detector ``sums``
-    (:class:`~eascal.kernels.records.PassSums`)."""
+    """Add the dropped and the rejected hits and (when it passed) the
+    residuals of event ``event``, fitted as ``fit`` (an EventFit, with its
+    ``rejected`` and ``corr`` buffers), to row ``block`` of the per-detector
+    ``sums`` (:class:`~eascal.kernels.records.PassSums`); for an event with
+    dropped hits, its time span t_max − t_min (of t − Δ̂, all its hits: what
+    the readout window let in) into the block's largest ``span``."""
     a = hits.event_offsets[event]
     z_end = hits.event_offsets[event + 1]
     detector_index, time_ns, weight = hits.detector_index, hits.time_ns, hits.weight
     x, y, z = detectors.x, detectors.y, detectors.z
     offsets, used = detectors.offsets, detectors.used
     sum_w, sum_w2, sum_wr, sum_wr2 = sums.sum_w, sums.sum_w2, sums.sum_wr, sums.sum_wr2
-    count, rejected_count = sums.count, sums.rejected
+    count, rejected_count, dropped_count, span = sums.count, sums.rejected, sums.dropped, sums.span
     weighted = weight.size > 0
     b = block
     rejecting, correcting = fit.rejecting, fit.correcting
     le, me, ne, te = fit.l, fit.m, fit.n, fit.t0
-    if fit.n_rejected > 0:
+    if fit.n_dropped > 0:
+        lo, width = fit.window_lo, fit.window_width
+        t_min, t_max = np.inf, -np.inf
+        for h in range(a, z_end):
+            d = detector_index[h]
+            tau = time_ns[h] - offsets[d]
+            t_min = min(t_min, tau)
+            t_max = max(t_max, tau)
+            if rejected[h - a]:
+                if outside_window(tau, lo, width):
+                    dropped_count[b, d] += 1
+                else:
+                    rejected_count[b, d] += 1
+        span[b] = max(span[b], t_max - t_min)
+    elif fit.n_rejected > 0:
         for h in range(a, z_end):
             if rejected[h - a]:
                 rejected_count[b, detector_index[h]] += 1

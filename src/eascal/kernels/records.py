@@ -91,6 +91,7 @@ class Selection(NamedTuple):
     thickness_tau0: float       # τ0, ns (≤ 0: no correction)
     thickness_radius: float     # r_τ, m
     thickness_index: float      # b
+    noise_window: float         # ns: keep the hits of the densest window this wide (≤ 0: all)
 
 
 class EventFit(NamedTuple):
@@ -110,6 +111,9 @@ class EventFit(NamedTuple):
     core_x: float               # the core of the last fit, NaN for a plane
     core_y: float
     size: float                 # N̂_e of the LDF core, NaN without it
+    n_dropped: int              # hits outside the noise window (marked in ``rejected``)
+    window_lo: float            # the noise window of t − Δ̂: [lo, lo + width], ns
+    window_width: float         # ns (inf: no window)
 
 
 class PassSums(NamedTuple):
@@ -122,6 +126,8 @@ class PassSums(NamedTuple):
     sum_wr2: np.ndarray
     count: np.ndarray           # int64 (blocks, detectors)
     rejected: np.ndarray        # int64: hits rejected by the robust fit
+    dropped: np.ndarray         # int64: hits outside the noise window
+    span: np.ndarray            # float64 (blocks,): the largest time span of an event's hits, ns
 
 
 class OperatorSums(NamedTuple):

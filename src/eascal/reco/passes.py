@@ -41,6 +41,15 @@ class PassStatistics:
     >>> both = stats.merge(stats)                    # two such sets of events
     >>> both.count.tolist(), both.moments.n_ok, both.status is None
     ([2, 2, 2, 2], 2, True)
+
+    The last detector's time a noise pulse 5 µs late, dropped by a 100 ns
+    noise window:
+
+    >>> noisy = Hits.from_rows([0] * 4, [0, 1, 2, 3], [0.0, 0.0, 0.0, 5000.0], n_detectors=4)
+    >>> window = EventSelection(noise_window_ns=100.0)
+    >>> stats = calibration_pass(noisy, geometry, np.zeros(4), np.ones(4, bool), selection=window)
+    >>> stats.dropped.tolist(), stats.readout_span_ns, stats.merge(stats).dropped.tolist()
+    ([0, 0, 0, 1], 5000.0, [0, 0, 0, 2])
     """
 
     sum_w: np.ndarray       # per detector
@@ -58,6 +67,11 @@ class PassStatistics:
     # Σ w and Σ w h, h the hit's leverage in its event's fit (eascal.physics.floor).
     lever_w: np.ndarray | None = None
     lever_wh: np.ndarray | None = None
+    # Per detector: hits dropped by the noise window (EventSelection.noise_window_ns),
+    # and the largest time span of an event with dropped hits (ns; 0 without): the
+    # readout window the data show, the exposure of the dropped-hit rates.
+    dropped: np.ndarray | None = None
+    readout_span_ns: float = 0.0
 
     @property
     def ok(self) -> np.ndarray:
@@ -78,6 +92,9 @@ class PassStatistics:
         if self.lever_w is not None and other.lever_w is not None:
             lever = {"lever_w": self.lever_w + other.lever_w,
                      "lever_wh": self.lever_wh + other.lever_wh}
+        if self.dropped is not None and other.dropped is not None:
+            lever.update(dropped=self.dropped + other.dropped,
+                         readout_span_ns=max(self.readout_span_ns, other.readout_span_ns))
         return PassStatistics(self.sum_w + other.sum_w, self.sum_w2 + other.sum_w2,
                               self.sum_wr + other.sum_wr, self.sum_wr2 + other.sum_wr2,
                               self.count + other.count, self.rejected + other.rejected,
@@ -142,6 +159,8 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     sums = [np.zeros((nb, nd)) for _ in range(4)]
     count = np.zeros((nb, nd), dtype=np.int64)
     rejected = np.zeros((nb, nd), dtype=np.int64)
+    dropped = np.zeros((nb, nd), dtype=np.int64)
+    span = np.zeros(nb)
     charge, cores = front_arrays(hits, selection)  # core 'given' has no cores here: an error
     args = (hits.event_offsets, hits.detector_index, hits.time_ns, w, x, y, z, off, use,
             selection.kernel_array(), max_hits_per_event(hits), status, l, m)
@@ -152,17 +171,18 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
         lever_w, lever_wh = np.zeros((nb, nd)), np.zeros((nb, nd))
         kernels.calibration_pass(*args, *sums, count, rejected, charge, cores,
                                  np.ascontiguousarray(hits.event_id, dtype=np.int64),
-                                 lever_w, lever_wh)
+                                 lever_w, lever_wh, dropped, span)
         lever = {"lever_w": lever_w.sum(axis=0), "lever_wh": lever_wh.sum(axis=0)}
     else:
         products, prod_arrays = _product_arrays(vectors, nb, nd)
         sums = [s[:prod_arrays[0].shape[0]] for s in sums]
         count, rejected = count[:len(sums[0])], rejected[:len(sums[0])]
+        dropped, span = dropped[:len(sums[0])], span[:len(sums[0])]
         from eascal.kernels import solver as ks
 
         ks.calibration_pass_products(*args, *sums, count, rejected, charge, cores,
                                      np.ascontiguousarray(vectors, dtype=np.float64),
-                                     *prod_arrays)
+                                     *prod_arrays, dropped, span)
         products = products(*prod_arrays)
     # Ordered reduction over the blocks: the same bits for any thread count.
     sum_w, sum_w2, sum_wr, sum_wr2 = (s.sum(axis=0) for s in sums)
@@ -171,7 +191,7 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
         sum_w = sum_w2 = count.astype(np.float64)
     return PassStatistics(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected.sum(axis=0),
                           DirectionMoments.of(status, l, m, shape), status, l, m, products,
-                          **lever)
+                          **lever, dropped=dropped.sum(axis=0), readout_span_ns=float(span.max()))
 
 
 def _product_arrays(vectors, nb, nd):

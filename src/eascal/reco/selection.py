@@ -60,7 +60,11 @@ class EventSelection:
     ----------
     reject_sigma : float, optional
         Reject, iteratively, the hits whose residual exceeds this many times
-        the event's residual RMS √(Σr²/(n − 3)), and refit (None: keep all).
+        the event's robust residual scale, and refit (None: keep all). The
+        scale is 1.4826 × MAD of the residuals of the hits still used, times
+        √(n/(n − 3)) for the fitted parameters, and never below
+        ``time_resolution_ns``: not their RMS, which the outliers inflate (a
+        noise hit 1 µs off makes the RMS of a 100-hit event 100 ns).
     reject_iterations : int
         Largest number of rejection rounds per event.
     min_event_hits : int
@@ -131,6 +135,15 @@ class EventSelection:
     front_thickness_radius_m, front_thickness_index : float
         r_τ (m) and b of τ(ρ) (defaults :data:`THICKNESS_RADIUS_M` and
         :data:`THICKNESS_INDEX`, those of ShowerRealism).
+    noise_window_ns : float, optional
+        Before any fit, keep per event only the hits whose times, corrected
+        by the current offsets, lie in the window of this width (ns) that
+        holds the most hits (the earliest of equal ones), as KM2A and
+        ARGO-YBJ filter the noise of their µs readout windows; the others
+        are dropped and counted per detector (:attr:`PassStatistics.dropped`).
+        It must hold every shower hit: the front's spread over the footprint,
+        D sinθ/c for a footprint D wide, plus the offsets and the thickness
+        (README, "Noisy arrays"). None: keep all hits.
     """
 
     reject_sigma: float | None = field(default=None, metadata=option(
@@ -181,6 +194,10 @@ class EventSelection:
         default_text="no correction"))
     front_thickness_radius_m: float = THICKNESS_RADIUS_M
     front_thickness_index: float = THICKNESS_INDEX
+    noise_window_ns: float | None = field(default=None, metadata=option(
+        "--noise-window", "per event, before any fit, keep the hits in the NS-wide window of "
+        "offset-corrected times that holds the most hits; drop and count the others",
+        type="positive_float", metavar="NS", default_text="keep all hits"))
 
     def __post_init__(self):
 
@@ -225,6 +242,9 @@ class EventSelection:
              "front_thickness_ns needs a conical front (front_slope_ns_per_m > 0)"),
             (self.front_thickness_ns is None or not self.fit_front_slope,
              "front_thickness_ns is not combined with fit_front_slope"),
+            (self.noise_window_ns is None
+             or (_finite(self.noise_window_ns) and self.noise_window_ns > 0),
+             "noise_window_ns must be None or a finite number > 0"),
         ]
         for ok, message in checks:
             if not ok:
@@ -271,7 +291,8 @@ class EventSelection:
             ldf_table=table,
             thickness_tau0=-1.0 if not self.front_thickness_ns else float(self.front_thickness_ns),
             thickness_radius=float(self.front_thickness_radius_m),
-            thickness_index=float(self.front_thickness_index))
+            thickness_index=float(self.front_thickness_index),
+            noise_window=-1.0 if self.noise_window_ns is None else float(self.noise_window_ns))
 
     def to_dict(self) -> dict:
         from dataclasses import asdict
