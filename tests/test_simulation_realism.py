@@ -240,12 +240,17 @@ def test_noise_hits_are_poisson_in_the_window(small_km2a):
     # Each detector not hit by the shower has a noise hit with probability
     # 1 − exp(−ν W) (at least one Poisson pulse in W): binomial, 5σ. The
     # first pulse lies at T after the window opens, P(T ≤ t) =
-    # (1 − e^−νt)/(1 − e^−νW), the window centred on the plane-front time at
-    # the array's centroid: KS p > 1e-3.
+    # (1 − e^−νt)/(1 − e^−νW), the window centred on the trigger: the time of
+    # the earliest shower hit (trigger_hits = 0 → the 1st), taken from the
+    # same showers without noise (the shower streams do not depend on it);
+    # an event without shower hits centres it on the plane front at the
+    # array's centroid. KS p > 1e-3.
     rate, window = 2e5, 2000.0  # ν W = 0.4
     realism = ShowerRealism(noise_rate_hz=rate, noise_window_ns=window, trigger_hits=0)
     g = small_km2a
     sim = simulate(g, SimulationConfig(n_events=2000, realism=realism, seed=25))
+    clean = simulate(g, SimulationConfig(n_events=2000, seed=25,
+                                         realism=replace(realism, noise_rate_hz=0.0)))
     h = sim.hits
     ev = event_of_hit(h)
     shower = sim.hit_particles > 0
@@ -255,7 +260,11 @@ def test_noise_hits_are_poisson_in_the_window(small_km2a):
     p = -np.expm1(-rate * 1e-9 * window)
     assert abs(noise_only.sum() - p * free) < 5 * np.sqrt(free * p * (1 - p))
     cx, cy, cz = g.centroid()
-    opens = (sim.t0_ns - (sim.l * cx + sim.m * cy + sim.n * cz) / C_M_PER_NS - window / 2)
+    trigger = sim.t0_ns - (sim.l * cx + sim.m * cy + sim.n * cz) / C_M_PER_NS
+    ch = clean.hits
+    has_hits = np.diff(ch.event_offsets) > 0
+    trigger[has_hits] = np.minimum.reduceat(ch.time_ns, ch.event_offsets[:-1][has_hits])
+    opens = trigger - window / 2
     t = (h.time_ns - opens[ev] - sim.true_offsets_ns[h.detector_index])[noise_only]
     assert t.min() >= 0 and t.max() < window
     nu = rate * 1e-9

@@ -54,7 +54,8 @@ def add_parser(subparsers):
                    "front, trigger (simulation.ShowerRealism with its defaults, changed by "
                    "the options below)")
     add_options(g, ShowerRealism, ("front", "front_slope_ns_per_m", "noise_rate_hz",
-                                   "core_margin_m", "size_min", "trigger_hits"), given_only=True)
+                                   "noise_window_ns", "core_margin_m", "size_min",
+                                   "trigger_hits"), given_only=True)
     p.set_defaults(run=run)
     return p
 

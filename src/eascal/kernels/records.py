@@ -193,10 +193,11 @@ class ShowerModel(NamedTuple):
     tau_index: float            # b of τ(r) = τ0 (1 + r/r_τ)^b
     noise_rate: float           # noise pulses per detector, 1/ns
     noise_window: float         # window width W, ns
-    centre_x: float             # point whose plane-front time centres the noise window, m
-    centre_y: float
+    centre_x: float             # point whose plane-front time centres the noise window of
+    centre_y: float             # an event without shower hits, m
     centre_z: float
     jitter: float               # σ_t, ns
+    trigger_hits: float         # the trigger fires at the time of this shower hit (≥ 1)
 
 
 class Quadtree(NamedTuple):

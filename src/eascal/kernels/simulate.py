@@ -501,10 +501,14 @@ def fill_realistic_hits(seed, attempts, event_offsets, law, shower, tree, detect
 
     D(r) = 0, α r or β r² (front shape); δ ~ Exp(mean τ(r)/k), the first of
     k particles whose delays are Exp(τ(r)), τ(r) = τ0 (1 + r/r_τ)^b.
-    Noise: a detector with noise pulses (Poisson, rate ν over the window W
-    centred on the plane-front time at the centre point) gets the time of
-    the first pulse, t_c − W/2 + T + Δ_j, T ~ Exp(ν) truncated to [0, W); a
-    detector also hit by the shower keeps the earlier of the two times.
+    Noise: a detector with noise pulses (Poisson, rate ν over the readout
+    window W centred on the trigger time t_trig) gets the time of the first
+    pulse, t_trig − W/2 + T + Δ_j, T ~ Exp(ν) truncated to [0, W) (uniform
+    when ν W ≪ 1); a detector also hit by the shower keeps the earlier of
+    the two times. t_trig is the time of the event's K-th earliest shower
+    hit, K = max(1, shower.trigger_hits) (the times as measured: jitter and
+    offsets included), when a K-fold multiplicity trigger fires; an event
+    without shower hits takes the plane-front time at the centre point.
     charge = k (shower particles), 1 for a noise-only hit; particles = k
     (0 for a noise-only hit); is_noise: the time is a noise pulse's.
     """
@@ -549,6 +553,8 @@ def _fill_chunk(seed, attempts, event_offsets, law, shower, tree, detectors, out
     ev_k = np.empty(n_det, dtype=np.int64)
     ev_noise = np.empty(n_det, dtype=np.bool_)
     key_sort = np.empty(n_det, dtype=np.int64)
+    trig = np.empty(n_det)
+    rank = max(int(shower.trigger_hits), 1)
     for e in range(lo, hi):
         a = attempts[e]
         le, me, nz, te, xc, yc, ne_size = realistic_event_setup(seed, a, law, shower)
@@ -589,8 +595,14 @@ def _fill_chunk(seed, attempts, event_offsets, law, shower, tree, detectors, out
         if p_noise > 0.0:
             nn = noise_detectors(stream_key(seed, a, 6), p_noise, n_det, noise)
             s_t = stream_key(seed, a, 7)
-            t_open = te - (le * shower.centre_x + me * shower.centre_y
-                           + nz * shower.centre_z) * inv_c - 0.5 * window
+            if ns > 0:
+                trig[:ns] = ev_time[:ns]
+                trig[:ns].sort()
+                t_trig = trig[min(rank, ns) - 1]
+            else:
+                t_trig = te - (le * shower.centre_x + me * shower.centre_y
+                               + nz * shower.centre_z) * inv_c
+            t_open = t_trig - 0.5 * window
             for i in range(nn):
                 j = noise[i]
                 u, s_t = next_uniform(s_t)

@@ -12,9 +12,8 @@ With ``SimulationConfig(realism=ShowerRealism(...))`` :func:`simulate` draws
 showers closer to real ones instead (:class:`ShowerRealism`): a core spread
 over a rectangle larger than the array, a shower size from a power law, hits
 from the NKG lateral density, a conical or parabolic front of a thickness
-that grows with the distance to the axis, noise hits, and a trigger. Use the
-plain plane front to reproduce the paper; use the realism to see how the
-calibration fares on showers that break its assumptions.
+that grows with the distance to the axis, noise hits, and a trigger: to see
+how the calibration fares on showers that break the paper's assumptions.
 
 With ``SimulationConfig(efficiency=model)`` (anything with
 ``efficiency(theta, phi)`` in [0, 1], e.g. a
@@ -43,8 +42,8 @@ from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
 from eascal.kernels.records import (FRONT_CONE, FRONT_PARABOLA, FRONT_PLANE, Quadtree,
                                     ShowerHits, ShowerModel, ShowerTruth, SimulatedDetectors)
-from eascal.sim.directions import direction_law, harmonic_density
 from eascal.options import option
+from eascal.sim.directions import direction_law, harmonic_density
 from eascal.reco.selection import (NKG_AGE, NKG_MOLIERE_RADIUS_M, THICKNESS_INDEX,
                                    THICKNESS_RADIUS_M)
 
@@ -80,14 +79,14 @@ class ShowerRealism:
     the delay of the *first* of the k particles when each particle's delay
     behind the front is exponential with mean τ(r) = τ0 (1 + r/r_τ)^b: the
     minimum of k such delays is exponential with mean τ(r)/k, drawn as such.
-    Noise: each detector has noise pulses at ``noise_rate_hz`` (Poisson)
-    during a window of ``noise_window_ns`` centred on the time the plane
-    front crosses the array's centroid; a detector with pulses gets the time
-    of its first one; a detector also hit by the shower keeps the earlier of
-    its two times (one hit per detector per event, as the hits contract
-    asks). Trigger: a shower with fewer than ``trigger_hits`` shower hits (noise
-    not counted) is dropped and another drawn, so ``n_events`` counts
-    triggered showers.
+    Noise: each detector has noise pulses at ``noise_rate_hz`` (Poisson) in
+    a readout window of ``noise_window_ns`` centred on the trigger time, that
+    of the ``trigger_hits``-th earliest shower hit (≥ 1st; as measured), when
+    the multiplicity trigger fires (no shower hit: the plane front at the
+    centroid); a detector keeps its first pulse, or its shower time if that
+    is earlier (a single-hit TDC: the hits contract forbids two hits of a
+    detector in an event). Trigger: a shower with fewer than ``trigger_hits``
+    shower hits (noise not counted) is dropped and another drawn.
 
     Parameters
     ----------
@@ -121,16 +120,14 @@ class ShowerRealism:
         lags by 5 ns at 100 m, as the default cone).
     thickness_ns : float
         τ0, ns (0: an infinitely thin front). Default 1 ns (a choice).
-    thickness_radius_m : float
-        r_τ, m. Default 30 m.
-    thickness_index : float
-        b ≥ 0. Default 1. τ(r) = τ0 (1 + r/r_τ)^b has the form of Linsley's
+    thickness_radius_m, thickness_index : float
+        r_τ (m, default 30) and b ≥ 0 (default 1). τ(r) = τ0 (1 + r/r_τ)^b has the form of Linsley's
         thickness (J. Phys. G 12 (1986) 51: σ0 = 1.6 ns, r_t = 30 m,
         b ≈ 1.5 … 1.65); the defaults are a choice, not a fit.
     noise_rate_hz : float
         Noise pulses per second per detector. Default 0 (no noise).
     noise_window_ns : float
-        Width of the noise window, ns. Default 1000.
+        Width of the readout window, ns. Default 1000.
     trigger_hits : int
         Trigger: the least number of shower hits of a kept event. Default 5
         (a plane fit has 3 parameters: 2 degrees of freedom left). 0 keeps
@@ -175,7 +172,9 @@ class ShowerRealism:
     noise_rate_hz: float = field(default=0.0, metadata=option(
         "--noise-rate", "random noise hits per detector and second", type="non_negative_float",
         metavar="HZ"))
-    noise_window_ns: float = 1000.0
+    noise_window_ns: float = field(default=1000.0, metadata=option(
+        "--readout-window", "noise over a window this wide centred on the trigger, ns",
+        type="positive_float", metavar="NS"))
     trigger_hits: int = field(default=5, metadata=option(
         "--trigger-hits", "keep showers with at least N shower hits", type=int, metavar="N"))
 
@@ -651,7 +650,7 @@ def _shower_model(geometry: ArrayGeometry, config: SimulationConfig) -> ShowerMo
         "tau0": r.thickness_ns, "inv_tau_radius": 1.0 / r.thickness_radius_m,
         "tau_index": r.thickness_index, "noise_rate": r.noise_rate_hz * 1e-9,
         "noise_window": r.noise_window_ns, "centre_x": cx, "centre_y": cy, "centre_z": cz,
-        "jitter": config.jitter_ns}
+        "jitter": config.jitter_ns, "trigger_hits": r.trigger_hits}
     # Floats throughout (a field's type is part of the kernels' signature).
     return ShowerModel(front=front, **{k: float(v) for k, v in values.items()})
 
