@@ -13,7 +13,8 @@
    reference detector) to 0.
 4. Repeat (one pass = one read of all hits) until the largest change of Δ̂
    is below the tolerance; detectors with too few hits, a high hit rate or
-   (once converged) wide residuals are excluded on the way.
+   (once converged) wide residuals are excluded on the way; the χ² cut
+   applies once the offsets have converged or stalled without it.
 5. *Pre-modulation step* (Sec. 3.2, ``premodulation='auto'``): when the true
    azimuth has a first harmonic, ⟨l⟩, ⟨m⟩ ≠ 0 (Eq. 9). A CP step that assumed
    them zero leaves g1' = k g1 with k = 1 − ½⟨sinθ⟩⟨1/sinθ⟩ (Eq. 10-11); we
@@ -91,6 +92,7 @@ def calibrate(hits, geometry: ArrayGeometry,
                 break
     finally:
         state.bar.close()
+    steps.flag_noisy(state)
     steps.warn_unconverged(state)
     return calibration_result(state)
 
@@ -130,3 +132,7 @@ def converge(state: CalibrationState) -> None:
                 continue
             state.converged = True
             return
+        if steps.offsets_stalled(state):
+            # A cut that waits for converged offsets must not be what keeps
+            # them from converging.
+            steps.release_chi2_cut(state)

@@ -46,6 +46,11 @@ class CalibrationResult:
     health : list of dict
         Each excluded detector with its reason ('no_hits', 'too_few_hits',
         'high_rate', 'wide_residuals') and the values that decided it.
+    dropped_hits : ndarray or None
+        With a noise window: hits of each detector it dropped in the last pass.
+    flagged : list of dict
+        Calibrated detectors with a health flag ('noisy': its rate of dropped
+        hits and the array's median, Hz; :func:`eascal.calib.health.noisy_detectors`).
     status : ndarray of str
         'ok' or the reason the detector has no offset (see ``health``).
     characteristic_plane : dict
@@ -112,6 +117,8 @@ class CalibrationResult:
     l_after: np.ndarray | None = field(default=None, repr=False)
     m_after: np.ndarray | None = field(default=None, repr=False)
     ok_after: np.ndarray | None = field(default=None, repr=False)
+    dropped_hits: np.ndarray | None = None
+    flagged: list = field(default_factory=list)
 
     @property
     def ok(self) -> np.ndarray:
@@ -143,13 +150,15 @@ class CalibrationResult:
             "statistical_floor_ns": self.floor_terms_ns(),
             "event_counts": self.event_counts,
             "detector_counts": {s: int(np.sum(self.status == s)) for s in DETECTOR_STATUSES},
-            "health": {"excluded": self.health,
+            "health": {"excluded": self.health, "flagged": self.flagged,
                        "criteria": {"min_hits": self.config.min_hits,
                                     "health_sigma": self.config.health_sigma,
                                     "rate_factor": self.config.rate_factor,
                                     "width_factor": self.config.width_factor}},
             "selection": {**self.config.selection.to_dict(),
-                          "rejected_hits": int(self.rejected_hits.sum())},
+                          "rejected_hits": int(self.rejected_hits.sum()),
+                          **({} if self.dropped_hits is None else
+                             {"dropped_hits": int(self.dropped_hits.sum())})},
             "config": self.config.to_dict(),
             "detectors": self.detector_table(),
             "azimuth_histograms": self.azimuth_histograms(),
@@ -157,13 +166,15 @@ class CalibrationResult:
 
     def detector_table(self) -> dict:
         """Per-detector columns: id, position, offset, σ and its terms, hits,
-        residual RMS, status (NaN where not calibrated)."""
+        residual RMS, rejected (and, with a noise window, dropped) hits, status
+        (NaN where not calibrated)."""
         g = self.geometry
+        dropped = {} if self.dropped_hits is None else {"dropped_hits": self.dropped_hits}
         return {"detector_id": g.detector_id, "x": g.x, "y": g.y, "z": g.z,
                 "offset_ns": self.offsets_ns, "sigma_ns": self.sigma_ns,
                 "sigma_cp_ns": self.sigma_cp_ns, "sigma_residual_ns": self.sigma_residual_ns,
                 "n_hits": self.n_hits, "residual_rms_ns": self.residual_rms_ns,
-                "rejected_hits": self.rejected_hits, "status": self.status}
+                "rejected_hits": self.rejected_hits, **dropped, "status": self.status}
 
     def azimuth_histograms(self) -> dict:
         """Reconstructed azimuths of the first and the last pass in 72 bins."""
@@ -217,7 +228,9 @@ def calibration_result(state) -> CalibrationResult:
         converged=state.converged and state.premodulation_settled,
         max_change_ns=state.changes, event_counts=_event_counts(last.moments), config=config,
         moments_before=first.moments, moments_after=last.moments,
-        **_event_arrays(first, last))
+        **_event_arrays(first, last),
+        dropped_hits=(None if state.selection.noise_window_ns is None or last.dropped is None
+                      else last.dropped.copy()), flagged=state.flagged)
 
 
 def detector_errors(state, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -65,6 +65,8 @@ class CalibrationState:
         The residual widths have been checked (once, at the first convergence).
     coarse : ndarray or None
         Deflation basis of the 'cg' solver for the used detectors.
+    flagged : list of dict
+        Calibrated detectors with a health flag (:data:`eascal.calib.health.DETECTOR_FLAGS`).
     """
 
     source: object
@@ -92,6 +94,7 @@ class CalibrationState:
     coarse: np.ndarray | None = None
     solver_memory: dict = field(default_factory=lambda: {"covariance": None, "diagonal": None,
                                                          "used": None})
+    flagged: list = field(default_factory=list)
 
     @classmethod
     def start(cls, source, geometry: ArrayGeometry, config: CalibrationConfig,

@@ -11,7 +11,9 @@ in the order of docs/conventions.md §3:
   paper's mean residual per detector or a global solver (:mod:`eascal.calib.solver`).
 - :func:`update_offsets`: residual step, CP step (Eq. 3-4, :mod:`eascal.calib.cp`)
   and gauge; returns the largest change.
-- :func:`release_chi2_cut`: the χ² cut, once the offsets have converged.
+- :func:`release_chi2_cut`: the χ² cut, once the offsets have converged, or
+  (:func:`offsets_stalled`) have stopped converging without it.
+- :func:`flag_noisy`: the ``noisy`` flag of the last pass's dropped hits.
 - :func:`premodulation_update_step`: (L, M) from the first harmonic (Sec. 3.2).
 
 A new step is one function here and one line in the driver.
@@ -53,7 +55,7 @@ import warnings
 import numpy as np
 
 from eascal.calib.cp import characteristic_plane, plane_ns, remove_plane
-from eascal.calib.health import high_rate, residual_rms, wide_residuals
+from eascal.calib.health import high_rate, noisy_detectors, residual_rms, wide_residuals
 from eascal.calib.premodulation import premodulation_step
 from eascal.calib.state import CalibrationState
 from eascal.errors import ConvergenceWarning, IllConditionedWarning, InputError
@@ -61,6 +63,10 @@ from eascal.reco.selection import STATUS_NAMES
 
 #: |k| below which the pre-modulation step warns: it amplifies the noise by 1/|k|.
 ILL_CONDITIONED_K = 0.1
+
+#: Updates over which the largest offset change must decrease, or the
+#: offsets count as stalled (:func:`offsets_stalled`).
+STALL_UPDATES = 3
 
 
 def run_pass(state: CalibrationState) -> None:
@@ -236,10 +242,51 @@ def update_offsets(state: CalibrationState) -> float:
 
 def release_chi2_cut(state: CalibrationState) -> bool:
     """Once the offsets are right, the χ² cut measures the events, not the
-    offsets: apply it. True when it was not applied yet (pass again)."""
+    offsets: apply it. True when it was not applied yet (pass again).
+
+    The driver also releases it when the offsets have stalled
+    (:func:`offsets_stalled`): with noise they may never reach the
+    tolerance without the cut, and a cut held until they do would then
+    never act."""
     if state.selection is state.config.selection:
         return False
     state.selection = state.config.selection
+    return True
+
+
+def offsets_stalled(state: CalibrationState) -> bool:
+    """The largest offset change of the last :data:`STALL_UPDATES` updates
+    is no smaller than the smallest before them: the offsets have stopped
+    converging (on clean data the change falls every pass until the
+    tolerance).
+
+    >>> from types import SimpleNamespace
+    >>> offsets_stalled(SimpleNamespace(changes=[5.0, 0.5, 0.05, 0.005]))
+    False
+    >>> offsets_stalled(SimpleNamespace(changes=[5.0, 0.5, 0.2, 0.3, 0.25, 0.21]))
+    True
+    """
+    changes, n = state.changes, STALL_UPDATES
+    return len(changes) > n and min(changes[-n:]) >= min(changes[:-n])
+
+
+def flag_noisy(state: CalibrationState) -> bool:
+    """Flag (not exclude) the calibrated detectors whose hits the noise
+    window dropped far more often than the array's (``noisy``,
+    :func:`eascal.calib.health.noisy_detectors`): an entry each in
+    ``state.flagged`` with its rate and the array's, Hz. True when any was."""
+    last, window = state.last, state.selection.noise_window_ns
+    if window is None or last is None or last.dropped is None:
+        return False
+    n_events = int(last.moments.status_counts.sum())
+    found = noisy_detectors(last.dropped, n_events, last.readout_span_ns, window,
+                            state.used, state.config)
+    if found is None or not found[0].any():
+        return False
+    mask, rate, median = found
+    state.flagged = [{"detector_id": int(state.geometry.detector_id[j]), "flag": "noisy",
+                      "rate_hz": float(rate[j]), "dropped_hits": int(last.dropped[j]),
+                      "array_median_rate_hz": median} for j in np.flatnonzero(mask)]
     return True
 
 
