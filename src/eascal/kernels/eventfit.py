@@ -7,9 +7,11 @@ of eascal.kernels.front. Before any fit, a noise window
 hits whose times t − Δ̂ lie in the W-wide window that holds the most of
 them, as KM2A and ARGO-YBJ filter the noise of their readout windows.
 Robust fits (``Selection.reject_k`` = k > 0) reject, iteratively, the hits
-whose residual exceeds k times the event's robust residual scale
-(:func:`robust_scale`: 1.4826 × MAD, never below σ_t; not the RMS, which
-the outliers themselves inflate), and refit. Then the cuts, in this order:
+whose deletion residual r/(1 − h) (h the hit's leverage,
+:func:`hit_leverages`: a far, lone hit pulls the fit onto itself) exceeds
+k times the event's robust scale of them (:func:`robust_scale`: 1.4826 ×
+MAD, never below σ_t; not the RMS, which the outliers themselves
+inflate), and refit. Then the cuts, in this order:
 hits left, χ²/ndf, zenith (status codes: eascal.kernels.status).
 """
 
@@ -75,6 +77,56 @@ def noise_window(hits, detectors, start, stop, width, rejected, work):
 def outside_window(tau, lo, width):
     """Whether a time τ = t − Δ̂ lies outside the window [lo, lo + width]."""
     return tau < lo or tau - lo > width
+
+
+#: Smallest 1 − h of a deletion residual r/(1 − h): a hit that alone fixes a
+#: parameter (h = 1) is known to no better than 1000 × its residual.
+MIN_FREEDOM = 1e-3
+
+
+@njit(cache=True, nogil=True)
+def hit_leverages(hits, detectors, start, stop, rejected, gl, gm, out):
+    """``out[h − start]`` = the leverage h of each used, not rejected hit in
+    the event's linearised plane fit: the diagonal of the weighted hat
+    matrix of the design rows [1, u, v] = [1, x − (l/n) z, y − (m/n) z]
+    (``gl`` = l/n, ``gm`` = m/n), h = w (1/Σw + ξᵀ S⁻¹ ξ), ξ the centred
+    (u, v) and S their weighted moments (as
+    :func:`eascal.kernels.passes.add_leverages`). A collinear event gets h = 1."""
+    detector_index, weight = hits.detector_index, hits.weight
+    x, y, z, used = detectors.x, detectors.y, detectors.z, detectors.used
+    weighted = weight.size > 0
+    sw = su = sv = 0.0
+    for h in range(start, stop):
+        d = detector_index[h]
+        if used[d] and not rejected[h - start]:
+            w = weight[h] if weighted else 1.0
+            sw += w
+            su += w * (x[d] - gl * z[d])
+            sv += w * (y[d] - gm * z[d])
+    mu = su / sw
+    mv = sv / sw
+    suu = suv = svv = 0.0
+    for h in range(start, stop):
+        d = detector_index[h]
+        if used[d] and not rejected[h - start]:
+            w = weight[h] if weighted else 1.0
+            du = x[d] - gl * z[d] - mu
+            dv = y[d] - gm * z[d] - mv
+            suu += w * du * du
+            suv += w * du * dv
+            svv += w * dv * dv
+    det = suu * svv - suv * suv
+    for h in range(start, stop):
+        d = detector_index[h]
+        if used[d] and not rejected[h - start]:
+            if det <= 0.0:
+                out[h - start] = 1.0
+                continue
+            w = weight[h] if weighted else 1.0
+            du = x[d] - gl * z[d] - mu
+            dv = y[d] - gm * z[d] - mv
+            out[h - start] = w * (1.0 / sw + (svv * du * du - 2.0 * suv * du * dv
+                                              + suu * dv * dv) / det)
 
 
 @njit(cache=True, nogil=True)
@@ -158,28 +210,37 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
                                         False)
     n_rejected = 0
     rounds = selection.reject_iterations if k > 0.0 else 0
+    lever = np.empty(stop - start if rounds > 0 else 0)
     for _ in range(rounds):
         if st != OK or nu <= n_par:
             break
+        # Deletion residuals r/(1 − h): a hit far from the others (a noise
+        # pulse across the array) pulls the fit onto itself, its own
+        # residual r → 0 as its leverage h → 1; r/(1 − h) is its distance
+        # from the fit of the other hits.
+        hit_leverages(hits, detectors, start, stop, rejected, l / n, m / n, lever)
         n_r = 0
-        for h in range(start, stop):
-            d = detector_index[h]
-            if used[d] and not rejected[h - start]:
-                work[n_r] = residual(hit_time(time_ns, h, corr, h - start, correcting),
-                                     offsets[d], t0, l, m, n, x[d], y[d], z[d])
-                n_r += 1
-        cut = k * robust_scale(work, n_r, n_par, selection.sigma_t)
-        new = 0
         for h in range(start, stop):
             d = detector_index[h]
             if used[d] and not rejected[h - start]:
                 r = residual(hit_time(time_ns, h, corr, h - start, correcting), offsets[d], t0,
                              l, m, n, x[d], y[d], z[d])
-                if abs(r) > cut:
-                    rejected[h - start] = True
-                    new += 1
-        if new == 0:
+                lever[h - start] = r / max(1.0 - lever[h - start], MIN_FREEDOM)
+                work[n_r] = lever[h - start]
+                n_r += 1
+        cut = k * robust_scale(work, n_r, n_par, selection.sigma_t)
+        # One hit a round, the worst: the others' deletion residuals are
+        # those of a fit that it still distorts.
+        worst = -1
+        for h in range(start, stop):
+            d = detector_index[h]
+            if used[d] and not rejected[h - start] and abs(lever[h - start]) > cut:
+                cut = abs(lever[h - start])
+                worst = h - start
+        if worst < 0:
             break
+        rejected[worst] = True
+        new = 1
         n_rejected += new
         st, l, m, n, t0, nu, alpha, xc, yc, zc = fit_front(
             hits, detectors, selection, start, stop, event, rejected, True, corr, correcting,
