@@ -38,7 +38,8 @@ READOUT_NS = 10_000.0
 
 
 def run(geometry, realism, n_events, seed, selection, solver):
-    """(RMS/floor, converged, 68 % space angle (deg), passes, flagged) of one run."""
+    """(RMS/floor, converged, 68 % space angle (deg), passes, flagged, RMS (ns),
+    floor (ns)) of one run."""
     sim = simulate(geometry, SimulationConfig(n_events=n_events, jitter_ns=1.0, seed=seed,
                                               realism=realism))
     with warnings.catch_warnings():
@@ -52,7 +53,7 @@ def run(geometry, realism, n_events, seed, selection, solver):
     angle = np.degrees(space_angle(fits.l[ok], fits.m[ok], fits.n[ok], sim.l[ok], sim.m[ok],
                                    sim.n[ok]))
     return (rms / result.floor_ns, result.converged, float(np.quantile(angle, 0.68)),
-            result.passes, len(result.flagged))
+            result.passes, len(result.flagged), rms, result.floor_ns)
 
 
 def selection_of(text):
@@ -73,6 +74,9 @@ def main(argv=None) -> int:
     p.add_argument("--max-chi2-ndf", type=float)
     p.add_argument("--time-resolution", type=float, default=1.0)
     p.add_argument("--solver", default="iterate")
+    p.add_argument("--thickness", type=float, default=1.0,
+                   help="τ0 of the simulated front thickness, ns (ShowerRealism's default 1; "
+                   "0: a thin plane front)")
     p.add_argument("--reference", action="store_true",
                    help="also the same showers without noise")
     p.add_argument("--reference-options", default="",
@@ -90,6 +94,7 @@ def main(argv=None) -> int:
         geometry, front = arrays.km2a_like(), {}
     else:
         geometry, front = ArrayGeometry.square_grid(10, side=135.0), {"front": "plane"}
+    front["thickness_ns"] = args.thickness
     noisy = ShowerRealism(noise_rate_hz=args.rate, noise_window_ns=READOUT_NS, **front)
     clean = ShowerRealism(noise_rate_hz=0.0, **front)
     rows = {"noisy": []}
@@ -110,12 +115,15 @@ def main(argv=None) -> int:
     for name, r in rows.items():
         ratio = np.array([x[0] for x in r])
         angle = np.array([x[2] for x in r])
-        print(f"{name}: mean RMS/floor {ratio.mean():.2f} (seeds: "
+        print(f"{name}: mean RMS/floor {ratio.mean():.2f} ± {ratio.std(ddof=1) / np.sqrt(ratio.size):.2f} (seeds: "
               f"{', '.join(f'{v:.2f}' for v in ratio)}), converged "
-              f"{sum(x[1] for x in r)}/{len(r)}, mean 68% angle {angle.mean():.3f} deg")
+              f"{sum(x[1] for x in r)}/{len(r)}, mean 68% angle {angle.mean():.3f} deg, "
+              f"RMS {np.mean([x[5] for x in r]):.3f} ns, floor {np.mean([x[6] for x in r]):.3f} ns")
     if args.reference:
         ratio = np.mean([x[2] for x in rows["noisy"]]) / np.mean([x[2] for x in rows["noiseless"]])
         print(f"angular resolution noisy/noiseless: {ratio:.2f}")
+        clean = np.array([x[5] / y[6] for x, y in zip(rows["noisy"], rows["noiseless"])])
+        print(f"noisy RMS / noiseless floor: mean {clean.mean():.2f}")
     print(f"{time.perf_counter() - start:.0f} s")
     return 0
 

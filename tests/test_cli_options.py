@@ -131,12 +131,18 @@ def test_each_type_refuses_bad_text_with_exit_2(type_name, capsys):
 
 def test_flags_and_fields_say_the_same():
     # The flag is the field's name without its unit suffix; the exceptions
-    # are options that fill several fields, and n_events (--events).
+    # are options that fill several fields, n_events (--events) and the
+    # simulator's noise_window_ns (--readout-window).
     units = ("_ns_per_m", "_ns", "_m", "_deg", "_hz")
     for config in (CalibrationConfig, EventSelection, WindowConfig, SimulationConfig,
                    ShowerRealism):
         for name, opt in declared_options(config).items():
             if opt.fills or name == "n_events":
+                continue
+            if config is ShowerRealism and name == "noise_window_ns":
+                # The simulator's readout window: --noise-window is the
+                # fits' noise window (EventSelection.noise_window_ns).
+                assert opt.flag == "--readout-window"
                 continue
             stem = next((name[: -len(u)] for u in units if name.endswith(u)), name)
             stem = stem[:-1] if opt.repeat else stem

@@ -232,18 +232,19 @@ def test_front_thickness_radius_and_index_move_the_residuals_as_the_delay(thick_
 # ============================================================ hit rejection
 def test_more_reject_iterations_reject_more_late_hits(paper_geometry):
     """5 % of the hits 20-200 ns late (the true offsets subtracted, 1 ns
-    jitter), rejected above 4 × the event's residual RMS.
+    jitter), rejected one a round, the worst deletion residual r/(1 − h)
+    beyond 4 × the event's robust width (1.4826 MAD √(n/(n − 3)), at least
+    σ_t = 1 ns; eascal.kernels.eventfit).
 
-    Round 1 rejects exactly what a plain fit's residuals predict (computed
-    here): the late hits inflate the RMS, so only the latest go. Each further
-    round is allowed only after the previous ones, so no event rejects fewer
-    with more rounds, and the total grows until nothing is left to reject:
-    measured 6580, 11 477, 13 868, 14 685, 14 715 late hits of 14 918 for 1,
-    2, 3, 5, 10 rounds (20: the same as 10). What stays are the late hits of
-    the ~20 events with ≳ 9 of them, which tilt the plane and inflate the
-    RMS beyond the breakdown of a k·σ rejection: bound ≥ 97 % rejected.
-    Good hits rejected: expected 2 Φ(−4) × 2.8e5 = 18 if the RMS were σ_t;
-    measured 5; bound 40 (its Poisson 5σ)."""
+    Round 1 rejects exactly what a plain fit's residuals and leverages
+    predict (computed here). Each further round comes only after the
+    previous ones, so no event rejects fewer with more rounds, and the
+    total grows until nothing is left to reject: measured 2972, 5855, 8495,
+    14 859, 14 907 for 1, 2, 3, 10, 20 rounds, the last all 14 894 late hits
+    of the fitted events (the RMS-scaled rejection this replaced left ~200
+    in events whose late hits inflated the RMS): bound ≥ 99.5 %. Good hits
+    rejected: expected 2 Φ(−4) × 2.8e5 = 18 if every round could reject
+    them; measured 9; bound 40 (its Poisson 5σ)."""
     g = paper_geometry
     sim = simulate(g, SimulationConfig(n_events=3000, jitter_ns=1.0, seed=60))
     h = sim.hits
@@ -254,9 +255,16 @@ def test_more_reject_iterations_reject_more_late_hits(paper_geometry):
     event = np.repeat(np.arange(h.n_events), h.hits_per_event())
 
     plain = reconstruct(spoiled, g, sim.true_offsets_ns, residuals=True)
-    r = plain.residuals_ns
-    cut = 4.0 * np.sqrt(np.bincount(event, r * r) / (h.hits_per_event() - 3))
-    first_round = np.bincount(event, np.abs(r) > cut[event], minlength=h.n_events)
+    first_round = np.zeros(h.n_events, dtype=np.int64)
+    for e in range(h.n_events):
+        a, b = h.event_offsets[e], h.event_offsets[e + 1]
+        d = h.detector_index[a:b]
+        xi = np.stack([g.x[d] - g.x[d].mean(), g.y[d] - g.y[d].mean()])
+        lever = 1.0 / (b - a) + np.einsum("in,ij,jn->n", xi, np.linalg.inv(xi @ xi.T), xi)
+        dr = plain.residuals_ns[a:b] / (1.0 - lever)
+        width = max(1.4826 * np.median(np.abs(dr - np.median(dr))) * np.sqrt((b - a) / (b - a - 3)),
+                    1.0)
+        first_round[e] = np.abs(dr).max() > 4.0 * width
 
     previous = None
     totals = []
@@ -269,10 +277,10 @@ def test_more_reject_iterations_reject_more_late_hits(paper_geometry):
             assert np.all(f.n_rejected >= previous)
         previous = f.n_rejected
         totals.append(int(f.n_rejected.sum()))
-    assert totals[0] < totals[1] < totals[2] < totals[3] == totals[4]
+    assert totals[0] < totals[1] < totals[2] < totals[3] < totals[4]
     fitted = f.ok[event]
     rejected = np.isnan(f.residuals_ns) & fitted
-    assert (rejected & late).sum() >= 0.97 * (late & fitted).sum()
+    assert (rejected & late).sum() >= 0.995 * (late & fitted).sum()
     assert (rejected & ~late).sum() <= 40
 
 
