@@ -338,10 +338,17 @@ def test_robust_calibration_with_late_hits(paper_geometry):
         selection=EventSelection(reject_sigma=4.0), **cfg))
     rms_plain, _ = errors_against_truth(sim, plain)
     assert rms_plain > 10 * plain.floor_ns  # measured: 1.23 ns, 16 floors
-    # 4σ: a good hit is rejected with probability 6e-5, a late one always.
+    # 4σ: a good hit is rejected with probability 6e-5 by the jitter alone, a
+    # late one always. The robust width (1.4826 MAD of the deletion
+    # residuals) also rejects the good hits that the late ones of their
+    # event displace beyond it: measured ~50 of each detector's 1e5, 5e-4;
+    # bound 2e-3 of its hits.
     assert_at_floor(sim, robust, rest_factor=1.5)
     per_det_late = np.bincount(h.detector_index[late], minlength=g.n_detectors)
-    np.testing.assert_allclose(robust.rejected_hits, per_det_late, atol=0.01 * per_det_late.max() + 5)
+    per_det_hits = np.bincount(h.detector_index, minlength=g.n_detectors)
+    extra = robust.rejected_hits - per_det_late
+    assert np.all(extra >= -0.01 * per_det_late.max() - 5)
+    assert np.all(extra <= 2e-3 * per_det_hits + 5)
     assert robust.summary()["selection"]["reject_sigma"] == 4.0
 
 

@@ -232,19 +232,20 @@ def test_front_thickness_radius_and_index_move_the_residuals_as_the_delay(thick_
 # ============================================================ hit rejection
 def test_more_reject_iterations_reject_more_late_hits(paper_geometry):
     """5 % of the hits 20-200 ns late (the true offsets subtracted, 1 ns
-    jitter), rejected one a round, the worst deletion residual r/(1 − h)
-    beyond 4 × the event's robust width (1.4826 MAD √(n/(n − 3)), at least
-    σ_t = 1 ns; eascal.kernels.eventfit).
+    jitter), rejected when their deletion residual r/(1 − h) exceeds 4 × the
+    event's robust width (1.4826 MAD √(n/(n − 3)), at least σ_t = 1 ns;
+    eascal.kernels.eventfit), decided afresh every round against the latest
+    fit.
 
     Round 1 rejects exactly what a plain fit's residuals and leverages
-    predict (computed here). Each further round comes only after the
-    previous ones, so no event rejects fewer with more rounds, and the
-    total grows until nothing is left to reject: measured 2972, 5855, 8495,
-    14 859, 14 907 for 1, 2, 3, 10, 20 rounds, the last all 14 894 late hits
-    of the fitted events (the RMS-scaled rejection this replaced left ~200
-    in events whose late hits inflated the RMS): bound ≥ 99.5 %. Good hits
-    rejected: expected 2 Φ(−4) × 2.8e5 = 18 if every round could reject
-    them; measured 9; bound 40 (its Poisson 5σ)."""
+    predict (computed here): with the late hits in, that fit displaces the
+    good hits near them, and round 1 also rejects ~12,900 good hits; the
+    next rounds take them back: measured 12 856, 357, 99 good hits rejected
+    after 1, 2, 3 rounds, then no change (10 rounds give the same as 3), and
+    every late hit of the fitted events rejected from round 3 on. Bounds:
+    round 2 takes back ≥ 95 % of round 1's good hits; from 3 rounds ≥ 99.5 %
+    of the late hits and ≤ 200 good ones (2 Φ(−4) × 2.8e5 = 18 from the
+    jitter alone, plus those still displaced)."""
     g = paper_geometry
     sim = simulate(g, SimulationConfig(n_events=3000, jitter_ns=1.0, seed=60))
     h = sim.hits
@@ -264,24 +265,25 @@ def test_more_reject_iterations_reject_more_late_hits(paper_geometry):
         dr = plain.residuals_ns[a:b] / (1.0 - lever)
         width = max(1.4826 * np.median(np.abs(dr - np.median(dr))) * np.sqrt((b - a) / (b - a - 3)),
                     1.0)
-        first_round[e] = np.abs(dr).max() > 4.0 * width
+        first_round[e] = np.sum(np.abs(dr) > 4.0 * width)
 
-    previous = None
-    totals = []
-    for rounds in (1, 2, 3, 10, 20):
+    good = {}
+    for rounds in (1, 2, 3, 10):
         f = reconstruct(spoiled, g, sim.true_offsets_ns, residuals=True,
                         selection=EventSelection(reject_sigma=4.0, reject_iterations=rounds))
+        fitted = f.ok[event]
+        rejected = np.isnan(f.residuals_ns) & fitted
+        good[rounds] = (rejected & ~late).sum()
         if rounds == 1:
-            np.testing.assert_array_equal(f.n_rejected[f.ok], first_round[f.ok])
-        else:
-            assert np.all(f.n_rejected >= previous)
-        previous = f.n_rejected
-        totals.append(int(f.n_rejected.sum()))
-    assert totals[0] < totals[1] < totals[2] < totals[3] < totals[4]
-    fitted = f.ok[event]
-    rejected = np.isnan(f.residuals_ns) & fitted
-    assert (rejected & late).sum() >= 0.995 * (late & fitted).sum()
-    assert (rejected & ~late).sum() <= 40
+            ok = f.ok & plain.ok
+            np.testing.assert_array_equal(f.n_rejected[ok], first_round[ok])
+        if rounds >= 3:
+            assert (rejected & late).sum() >= 0.995 * (late & fitted).sum()
+            assert good[rounds] <= 200
+        if rounds == 3:
+            three = f.n_rejected
+    assert good[2] <= 0.05 * good[1]
+    np.testing.assert_array_equal(f.n_rejected, three)
 
 
 # ============================================================ zenith cut

@@ -11,7 +11,10 @@ whose deletion residual r/(1 − h) (h the hit's leverage,
 :func:`hit_leverages`: a far, lone hit pulls the fit onto itself) exceeds
 k times the event's robust scale of them (:func:`robust_scale`: 1.4826 ×
 MAD, never below σ_t; not the RMS, which the outliers themselves
-inflate), and refit. Then the cuts, in this order:
+inflate), and refit; each round decides afresh for every hit in the
+window (a rejected hit's deviation is its residual from the fit without
+it), so that the good hits a distorted first fit put beyond the cut come
+back. Then the cuts, in this order:
 hits left, χ²/ndf, zenith (status codes: eascal.kernels.status).
 """
 
@@ -222,25 +225,34 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
         n_r = 0
         for h in range(start, stop):
             d = detector_index[h]
-            if used[d] and not rejected[h - start]:
+            if used[d] and not (windowing and outside_window(time_ns[h] - offsets[d],
+                                                             window_lo, width)):
                 r = residual(hit_time(time_ns, h, corr, h - start, correcting), offsets[d], t0,
                              l, m, n, x[d], y[d], z[d])
-                lever[h - start] = r / max(1.0 - lever[h - start], MIN_FREEDOM)
-                work[n_r] = lever[h - start]
-                n_r += 1
+                if rejected[h - start]:
+                    lever[h - start] = r       # not in the fit: r is its prediction error
+                else:
+                    lever[h - start] = r / max(1.0 - lever[h - start], MIN_FREEDOM)
+                    work[n_r] = lever[h - start]
+                    n_r += 1
         cut = k * robust_scale(work, n_r, n_par, selection.sigma_t)
-        # One hit a round, the worst: the others' deletion residuals are
-        # those of a fit that it still distorts.
-        worst = -1
+        # Every round decides afresh, against the latest fit: a good hit
+        # that a distorted first fit put beyond the cut comes back.
+        changed = 0
+        n_out = 0
         for h in range(start, stop):
             d = detector_index[h]
-            if used[d] and not rejected[h - start] and abs(lever[h - start]) > cut:
-                cut = abs(lever[h - start])
-                worst = h - start
-        if worst < 0:
+            if used[d] and not (windowing and outside_window(time_ns[h] - offsets[d],
+                                                             window_lo, width)):
+                out = abs(lever[h - start]) > cut
+                if out != rejected[h - start]:
+                    rejected[h - start] = out
+                    changed += 1
+                if out:
+                    n_out += 1
+        if changed == 0:
             break
-        rejected[worst] = True
-        new = 1
+        new = n_out - n_rejected
         n_rejected += new
         st, l, m, n, t0, nu, alpha, xc, yc, zc = fit_front(
             hits, detectors, selection, start, stop, event, rejected, True, corr, correcting,

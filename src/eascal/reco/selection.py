@@ -59,17 +59,16 @@ class EventSelection:
     Parameters
     ----------
     reject_sigma : float, optional
-        Reject, iteratively, the hit whose deletion residual r/(1 − h) (h its
-        leverage in the event's fit) is the largest beyond this many times
-        the event's robust scale of them, one hit a round, and refit (None:
-        keep all). The scale is 1.4826 × MAD of the hits still used, times
+        Reject, iteratively, the hits whose deletion residual r/(1 − h) (h
+        the hit's leverage in the event's fit) exceeds this many times the
+        event's robust scale of them, and refit (None: keep all). The scale is 1.4826 × MAD of the hits still used, times
         √(n/(n − 3)) for the fitted parameters, and never below
         ``time_resolution_ns``: not their RMS, which the outliers inflate (a
         noise hit 1 µs off makes the RMS of a 100-hit event 100 ns); and
         r/(1 − h), not r, since a lone hit far from the others pulls the fit
         onto itself.
     reject_iterations : int
-        Largest number of rejection rounds per event, i.e. of rejected hits.
+        Largest number of rejection rounds per event.
     min_event_hits : int
         Events with fewer hits left are cut.
     max_chi2_ndf : float, optional
@@ -150,12 +149,10 @@ class EventSelection:
     """
 
     reject_sigma: float | None = field(default=None, metadata=option(
-        "--reject-sigma", "reject, iteratively, the hit with the largest |deletion residual| "
-        "beyond K × the event's robust width (1.4826 MAD, at least --time-resolution), and "
-        "refit", type=float, metavar="K", default_text="keep all hits"))
+        "--reject-sigma", "reject, iteratively, hits with |deletion residual| > K × the "
+        "event's robust width (1.4826 MAD, at least --time-resolution), and refit", type=float, metavar="K", default_text="keep all hits"))
     reject_iterations: int = field(default=3, metadata=option(
-        "--reject-iterations", "rejection rounds (one hit each) per event", type="positive_int",
-        metavar="N"))
+        "--reject-iterations", "rejection rounds per event", type="positive_int", metavar="N"))
     min_event_hits: int = field(default=3, metadata=option(
         "--min-event-hits", "cut events with fewer hits left", type="positive_int",
         metavar="N"))
