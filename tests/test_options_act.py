@@ -232,18 +232,20 @@ def test_front_thickness_radius_and_index_move_the_residuals_as_the_delay(thick_
 # ============================================================ hit rejection
 def test_more_reject_iterations_reject_more_late_hits(paper_geometry):
     """5 % of the hits 20-200 ns late (the true offsets subtracted, 1 ns
-    jitter), rejected above 4 × the event's residual RMS.
+    jitter), rejected when their deletion residual r/(1 − h) exceeds 4 × the
+    event's robust width (1.4826 MAD √(n/(n − 3)), at least σ_t = 1 ns;
+    eascal.kernels.eventfit), decided afresh every round against the latest
+    fit.
 
-    Round 1 rejects exactly what a plain fit's residuals predict (computed
-    here): the late hits inflate the RMS, so only the latest go. Each further
-    round is allowed only after the previous ones, so no event rejects fewer
-    with more rounds, and the total grows until nothing is left to reject:
-    measured 6580, 11 477, 13 868, 14 685, 14 715 late hits of 14 918 for 1,
-    2, 3, 5, 10 rounds (20: the same as 10). What stays are the late hits of
-    the ~20 events with ≳ 9 of them, which tilt the plane and inflate the
-    RMS beyond the breakdown of a k·σ rejection: bound ≥ 97 % rejected.
-    Good hits rejected: expected 2 Φ(−4) × 2.8e5 = 18 if the RMS were σ_t;
-    measured 5; bound 40 (its Poisson 5σ)."""
+    Round 1 rejects exactly what a plain fit's residuals and leverages
+    predict (computed here): with the late hits in, that fit displaces the
+    good hits near them, and round 1 also rejects ~12,900 good hits; the
+    next rounds take them back: measured 12 856, 357, 99 good hits rejected
+    after 1, 2, 3 rounds, then no change (10 rounds give the same as 3), and
+    every late hit of the fitted events rejected from round 3 on. Bounds:
+    round 2 takes back ≥ 95 % of round 1's good hits; from 3 rounds ≥ 99.5 %
+    of the late hits and ≤ 200 good ones (2 Φ(−4) × 2.8e5 = 18 from the
+    jitter alone, plus those still displaced)."""
     g = paper_geometry
     sim = simulate(g, SimulationConfig(n_events=3000, jitter_ns=1.0, seed=60))
     h = sim.hits
@@ -254,26 +256,34 @@ def test_more_reject_iterations_reject_more_late_hits(paper_geometry):
     event = np.repeat(np.arange(h.n_events), h.hits_per_event())
 
     plain = reconstruct(spoiled, g, sim.true_offsets_ns, residuals=True)
-    r = plain.residuals_ns
-    cut = 4.0 * np.sqrt(np.bincount(event, r * r) / (h.hits_per_event() - 3))
-    first_round = np.bincount(event, np.abs(r) > cut[event], minlength=h.n_events)
+    first_round = np.zeros(h.n_events, dtype=np.int64)
+    for e in range(h.n_events):
+        a, b = h.event_offsets[e], h.event_offsets[e + 1]
+        d = h.detector_index[a:b]
+        xi = np.stack([g.x[d] - g.x[d].mean(), g.y[d] - g.y[d].mean()])
+        lever = 1.0 / (b - a) + np.einsum("in,ij,jn->n", xi, np.linalg.inv(xi @ xi.T), xi)
+        dr = plain.residuals_ns[a:b] / (1.0 - lever)
+        width = max(1.4826 * np.median(np.abs(dr - np.median(dr))) * np.sqrt((b - a) / (b - a - 3)),
+                    1.0)
+        first_round[e] = np.sum(np.abs(dr) > 4.0 * width)
 
-    previous = None
-    totals = []
-    for rounds in (1, 2, 3, 10, 20):
+    good = {}
+    for rounds in (1, 2, 3, 10):
         f = reconstruct(spoiled, g, sim.true_offsets_ns, residuals=True,
                         selection=EventSelection(reject_sigma=4.0, reject_iterations=rounds))
+        fitted = f.ok[event]
+        rejected = np.isnan(f.residuals_ns) & fitted
+        good[rounds] = (rejected & ~late).sum()
         if rounds == 1:
-            np.testing.assert_array_equal(f.n_rejected[f.ok], first_round[f.ok])
-        else:
-            assert np.all(f.n_rejected >= previous)
-        previous = f.n_rejected
-        totals.append(int(f.n_rejected.sum()))
-    assert totals[0] < totals[1] < totals[2] < totals[3] == totals[4]
-    fitted = f.ok[event]
-    rejected = np.isnan(f.residuals_ns) & fitted
-    assert (rejected & late).sum() >= 0.97 * (late & fitted).sum()
-    assert (rejected & ~late).sum() <= 40
+            ok = f.ok & plain.ok
+            np.testing.assert_array_equal(f.n_rejected[ok], first_round[ok])
+        if rounds >= 3:
+            assert (rejected & late).sum() >= 0.995 * (late & fitted).sum()
+            assert good[rounds] <= 200
+        if rounds == 3:
+            three = f.n_rejected
+    assert good[2] <= 0.05 * good[1]
+    np.testing.assert_array_equal(f.n_rejected, three)
 
 
 # ============================================================ zenith cut

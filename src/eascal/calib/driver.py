@@ -13,7 +13,8 @@
    reference detector) to 0.
 4. Repeat (one pass = one read of all hits) until the largest change of Δ̂
    is below the tolerance; detectors with too few hits, a high hit rate or
-   (once converged) wide residuals are excluded on the way.
+   (once converged) wide residuals are excluded on the way; the χ² cut
+   applies once the offsets have converged or stalled without it.
 5. *Two detectors* (a 2-detector geometry, or only two with ``min_hits``
    hits): no plane fits; their relative offset is the mean time difference,
    the CP condition on one baseline (:mod:`eascal.calib.pair`).
@@ -99,6 +100,7 @@ def calibrate(hits, geometry: ArrayGeometry,
                 break
     finally:
         state.bar.close()
+    steps.flag_noisy(state)
     steps.warn_unconverged(state)
     return calibration_result(state)
 
@@ -138,3 +140,7 @@ def converge(state: CalibrationState) -> None:
                 continue
             state.converged = True
             return
+        if steps.offsets_stalled(state):
+            # A cut that waits for converged offsets must not be what keeps
+            # them from converging.
+            steps.release_chi2_cut(state)

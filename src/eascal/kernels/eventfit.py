@@ -2,11 +2,20 @@
 
 :func:`fit_event_selected` fits the front of the :class:`Selection`
 (eascal.kernels.records): the plane of eascal.kernels.planefit, or the cone
-of eascal.kernels.front. Robust fits (``Selection.reject_k`` = k > 0)
-reject, iteratively, the hits whose residual exceeds k times the event's
-residual RMS, √(Σr²/(n − n_par)), n_par = 3 (4 with a fitted slope), and
-refit. Then the cuts, in this order: hits left, χ²/ndf, zenith (status
-codes: eascal.kernels.status).
+of eascal.kernels.front. Before any fit, a noise window
+(``Selection.noise_window`` = W > 0, :func:`noise_window`) keeps only the
+hits whose times t − Δ̂ lie in the W-wide window that holds the most of
+them, as KM2A and ARGO-YBJ filter the noise of their readout windows.
+Robust fits (``Selection.reject_k`` = k > 0) reject, iteratively, the hits
+whose deletion residual r/(1 − h) (h the hit's leverage,
+:func:`hit_leverages`: a far, lone hit pulls the fit onto itself) exceeds
+k times the event's robust scale of them (:func:`robust_scale`: 1.4826 ×
+MAD, never below σ_t; not the RMS, which the outliers themselves
+inflate), and refit; each round decides afresh for every hit in the
+window (a rejected hit's deviation is its residual from the fit without
+it), so that the good hits a distorted first fit put beyond the cut come
+back. Then the cuts, in this order:
+hits left, χ²/ndf, zenith (status codes: eascal.kernels.status).
 """
 
 import numpy as np
@@ -18,6 +27,126 @@ from .planefit import fit_event, hit_time, residual
 from .records import EventFit
 from .status import CUT_CHI2, CUT_HITS, CUT_ZENITH, OK
 
+#: 1/Φ⁻¹(3/4): the MAD of a normal distribution times this is its σ.
+MAD_TO_SIGMA = 1.4826
+
+
+@njit(cache=True, nogil=True)
+def noise_window(hits, detectors, start, stop, width, rejected, work):
+    """Mark (``rejected`` true) the hits start … stop − 1 outside the densest
+    window: of all windows [τ_i, τ_i + ``width``] that start at a hit of a
+    used detector, τ = t − Δ̂ its time corrected by the current offset, the
+    one that holds the most hits of used detectors; of equal ones the
+    earliest. Every hit outside it (also of an unused detector) is marked,
+    every other one cleared. ``work`` holds at least stop − start floats.
+    O(n log n): one sort in ``work``, then two pointers. Returns (hits
+    marked, τ_lo of the window); an event without a used hit keeps all its
+    hits, τ_lo = −inf.
+    """
+    time_ns, detector_index = hits.time_ns, hits.detector_index
+    offsets, used = detectors.offsets, detectors.used
+    k = 0
+    for h in range(start, stop):
+        d = detector_index[h]
+        if used[d]:
+            work[k] = time_ns[h] - offsets[d]
+            k += 1
+    if k == 0:
+        for i in range(stop - start):
+            rejected[i] = False
+        return 0, -np.inf
+    work[:k].sort()
+    best = 0
+    lo = work[0]
+    j = 0
+    for i in range(k):
+        # The same test as below, τ − τ_lo ≤ W, so that both agree to the bit.
+        while j + 1 < k and work[j + 1] - work[i] <= width:
+            j += 1
+        if j - i + 1 > best:
+            best = j - i + 1
+            lo = work[i]
+    dropped = 0
+    for h in range(start, stop):
+        tau = time_ns[h] - offsets[detector_index[h]]
+        outside = outside_window(tau, lo, width)
+        rejected[h - start] = outside
+        if outside:
+            dropped += 1
+    return dropped, lo
+
+
+@njit(cache=True, nogil=True, inline="always")
+def outside_window(tau, lo, width):
+    """Whether a time τ = t − Δ̂ lies outside the window [lo, lo + width]."""
+    return tau < lo or tau - lo > width
+
+
+#: Smallest 1 − h of a deletion residual r/(1 − h): a hit that alone fixes a
+#: parameter (h = 1) is known to no better than 1000 × its residual.
+MIN_FREEDOM = 1e-3
+
+
+@njit(cache=True, nogil=True)
+def hit_leverages(hits, detectors, start, stop, rejected, gl, gm, out):
+    """``out[h − start]`` = the leverage h of each used, not rejected hit in
+    the event's linearised plane fit: the diagonal of the weighted hat
+    matrix of the design rows [1, u, v] = [1, x − (l/n) z, y − (m/n) z]
+    (``gl`` = l/n, ``gm`` = m/n), h = w (1/Σw + ξᵀ S⁻¹ ξ), ξ the centred
+    (u, v) and S their weighted moments (as
+    :func:`eascal.kernels.passes.add_leverages`). A collinear event gets h = 1."""
+    detector_index, weight = hits.detector_index, hits.weight
+    x, y, z, used = detectors.x, detectors.y, detectors.z, detectors.used
+    weighted = weight.size > 0
+    sw = su = sv = 0.0
+    for h in range(start, stop):
+        d = detector_index[h]
+        if used[d] and not rejected[h - start]:
+            w = weight[h] if weighted else 1.0
+            sw += w
+            su += w * (x[d] - gl * z[d])
+            sv += w * (y[d] - gm * z[d])
+    mu = su / sw
+    mv = sv / sw
+    suu = suv = svv = 0.0
+    for h in range(start, stop):
+        d = detector_index[h]
+        if used[d] and not rejected[h - start]:
+            w = weight[h] if weighted else 1.0
+            du = x[d] - gl * z[d] - mu
+            dv = y[d] - gm * z[d] - mv
+            suu += w * du * du
+            suv += w * du * dv
+            svv += w * dv * dv
+    det = suu * svv - suv * suv
+    for h in range(start, stop):
+        d = detector_index[h]
+        if used[d] and not rejected[h - start]:
+            if det <= 0.0:
+                out[h - start] = 1.0
+                continue
+            w = weight[h] if weighted else 1.0
+            du = x[d] - gl * z[d] - mu
+            dv = y[d] - gm * z[d] - mv
+            out[h - start] = w * (1.0 / sw + (svv * du * du - 2.0 * suv * du * dv
+                                              + suu * dv * dv) / det)
+
+
+@njit(cache=True, nogil=True)
+def robust_scale(values, n, n_par, floor):
+    """1.4826 × MAD of ``values[:n]`` (reordered in place), times √(n/(n − n_par))
+    for the parameters the fit took from them, and at least ``floor``: the
+    scale of the hit rejection, which a few outliers cannot inflate."""
+    v = values[:n]
+    v.sort()
+    half = n // 2
+    med = v[half] if n % 2 else 0.5 * (v[half - 1] + v[half])
+    for i in range(n):
+        v[i] = abs(v[i] - med)
+    v.sort()
+    mad = v[half] if n % 2 else 0.5 * (v[half - 1] + v[half])
+    return max(MAD_TO_SIGMA * mad * np.sqrt(n / (n - n_par)), floor)
+
 
 @njit(cache=True, nogil=True)
 def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_chi2):
@@ -26,8 +155,11 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
     eascal.kernels.records). Returns an :class:`~eascal.kernels.records.EventFit`.
 
     ``rejected`` is a work buffer of at least as many entries as the event
-    has hits; with hit rejection on (``selection.reject_k`` > 0) it marks on
-    return the rejected hits (``EventFit.rejecting``), otherwise it is not
+    has hits; with a noise window or hit rejection on
+    (``selection.noise_window`` > 0 or ``selection.reject_k`` > 0) it marks
+    on return the hits dropped by the window (``EventFit.n_dropped`` of
+    them, those outside [``window_lo``, ``window_lo`` + ``window_width``] in
+    t − Δ̂) and those rejected (``EventFit.rejecting``), otherwise it is not
     touched (and means nothing). ``corr`` likewise, with a conical front
     (``selection.front_slope`` > 0: the only case that needs it, also with a
     fitted slope or an LDF core), holds on return the corrections α ρ of the
@@ -46,12 +178,19 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
     offsets, used = detectors.offsets, detectors.used
     weighted = weight.size > 0
     k = selection.reject_k
-    rejecting = k > 0.0
+    width = selection.noise_window
+    windowing = width > 0.0
+    rejecting = k > 0.0 or windowing
     correcting = selection.front_slope > 0.0
     fit_slope = correcting and selection.fit_slope
     use_ldf = correcting and selection.core_ldf
     n_par = 4 if fit_slope else 3
-    if rejecting:
+    n_dropped = 0
+    window_lo = -np.inf
+    work = np.empty(stop - start if rejecting else 0)
+    if windowing:
+        n_dropped, window_lo = noise_window(hits, detectors, start, stop, width, rejected, work)
+    elif rejecting:
         for i in range(stop - start):
             rejected[i] = False
     size = np.nan
@@ -73,29 +212,47 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
         st, l, m, n, t0, nu = fit_event(hits, detectors, start, stop, rejected, rejecting, corr,
                                         False)
     n_rejected = 0
-    rounds = selection.reject_iterations if rejecting else 0
+    rounds = selection.reject_iterations if k > 0.0 else 0
+    lever = np.empty(stop - start if rounds > 0 else 0)
     for _ in range(rounds):
         if st != OK or nu <= n_par:
             break
-        s2 = 0.0
+        # Deletion residuals r/(1 − h): a hit far from the others (a noise
+        # pulse across the array) pulls the fit onto itself, its own
+        # residual r → 0 as its leverage h → 1; r/(1 − h) is its distance
+        # from the fit of the other hits.
+        hit_leverages(hits, detectors, start, stop, rejected, l / n, m / n, lever)
+        n_r = 0
         for h in range(start, stop):
             d = detector_index[h]
-            if used[d] and not rejected[h - start]:
+            if used[d] and not (windowing and outside_window(time_ns[h] - offsets[d],
+                                                             window_lo, width)):
                 r = residual(hit_time(time_ns, h, corr, h - start, correcting), offsets[d], t0,
                              l, m, n, x[d], y[d], z[d])
-                s2 += r * r
-        cut = k * np.sqrt(s2 / (nu - n_par))
-        new = 0
+                if rejected[h - start]:
+                    lever[h - start] = r       # not in the fit: r is its prediction error
+                else:
+                    lever[h - start] = r / max(1.0 - lever[h - start], MIN_FREEDOM)
+                    work[n_r] = lever[h - start]
+                    n_r += 1
+        cut = k * robust_scale(work, n_r, n_par, selection.sigma_t)
+        # Every round decides afresh, against the latest fit: a good hit
+        # that a distorted first fit put beyond the cut comes back.
+        changed = 0
+        n_out = 0
         for h in range(start, stop):
             d = detector_index[h]
-            if used[d] and not rejected[h - start]:
-                r = residual(hit_time(time_ns, h, corr, h - start, correcting), offsets[d], t0,
-                             l, m, n, x[d], y[d], z[d])
-                if abs(r) > cut:
-                    rejected[h - start] = True
-                    new += 1
-        if new == 0:
+            if used[d] and not (windowing and outside_window(time_ns[h] - offsets[d],
+                                                             window_lo, width)):
+                out = abs(lever[h - start]) > cut
+                if out != rejected[h - start]:
+                    rejected[h - start] = out
+                    changed += 1
+                if out:
+                    n_out += 1
+        if changed == 0:
             break
+        new = n_out - n_rejected
         n_rejected += new
         st, l, m, n, t0, nu, alpha, xc, yc, zc = fit_front(
             hits, detectors, selection, start, stop, event, rejected, True, corr, correcting,
@@ -127,4 +284,4 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
         elif n < selection.cos_min or n > selection.cos_max:
             st = CUT_ZENITH
     return EventFit(st, l, m, n, t0, nu, chi2, n_rejected, rejecting, correcting, alpha, xc,
-                    yc, size)
+                    yc, size, n_dropped, window_lo, width if windowing else np.inf)
