@@ -14,6 +14,9 @@
 4. Repeat (one pass = one read of all hits) until the largest change of Δ̂
    is below the tolerance; detectors with too few hits, a high hit rate or
    (once converged) wide residuals are excluded on the way.
+   With ``front_profile='learn'`` the front profile takes its step from the
+   same pass, and the largest change is over the offsets and the profile's
+   nodes (:mod:`eascal.calib.profile`).
 5. *Pre-modulation step* (Sec. 3.2, ``premodulation='auto'``): when the true
    azimuth has a first harmonic, ⟨l⟩, ⟨m⟩ ≠ 0 (Eq. 9). A CP step that assumed
    them zero leaves g1' = k g1 with k = 1 − ½⟨sinθ⟩⟨1/sinθ⟩ (Eq. 10-11); we
@@ -124,7 +127,7 @@ def converge(state: CalibrationState) -> None:
         steps.check_events(state)
         if steps.drop_starved(state):
             continue
-        change = steps.update_offsets(state)
+        change = max(steps.update_offsets(state), steps.update_profile(state))
         if change < state.config.tolerance_ns:
             if steps.release_chi2_cut(state) or steps.drop_wide(state):
                 continue

@@ -67,6 +67,9 @@ class CalibrationResult:
     l_before, m_before, ok_before, l_after, m_after, ok_after : ndarray or None
         Direction cosines of the first and the last pass, for plots (None
         when the passes streamed the data).
+    front_profile : FrontProfile or None
+        The front profile learned with the offsets (``front_profile='learn'``,
+        with errors) or applied; None without one.
 
     Examples
     --------
@@ -112,6 +115,7 @@ class CalibrationResult:
     l_after: np.ndarray | None = field(default=None, repr=False)
     m_after: np.ndarray | None = field(default=None, repr=False)
     ok_after: np.ndarray | None = field(default=None, repr=False)
+    front_profile: object = None
 
     @property
     def ok(self) -> np.ndarray:
@@ -153,6 +157,8 @@ class CalibrationResult:
             "config": self.config.to_dict(),
             "detectors": self.detector_table(),
             "azimuth_histograms": self.azimuth_histograms(),
+            "front_profile": (None if self.front_profile is None
+                              else self.front_profile.to_dict()),
         }
 
     def detector_table(self) -> dict:
@@ -217,7 +223,14 @@ def calibration_result(state) -> CalibrationResult:
         converged=state.converged and state.premodulation_settled,
         max_change_ns=state.changes, event_counts=_event_counts(last.moments), config=config,
         moments_before=first.moments, moments_after=last.moments,
-        **_event_arrays(first, last))
+        **_event_arrays(first, last), front_profile=_front_profile(state))
+
+
+def _front_profile(state):
+    """The learned profile (with errors), the applied one, or None."""
+    if state.profile is not None:
+        return state.profile.result()
+    return state.config.selection.front_profile
 
 
 def detector_errors(state, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -65,6 +65,10 @@ class CalibrationState:
         The residual widths have been checked (once, at the first convergence).
     coarse : ndarray or None
         Deflation basis of the 'cg' solver for the used detectors.
+    profile : ProfileLearning or None
+        The front profile being learned (``selection.front_profile='learn'``;
+        :mod:`eascal.calib.profile`); ``selection`` then carries its current
+        values.
     """
 
     source: object
@@ -92,6 +96,7 @@ class CalibrationState:
     coarse: np.ndarray | None = None
     solver_memory: dict = field(default_factory=lambda: {"covariance": None, "diagonal": None,
                                                          "used": None})
+    profile: object = None
 
     @classmethod
     def start(cls, source, geometry: ArrayGeometry, config: CalibrationConfig,
@@ -115,11 +120,17 @@ class CalibrationState:
         assumed = config.premodulation if isinstance(config.premodulation, tuple) else (0.0, 0.0)
         selection = (replace(config.selection, max_chi2_ndf=None)
                      if config.selection.max_chi2_ndf is not None else config.selection)
+        profile = None
+        if isinstance(selection.front_profile, str):  # 'learn'
+            from eascal.calib.profile import ProfileLearning, learning_selection
+
+            profile = ProfileLearning.start(geometry)
+            selection = learning_selection(selection, profile)
         return cls(source=source, geometry=geometry, config=config, reference=reference,
                    offsets=np.zeros(nd), used=np.ones(nd, dtype=bool),
                    status=np.full(nd, "ok", dtype=object), assumed_l=assumed[0],
                    assumed_m=assumed[1], selection=selection, on_update=on_update,
-                   width_checked=config.health_sigma is None)
+                   width_checked=config.health_sigma is None, profile=profile)
 
     def centred_xy(self) -> tuple[np.ndarray, np.ndarray]:
         """Detector positions relative to the centroid of the used detectors.

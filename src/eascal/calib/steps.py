@@ -11,6 +11,8 @@ in the order of docs/conventions.md §3:
   paper's mean residual per detector or a global solver (:mod:`eascal.calib.solver`).
 - :func:`update_offsets`: residual step, CP step (Eq. 3-4, :mod:`eascal.calib.cp`)
   and gauge; returns the largest change.
+- :func:`update_profile`: with ``front_profile='learn'``, the profile's step
+  from the same pass (:mod:`eascal.calib.profile`); returns its largest change.
 - :func:`release_chi2_cut`: the χ² cut, once the offsets have converged.
 - :func:`premodulation_update_step`: (L, M) from the first harmonic (Sec. 3.2).
 
@@ -49,6 +51,7 @@ True
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 
@@ -234,12 +237,26 @@ def update_offsets(state: CalibrationState) -> float:
     return change
 
 
+def update_profile(state: CalibrationState) -> float:
+    """With a front profile being learned, its step from the latest pass
+    (the same pass as the offsets' update), and the selection of the next
+    pass with it; returns the largest change of a node (ns; 0 without)."""
+    if state.profile is None:
+        return 0.0
+    from eascal.calib.profile import learning_selection
+
+    change = state.profile.update(state.last)
+    state.selection = learning_selection(state.selection, state.profile)
+    return change
+
+
 def release_chi2_cut(state: CalibrationState) -> bool:
     """Once the offsets are right, the χ² cut measures the events, not the
     offsets: apply it. True when it was not applied yet (pass again)."""
-    if state.selection is state.config.selection:
+    wanted = state.config.selection.max_chi2_ndf
+    if state.selection.max_chi2_ndf == wanted:
         return False
-    state.selection = state.config.selection
+    state.selection = replace(state.selection, max_chi2_ndf=wanted)
     return True
 
 

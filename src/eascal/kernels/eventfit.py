@@ -29,15 +29,15 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
     has hits; with hit rejection on (``selection.reject_k`` > 0) it marks on
     return the rejected hits (``EventFit.rejecting``), otherwise it is not
     touched (and means nothing). ``corr`` likewise, with a conical front
-    (``selection.front_slope`` > 0: the only case that needs it, also with a
-    fitted slope or an LDF core), holds on return the corrections α ρ of the
-    times used by the last fit (``EventFit.correcting``; the LDF core and
+    (``selection.front_slope`` > 0 or a front profile: the only cases that
+    need it, also with a fitted slope or an LDF core), holds on return the
+    corrections (α ρ, or P_b(ρ)) of the times used by the last fit (``EventFit.correcting``; the LDF core and
     the thickness need ``hits.charge``). χ² = Σ w r² over the used hits (ns²
     for unit weights) is computed when ``want_chi2`` or the χ² cut needs it
     (NaN otherwise). α is the slope used (fitted with ``selection.fit_slope``,
     NaN when that fit failed), the core that of the last fit, the size that
-    of the LDF core (NaN unless the core is the LDF's); NaN for all four
-    with a plane front.
+    of the LDF core (NaN unless the core is the LDF's); NaN for all five
+    (with the core's height) with a plane front, α also with a profile.
     """
     start = hits.event_offsets[event]
     stop = hits.event_offsets[event + 1]
@@ -47,8 +47,8 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
     weighted = weight.size > 0
     k = selection.reject_k
     rejecting = k > 0.0
-    correcting = selection.front_slope > 0.0
-    fit_slope = correcting and selection.fit_slope
+    correcting = selection.front_slope > 0.0 or selection.profile_nodes.size > 0
+    fit_slope = selection.front_slope > 0.0 and selection.fit_slope
     use_ldf = correcting and selection.core_ldf
     n_par = 4 if fit_slope else 3
     if rejecting:
@@ -127,4 +127,4 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
         elif n < selection.cos_min or n > selection.cos_max:
             st = CUT_ZENITH
     return EventFit(st, l, m, n, t0, nu, chi2, n_rejected, rejecting, correcting, alpha, xc,
-                    yc, size)
+                    yc, size, zc)

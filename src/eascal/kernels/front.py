@@ -25,6 +25,10 @@ Fitted slope (``Selection.fit_slope``, with α = ``front_slope`` as the
 start): after the plane fit and one refit with that α, each refit is
 :func:`eascal.kernels.planefit.fit_event_slope` with ρ_j from the previous
 direction; ``corr`` then holds α̂ ρ_j.
+
+Learned profile (``Selection.profile_nodes`` not empty; eascal.kernels.profile):
+the corrections are P_b(ρ_j) instead of α ρ_j, b the zenith band of the
+previous fit's direction, with the same cores and refits.
 """
 
 import numpy as np
@@ -32,6 +36,7 @@ from numba import njit
 
 from .ldf import ldf_core
 from .planefit import fit_event, fit_event_slope
+from .profile import axis_distance, profile_corrections
 from .status import OK
 
 # The core of :func:`fit_front`: the centroid (or the given cores), kept
@@ -83,18 +88,11 @@ def front_corrections(hits, detectors, start, stop, core, axis, slope, thickness
     k = ``hits.charge[h]``."""
     detector_index, charge = hits.detector_index, hits.charge
     x, y, z = detectors.x, detectors.y, detectors.z
-    xc, yc, zc = core
-    l, m, n = axis
     tau0, r_tau, b_tau = thickness
     thick = tau0 > 0.0
     for h in range(start, stop):
         d = detector_index[h]
-        dx = x[d] - xc
-        dy = y[d] - yc
-        dz = z[d] - zc
-        along = l * dx + m * dy + n * dz
-        r2 = dx * dx + dy * dy + dz * dz - along * along
-        rho = np.sqrt(r2) if r2 > 0.0 else 0.0
+        rho = axis_distance(x[d], y[d], z[d], core, axis)
         c = slope * rho
         if thick:
             c += tau0 * (1.0 + rho / r_tau) ** b_tau / max(charge[h], 1.0)
@@ -116,7 +114,8 @@ def fit_front(hits, detectors, selection, start, stop, event, rejected, rejectin
     ``selection.front_iterations`` fits of
     :func:`~eascal.kernels.planefit.fit_event_slope` each take ρ from the
     previous direction; ``corr`` holds α̂ ρ on return. Otherwise
-    ``front_iterations`` refits with α = ``front_slope``.
+    ``front_iterations`` refits with α = ``front_slope``; with a profile,
+    ``front_iterations`` refits with P_b(ρ) (α NaN).
     """
     slope = selection.front_slope
     iterations = selection.front_iterations
@@ -145,6 +144,15 @@ def fit_front(hits, detectors, selection, start, stop, event, rejected, rejectin
             yc = yl
         else:
             xc, yc, zc = event_core(hits, detectors, start, stop, rejected, rejecting, event)
+    if selection.profile_nodes.size > 0:
+        for _ in range(iterations):
+            profile_corrections(hits, detectors, start, stop, (xc, yc, zc), (l, m, n),
+                                selection, corr)
+            st, l, m, n, t0, nu = fit_event(hits, detectors, start, stop, rejected, rejecting,
+                                            corr, True)
+            if st != OK:
+                break
+        return st, l, m, n, t0, nu, np.nan, xc, yc, zc
     if not selection.fit_slope:
         thickness = (selection.thickness_tau0, selection.thickness_radius,
                      selection.thickness_index)

@@ -25,6 +25,7 @@ from numba import njit, prange
 
 from .eventfit import fit_event_selected
 from .planefit import hit_time, residual
+from .profile import add_profile_sums
 from .records import Detectors, EventHits, PassSums
 from .status import CUT_HITS, OK
 
@@ -51,7 +52,7 @@ def reconstruct_events(event_offsets, detector_index, time_ns, weight, x, y, z, 
     hits = EventHits(event_offsets, detector_index, time_ns, weight, charge, cores)
     detectors = Detectors(x, y, z, offsets, used)
     want_residuals = residuals.size > 0
-    n_corr = max_hits if selection.front_slope > 0.0 else 0
+    n_corr = max_hits if corrects(selection) else 0
     # The loop writes only to the arrays it was given (eascal.kernels.records).
     for e in prange(event_offsets.size - 1):
         rejected = np.empty(max_hits, dtype=np.bool_)
@@ -86,16 +87,20 @@ def reconstruct_events(event_offsets, detector_index, time_ns, weight, x, y, z, 
 @njit(parallel=True, cache=True)
 def calibration_pass(event_offsets, detector_index, time_ns, weight, x, y, z, offsets, used,
                      selection, max_hits, status, l, m, sum_w, sum_w2, sum_wr, sum_wr2,
-                     count, rejected_count, charge, cores, event_id, lever_w, lever_wh):
+                     count, rejected_count, charge, cores, event_id, lever_w, lever_wh,
+                     profile_gram, profile_rhs, profile_stats):
     """One pass of the calibration: fit every event with times t − Δ̂ and
     accumulate, per detector, the residuals of the events that pass
     (:func:`sum_event`; rows of the sums: blocks of events, see above); and,
     when ``lever_w`` has rows, over the passing events of the leverage sample
     (:func:`leverage_sampled` of ``event_id``), Σ w and Σ w h of the hits
-    (:func:`add_leverages`)."""
+    (:func:`add_leverages`); when ``profile_gram`` has rows (a front profile
+    being learned), the profile's normal equations
+    (:func:`eascal.kernels.profile.add_profile_sums`)."""
     hits = EventHits(event_offsets, detector_index, time_ns, weight, charge, cores)
     detectors = Detectors(x, y, z, offsets, used)
-    sums = PassSums(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count)
+    sums = PassSums(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count, profile_gram,
+                    profile_rhs, profile_stats)
     n_blocks = sum_w.shape[0]
     for b in prange(n_blocks):
         _calibration_block(hits, detectors, selection, max_hits, b, n_blocks, status, l, m,
@@ -109,15 +114,19 @@ def _calibration_block(hits, detectors, selection, max_hits, b, n_blocks, status
     (status, l, m) and their sums into row b."""
     n_events = hits.event_offsets.size - 1
     rejected = np.empty(max_hits, dtype=np.bool_)
-    corr = np.empty(max_hits if selection.front_slope > 0.0 else 0)
+    corr = np.empty(max_hits if corrects(selection) else 0)
     sampling = lever_w.shape[0] > 0
     weighted = hits.weight.size > 0
+    profiling = sums.profile_gram.shape[0] > 0
+    work = np.empty((3, selection.profile_nodes.size))
     for e in range((b * n_events) // n_blocks, ((b + 1) * n_events) // n_blocks):
         fit = fit_event_selected(hits, detectors, selection, e, rejected, corr, False)
         status[e] = fit.status
         l[e] = fit.l
         m[e] = fit.m
         sum_event(hits, detectors, e, b, fit, rejected, corr, sums)
+        if profiling and fit.status == OK:
+            add_profile_sums(hits, detectors, selection, e, b, fit, rejected, corr, sums, work)
         # Σ w h over every event would cost as much per hit as the residual
         # sums (+30 % on the pass); σ needs only the ratio Σ w h / Σ w of
         # each detector, which a fixed sample of the events gives (+1 %).
@@ -126,6 +135,13 @@ def _calibration_block(hits, detectors, selection, max_hits, b, n_blocks, status
                           hits.detector_index, hits.weight, weighted, detectors.x,
                           detectors.y, detectors.z, detectors.used, rejected, fit.rejecting,
                           fit.l / fit.n, fit.m / fit.n, lever_w, lever_wh)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def corrects(selection):
+    """Whether the fits of ``selection`` correct the times (a cone or a
+    front profile): the ``corr`` buffer is then needed."""
+    return selection.front_slope > 0.0 or selection.profile_nodes.size > 0
 
 
 @njit(cache=True, nogil=True, inline="always")

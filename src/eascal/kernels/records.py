@@ -91,6 +91,10 @@ class Selection(NamedTuple):
     thickness_tau0: float       # τ0, ns (≤ 0: no correction)
     thickness_radius: float     # r_τ, m
     thickness_index: float      # b
+    # The learned front profile (eascal.kernels.profile); no nodes: none.
+    profile_nodes: np.ndarray   # ρ_k, m, ascending from 0 (K ≥ 2, or size 0)
+    profile_sec: np.ndarray     # interior sec θ edges of the bands, ascending
+    profile_values: np.ndarray  # P_b(ρ_k), ns, (bands, K)
 
 
 class EventFit(NamedTuple):
@@ -110,6 +114,7 @@ class EventFit(NamedTuple):
     core_x: float               # the core of the last fit, NaN for a plane
     core_y: float
     size: float                 # N̂_e of the LDF core, NaN without it
+    core_z: float               # height of the core, NaN for a plane
 
 
 class PassSums(NamedTuple):
@@ -122,6 +127,11 @@ class PassSums(NamedTuple):
     sum_wr2: np.ndarray
     count: np.ndarray           # int64 (blocks, detectors)
     rejected: np.ndarray        # int64: hits rejected by the robust fit
+    # The front profile's normal equations (eascal.kernels.profile), per band;
+    # no rows: not learned.
+    profile_gram: np.ndarray    # (blocks, bands, K, K)
+    profile_rhs: np.ndarray     # (blocks, bands, K)
+    profile_stats: np.ndarray   # (blocks, bands, profile.PROFILE_STATS)
 
 
 class OperatorSums(NamedTuple):

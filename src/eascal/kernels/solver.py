@@ -34,6 +34,7 @@ from numba import njit, prange
 from .constants import C_M_PER_NS
 from .eventfit import fit_event_selected
 from .passes import sum_event
+from .profile import add_profile_sums
 from .records import Detectors, EventHits, OperatorSums, PassSums
 from .status import OK
 
@@ -128,7 +129,8 @@ def apply_operator(event_offsets, detector_index, time_ns, weight, x, y, z, offs
     products = OperatorSums(prod, dirs, diag, n_ok)
     none = np.empty((0, 0))
     none_i = np.empty((0, 0), dtype=np.int64)
-    no_sums = PassSums(none, none, none, none, none_i, none_i)
+    no_profile = (np.empty((0, 0, 0, 0)), np.empty((0, 0, 0)), np.empty((0, 0, 0)))
+    no_sums = PassSums(none, none, none, none, none_i, none_i, *no_profile)
     no_fits = (np.empty(0, dtype=np.int8), np.empty(0), np.empty(0))
     n_blocks = prod.shape[0]
     for b in prange(n_blocks):
@@ -140,12 +142,14 @@ def apply_operator(event_offsets, detector_index, time_ns, weight, x, y, z, offs
 def calibration_pass_products(event_offsets, detector_index, time_ns, weight, x, y, z, offsets,
                               used, selection, max_hits, status, l, m, sum_w, sum_w2, sum_wr,
                               sum_wr2, count, rejected_count, charge, cores, vectors, prod,
-                              dirs, diag, n_ok):
+                              dirs, diag, n_ok, profile_gram, profile_rhs, profile_stats):
     """passes.calibration_pass and :func:`apply_operator` in one sweep: each
-    event is fitted once, its residuals summed and A applied to ``vectors``."""
+    event is fitted once, its residuals (and, with ``profile_gram`` rows, the
+    front profile's normal equations) summed and A applied to ``vectors``."""
     hits = EventHits(event_offsets, detector_index, time_ns, weight, charge, cores)
     detectors = Detectors(x, y, z, offsets, used)
-    sums = PassSums(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count)
+    sums = PassSums(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count, profile_gram,
+                    profile_rhs, profile_stats)
     products = OperatorSums(prod, dirs, diag, n_ok)
     n_blocks = prod.shape[0]
     for b in prange(n_blocks):
@@ -159,9 +163,10 @@ def _sweep_block(hits, detectors, selection, max_hits, b, n_blocks, fits, sums, 
     """Block ``b`` of ``n_blocks`` of both kernels above (:func:`_sweep_event`)."""
     n_events = hits.event_offsets.size - 1
     work = _work(max_hits)
+    profile_work = np.empty((3, selection.profile_nodes.size))
     for e in range((b * n_events) // n_blocks, ((b + 1) * n_events) // n_blocks):
         _sweep_event(hits, detectors, selection, e, b, fits, sums, vectors, products,
-                     residuals, work)
+                     residuals, work, profile_work)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -174,7 +179,7 @@ def _work(max_hits):
 
 @njit(cache=True, nogil=True, inline="always")
 def _sweep_event(hits, detectors, selection, e, b, fits, sums, vectors, products, residuals,
-                 work):
+                 work, profile_work):
     """Event ``e`` of both kernels above: the fit, (with ``residuals``) its
     (status, l, m) into ``fits`` and the sums of a calibration pass, and the
     products, into row ``b``."""
@@ -186,6 +191,9 @@ def _sweep_event(hits, detectors, selection, e, b, fits, sums, vectors, products
         l[e] = fit.l
         m[e] = fit.m
         sum_event(hits, detectors, e, b, fit, rejected, corr, sums)
+        if sums.profile_gram.shape[0] > 0 and fit.status == OK:
+            add_profile_sums(hits, detectors, selection, e, b, fit, rejected, corr, sums,
+                             profile_work)
     if fit.status == OK:
         products.n_ok[b] += 1
         _apply_event(hits, detectors, hits.event_offsets[e], hits.event_offsets[e + 1], fit,

@@ -58,6 +58,11 @@ class PassStatistics:
     # Σ w and Σ w h, h the hit's leverage in its event's fit (eascal.physics.floor).
     lever_w: np.ndarray | None = None
     lever_wh: np.ndarray | None = None
+    # With a profile being learned (eascal.calib.profile), per fine zenith band:
+    # the normal equations of its change and (events, hits, Σw, Σwr²).
+    profile_gram: np.ndarray | None = None
+    profile_rhs: np.ndarray | None = None
+    profile_stats: np.ndarray | None = None
 
     @property
     def ok(self) -> np.ndarray:
@@ -78,6 +83,10 @@ class PassStatistics:
         if self.lever_w is not None and other.lever_w is not None:
             lever = {"lever_w": self.lever_w + other.lever_w,
                      "lever_wh": self.lever_wh + other.lever_wh}
+        if self.profile_gram is not None and other.profile_gram is not None:
+            lever.update(profile_gram=self.profile_gram + other.profile_gram,
+                         profile_rhs=self.profile_rhs + other.profile_rhs,
+                         profile_stats=self.profile_stats + other.profile_stats)
         return PassStatistics(self.sum_w + other.sum_w, self.sum_w2 + other.sum_w2,
                               self.sum_wr + other.sum_wr, self.sum_wr2 + other.sum_wr2,
                               self.count + other.count, self.rejected + other.rejected,
@@ -143,8 +152,10 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     count = np.zeros((nb, nd), dtype=np.int64)
     rejected = np.zeros((nb, nd), dtype=np.int64)
     charge, cores = front_arrays(hits, selection)  # core 'given' has no cores here: an error
+    kernel_selection = selection.kernel_array()
     args = (hits.event_offsets, hits.detector_index, hits.time_ns, w, x, y, z, off, use,
-            selection.kernel_array(), max_hits_per_event(hits), status, l, m)
+            kernel_selection, max_hits_per_event(hits), status, l, m)
+    profile = _profile_arrays(selection, kernel_selection, nb)
     products = None
     lever = {}
     if vectors is None:
@@ -152,18 +163,22 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
         lever_w, lever_wh = np.zeros((nb, nd)), np.zeros((nb, nd))
         kernels.calibration_pass(*args, *sums, count, rejected, charge, cores,
                                  np.ascontiguousarray(hits.event_id, dtype=np.int64),
-                                 lever_w, lever_wh)
+                                 lever_w, lever_wh, *profile)
         lever = {"lever_w": lever_w.sum(axis=0), "lever_wh": lever_wh.sum(axis=0)}
     else:
         products, prod_arrays = _product_arrays(vectors, nb, nd)
         sums = [s[:prod_arrays[0].shape[0]] for s in sums]
         count, rejected = count[:len(sums[0])], rejected[:len(sums[0])]
+        profile = tuple(p[:len(sums[0])] for p in profile)
         from eascal.kernels import solver as ks
 
         ks.calibration_pass_products(*args, *sums, count, rejected, charge, cores,
                                      np.ascontiguousarray(vectors, dtype=np.float64),
-                                     *prod_arrays)
+                                     *prod_arrays, *profile)
         products = products(*prod_arrays)
+    if profile[0].shape[0] > 0:
+        lever.update(zip(("profile_gram", "profile_rhs", "profile_stats"),
+                         (p.sum(axis=0) for p in profile)))
     # Ordered reduction over the blocks: the same bits for any thread count.
     sum_w, sum_w2, sum_wr, sum_wr2 = (s.sum(axis=0) for s in sums)
     count = count.sum(axis=0)
@@ -172,6 +187,20 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     return PassStatistics(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected.sum(axis=0),
                           DirectionMoments.of(status, l, m, shape), status, l, m, products,
                           **lever)
+
+
+def _profile_arrays(selection, kernel_selection, nb):
+    """The partial sums of the profile's normal equations (rows: blocks;
+    none unless ``selection`` carries a profile being learned)."""
+    from eascal.kernels.profile import PROFILE_STATS
+    from eascal.reco.profile import FrontProfile
+
+    profile = selection.front_profile
+    if not (isinstance(profile, FrontProfile) and profile.learning):
+        return np.zeros((0, 0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0, 0))
+    nbands, k = kernel_selection.profile_values.shape
+    return (np.zeros((nb, nbands, k, k)), np.zeros((nb, nbands, k)),
+            np.zeros((nb, nbands, PROFILE_STATS)))
 
 
 def _product_arrays(vectors, nb, nd):

@@ -178,7 +178,8 @@ def front_arrays(hits: Hits, selection: EventSelection, cores=None):
     if selection.front_thickness_ns and hits.charge is None:
         raise ValueError("selection.front_thickness_ns needs hits with a charge column "
                          "(the particle counts)")
-    if not selection.front_slope_ns_per_m or hits.charge is None:
+    if not (selection.front_slope_ns_per_m or selection.front_profile is not None) \
+            or hits.charge is None:
         return np.empty(0), c
     return np.ascontiguousarray(hits.charge, dtype=np.float64), c
 
@@ -242,7 +243,7 @@ def reconstruct(hits: Hits, geometry: ArrayGeometry, offsets=None, *, weights=No
                                x, y, z, off, use, selection.kernel_array(),
                                max_hits_per_event(hits), status, l, m, n, t0, chi2, n_used,
                                n_rejected, res, charge, core_xy, alpha, core_x, core_y, size)
-    cone = bool(selection.front_slope_ns_per_m)
+    cone = bool(selection.front_slope_ns_per_m) or selection.front_profile is not None
     return EventFits(status, l, m, n, t0, chi2, n_used, n_rejected, res if residuals else None,
                      front_slope_ns_per_m=alpha if selection.fit_front_slope else None,
                      core_x=core_x if cone else None, core_y=core_y if cone else None,

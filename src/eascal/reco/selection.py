@@ -10,7 +10,8 @@ events the fits skip are here too.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -131,6 +132,15 @@ class EventSelection:
     front_thickness_radius_m, front_thickness_index : float
         r_τ (m) and b of τ(ρ) (defaults :data:`THICKNESS_RADIUS_M` and
         :data:`THICKNESS_INDEX`, those of ShowerRealism).
+    front_profile : None, 'learn', FrontProfile or path, optional
+        A front profile P_b(ρ) (:mod:`eascal.reco.profile`): fit
+        t_j = t0 − u·r_j/c + P_b(ρ_j) + Δ_j, ρ_j as for the cone, b the
+        zenith band of the previous fit's direction, with the core of
+        ``core`` and ``front_iterations`` refits. A path is read as a saved
+        profile (a CSV of :func:`eascal.reco.profile.write_profile_csv`);
+        'learn' has the calibration learn it with the offsets
+        (:mod:`eascal.calib.profile`). Not combined with a cone
+        (``front_slope_ns_per_m``, ``fit_front_slope``) or the thickness.
     """
 
     reject_sigma: float | None = field(default=None, metadata=option(
@@ -181,8 +191,20 @@ class EventSelection:
         default_text="no correction"))
     front_thickness_radius_m: float = THICKNESS_RADIUS_M
     front_thickness_index: float = THICKNESS_INDEX
+    front_profile: object = field(default=None, metadata=option(
+        "--front-profile", "correct the times by a front profile, the mean delay behind the "
+        "plane vs the distance rho from the axis per zenith band: 'learn' it from the data "
+        "with the offsets, or apply one saved by --front-profile-output (a CSV); the core is "
+        "set by --core", metavar="learn|P.csv", default_text="none"))
 
     def __post_init__(self):
+        from eascal.reco.profile import FrontProfile, read_profile_csv
+
+        profile = self.front_profile
+        if profile is not None and not isinstance(profile, FrontProfile) and profile != "learn":
+            if not isinstance(profile, (str, Path)):
+                raise InputError("front_profile must be None, 'learn', a FrontProfile or a path")
+            object.__setattr__(self, "front_profile", read_profile_csv(profile))
 
         checks = [
             (self.reject_sigma is None or self.reject_sigma > 0, "reject_sigma must be > 0"),
@@ -202,8 +224,9 @@ class EventSelection:
             (isinstance(self.fit_front_slope, (bool, np.bool_)), "fit_front_slope must be a bool"),
             (not self.fit_front_slope or bool(self.front_slope_ns_per_m),
              "fit_front_slope needs front_slope_ns_per_m > 0 (its starting value)"),
-            (self.core != "ldf" or bool(self.front_slope_ns_per_m),
-             "core='ldf' needs a conical front (front_slope_ns_per_m > 0)"),
+            (self.core != "ldf" or bool(self.front_slope_ns_per_m)
+             or self.front_profile is not None,
+             "core='ldf' needs a conical front (front_slope_ns_per_m > 0) or a front profile"),
             (_finite(self.ldf_age) and 0 < self.ldf_age <= 2, "ldf_age must be in (0, 2]"),
             (_finite(self.ldf_moliere_radius_m) and self.ldf_moliere_radius_m > 0,
              "ldf_moliere_radius_m must be > 0"),
@@ -225,6 +248,10 @@ class EventSelection:
              "front_thickness_ns needs a conical front (front_slope_ns_per_m > 0)"),
             (self.front_thickness_ns is None or not self.fit_front_slope,
              "front_thickness_ns is not combined with fit_front_slope"),
+            (self.front_profile is None or not (self.front_slope_ns_per_m or self.fit_front_slope
+                                                or self.front_thickness_ns),
+             "front_profile is not combined with a cone (front_slope_ns_per_m, "
+             "fit_front_slope) or front_thickness_ns"),
         ]
         for ok, message in checks:
             if not ok:
@@ -241,6 +268,13 @@ class EventSelection:
         """
         from eascal.kernels.ldf import LDF_TABLE_SIZE, ldf_table
         from eascal.kernels.records import Selection
+        from eascal.reco.profile import FrontProfile, no_profile_fields
+
+        if self.front_profile == "learn":
+            raise InputError("front_profile='learn' is learned by a calibration "
+                             "(eascal.calib.profile); fits need a FrontProfile")
+        profile = (self.front_profile.kernel_fields()
+                   if isinstance(self.front_profile, FrontProfile) else no_profile_fields())
 
         inv_rm = 1.0 / self.ldf_moliere_radius_m
         table = np.empty(LDF_TABLE_SIZE)
@@ -271,9 +305,19 @@ class EventSelection:
             ldf_table=table,
             thickness_tau0=-1.0 if not self.front_thickness_ns else float(self.front_thickness_ns),
             thickness_radius=float(self.front_thickness_radius_m),
-            thickness_index=float(self.front_thickness_index))
+            thickness_index=float(self.front_thickness_index),
+            **profile)
 
     def to_dict(self) -> dict:
+        """The fields as plain values (a profile as 'learn', 'applied' or None).
+
+        >>> EventSelection(front_profile="learn").to_dict()["front_profile"]
+        'learn'
+        """
         from dataclasses import asdict
 
-        return asdict(self)
+        profile = self.front_profile
+        plain = asdict(replace(self, front_profile=None))
+        plain["front_profile"] = profile if profile is None or isinstance(profile, str) \
+            else "applied"
+        return plain

@@ -1,0 +1,177 @@
+"""The learned front profile of one event: its corrections and its normal equations.
+
+Model (``Selection.profile_nodes`` of K ≥ 2 nodes): the front lags the
+plane by P_b(ρ), ρ the distance from the shower axis in the shower plane
+(as :func:`eascal.kernels.front.axis_distance`), P_b piecewise linear on
+the nodes ρ_0 = 0 < ρ_1 < … < ρ_{K−1} (hat basis B_k) and constant beyond
+the last, one profile per band b of sec θ (``Selection.profile_sec``: the
+interior band edges, ascending; ``Selection.profile_values`` (bands, K)).
+
+:func:`add_profile_sums` adds one fitted event to the normal equations of
+a change δP of the profile of its band, with the event's own fit taken into
+account: the residuals r of a fit are orthogonal to its design [1, u, v]
+(u = x − (l/n) z, v = y − (m/n) z, as in eascal.kernels.passes.add_leverages),
+so a change δP moves them by (1 − H) B δP, H the event's hat matrix. The
+Gram matrix is therefore that of the projected basis,
+Σ_e Bᵀ W (1 − H) B = Σ_e (Bᵀ W B − Mᵀ G⁻¹ M), M = Xᵀ W B, and the right-hand
+side Σ_e Bᵀ W r (r ⊥ X already). Solving it is a Gauss-Newton step for P at
+fixed offsets (eascal.calib.profile).
+"""
+
+import numpy as np
+from numba import njit
+
+from .planefit import hit_time, residual
+
+#: Columns of PassSums.profile_stats, per band: events, hits, Σ w, Σ w r².
+PROFILE_EVENTS, PROFILE_HITS, PROFILE_SW, PROFILE_SWR2 = 0, 1, 2, 3
+PROFILE_STATS = 4
+
+
+@njit(cache=True, nogil=True, inline="always")
+def profile_band(sec_edges, n):
+    """The band of an event of cos θ = ``n``: the number of interior edges
+    ``sec_edges`` (ascending, in sec θ) at or below sec θ."""
+    s = 1.0 / n if n > 0.0 else np.inf
+    b = 0
+    for e in sec_edges:
+        if s >= e:
+            b += 1
+    return b
+
+
+@njit(cache=True, nogil=True, inline="always")
+def hat_position(nodes, rho):
+    """(i, f): ρ lies between nodes i and i + 1 at the fraction f, so that
+    B_i(ρ) = 1 − f and B_{i+1}(ρ) = f; beyond the last node (i, f) = (K − 2, 1)."""
+    k = nodes.size
+    if rho >= nodes[k - 1]:
+        return k - 2, 1.0
+    i = 0
+    while rho >= nodes[i + 1]:
+        i += 1
+    return i, (rho - nodes[i]) / (nodes[i + 1] - nodes[i])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def axis_distance(xd, yd, zd, core, axis):
+    """ρ of a detector at (xd, yd, zd): its distance from the axis of
+    direction ``axis`` = (l, m, n) through ``core``, in the shower plane."""
+    dx = xd - core[0]
+    dy = yd - core[1]
+    dz = zd - core[2]
+    along = axis[0] * dx + axis[1] * dy + axis[2] * dz
+    r2 = dx * dx + dy * dy + dz * dz - along * along
+    return np.sqrt(r2) if r2 > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def profile_corrections(hits, detectors, start, stop, core, axis, selection, corr):
+    """Fill ``corr[h − start]`` = P_b(ρ_h) for every hit of the event, b the
+    band of the direction ``axis``, ρ from ``core`` (x, y, z)."""
+    detector_index = hits.detector_index
+    x, y, z = detectors.x, detectors.y, detectors.z
+    nodes = selection.profile_nodes
+    values = selection.profile_values[profile_band(selection.profile_sec, axis[2])]
+    for h in range(start, stop):
+        d = detector_index[h]
+        i, f = hat_position(nodes, axis_distance(x[d], y[d], z[d], core, axis))
+        corr[h - start] = (1.0 - f) * values[i] + f * values[i + 1]
+
+
+@njit(cache=True, nogil=True)
+def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, corr, sums,
+                     work):
+    """Add event ``event``, fitted as ``fit`` (OK, with its ``rejected`` and
+    ``corr`` buffers), to row ``block`` of the profile's normal equations in
+    ``sums`` (PassSums.profile_gram, profile_rhs, profile_stats; see the
+    module docstring). ``work`` is a (3, K) buffer."""
+    a = hits.event_offsets[event]
+    z_end = hits.event_offsets[event + 1]
+    detector_index, time_ns, weight = hits.detector_index, hits.time_ns, hits.weight
+    x, y, z = detectors.x, detectors.y, detectors.z
+    offsets, used = detectors.offsets, detectors.used
+    nodes = selection.profile_nodes
+    k_nodes = nodes.size
+    weighted = weight.size > 0
+    le, me, ne, te = fit.l, fit.m, fit.n, fit.t0
+    core = (fit.core_x, fit.core_y, fit.core_z)
+    axis = (le, me, ne)
+    gl, gm = le / ne, me / ne
+    band = profile_band(selection.profile_sec, ne)
+    gram = sums.profile_gram[block, band]
+    rhs = sums.profile_rhs[block, band]
+    stats = sums.profile_stats[block, band]
+    m0, mu, mv = work[0], work[1], work[2]
+    for k in range(k_nodes):
+        m0[k] = 0.0
+        mu[k] = 0.0
+        mv[k] = 0.0
+    u0 = v0 = 0.0
+    first = True
+    sw = su = sv = suu = suv = svv = swr2 = 0.0
+    n_hits = 0
+    for h in range(a, z_end):
+        d = detector_index[h]
+        if not used[d] or (fit.rejecting and rejected[h - a]):
+            continue
+        w = weight[h] if weighted else 1.0
+        r = residual(hit_time(time_ns, h, corr, h - a, fit.correcting), offsets[d], te, le, me,
+                     ne, x[d], y[d], z[d])
+        i, f = hat_position(nodes, axis_distance(x[d], y[d], z[d], core, axis))
+        bi = 1.0 - f
+        gram[i, i] += w * bi * bi
+        gram[i, i + 1] += w * bi * f
+        gram[i + 1, i] += w * bi * f
+        gram[i + 1, i + 1] += w * f * f
+        rhs[i] += w * bi * r
+        rhs[i + 1] += w * f * r
+        u = x[d] - gl * z[d]
+        v = y[d] - gm * z[d]
+        if first:
+            u0 = u
+            v0 = v
+            first = False
+        du = u - u0
+        dv = v - v0
+        m0[i] += w * bi
+        m0[i + 1] += w * f
+        mu[i] += w * bi * du
+        mu[i + 1] += w * f * du
+        mv[i] += w * bi * dv
+        mv[i + 1] += w * f * dv
+        sw += w
+        su += w * du
+        sv += w * dv
+        suu += w * du * du
+        suv += w * du * dv
+        svv += w * dv * dv
+        swr2 += w * r * r
+        n_hits += 1
+    if n_hits == 0:
+        return
+    # The event's hat matrix with centred columns: G⁻¹ = diag(1/Σw, S⁻¹).
+    mean_u = su / sw
+    mean_v = sv / sw
+    suu -= su * mean_u
+    suv -= su * mean_v
+    svv -= sv * mean_v
+    det = suu * svv - suv * suv
+    gxx = svv / det
+    gxy = -suv / det
+    gyy = suu / det
+    for k in range(k_nodes):
+        mu[k] -= mean_u * m0[k]
+        mv[k] -= mean_v * m0[k]
+    for k in range(k_nodes):
+        if m0[k] == 0.0:
+            continue
+        for q in range(k_nodes):
+            if m0[q] == 0.0:
+                continue
+            gram[k, q] -= (m0[k] * m0[q] / sw + mu[k] * (gxx * mu[q] + gxy * mv[q])
+                           + mv[k] * (gxy * mu[q] + gyy * mv[q]))
+    stats[PROFILE_EVENTS] += 1.0
+    stats[PROFILE_HITS] += n_hits
+    stats[PROFILE_SW] += sw
+    stats[PROFILE_SWR2] += swr2
