@@ -45,16 +45,19 @@ EMPTY_NODE_RTOL = 1e-9
 @dataclass(eq=False)
 class ProfileLearning:
     """A profile being learned: nodes, fine-band values and, once the first
-    pass is in, the bands (runs of fine bands).
+    pass is in, the bands (runs of fine bands); with the offsets' quadratic
+    mode q_j = |r_j − c|²/S² (c the centroid of the detectors, S the last
+    node) that its steps solve for too.
 
     >>> from eascal.geometry import ArrayGeometry
     >>> learning = ProfileLearning.start(ArrayGeometry.square_grid(3, side=20.0))
-    >>> learning.nodes.tolist(), learning.values.shape
-    ([0.0, 10.0, 15.0, 22.5, 33.75], (8, 5))
+    >>> learning.nodes.tolist(), learning.values.shape, learning.quad_mode
+    ([0.0, 10.0, 15.0, 22.5, 33.75], (8, 5), (10.0, 10.0, 0.000877914951989026))
     """
 
     nodes: np.ndarray
     values: np.ndarray                 # (fine bands, K)
+    quad_mode: tuple                   # (c_x, c_y, 1/S²)
     groups: list | None = None         # fine-band index ranges (start, stop) of each band
     errors: np.ndarray | None = None   # (bands, K)
     changes: list = field(default_factory=list)
@@ -63,33 +66,46 @@ class ProfileLearning:
     def start(cls, geometry, used=None) -> "ProfileLearning":
         """A flat profile on :func:`eascal.reco.profile.profile_nodes` of the array."""
         nodes = profile_nodes(geometry, used)
-        return cls(nodes=nodes, values=np.zeros((len(FINE_SEC_EDGES) + 1, nodes.size)))
+        used = np.ones(geometry.n_detectors, bool) if used is None else used
+        cx, cy, _ = geometry.centroid(used)
+        return cls(nodes=nodes, values=np.zeros((len(FINE_SEC_EDGES) + 1, nodes.size)),
+                   quad_mode=(float(cx), float(cy), float(1.0 / nodes[-1] ** 2)))
 
     def pass_profile(self) -> FrontProfile:
         """The profile of the next pass, on the fine bands, its sums requested."""
-        return FrontProfile(self.nodes, self.values, None, FINE_SEC_EDGES, learning=True)
+        return FrontProfile(self.nodes, self.values, None, FINE_SEC_EDGES, learning=True,
+                            quad_mode=self.quad_mode)
 
-    def update(self, stats, relaxation: float = 1.0) -> float:
+    def quad_pattern(self, geometry) -> np.ndarray:
+        """q_j of every detector."""
+        cx, cy, inv_s2 = self.quad_mode
+        return ((geometry.x - cx) ** 2 + (geometry.y - cy) ** 2) * inv_s2
+
+    def update(self, stats, relaxation: float = 1.0, *,
+               offsets_mode: bool = True) -> tuple[float, float]:
         """Add the step δP of the pass ``stats`` (PassStatistics with profile
-        sums) times ``relaxation``; returns the largest |change| (ns)."""
+        sums) times ``relaxation``; returns the largest |δP| (ns) and the
+        step γ of the offsets' mode (offsets += γ q; 0 with ``offsets_mode``
+        False: offsets held fixed)."""
         gram, rhs, pstats = stats.profile_gram, stats.profile_rhs, stats.profile_stats
         if self.groups is None:
             self.groups = band_groups(pstats[:, PROFILE_EVENTS])
         k = self.nodes.size
+        bands = [(gram[a:b].sum(axis=0), rhs[a:b].sum(axis=0)) for a, b in self.groups]
+        steps, gamma, cov = solve_bands(bands, offsets_mode)
         change = 0.0
         errors = np.full((len(self.groups), k), np.nan)
         for g, (a, b) in enumerate(self.groups):
-            step, cov = solve_band(gram[a:b].sum(axis=0), rhs[a:b].sum(axis=0))
             s = pstats[a:b].sum(axis=0)
             dof = s[PROFILE_HITS] - 3.0 * s[PROFILE_EVENTS]
             s2 = s[PROFILE_SWR2] / dof if dof > 0 else np.nan
-            errors[g] = np.sqrt(s2 * np.diag(cov))
-            new = self.values[a] + relaxation * step
-            change = max(change, float(np.max(np.abs(new - self.values[a]))))
-            self.values[a:b] = new
+            errors[g] = np.sqrt(s2 * cov[g])
+            step = relaxation * steps[g]
+            change = max(change, float(np.max(np.abs(step))))
+            self.values[a:b] = self.values[a] + step
         self.errors = errors
         self.changes.append(change)
-        return change
+        return change, relaxation * gamma
 
     def result(self) -> FrontProfile:
         """The learned profile on its bands, with errors."""
@@ -98,6 +114,70 @@ class ProfileLearning:
             (len(groups), self.nodes.size), np.nan)
         edges = [FINE_SEC_EDGES[b - 1] for _, b in groups[:-1]]
         return FrontProfile(self.nodes, self.values[[a for a, _ in groups]], errors, edges)
+
+
+def solve_bands(bands, offsets_mode: bool = True) -> tuple[list, float, list]:
+    """The joint step of every band's profile and the offsets' mode γ shared
+    by them: ``bands`` holds each band's (Gram, rhs) over K nodes + the mode
+    (column K). Node 0 is fixed (P(0) = 0); nodes without data
+    (diagonal below :data:`EMPTY_NODE_RTOL` of the band's largest) take the
+    step of their nearest solved neighbour below (constant extrapolation).
+    Returns the steps (K per band), γ (0 without ``offsets_mode``), and the
+    variances (K per band, NaN where not solved) of the unit-variance
+    solution.
+
+    >>> g = np.array([[1.0, 0.5, 0.0, 0.0], [0.5, 2.0, 0.5, 0.0], [0.0, 0.5, 1.0, 0.0],
+    ...               [0.0, 0.0, 0.0, 0.0]])
+    >>> steps, gamma, var = solve_bands([(g, np.array([0.0, 1.0, 0.5, 0.0]))])
+    >>> steps[0].round(3).tolist(), gamma, bool(np.isnan(var[0][0]))
+    ([0.0, 0.4, 0.3], 0.0, True)
+    """
+    k = bands[0][1].size - 1
+    index, blocks = [], []
+    for b, (gram, rhs) in enumerate(bands):
+        diag = np.diag(gram)[:k]
+        active = np.zeros(k, bool)
+        active[1:] = diag[1:] > EMPTY_NODE_RTOL * max(float(diag.max()), 1e-300)
+        index.append(np.flatnonzero(active))
+    sizes = [i.size for i in index]
+    n = sum(sizes)
+    quad = sum(float(gram[k, k]) for gram, _ in bands)
+    with_quad = offsets_mode and quad > 0.0
+    big = np.zeros((n + 1, n + 1))
+    vec = np.zeros(n + 1)
+    at = 0
+    for (gram, rhs), idx in zip(bands, index):
+        sl = slice(at, at + idx.size)
+        big[sl, sl] = gram[np.ix_(idx, idx)]
+        big[sl, n] = big[n, sl] = gram[idx, k]
+        big[n, n] += gram[k, k]
+        vec[sl] = rhs[idx]
+        vec[n] += rhs[k]
+        at += idx.size
+    if not with_quad:
+        big[n, :] = big[:, n] = 0.0
+        big[n, n] = 1.0
+    try:
+        inv = np.linalg.inv(big)
+    except np.linalg.LinAlgError:
+        inv = np.linalg.pinv(big)
+    solution = inv @ vec
+    steps, variances = [], []
+    at = 0
+    for idx in index:
+        step = np.zeros(k)
+        var = np.full(k, np.nan)
+        step[idx] = solution[at:at + idx.size]
+        var[0] = 0.0
+        var[idx] = np.diag(inv)[at:at + idx.size]
+        for i in range(1, k):
+            if i not in idx:
+                step[i] = step[i - 1]
+        steps.append(step)
+        variances.append(var)
+        at += idx.size
+    gamma = float(solution[n]) if with_quad else 0.0
+    return steps, gamma, variances
 
 
 def band_groups(events) -> list[tuple[int, int]]:
@@ -123,36 +203,33 @@ def band_groups(events) -> list[tuple[int, int]]:
     return groups
 
 
-def solve_band(gram, rhs) -> tuple[np.ndarray, np.ndarray]:
-    """δP of one band from its normal equations, P(0) fixed: (step, G⁻¹),
-    both over all K nodes, 0 at node 0 and NaN in G⁻¹ for the nodes without
-    data, whose step is their nearest solved neighbour's below (constant
-    extrapolation beyond the data).
+def offsets_mode(geometry, used, learning: ProfileLearning) -> np.ndarray:
+    """q_j of the used detectors less its constant and plane parts (the
+    gauge's and the CP step's), 0 elsewhere: the one mode of the offsets
+    that the profile's step, not the residual step, moves.
 
-    >>> g = np.array([[1.0, 0.5, 0.0], [0.5, 2.0, 0.5], [0.0, 0.5, 1.0]])
-    >>> step, cov = solve_band(g, np.array([0.0, 1.0, 0.5]))
-    >>> step.round(3).tolist(), np.isnan(cov[0, 0])
-    ([0.0, 0.4, 0.3], True)
+    >>> from eascal.geometry import ArrayGeometry
+    >>> g = ArrayGeometry.square_grid(3, side=20.0)
+    >>> q = offsets_mode(g, np.ones(9, bool), ProfileLearning.start(g))
+    >>> float(q.sum()).__round__(12), q.round(3).tolist()[:3]
+    (0.0, [0.219, -0.11, 0.219])
     """
-    k = rhs.size
-    diag = np.diag(gram)
-    active = np.zeros(k, bool)
-    active[1:] = diag[1:] > EMPTY_NODE_RTOL * max(float(diag.max()), 1e-300)
-    step = np.zeros(k)
-    cov = np.full((k, k), np.nan)
-    idx = np.flatnonzero(active)
-    if idx.size:
-        sub = gram[np.ix_(idx, idx)]
-        try:
-            inv = np.linalg.inv(sub)
-        except np.linalg.LinAlgError:
-            inv = np.linalg.pinv(sub)
-        step[idx] = inv @ rhs[idx]
-        cov[np.ix_(idx, idx)] = inv
-    for i in range(1, k):
-        if not active[i]:
-            step[i] = step[i - 1]
-    return step, cov
+    q = learning.quad_pattern(geometry)
+    design = np.column_stack([np.ones(int(used.sum())), geometry.x[used], geometry.y[used]])
+    coef, *_ = np.linalg.lstsq(design, q[used], rcond=None)
+    out = np.zeros(geometry.n_detectors)
+    out[used] = q[used] - design @ coef
+    return out
+
+
+def without_offsets_mode(delta, mode) -> np.ndarray:
+    """``delta`` less its component along ``mode`` (:func:`offsets_mode`).
+
+    >>> without_offsets_mode(np.array([1.0, 2.0]), np.array([1.0, -1.0])).tolist()
+    [1.5, 1.5]
+    """
+    norm = float(mode @ mode)
+    return delta if norm == 0.0 else delta - mode * (float(mode @ delta) / norm)
 
 
 def learning_selection(selection, learning: ProfileLearning):
@@ -181,6 +258,7 @@ def learn_profile(source, geometry, offsets, used, weights, selection, *, tolera
     for passes in range(1, max_passes + 1):
         stats = source.run_pass(geometry, offsets, used, weights,
                                 learning_selection(selection, learning), shape)
-        if learning.update(stats) < tolerance_ns:
+        change, _ = learning.update(stats, offsets_mode=False)
+        if change < tolerance_ns:
             return learning.result(), passes, True
     return learning.result(), max_passes, False

@@ -225,6 +225,11 @@ def update_offsets(state: CalibrationState) -> float:
     a, b = characteristic_plane(*state.last.moments.mean_lm, state.assumed_l, state.assumed_m)
     xc, yc = state.centred_xy()
     delta, da, db = residual_step(state)
+    if state.profile is not None:
+        # That mode is the profile step's (eascal.calib.profile).
+        from eascal.calib.profile import offsets_mode, without_offsets_mode
+
+        delta = without_offsets_mode(delta, offsets_mode(state.geometry, used, state.profile))
     new = state.offsets + delta
     remove_plane(new, used, a + da, b + db, xc, yc)
     state.gauge(new)
@@ -243,11 +248,15 @@ def update_profile(state: CalibrationState) -> float:
     pass with it; returns the largest change of a node (ns; 0 without)."""
     if state.profile is None:
         return 0.0
-    from eascal.calib.profile import learning_selection
+    from eascal.calib.profile import learning_selection, offsets_mode
 
-    change = state.profile.update(state.last)
+    change, gamma = state.profile.update(state.last)
     state.selection = learning_selection(state.selection, state.profile)
-    return change
+    # The offsets' mode that a front ∝ ρ² mimics: solved with the profile.
+    shift = gamma * offsets_mode(state.geometry, state.used, state.profile)
+    state.offsets = state.offsets + shift
+    state.gauge(state.offsets)
+    return max(change, float(np.max(np.abs(shift[state.used]))))
 
 
 def release_chi2_cut(state: CalibrationState) -> bool:

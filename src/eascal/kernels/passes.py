@@ -118,7 +118,7 @@ def _calibration_block(hits, detectors, selection, max_hits, b, n_blocks, status
     sampling = lever_w.shape[0] > 0
     weighted = hits.weight.size > 0
     profiling = sums.profile_gram.shape[0] > 0
-    work = np.empty((3, selection.profile_nodes.size))
+    work = np.empty((3, selection.profile_nodes.size + 1))
     for e in range((b * n_events) // n_blocks, ((b + 1) * n_events) // n_blocks):
         fit = fit_event_selected(hits, detectors, selection, e, rejected, corr, False)
         status[e] = fit.status

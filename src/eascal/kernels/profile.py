@@ -16,6 +16,14 @@ Gram matrix is therefore that of the projected basis,
 Σ_e Bᵀ W (1 − H) B = Σ_e (Bᵀ W B − Mᵀ G⁻¹ M), M = Xᵀ W B, and the right-hand
 side Σ_e Bᵀ W r (r ⊥ X already). Solving it is a Gauss-Newton step for P at
 fixed offsets (eascal.calib.profile).
+
+Identifiability: for a vertical shower ρ² = |r − r_c|² is |r − c|² plus a
+plane and a constant in each event, which its fit takes: a front
+P = β ρ² is the offsets' pattern Δ_j = β |r_j − c|², for any cores. Only
+inclined showers (ρ in the shower plane) tell them apart. The normal
+equations therefore carry one more column, that pattern q_j, so that the
+step solves the profile and that mode of the offsets together
+(eascal.calib.profile), and the offsets' residual step leaves it alone.
 """
 
 import numpy as np
@@ -79,13 +87,23 @@ def profile_corrections(hits, detectors, start, stop, core, axis, selection, cor
         corr[h - start] = (1.0 - f) * values[i] + f * values[i + 1]
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _add_pair(gram, i, bi, j, bj, w):
+    """gram[i, j] and gram[j, i] += w b_i b_j (once on the diagonal)."""
+    gram[i, j] += w * bi * bj
+    if i != j:
+        gram[j, i] += w * bi * bj
+
+
 @njit(cache=True, nogil=True)
 def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, corr, sums,
                      work):
     """Add event ``event``, fitted as ``fit`` (OK, with its ``rejected`` and
     ``corr`` buffers), to row ``block`` of the profile's normal equations in
     ``sums`` (PassSums.profile_gram, profile_rhs, profile_stats; see the
-    module docstring). ``work`` is a (3, K) buffer."""
+    module docstring). Column K (the last) is the offsets' quadratic mode
+    q_j = |r_j − c|²/S² (``selection.profile_quad`` = (c_x, c_y, 1/S²)).
+    ``work`` is a (3, K + 1) buffer."""
     a = hits.event_offsets[event]
     z_end = hits.event_offsets[event + 1]
     detector_index, time_ns, weight = hits.detector_index, hits.time_ns, hits.weight
@@ -93,6 +111,9 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
     offsets, used = detectors.offsets, detectors.used
     nodes = selection.profile_nodes
     k_nodes = nodes.size
+    n_cols = k_nodes + 1
+    qx, qy, q_scale = selection.profile_quad[0], selection.profile_quad[1], \
+        selection.profile_quad[2]
     weighted = weight.size > 0
     le, me, ne, te = fit.l, fit.m, fit.n, fit.t0
     core = (fit.core_x, fit.core_y, fit.core_z)
@@ -103,7 +124,7 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
     rhs = sums.profile_rhs[block, band]
     stats = sums.profile_stats[block, band]
     m0, mu, mv = work[0], work[1], work[2]
-    for k in range(k_nodes):
+    for k in range(n_cols):
         m0[k] = 0.0
         mu[k] = 0.0
         mv[k] = 0.0
@@ -120,12 +141,16 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
                      ne, x[d], y[d], z[d])
         i, f = hat_position(nodes, axis_distance(x[d], y[d], z[d], core, axis))
         bi = 1.0 - f
-        gram[i, i] += w * bi * bi
-        gram[i, i + 1] += w * bi * f
-        gram[i + 1, i] += w * bi * f
-        gram[i + 1, i + 1] += w * f * f
+        q = ((x[d] - qx) ** 2 + (y[d] - qy) ** 2) * q_scale
+        _add_pair(gram, i, bi, i, bi, w)
+        _add_pair(gram, i, bi, i + 1, f, w)
+        _add_pair(gram, i + 1, f, i + 1, f, w)
+        _add_pair(gram, i, bi, k_nodes, q, w)
+        _add_pair(gram, i + 1, f, k_nodes, q, w)
+        _add_pair(gram, k_nodes, q, k_nodes, q, w)
         rhs[i] += w * bi * r
         rhs[i + 1] += w * f * r
+        rhs[k_nodes] += w * q * r
         u = x[d] - gl * z[d]
         v = y[d] - gm * z[d]
         if first:
@@ -136,10 +161,13 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
         dv = v - v0
         m0[i] += w * bi
         m0[i + 1] += w * f
+        m0[k_nodes] += w * q
         mu[i] += w * bi * du
         mu[i + 1] += w * f * du
+        mu[k_nodes] += w * q * du
         mv[i] += w * bi * dv
         mv[i + 1] += w * f * dv
+        mv[k_nodes] += w * q * dv
         sw += w
         su += w * du
         sv += w * dv
@@ -160,13 +188,13 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
     gxx = svv / det
     gxy = -suv / det
     gyy = suu / det
-    for k in range(k_nodes):
+    for k in range(n_cols):
         mu[k] -= mean_u * m0[k]
         mv[k] -= mean_v * m0[k]
-    for k in range(k_nodes):
+    for k in range(n_cols):
         if m0[k] == 0.0:
             continue
-        for q in range(k_nodes):
+        for q in range(n_cols):
             if m0[q] == 0.0:
                 continue
             gram[k, q] -= (m0[k] * m0[q] / sw + mu[k] * (gxx * mu[q] + gxy * mv[q])

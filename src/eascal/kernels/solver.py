@@ -163,7 +163,7 @@ def _sweep_block(hits, detectors, selection, max_hits, b, n_blocks, fits, sums, 
     """Block ``b`` of ``n_blocks`` of both kernels above (:func:`_sweep_event`)."""
     n_events = hits.event_offsets.size - 1
     work = _work(max_hits)
-    profile_work = np.empty((3, selection.profile_nodes.size))
+    profile_work = np.empty((3, selection.profile_nodes.size + 1))
     for e in range((b * n_events) // n_blocks, ((b + 1) * n_events) // n_blocks):
         _sweep_event(hits, detectors, selection, e, b, fits, sums, vectors, products,
                      residuals, work, profile_work)

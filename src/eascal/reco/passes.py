@@ -199,6 +199,7 @@ def _profile_arrays(selection, kernel_selection, nb):
     if not (isinstance(profile, FrontProfile) and profile.learning):
         return np.zeros((0, 0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0, 0))
     nbands, k = kernel_selection.profile_values.shape
+    k += 1  # the offsets' quadratic mode (eascal.kernels.profile)
     return (np.zeros((nb, nbands, k, k)), np.zeros((nb, nbands, k)),
             np.zeros((nb, nbands, PROFILE_STATS)))
 

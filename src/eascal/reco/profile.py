@@ -51,6 +51,9 @@ class FrontProfile:
     learning : bool
         A calibration pass with it also sums the normal equations of its
         change (:mod:`eascal.calib.profile`).
+    quad_mode : tuple
+        With ``learning``: (c_x, c_y, 1/S²) of the offsets' mode
+        q_j = |r_j − c|²/S² that those equations also carry.
 
     Examples
     --------
@@ -66,6 +69,7 @@ class FrontProfile:
     error_ns: np.ndarray | None = None
     sec_edges: np.ndarray = ()
     learning: bool = False
+    quad_mode: tuple = ()
 
     def __post_init__(self):
         nodes = np.asarray(self.nodes_m, dtype=np.float64).ravel()
@@ -110,7 +114,9 @@ class FrontProfile:
         """The fields of :class:`eascal.kernels.records.Selection` it sets."""
         return {"profile_nodes": np.ascontiguousarray(self.nodes_m),
                 "profile_sec": np.ascontiguousarray(self.sec_edges),
-                "profile_values": np.ascontiguousarray(self.delay_ns)}
+                "profile_values": np.ascontiguousarray(self.delay_ns),
+                "profile_quad": np.array(self.quad_mode if self.learning else (),
+                                         dtype=np.float64)}
 
     def to_dict(self) -> dict:
         """The profile as the summary JSON holds it (NaN errors as None).
@@ -131,10 +137,10 @@ def no_profile_fields() -> dict:
     """The Selection fields of no profile (a plane or a cone).
 
     >>> [v.shape for v in no_profile_fields().values()]
-    [(0,), (0,), (0, 0)]
+    [(0,), (0,), (0, 0), (0,)]
     """
     return {"profile_nodes": np.empty(0), "profile_sec": np.empty(0),
-            "profile_values": np.empty((0, 0))}
+            "profile_values": np.empty((0, 0)), "profile_quad": np.empty(0)}
 
 
 def profile_nodes(geometry, used=None) -> np.ndarray:
