@@ -30,7 +30,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from eascal.kernels.profile import PROFILE_EVENTS, PROFILE_HITS, PROFILE_SWR2
+from eascal.kernels.constants import C_M_PER_NS
+from eascal.kernels.profile import (PROFILE_EVENTS, PROFILE_HITS, PROFILE_L, PROFILE_LX,
+                                    PROFILE_M, PROFILE_MY, PROFILE_SWR2, PROFILE_X, PROFILE_Y)
 from eascal.reco.profile import FINE_SEC_EDGES, FrontProfile, profile_nodes
 
 #: Events a zenith band of a learned profile needs: with ≳ 10 hits an event
@@ -92,7 +94,11 @@ class ProfileLearning:
             self.groups = band_groups(pstats[:, PROFILE_EVENTS])
         k = self.nodes.size
         bands = [(gram[a:b].sum(axis=0), rhs[a:b].sum(axis=0)) for a, b in self.groups]
-        steps, gamma, cov = solve_bands(bands, offsets_mode)
+        tilt = None
+        if offsets_mode:
+            ptilt = stats.profile_tilt
+            tilt = direction_core_tilt(pstats, [ptilt[a:b].sum(axis=0) for a, b in self.groups])
+        steps, gamma, cov = solve_bands(bands, tilt)
         change = 0.0
         errors = np.full((len(self.groups), k), np.nan)
         for g, (a, b) in enumerate(self.groups):
@@ -116,15 +122,37 @@ class ProfileLearning:
         return FrontProfile(self.nodes, self.values[[a for a, _ in groups]], errors, edges)
 
 
-def solve_bands(bands, offsets_mode: bool = True) -> tuple[list, float, list]:
+def direction_core_tilt(pstats, ptilt) -> tuple[float, list]:
+    """T = Σ_e (l_e − l̄)(X_e − X̄) + (m_e − m̄)(Y_e − Ȳ) over every band's events
+    (means over all of them) and, per band, its response to each column
+    (a step δ of column k subtracted from the times moves T by τ_k δ).
+
+    >>> stats = np.zeros((1, 10)); stats[0, :2] = 2; stats[0, 4:] = [1.0, 0, 0, 0, 0, 0]
+    >>> tilt = np.zeros((1, 3, 4)); tilt[0, 2] = [2.0, 0.0, 0.0, 0.0]
+    >>> t, tau = direction_core_tilt(stats, tilt)
+    >>> t, (tau[0] / C_M_PER_NS).tolist()
+    (1.0, [0.0, 0.0, 2.0])
+    """
+    total = pstats.sum(axis=0)
+    n = max(total[PROFILE_EVENTS], 1.0)
+    xbar, ybar = total[PROFILE_X] / n, total[PROFILE_Y] / n
+    t = (total[PROFILE_LX] - total[PROFILE_L] * xbar + total[PROFILE_MY]
+         - total[PROFILE_M] * ybar)
+    tau = [C_M_PER_NS * (tl[:, 0] - xbar * tl[:, 1] + tl[:, 2] - ybar * tl[:, 3]) for tl in ptilt]
+    return float(t), tau
+
+
+def solve_bands(bands, tilt=None) -> tuple[list, float, list]:
     """The joint step of every band's profile and the offsets' mode γ shared
     by them: ``bands`` holds each band's (Gram, rhs) over K nodes + the mode
-    (column K). Node 0 is fixed (P(0) = 0); nodes without data
-    (diagonal below :data:`EMPTY_NODE_RTOL` of the band's largest) take the
-    step of their nearest solved neighbour below (constant extrapolation).
-    Returns the steps (K per band), γ (0 without ``offsets_mode``), and the
-    variances (K per band, NaN where not solved) of the unit-variance
-    solution.
+    (column K), ``tilt`` = (T, [τ per band]) of :func:`direction_core_tilt`,
+    whose condition T + Σ τ·step = 0 (the directions do not follow the
+    cores) takes the mode's row; None: the offsets are fixed (γ = 0).
+    Node 0 is fixed (P(0) = 0); nodes without data (diagonal below
+    :data:`EMPTY_NODE_RTOL` of the band's largest) take the step of their
+    nearest solved neighbour below (constant extrapolation). Returns the
+    steps (K per band), γ, and the variances of the unit-variance steps at
+    fixed γ (K per band, NaN where not solved).
 
     >>> g = np.array([[1.0, 0.5, 0.0, 0.0], [0.5, 2.0, 0.5, 0.0], [0.0, 0.5, 1.0, 0.0],
     ...               [0.0, 0.0, 0.0, 0.0]])
@@ -133,51 +161,51 @@ def solve_bands(bands, offsets_mode: bool = True) -> tuple[list, float, list]:
     ([0.0, 0.4, 0.3], 0.0, True)
     """
     k = bands[0][1].size - 1
-    index, blocks = [], []
-    for b, (gram, rhs) in enumerate(bands):
+    index = []
+    for gram, _ in bands:
         diag = np.diag(gram)[:k]
         active = np.zeros(k, bool)
         active[1:] = diag[1:] > EMPTY_NODE_RTOL * max(float(diag.max()), 1e-300)
         index.append(np.flatnonzero(active))
-    sizes = [i.size for i in index]
-    n = sum(sizes)
-    quad = sum(float(gram[k, k]) for gram, _ in bands)
-    with_quad = offsets_mode and quad > 0.0
+    n = sum(i.size for i in index)
     big = np.zeros((n + 1, n + 1))
     vec = np.zeros(n + 1)
     at = 0
-    for (gram, rhs), idx in zip(bands, index):
+    for b, ((gram, rhs), idx) in enumerate(zip(bands, index)):
         sl = slice(at, at + idx.size)
         big[sl, sl] = gram[np.ix_(idx, idx)]
-        big[sl, n] = big[n, sl] = gram[idx, k]
-        big[n, n] += gram[k, k]
         vec[sl] = rhs[idx]
-        vec[n] += rhs[k]
+        if tilt is not None:
+            big[sl, n] = gram[idx, k]
+            big[n, sl] = tilt[1][b][idx]
+            big[n, n] += tilt[1][b][k]
         at += idx.size
-    if not with_quad:
+    if tilt is None or big[n, n] == 0.0:
         big[n, :] = big[:, n] = 0.0
         big[n, n] = 1.0
+    else:
+        vec[n] = -tilt[0]
     try:
-        inv = np.linalg.inv(big)
+        solution = np.linalg.solve(big, vec)
     except np.linalg.LinAlgError:
-        inv = np.linalg.pinv(big)
-    solution = inv @ vec
+        solution = np.linalg.lstsq(big, vec, rcond=None)[0]
     steps, variances = [], []
     at = 0
-    for idx in index:
+    for (gram, _), idx in zip(bands, index):
         step = np.zeros(k)
         var = np.full(k, np.nan)
-        step[idx] = solution[at:at + idx.size]
         var[0] = 0.0
-        var[idx] = np.diag(inv)[at:at + idx.size]
+        if idx.size:
+            step[idx] = solution[at:at + idx.size]
+            sub = gram[np.ix_(idx, idx)]
+            var[idx] = np.diag(np.linalg.pinv(sub))
         for i in range(1, k):
             if i not in idx:
                 step[i] = step[i - 1]
         steps.append(step)
         variances.append(var)
         at += idx.size
-    gamma = float(solution[n]) if with_quad else 0.0
-    return steps, gamma, variances
+    return steps, float(solution[n]) if tilt is not None else 0.0, variances
 
 
 def band_groups(events) -> list[tuple[int, int]]:

@@ -24,6 +24,13 @@ inclined showers (ρ in the shower plane) tell them apart. The normal
 equations therefore carry one more column, that pattern q_j, so that the
 step solves the profile and that mode of the offsets together
 (eascal.calib.profile), and the offsets' residual step leaves it alone.
+What tells them apart is the directions: a front β ρ² that the fits do not
+model tilts event e by a gradient −2β (r_c − c) of the times, its fitted
+direction by +2cβ (X_e, Y_e), so the fitted (l, m) follow the core, which
+true directions do not. The sums therefore also hold what the correlation
+of the fitted directions with the core, Σ_e (l_e − l̄)(X_e − X̄) + (m_e − m̄)(Y_e − Ȳ),
+is and how each column moves it: subtracting δ B_k from the times moves
+(l_e, m_e) by c δ a_k, a_k the gradient of the event's fit of B_k.
 """
 
 import numpy as np
@@ -31,9 +38,15 @@ from numba import njit
 
 from .planefit import hit_time, residual
 
-#: Columns of PassSums.profile_stats, per band: events, hits, Σ w, Σ w r².
+#: Columns of PassSums.profile_stats, per band: events, hits, Σ w, Σ w r²,
+#: and over the events Σ l X, Σ l, Σ m Y, Σ m, Σ X, Σ Y, (X, Y) the core
+#: less the centre c of the quadratic mode.
 PROFILE_EVENTS, PROFILE_HITS, PROFILE_SW, PROFILE_SWR2 = 0, 1, 2, 3
-PROFILE_STATS = 4
+PROFILE_LX, PROFILE_L, PROFILE_MY, PROFILE_M, PROFILE_X, PROFILE_Y = 4, 5, 6, 7, 8, 9
+PROFILE_STATS = 10
+#: Rows of PassSums.profile_tilt, per band and column k: Σ X a_k,x, Σ a_k,x,
+#: Σ Y a_k,y, Σ a_k,y, a_k the gradient (ns/m) of the event's fit of B_k.
+PROFILE_TILT = 4
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -101,7 +114,8 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
     """Add event ``event``, fitted as ``fit`` (OK, with its ``rejected`` and
     ``corr`` buffers), to row ``block`` of the profile's normal equations in
     ``sums`` (PassSums.profile_gram, profile_rhs, profile_stats; see the
-    module docstring). Column K (the last) is the offsets' quadratic mode
+    module docstring), and the direction–core sums (profile_stats,
+    profile_tilt). Column K (the last) is the offsets' quadratic mode
     q_j = |r_j − c|²/S² (``selection.profile_quad`` = (c_x, c_y, 1/S²)).
     ``work`` is a (3, K + 1) buffer."""
     a = hits.event_offsets[event]
@@ -203,3 +217,19 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
     stats[PROFILE_HITS] += n_hits
     stats[PROFILE_SW] += sw
     stats[PROFILE_SWR2] += swr2
+    cx = fit.core_x - qx
+    cy = fit.core_y - qy
+    stats[PROFILE_LX] += le * cx
+    stats[PROFILE_L] += le
+    stats[PROFILE_MY] += me * cy
+    stats[PROFILE_M] += me
+    stats[PROFILE_X] += cx
+    stats[PROFILE_Y] += cy
+    tilt = sums.profile_tilt[block, band]
+    for k in range(n_cols):
+        ax = gxx * mu[k] + gxy * mv[k]
+        ay = gxy * mu[k] + gyy * mv[k]
+        tilt[k, 0] += cx * ax
+        tilt[k, 1] += ax
+        tilt[k, 2] += cy * ay
+        tilt[k, 3] += ay

@@ -133,6 +133,7 @@ class PassSums(NamedTuple):
     profile_gram: np.ndarray    # (blocks, bands, K, K)
     profile_rhs: np.ndarray     # (blocks, bands, K)
     profile_stats: np.ndarray   # (blocks, bands, profile.PROFILE_STATS)
+    profile_tilt: np.ndarray    # (blocks, bands, K + 1, profile.PROFILE_TILT)
 
 
 class OperatorSums(NamedTuple):

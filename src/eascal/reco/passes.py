@@ -59,10 +59,12 @@ class PassStatistics:
     lever_w: np.ndarray | None = None
     lever_wh: np.ndarray | None = None
     # With a profile being learned (eascal.calib.profile), per fine zenith band:
-    # the normal equations of its change and (events, hits, Σw, Σwr²).
+    # the normal equations of its change, (events, hits, Σw, Σwr², direction-core
+    # sums) and the columns' tilts (eascal.kernels.profile).
     profile_gram: np.ndarray | None = None
     profile_rhs: np.ndarray | None = None
     profile_stats: np.ndarray | None = None
+    profile_tilt: np.ndarray | None = None
 
     @property
     def ok(self) -> np.ndarray:
@@ -86,7 +88,8 @@ class PassStatistics:
         if self.profile_gram is not None and other.profile_gram is not None:
             lever.update(profile_gram=self.profile_gram + other.profile_gram,
                          profile_rhs=self.profile_rhs + other.profile_rhs,
-                         profile_stats=self.profile_stats + other.profile_stats)
+                         profile_stats=self.profile_stats + other.profile_stats,
+                         profile_tilt=self.profile_tilt + other.profile_tilt)
         return PassStatistics(self.sum_w + other.sum_w, self.sum_w2 + other.sum_w2,
                               self.sum_wr + other.sum_wr, self.sum_wr2 + other.sum_wr2,
                               self.count + other.count, self.rejected + other.rejected,
@@ -177,7 +180,7 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
                                      *prod_arrays, *profile)
         products = products(*prod_arrays)
     if profile[0].shape[0] > 0:
-        lever.update(zip(("profile_gram", "profile_rhs", "profile_stats"),
+        lever.update(zip(("profile_gram", "profile_rhs", "profile_stats", "profile_tilt"),
                          (p.sum(axis=0) for p in profile)))
     # Ordered reduction over the blocks: the same bits for any thread count.
     sum_w, sum_w2, sum_wr, sum_wr2 = (s.sum(axis=0) for s in sums)
@@ -192,16 +195,17 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
 def _profile_arrays(selection, kernel_selection, nb):
     """The partial sums of the profile's normal equations (rows: blocks;
     none unless ``selection`` carries a profile being learned)."""
-    from eascal.kernels.profile import PROFILE_STATS
+    from eascal.kernels.profile import PROFILE_STATS, PROFILE_TILT
     from eascal.reco.profile import FrontProfile
 
     profile = selection.front_profile
     if not (isinstance(profile, FrontProfile) and profile.learning):
-        return np.zeros((0, 0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0, 0))
+        return (np.zeros((0, 0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0, 0)),
+                np.zeros((0, 0, 0, 0)))
     nbands, k = kernel_selection.profile_values.shape
     k += 1  # the offsets' quadratic mode (eascal.kernels.profile)
     return (np.zeros((nb, nbands, k, k)), np.zeros((nb, nbands, k)),
-            np.zeros((nb, nbands, PROFILE_STATS)))
+            np.zeros((nb, nbands, PROFILE_STATS)), np.zeros((nb, nbands, k, PROFILE_TILT)))
 
 
 def _product_arrays(vectors, nb, nd):
