@@ -32,7 +32,8 @@ import numpy as np
 
 from eascal.kernels.constants import C_M_PER_NS
 from eascal.kernels.profile import (PROFILE_EVENTS, PROFILE_HITS, PROFILE_L, PROFILE_LX,
-                                    PROFILE_M, PROFILE_MY, PROFILE_SWR2, PROFILE_X, PROFILE_Y)
+                                    PROFILE_INSIDE, PROFILE_M, PROFILE_MY, PROFILE_SWR2, PROFILE_X,
+                                    PROFILE_Y)
 from eascal.reco.profile import FINE_SEC_EDGES, FrontProfile, profile_nodes
 
 #: Events a zenith band of a learned profile needs: with ≳ 10 hits an event
@@ -53,8 +54,8 @@ class ProfileLearning:
 
     >>> from eascal.geometry import ArrayGeometry
     >>> learning = ProfileLearning.start(ArrayGeometry.square_grid(3, side=20.0))
-    >>> learning.nodes.tolist(), learning.values.shape, learning.quad_mode
-    ([0.0, 10.0, 15.0, 22.5, 33.75], (8, 5), (10.0, 10.0, 0.000877914951989026))
+    >>> learning.nodes.tolist(), learning.values.shape, learning.quad_mode[:2]
+    ([0.0, 10.0, 15.0, 22.5, 33.75], (8, 5), (10.0, 10.0))
     """
 
     nodes: np.ndarray
@@ -63,6 +64,7 @@ class ProfileLearning:
     groups: list | None = None         # fine-band index ranges (start, stop) of each band
     errors: np.ndarray | None = None   # (bands, K)
     changes: list = field(default_factory=list)
+    offsets_step: np.ndarray | None = None   # the offsets' step of the latest pass
 
     @classmethod
     def start(cls, geometry, used=None) -> "ProfileLearning":
@@ -70,8 +72,13 @@ class ProfileLearning:
         nodes = profile_nodes(geometry, used)
         used = np.ones(geometry.n_detectors, bool) if used is None else used
         cx, cy, _ = geometry.centroid(used)
+        # The cores of the direction–core condition: one detector spacing
+        # inside the array's bounding box.
+        x, y, inset = geometry.x[used], geometry.y[used], nodes[1]
+        box = (x.min() + inset, x.max() - inset, y.min() + inset, y.max() - inset)
         return cls(nodes=nodes, values=np.zeros((len(FINE_SEC_EDGES) + 1, nodes.size)),
-                   quad_mode=(float(cx), float(cy), float(1.0 / nodes[-1] ** 2)))
+                   quad_mode=(float(cx), float(cy), float(1.0 / nodes[-1] ** 2),
+                              *(float(v) for v in box)))
 
     def pass_profile(self) -> FrontProfile:
         """The profile of the next pass, on the fine bands, its sums requested."""
@@ -80,15 +87,17 @@ class ProfileLearning:
 
     def quad_pattern(self, geometry) -> np.ndarray:
         """q_j of every detector."""
-        cx, cy, inv_s2 = self.quad_mode
+        cx, cy, inv_s2 = self.quad_mode[:3]
         return ((geometry.x - cx) ** 2 + (geometry.y - cy) ** 2) * inv_s2
 
-    def update(self, stats, relaxation: float = 1.0, *,
-               offsets_mode: bool = True) -> tuple[float, float]:
+    def update(self, stats, relaxation: float = 1.0, *, offsets_mode: bool = True,
+               delta=None) -> tuple[float, float]:
         """Add the step δP of the pass ``stats`` (PassStatistics with profile
         sums) times ``relaxation``; returns the largest |δP| (ns) and the
         step γ of the offsets' mode (offsets += γ q; 0 with ``offsets_mode``
-        False: offsets held fixed)."""
+        False: offsets held fixed). ``delta``: the offsets' step of the same
+        pass, whose effect on the directions the mode's step takes into
+        account."""
         gram, rhs, pstats = stats.profile_gram, stats.profile_rhs, stats.profile_stats
         if self.groups is None:
             self.groups = band_groups(pstats[:, PROFILE_EVENTS])
@@ -97,7 +106,8 @@ class ProfileLearning:
         tilt = None
         if offsets_mode:
             ptilt = stats.profile_tilt
-            tilt = direction_core_tilt(pstats, [ptilt[a:b].sum(axis=0) for a, b in self.groups])
+            tilt = direction_core_tilt(pstats, [ptilt[a:b].sum(axis=0) for a, b in self.groups],
+                                       stats.profile_detector_tilt, delta)
         steps, gamma, cov = solve_bands(bands, tilt)
         change = 0.0
         errors = np.full((len(self.groups), k), np.nan)
@@ -122,24 +132,29 @@ class ProfileLearning:
         return FrontProfile(self.nodes, self.values[[a for a, _ in groups]], errors, edges)
 
 
-def direction_core_tilt(pstats, ptilt) -> tuple[float, list]:
+def direction_core_tilt(pstats, ptilt, detector_tilt=None, delta=None) -> tuple[float, list]:
     """T = Σ_e (l_e − l̄)(X_e − X̄) + (m_e − m̄)(Y_e − Ȳ) over every band's events
     (means over all of them) and, per band, its response to each column
-    (a step δ of column k subtracted from the times moves T by τ_k δ).
+    (a step δ of column k subtracted from the times moves T by τ_k δ); with
+    ``detector_tilt`` and ``delta``, T after the offsets' step ``delta``.
 
-    >>> stats = np.zeros((1, 10)); stats[0, :2] = 2; stats[0, 4:] = [1.0, 0, 0, 0, 0, 0]
+    >>> stats = np.zeros((1, 11)); stats[0, :2] = 2; stats[0, 4:] = [1.0, 0, 0, 0, 0, 0, 2]
     >>> tilt = np.zeros((1, 3, 4)); tilt[0, 2] = [2.0, 0.0, 0.0, 0.0]
     >>> t, tau = direction_core_tilt(stats, tilt)
     >>> t, (tau[0] / C_M_PER_NS).tolist()
     (1.0, [0.0, 0.0, 2.0])
     """
     total = pstats.sum(axis=0)
-    n = max(total[PROFILE_EVENTS], 1.0)
+    n = max(total[PROFILE_INSIDE], 1.0)
     xbar, ybar = total[PROFILE_X] / n, total[PROFILE_Y] / n
     t = (total[PROFILE_LX] - total[PROFILE_L] * xbar + total[PROFILE_MY]
          - total[PROFILE_M] * ybar)
-    tau = [C_M_PER_NS * (tl[:, 0] - xbar * tl[:, 1] + tl[:, 2] - ybar * tl[:, 3]) for tl in ptilt]
-    return float(t), tau
+    def response(tl):
+        return C_M_PER_NS * (tl[..., 0] - xbar * tl[..., 1] + tl[..., 2] - ybar * tl[..., 3])
+
+    if delta is not None:
+        t += float(response(detector_tilt) @ delta)
+    return float(t), [response(tl) for tl in ptilt]
 
 
 def solve_bands(bands, tilt=None) -> tuple[list, float, list]:

@@ -230,6 +230,7 @@ def update_offsets(state: CalibrationState) -> float:
         from eascal.calib.profile import offsets_mode, without_offsets_mode
 
         delta = without_offsets_mode(delta, offsets_mode(state.geometry, used, state.profile))
+        state.profile.offsets_step = np.where(used, delta, 0.0)
     new = state.offsets + delta
     remove_plane(new, used, a + da, b + db, xc, yc)
     state.gauge(new)
@@ -250,7 +251,7 @@ def update_profile(state: CalibrationState) -> float:
         return 0.0
     from eascal.calib.profile import learning_selection, offsets_mode
 
-    change, gamma = state.profile.update(state.last)
+    change, gamma = state.profile.update(state.last, delta=state.profile.offsets_step)
     state.selection = learning_selection(state.selection, state.profile)
     # The offsets' mode that a front ∝ ρ² mimics: solved with the profile.
     shift = gamma * offsets_mode(state.geometry, state.used, state.profile)

@@ -88,7 +88,8 @@ def reconstruct_events(event_offsets, detector_index, time_ns, weight, x, y, z, 
 def calibration_pass(event_offsets, detector_index, time_ns, weight, x, y, z, offsets, used,
                      selection, max_hits, status, l, m, sum_w, sum_w2, sum_wr, sum_wr2,
                      count, rejected_count, charge, cores, event_id, lever_w, lever_wh,
-                     profile_gram, profile_rhs, profile_stats, profile_tilt):
+                     profile_gram, profile_rhs, profile_stats, profile_tilt,
+                     profile_detector_tilt):
     """One pass of the calibration: fit every event with times t − Δ̂ and
     accumulate, per detector, the residuals of the events that pass
     (:func:`sum_event`; rows of the sums: blocks of events, see above); and,
@@ -100,7 +101,7 @@ def calibration_pass(event_offsets, detector_index, time_ns, weight, x, y, z, of
     hits = EventHits(event_offsets, detector_index, time_ns, weight, charge, cores)
     detectors = Detectors(x, y, z, offsets, used)
     sums = PassSums(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count, profile_gram,
-                    profile_rhs, profile_stats, profile_tilt)
+                    profile_rhs, profile_stats, profile_tilt, profile_detector_tilt)
     n_blocks = sum_w.shape[0]
     for b in prange(n_blocks):
         _calibration_block(hits, detectors, selection, max_hits, b, n_blocks, status, l, m,

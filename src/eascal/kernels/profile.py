@@ -39,13 +39,17 @@ from numba import njit
 from .planefit import hit_time, residual
 
 #: Columns of PassSums.profile_stats, per band: events, hits, Σ w, Σ w r²,
-#: and over the events Σ l X, Σ l, Σ m Y, Σ m, Σ X, Σ Y, (X, Y) the core
-#: less the centre c of the quadratic mode.
+#: and over the events whose core is inside the box of ``profile_quad``:
+#: Σ l X, Σ l, Σ m Y, Σ m, Σ X, Σ Y, (X, Y) the core less the centre c of
+#: the quadratic mode, and their number.
 PROFILE_EVENTS, PROFILE_HITS, PROFILE_SW, PROFILE_SWR2 = 0, 1, 2, 3
 PROFILE_LX, PROFILE_L, PROFILE_MY, PROFILE_M, PROFILE_X, PROFILE_Y = 4, 5, 6, 7, 8, 9
-PROFILE_STATS = 10
+PROFILE_INSIDE = 10
+PROFILE_STATS = 11
 #: Rows of PassSums.profile_tilt, per band and column k: Σ X a_k,x, Σ a_k,x,
-#: Σ Y a_k,y, Σ a_k,y, a_k the gradient (ns/m) of the event's fit of B_k.
+#: Σ Y a_k,y, Σ a_k,y, a_k the gradient (ns/m) of the event's fit of B_k;
+#: PassSums.profile_detector_tilt holds the same per detector, a the
+#: gradient of the fit of the detector's indicator.
 PROFILE_TILT = 4
 
 
@@ -116,7 +120,10 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
     ``sums`` (PassSums.profile_gram, profile_rhs, profile_stats; see the
     module docstring), and the direction–core sums (profile_stats,
     profile_tilt). Column K (the last) is the offsets' quadratic mode
-    q_j = |r_j − c|²/S² (``selection.profile_quad`` = (c_x, c_y, 1/S²)).
+    q_j = |r_j − c|²/S² (``selection.profile_quad`` = (c_x, c_y, 1/S², the
+    box x_lo, x_hi, y_lo, y_hi of the cores that enter the direction–core
+    sums: those of cores outside the array are pulled inwards, and their
+    errors tilt the fits).
     ``work`` is a (3, K + 1) buffer."""
     a = hits.event_offsets[event]
     z_end = hits.event_offsets[event + 1]
@@ -217,14 +224,35 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
     stats[PROFILE_HITS] += n_hits
     stats[PROFILE_SW] += sw
     stats[PROFILE_SWR2] += swr2
+    quad = selection.profile_quad
+    if not (quad[3] <= fit.core_x <= quad[4] and quad[5] <= fit.core_y <= quad[6]):
+        return
     cx = fit.core_x - qx
     cy = fit.core_y - qy
+    stats[PROFILE_INSIDE] += 1.0
     stats[PROFILE_LX] += le * cx
     stats[PROFILE_L] += le
     stats[PROFILE_MY] += me * cy
     stats[PROFILE_M] += me
     stats[PROFILE_X] += cx
     stats[PROFILE_Y] += cy
+    # How each detector's offset moves T: its indicator's fitted gradient.
+    det_tilt = sums.profile_detector_tilt[block]
+    xcen = u0 + mean_u
+    ycen = v0 + mean_v
+    for h in range(a, z_end):
+        d = detector_index[h]
+        if not used[d] or (fit.rejecting and rejected[h - a]):
+            continue
+        w = weight[h] if weighted else 1.0
+        du = x[d] - gl * z[d] - xcen
+        dv = y[d] - gm * z[d] - ycen
+        ax = w * (gxx * du + gxy * dv)
+        ay = w * (gxy * du + gyy * dv)
+        det_tilt[d, 0] += cx * ax
+        det_tilt[d, 1] += ax
+        det_tilt[d, 2] += cy * ay
+        det_tilt[d, 3] += ay
     tilt = sums.profile_tilt[block, band]
     for k in range(n_cols):
         ax = gxx * mu[k] + gxy * mv[k]

@@ -95,7 +95,7 @@ class Selection(NamedTuple):
     profile_nodes: np.ndarray   # ρ_k, m, ascending from 0 (K ≥ 2, or size 0)
     profile_sec: np.ndarray     # interior sec θ edges of the bands, ascending
     profile_values: np.ndarray  # P_b(ρ_k), ns, (bands, K)
-    profile_quad: np.ndarray    # learning: (c_x, c_y, 1/S²) of the mode q_j = |r_j − c|²/S²
+    profile_quad: np.ndarray    # learning: c_x, c_y, 1/S² of q_j = |r_j − c|²/S², core box
 
 
 class EventFit(NamedTuple):
@@ -134,6 +134,7 @@ class PassSums(NamedTuple):
     profile_rhs: np.ndarray     # (blocks, bands, K)
     profile_stats: np.ndarray   # (blocks, bands, profile.PROFILE_STATS)
     profile_tilt: np.ndarray    # (blocks, bands, K + 1, profile.PROFILE_TILT)
+    profile_detector_tilt: np.ndarray  # (blocks, detectors, profile.PROFILE_TILT)
 
 
 class OperatorSums(NamedTuple):

@@ -130,7 +130,7 @@ def apply_operator(event_offsets, detector_index, time_ns, weight, x, y, z, offs
     none = np.empty((0, 0))
     none_i = np.empty((0, 0), dtype=np.int64)
     no_profile = (np.empty((0, 0, 0, 0)), np.empty((0, 0, 0)), np.empty((0, 0, 0)),
-                  np.empty((0, 0, 0, 0)))
+                  np.empty((0, 0, 0, 0)), np.empty((0, 0, 0)))
     no_sums = PassSums(none, none, none, none, none_i, none_i, *no_profile)
     no_fits = (np.empty(0, dtype=np.int8), np.empty(0), np.empty(0))
     n_blocks = prod.shape[0]
@@ -144,14 +144,14 @@ def calibration_pass_products(event_offsets, detector_index, time_ns, weight, x,
                               used, selection, max_hits, status, l, m, sum_w, sum_w2, sum_wr,
                               sum_wr2, count, rejected_count, charge, cores, vectors, prod,
                               dirs, diag, n_ok, profile_gram, profile_rhs, profile_stats,
-                              profile_tilt):
+                              profile_tilt, profile_detector_tilt):
     """passes.calibration_pass and :func:`apply_operator` in one sweep: each
     event is fitted once, its residuals (and, with ``profile_gram`` rows, the
     front profile's normal equations) summed and A applied to ``vectors``."""
     hits = EventHits(event_offsets, detector_index, time_ns, weight, charge, cores)
     detectors = Detectors(x, y, z, offsets, used)
     sums = PassSums(sum_w, sum_w2, sum_wr, sum_wr2, count, rejected_count, profile_gram,
-                    profile_rhs, profile_stats, profile_tilt)
+                    profile_rhs, profile_stats, profile_tilt, profile_detector_tilt)
     products = OperatorSums(prod, dirs, diag, n_ok)
     n_blocks = prod.shape[0]
     for b in prange(n_blocks):

@@ -65,6 +65,7 @@ class PassStatistics:
     profile_rhs: np.ndarray | None = None
     profile_stats: np.ndarray | None = None
     profile_tilt: np.ndarray | None = None
+    profile_detector_tilt: np.ndarray | None = None
 
     @property
     def ok(self) -> np.ndarray:
@@ -89,7 +90,9 @@ class PassStatistics:
             lever.update(profile_gram=self.profile_gram + other.profile_gram,
                          profile_rhs=self.profile_rhs + other.profile_rhs,
                          profile_stats=self.profile_stats + other.profile_stats,
-                         profile_tilt=self.profile_tilt + other.profile_tilt)
+                         profile_tilt=self.profile_tilt + other.profile_tilt,
+                         profile_detector_tilt=self.profile_detector_tilt
+                         + other.profile_detector_tilt)
         return PassStatistics(self.sum_w + other.sum_w, self.sum_w2 + other.sum_w2,
                               self.sum_wr + other.sum_wr, self.sum_wr2 + other.sum_wr2,
                               self.count + other.count, self.rejected + other.rejected,
@@ -158,7 +161,7 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     kernel_selection = selection.kernel_array()
     args = (hits.event_offsets, hits.detector_index, hits.time_ns, w, x, y, z, off, use,
             kernel_selection, max_hits_per_event(hits), status, l, m)
-    profile = _profile_arrays(selection, kernel_selection, nb)
+    profile = _profile_arrays(selection, kernel_selection, nb, nd)
     products = None
     lever = {}
     if vectors is None:
@@ -180,7 +183,8 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
                                      *prod_arrays, *profile)
         products = products(*prod_arrays)
     if profile[0].shape[0] > 0:
-        lever.update(zip(("profile_gram", "profile_rhs", "profile_stats", "profile_tilt"),
+        lever.update(zip(("profile_gram", "profile_rhs", "profile_stats", "profile_tilt",
+                          "profile_detector_tilt"),
                          (p.sum(axis=0) for p in profile)))
     # Ordered reduction over the blocks: the same bits for any thread count.
     sum_w, sum_w2, sum_wr, sum_wr2 = (s.sum(axis=0) for s in sums)
@@ -192,7 +196,7 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
                           **lever)
 
 
-def _profile_arrays(selection, kernel_selection, nb):
+def _profile_arrays(selection, kernel_selection, nb, nd):
     """The partial sums of the profile's normal equations (rows: blocks;
     none unless ``selection`` carries a profile being learned)."""
     from eascal.kernels.profile import PROFILE_STATS, PROFILE_TILT
@@ -201,11 +205,12 @@ def _profile_arrays(selection, kernel_selection, nb):
     profile = selection.front_profile
     if not (isinstance(profile, FrontProfile) and profile.learning):
         return (np.zeros((0, 0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0, 0)),
-                np.zeros((0, 0, 0, 0)))
+                np.zeros((0, 0, 0, 0)), np.zeros((0, 0, 0)))
     nbands, k = kernel_selection.profile_values.shape
     k += 1  # the offsets' quadratic mode (eascal.kernels.profile)
     return (np.zeros((nb, nbands, k, k)), np.zeros((nb, nbands, k)),
-            np.zeros((nb, nbands, PROFILE_STATS)), np.zeros((nb, nbands, k, PROFILE_TILT)))
+            np.zeros((nb, nbands, PROFILE_STATS)), np.zeros((nb, nbands, k, PROFILE_TILT)),
+            np.zeros((nb, nd, PROFILE_TILT)))
 
 
 def _product_arrays(vectors, nb, nd):
