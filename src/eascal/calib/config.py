@@ -162,4 +162,5 @@ class CalibrationConfig:
         d = asdict(self)
         if isinstance(self.premodulation, tuple):
             d["premodulation"] = list(self.premodulation)
+        d["selection"] = self.selection.to_dict()  # a profile as 'learn' or 'applied'
         return d

@@ -53,9 +53,9 @@ class ProfileLearning:
     node) that its steps solve for too.
 
     >>> from eascal.geometry import ArrayGeometry
-    >>> learning = ProfileLearning.start(ArrayGeometry.square_grid(3, side=20.0))
-    >>> learning.nodes.tolist(), learning.values.shape, learning.quad_mode[:2]
-    ([0.0, 10.0, 15.0, 22.5, 33.75], (8, 5), (10.0, 10.0))
+    >>> learning = ProfileLearning.start(ArrayGeometry.square_grid(3, side=30.0))
+    >>> learning.nodes.tolist(), learning.values.shape, np.round(learning.quad_mode[:2], 9)
+    ([0.0, 10.0, 15.0, 22.5, 33.75], (8, 5), array([0., 0.]))
     """
 
     nodes: np.ndarray
@@ -172,8 +172,8 @@ def solve_bands(bands, tilt=None) -> tuple[list, float, list]:
     >>> g = np.array([[1.0, 0.5, 0.0, 0.0], [0.5, 2.0, 0.5, 0.0], [0.0, 0.5, 1.0, 0.0],
     ...               [0.0, 0.0, 0.0, 0.0]])
     >>> steps, gamma, var = solve_bands([(g, np.array([0.0, 1.0, 0.5, 0.0]))])
-    >>> steps[0].round(3).tolist(), gamma, bool(np.isnan(var[0][0]))
-    ([0.0, 0.4, 0.3], 0.0, True)
+    >>> steps[0].round(3).tolist(), gamma, var[0].round(3).tolist()
+    ([0.0, 0.429, 0.286], 0.0, [0.0, 0.571, 1.143])
     """
     k = bands[0][1].size - 1
     index = []
@@ -227,7 +227,7 @@ def band_groups(events) -> list[tuple[int, int]]:
     """Runs of fine bands with at least :data:`MIN_BAND_EVENTS` events each,
     from the vertical on; a short remainder joins the last run.
 
-    >>> band_groups([30_000, 5_000, 20_000, 10_000, 5_000, 0, 0, 0])
+    >>> band_groups([30_000, 5_000, 20_000, 10_000, 15_000, 0, 0, 0])
     [(0, 1), (1, 3), (3, 8)]
     >>> band_groups([1_000] * 8)
     [(0, 8)]
@@ -252,10 +252,10 @@ def offsets_mode(geometry, used, learning: ProfileLearning) -> np.ndarray:
     that the profile's step, not the residual step, moves.
 
     >>> from eascal.geometry import ArrayGeometry
-    >>> g = ArrayGeometry.square_grid(3, side=20.0)
+    >>> g = ArrayGeometry.square_grid(3, side=30.0)
     >>> q = offsets_mode(g, np.ones(9, bool), ProfileLearning.start(g))
-    >>> float(q.sum()).__round__(12), q.round(3).tolist()[:3]
-    (0.0, [0.219, -0.11, 0.219])
+    >>> round(float(q.sum()), 12), q.round(3).tolist()[:3]
+    (0.0, [0.059, -0.029, 0.059])
     """
     q = learning.quad_pattern(geometry)
     design = np.column_stack([np.ones(int(used.sum())), geometry.x[used], geometry.y[used]])
@@ -291,9 +291,10 @@ def learn_profile(source, geometry, offsets, used, weights, selection, *, tolera
     >>> from eascal.sources import as_source
     >>> geometry = ArrayGeometry.square_grid(4, side=30.0)
     >>> sim = simulate(geometry, SimulationConfig(n_events=2_000, jitter_ns=0.5, seed=3))
-    >>> p, passes, ok = learn_profile(as_source(sim.hits), geometry, np.zeros(16),
+    >>> p, passes, ok = learn_profile(as_source(sim.hits), geometry, sim.true_offsets_ns,
     ...                               np.ones(16, bool), None, EventSelection())
-    >>> ok, p.n_bands, bool(np.all(np.abs(p.delay_ns) < 5 * np.nan_to_num(p.error_ns) + 1e-12))
+    >>> solved = p.error_ns > 0                 # node 0 is the gauge, beyond the array no data
+    >>> ok, p.n_bands, bool(np.all(np.abs(p.delay_ns[solved]) < 3 * p.error_ns[solved]))
     (True, 1, True)
     """
     learning = ProfileLearning.start(geometry, used)

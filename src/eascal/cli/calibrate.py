@@ -30,7 +30,7 @@ def add_parser(subparsers):
     from eascal.calib.windows import WindowConfig
     from eascal.cli.arguments import add_options
     from eascal.cli.inputs import add_root_input_arguments
-    from eascal.cli.selection import add_selection_options
+    from eascal.cli.selection import add_profile_output, add_selection_options
     from eascal.cli.sources import add_source_arguments
 
     p = subparsers.add_parser("calibrate", help=HELP,
@@ -65,6 +65,7 @@ def add_parser(subparsers):
                                        "max_premodulation_steps"))
     add_source_arguments(p)
     add_selection_options(p)
+    add_profile_output(p)
     add_root_input_arguments(p)
     p.set_defaults(run=run)
     return p
@@ -150,7 +151,8 @@ def run(args) -> int:
 
     config = calibration_config(args)
     windows = window_config(args)
-    _distinct_outputs(args, ("output", "summary", "report", "windows_output"))
+    _distinct_outputs(args, ("output", "summary", "report", "windows_output",
+                             "front_profile_output"))
     kind = streamed(args)
     if kind is not None:
         if args.window is not None or args.events is not None:
@@ -209,6 +211,8 @@ def _calibrate_from(args, config, geometry, hits, windows) -> None:
         paths.append(args.report)
     if args.windows_output is not None:
         paths.append(args.windows_output)
+    if args.front_profile_output is not None:
+        paths.append(args.front_profile_output)
     with io.atomic_outputs(paths) as temps:
         temps = dict(zip(paths, temps))
         io.write_offsets(temps[args.output], geometry.detector_id, result.offsets_ns,
@@ -223,6 +227,11 @@ def _calibrate_from(args, config, geometry, hits, windows) -> None:
             from eascal.calib.windows import write_window_table
 
             write_window_table(temps[args.windows_output], windowed, geometry)
+        if args.front_profile_output is not None:
+            from eascal.reco.profile import profile_csv_text
+
+            Path(temps[args.front_profile_output]).write_text(
+                profile_csv_text(result.front_profile))
     cp = result.characteristic_plane
     state = "converged" if result.converged else "NOT converged"
     print(f"calibrated {int(result.ok.sum())}/{geometry.n_detectors} detectors in "

@@ -101,7 +101,8 @@ def uses_charge(args) -> bool:
     >>> uses_charge(argparse.Namespace(weights=None, front_slope=0.05))
     True
     """
-    return args.weights == "charge" or bool(args.front_slope)
+    return (args.weights == "charge" or bool(args.front_slope)
+            or getattr(args, "front_profile", None) is not None)
 
 
 def charge_flags(args) -> list[str]:
@@ -110,7 +111,7 @@ def charge_flags(args) -> list[str]:
     >>> charge_flags(argparse.Namespace(front_slope=0.05, core="ldf", front_thickness=None))
     ['--core ldf']
     """
-    if not args.front_slope:
+    if not args.front_slope and getattr(args, "front_profile", None) is None:
         return []
     return [flag for flag, given in (("--core ldf", getattr(args, "core", "centroid") == "ldf"),
                                      ("--front-thickness", getattr(args, "front_thickness", None)))

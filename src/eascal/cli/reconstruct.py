@@ -25,7 +25,7 @@ def add_parser(subparsers):
     from eascal.calib.config import CalibrationConfig
     from eascal.cli.arguments import add_options
     from eascal.cli.inputs import add_root_input_arguments
-    from eascal.cli.selection import add_selection_options
+    from eascal.cli.selection import add_profile_output, add_selection_options
 
     p = subparsers.add_parser("reconstruct", help=HELP,
                               description="Reconstruct the arrival direction of every event.")
@@ -37,6 +37,7 @@ def add_parser(subparsers):
     add_options(p, CalibrationConfig, ("weights",))
     p.add_argument("--output", required=True, type=Path, metavar="EVENTS.parquet")
     add_selection_options(p)
+    add_profile_output(p)
     add_root_input_arguments(p)
     p.set_defaults(run=run)
     return p
@@ -70,6 +71,12 @@ def run(args) -> int:
     geometry = io.read_geometry(args.geometry)
     offsets = None if args.offsets is None else io.read_offsets(args.offsets, geometry)
     hits = read_hits(args, geometry)
+    if selection.front_profile == "learn":
+        selection = _learned(args, geometry, hits, offsets, selection)
+    if args.front_profile_output is not None:
+        from eascal.reco.profile import write_profile_csv
+
+        write_profile_csv(selection.front_profile, args.front_profile_output)
     fits = reconstruct(hits, geometry, offsets, weights=args.weights, selection=selection)
     columns = {"event_id": hits.event_id, "theta": fits.theta, "phi": fits.phi, "l": fits.l,
                "m": fits.m, "n": fits.n, "t0_ns": fits.t0_ns, "chi2": fits.chi2,
@@ -82,3 +89,26 @@ def run(args) -> int:
     counts = ", ".join(f"{v} {k}" for k, v in fits.status_counts().items() if v)
     print(f"reconstructed {hits.n_events} events ({counts}) → {args.output}")
     return EXIT_OK
+
+
+def _learned(args, geometry, hits, offsets, selection):
+    """``selection`` with the front profile learned from ``hits`` at the
+    given offsets (0 without --offsets): eascal.calib.profile.learn_profile."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from eascal.calib.config import CalibrationConfig
+    from eascal.calib.profile import learn_profile
+    from eascal.sources import as_source
+
+    n = geometry.n_detectors
+    off = np.zeros(n) if offsets is None else np.asarray(offsets, dtype=np.float64)
+    used = np.isfinite(off)
+    defaults = CalibrationConfig()
+    profile, passes, converged = learn_profile(
+        as_source(hits), geometry, off, used, args.weights, selection,
+        tolerance_ns=defaults.tolerance_ns, max_passes=defaults.max_passes)
+    print(f"learned the front profile in {passes} passes"
+          + ("" if converged else " (NOT converged)"))
+    return replace(selection, front_profile=profile)

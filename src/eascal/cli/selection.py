@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from eascal.errors import InputError
 
-__all__ = ["add_selection_options", "selection_from_args"]
+__all__ = ["add_selection_options", "selection_from_args", "add_profile_output"]
 
 
 def add_selection_options(parser) -> None:
@@ -47,10 +47,33 @@ def selection_from_args(args):
     from eascal.cli.arguments import config_from_args
     from eascal.reco.selection import EventSelection
 
+    profile = getattr(args, "front_profile", None)
+    if profile is not None and (args.front_slope or args.fit_front_slope
+                                or args.front_thickness):
+        raise InputError("--front-profile is not combined with --front-slope, "
+                         "--fit-front-slope or --front-thickness")
+    if getattr(args, "front_profile_output", None) is not None and profile is None:
+        raise InputError("--front-profile-output needs --front-profile learn or P.csv")
     if not args.front_slope:
-        for flag, given in (("--core ldf", args.core == "ldf"),
+        for flag, given in (("--core ldf", args.core == "ldf" and profile is None),
                             ("--fit-front-slope", args.fit_front_slope),
                             ("--front-thickness", args.front_thickness)):
             if given:
                 raise InputError(f"{flag} needs a conical front: give --front-slope NS/M > 0")
     return config_from_args(EventSelection, args)
+
+
+def add_profile_output(parser) -> None:
+    """Add ``--front-profile-output``, the CSV of the front profile.
+
+    >>> import argparse
+    >>> p = argparse.ArgumentParser()
+    >>> add_profile_output(p)
+    >>> p.parse_args(["--front-profile-output", "p.csv"]).front_profile_output.name
+    'p.csv'
+    """
+    from pathlib import Path
+
+    parser.add_argument("--front-profile-output", type=Path, metavar="P.csv",
+                        help="write the front profile of --front-profile (learned, with its "
+                        "errors) as a CSV that --front-profile P.csv applies")

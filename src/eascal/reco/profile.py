@@ -58,7 +58,7 @@ class FrontProfile:
     Examples
     --------
     >>> p = FrontProfile([0.0, 10.0, 40.0], [[0.0, 1.0, 4.0]])
-    >>> p.n_bands, p.delay_at(25.0, 1.0), p.delay_at(100.0, 1.0)
+    >>> p.n_bands, float(p.delay_at(25.0, 1.0)), float(p.delay_at(100.0, 1.0))
     (1, 2.5, 4.0)
     >>> p.cos_bounds()
     [(0.0, 1.0)]
@@ -149,7 +149,7 @@ def profile_nodes(geometry, used=None) -> np.ndarray:
     the first node at or beyond the array's diagonal.
 
     >>> from eascal.geometry import ArrayGeometry
-    >>> profile_nodes(ArrayGeometry.square_grid(10, side=135.0)).round(1).tolist()
+    >>> profile_nodes(ArrayGeometry.square_grid(10, side=150.0)).round(1).tolist()  # 15 m apart
     [0.0, 15.0, 22.5, 33.8, 50.6, 75.9, 113.9, 170.9, 256.3]
     """
     used = np.ones(geometry.n_detectors, bool) if used is None else np.asarray(used, bool)
@@ -171,9 +171,22 @@ def profile_nodes(geometry, used=None) -> np.ndarray:
     return np.concatenate([[0.0], spacing * NODE_RATIO ** np.arange(n)])
 
 
+def profile_csv_text(profile: FrontProfile) -> str:
+    """The CSV text of ``profile``: :data:`PROFILE_COLUMNS`, one row per band
+    and node (no shower-size bands: size_lo = 0, size_hi = inf).
+
+    >>> profile_csv_text(FrontProfile([0.0, 10.0], [[0.0, 1.5]])).splitlines()[0]
+    'band,cos_lo,cos_hi,size_lo,size_hi,rho_m,delay_ns,error_ns'
+    """
+    lines = [",".join(PROFILE_COLUMNS)]
+    for b, (lo, hi) in enumerate(profile.cos_bounds()):
+        for rho, delay, error in zip(profile.nodes_m, profile.delay_ns[b], profile.error_ns[b]):
+            lines.append(f"{b},{lo:.17g},{hi:.17g},0,inf,{rho:.17g},{delay:.17g},{error:.17g}")
+    return "\n".join(lines) + "\n"
+
+
 def write_profile_csv(profile: FrontProfile, path) -> None:
-    """Save ``profile`` as a CSV (:data:`PROFILE_COLUMNS`, one row per band
-    and node; written atomically).
+    """Save ``profile`` as the CSV of :func:`profile_csv_text`, atomically.
 
     >>> import tempfile
     >>> with tempfile.TemporaryDirectory() as d:
@@ -186,12 +199,8 @@ def write_profile_csv(profile: FrontProfile, path) -> None:
     """
     from eascal.io.atomic import atomic_output
 
-    lines = [",".join(PROFILE_COLUMNS)]
-    for b, (lo, hi) in enumerate(profile.cos_bounds()):
-        for rho, delay, error in zip(profile.nodes_m, profile.delay_ns[b], profile.error_ns[b]):
-            lines.append(f"{b},{lo:.17g},{hi:.17g},0,inf,{rho:.17g},{delay:.17g},{error:.17g}")
     with atomic_output(path) as temp:
-        Path(temp).write_text("\n".join(lines) + "\n")
+        Path(temp).write_text(profile_csv_text(profile))
 
 
 def read_profile_csv(path) -> FrontProfile:

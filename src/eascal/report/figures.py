@@ -181,6 +181,47 @@ def offset_errorbars(det: Detectors) -> str:
     return _figure_html(fig, "offsets with error bars per detector", caption)
 
 
+def front_profile_figure(profile: dict) -> str:
+    """The front profile of the summary: delay vs distance to the axis with
+    its errors, one line per zenith band.
+
+    Parameters
+    ----------
+    profile : dict
+        The summary's ``front_profile`` (FrontProfile.to_dict).
+
+    Returns
+    -------
+    str
+        An HTML ``<figure>``.
+
+    Examples
+    --------
+    >>> profile = {"nodes_m": [0, 10, 30], "bands": [{"cos_lo": 0, "cos_hi": 1,
+    ...            "delay_ns": [0, 0.5, 2.0], "error_ns": [0, 0.1, None]}]}
+    >>> front_profile_figure(profile).count("<img ")
+    1
+    """
+    fig, (ax,) = figure(1, width=7.0, height=3.6)
+    rho = np.asarray(profile["nodes_m"], dtype=float)
+    for b, band in enumerate(profile["bands"]):
+        delay = np.asarray(band["delay_ns"], dtype=float)
+        error = np.array([np.nan if e is None else e for e in band["error_ns"]], dtype=float)
+        label = f"cos θ {band['cos_lo']:.2f} … {band['cos_hi']:.2f}"
+        ax.errorbar(rho, delay, yerr=np.where(np.isfinite(error), error, 0.0), fmt="o-",
+                    ms=3.2, lw=0.9, capsize=1.5, color=f"C{b % 10}", label=label)
+    ax.axhline(0.0, color="0.4", lw=0.8)
+    ax.set_xlabel("distance from the shower axis ρ (m)")
+    ax.set_ylabel("front delay P(ρ) (ns)")
+    ax.set_title("front profile")
+    ax.legend(loc="best")
+    caption = ("The mean delay of the front behind the plane against the distance from the "
+               "axis, learned with the offsets (or applied), per zenith band, with its "
+               "statistical errors; P(0) = 0 (a constant delay is t0's), linear between the "
+               "nodes and constant beyond the last.")
+    return _figure_html(fig, "front profile: delay against distance from the axis", caption)
+
+
 def _harmonic_label(harmonics) -> str:
     if not harmonics:
         return "harmonic model"

@@ -21,8 +21,8 @@ from pathlib import Path
 from eascal import __version__
 from eascal.frame import cp_angle_errors
 from eascal.io import json_ready
-from eascal.report.figures import (azimuth_figure, offset_errorbars, offset_maps, report_style,
-                                   space_angle_figure, windows_figure)
+from eascal.report.figures import (azimuth_figure, front_profile_figure, offset_errorbars,
+                                   offset_maps, report_style, space_angle_figure, windows_figure)
 from eascal.report.formatting import (escape, fixed, is_finite, number, probability, time_unit,
                                       utc_text, with_error)
 from eascal.report.schema import Detectors, check_summary, failed_windows
@@ -183,6 +183,13 @@ def _azimuth_section(summary: dict) -> str:
     return _section("azimuth", "Azimuth distribution", azimuth_figure(summary))
 
 
+def _profile_section(summary: dict) -> str:
+    profile = summary.get("front_profile")
+    if not profile:
+        return ""
+    return _section("profile", "Front profile", front_profile_figure(profile))
+
+
 def _truth_section(summary: dict) -> str:
     truth = summary.get("truth")
     if truth is None:
@@ -337,7 +344,8 @@ def _optional_table(summary: dict, key: str, title: str) -> str:
 
 
 # ------------------------------------------------------------- the page
-_NAV = {"headline": "Summary", "offsets": "Offsets", "azimuth": "Azimuth", "truth": "Truth",
+_NAV = {"headline": "Summary", "offsets": "Offsets", "azimuth": "Azimuth",
+        "profile": "Profile", "truth": "Truth",
         "windows": "Windows", "harmonics": "Harmonics", "detectors": "Detectors",
         "configuration": "Configuration", "health": "Health", "selection": "Selection"}
 
@@ -390,6 +398,7 @@ def render_report(summary: dict, *, generated_at: datetime | None = None) -> str
             _headline(summary, det),
             _offsets_section(det),
             _azimuth_section(summary),
+            _profile_section(summary),
             _truth_section(summary),
             _windows_section(summary, det),
             _harmonics_section(summary),

@@ -137,6 +137,14 @@ def _check(summary) -> None:
     windows = summary.get("windows")
     if windows is not None:
         _check_windows(windows, n)
+    profile = summary.get("front_profile")
+    if profile is not None:
+        nodes = float_array(_require(profile, "nodes_m", "front_profile"), "front_profile.nodes_m")
+        for b, band in enumerate(_require(profile, "bands", "front_profile")):
+            for key in ("delay_ns", "error_ns"):
+                values = _require(band, key, f"front_profile.bands[{b}]")
+                if len(values) != nodes.size:
+                    raise _Bad(f"'front_profile.bands[{b}].{key}' needs {nodes.size} values")
     for key in ("health", "selection"):
         if key in summary and summary[key] is not None and not isinstance(summary[key], dict):
             raise _Bad(f"'{key}' is not an object")

@@ -1,0 +1,218 @@
+"""The front profile P_b(ρ) (eascal.reco.profile, eascal.calib.profile):
+what is identifiable, what it learns on plane and curved fronts, its files,
+and its sources.
+
+Tolerances: the profile's errors are those of its normal equations
+(FrontProfile.error_ns); the offsets' is the statistical floor, whose RMS
+over N detectors has a relative sampling spread of about 1/√(2N) per
+independent mode (wider: the CP modes are few), so the bounds below are
+ratios to the floor with a margin of several such spreads.
+"""
+
+import subprocess
+import sys
+import warnings
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from eascal import ArrayGeometry, CalibrationConfig, InputError, calibrate, io
+from eascal.reco.profile import FrontProfile, read_profile_csv, write_profile_csv
+from eascal.reco.reconstruction import reconstruct
+from eascal.reco.selection import EventSelection
+from eascal.sim.scenarios import paper_config, paper_geometry
+from eascal.sim.simulation import ShowerRealism, SimulationConfig, simulate
+from eascal.sources import ParquetSource
+
+LEARN = EventSelection(front_profile="learn")
+LEARN_LDF = EventSelection(front_profile="learn", core="ldf")
+
+
+def rms_over_floor(result, truth) -> float:
+    """RMS(true − found) over the calibrated detectors, the mean removed (the
+    gauge), in units of the floor."""
+    err = result.offsets_ns[result.ok] - truth[result.ok]
+    err = err - err.mean()
+    return float(np.sqrt(np.mean(err ** 2)) / result.floor_ns)
+
+
+def quiet_calibrate(hits, geometry, config):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return calibrate(hits, geometry, config)
+
+
+@pytest.fixture(scope="module")
+def grid():
+    return ArrayGeometry.square_grid(8, side=105.0)
+
+
+def realistic(grid, front, *, n_events=20_000, seed=4, spread=3.0):
+    real = ShowerRealism(front=front, thickness_ns=0.0, core_margin_m=20.0)
+    return simulate(grid, SimulationConfig(n_events=n_events, jitter_ns=1.0, seed=seed,
+                                           offset_spread_ns=spread, realism=real))
+
+
+@pytest.fixture(scope="module")
+def cone(grid):
+    return realistic(grid, "cone")
+
+
+@pytest.fixture(scope="module")
+def cone_learned(grid, cone):
+    return quiet_calibrate(cone.hits, grid, CalibrationConfig(selection=LEARN_LDF))
+
+
+def test_a_constant_in_the_profile_is_t0s(cone, grid):
+    """(a) P + c changes t0 by c and nothing else: directions, offsets."""
+    profile = FrontProfile([0.0, 20.0, 60.0, 200.0], [[0.0, 1.0, 3.0, 10.0]])
+    shifted = FrontProfile(profile.nodes_m, profile.delay_ns + 5.0)
+    fits = [reconstruct(cone.hits, grid, selection=EventSelection(front_profile=p))
+            for p in (profile, shifted)]
+    ok = fits[0].status == 0
+    np.testing.assert_array_equal(fits[0].status, fits[1].status)
+    np.testing.assert_allclose(fits[1].l[ok], fits[0].l[ok], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fits[1].m[ok], fits[0].m[ok], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fits[1].t0_ns[ok] - fits[0].t0_ns[ok], 5.0, rtol=0, atol=1e-9)
+    results = [quiet_calibrate(cone.hits, grid, CalibrationConfig(
+        selection=EventSelection(front_profile=p))) for p in (profile, shifted)]
+    np.testing.assert_allclose(results[1].offsets_ns, results[0].offsets_ns, rtol=0, atol=1e-9)
+
+
+def test_no_part_of_the_offsets_leaks_into_the_profile(grid, cone, cone_learned):
+    """(b) The same showers with and without offsets learn the same profile
+    (far within its errors), and the offsets are at the floor."""
+    zero = realistic(grid, "cone", spread=0.0)
+    np.testing.assert_array_equal(zero.hits.detector_index, cone.hits.detector_index)
+    learned_zero = quiet_calibrate(zero.hits, grid, CalibrationConfig(selection=LEARN_LDF))
+    a, b = cone_learned.front_profile, learned_zero.front_profile
+    solved = np.isfinite(a.error_ns) & (a.error_ns > 0)
+    assert np.all(np.abs(a.delay_ns - b.delay_ns)[solved] < 0.5 * a.error_ns[solved])
+    assert cone_learned.converged
+    assert rms_over_floor(cone_learned, cone.true_offsets_ns) < 1.3
+
+
+def test_plane_fronts_learn_a_flat_profile(grid):
+    """(c) On plane fronts no node is off zero by more than 3σ, but for at
+    most one: with K ≤ 10 nodes at a 0.27 % false rate each, P(≥ 2) < 4e-4."""
+    sim = realistic(grid, "plane", seed=7)
+    result = quiet_calibrate(sim.hits, grid, CalibrationConfig(selection=LEARN))
+    p = result.front_profile
+    solved = np.isfinite(p.error_ns) & (p.error_ns > 0)
+    assert solved.sum() >= 5
+    assert np.sum(np.abs(p.delay_ns[solved]) > 3 * p.error_ns[solved]) <= 1
+    assert rms_over_floor(result, sim.true_offsets_ns) < 1.3
+
+
+def test_the_paper_scenario_stays_at_the_floor():
+    """(c) Sec. 3.1 (plane front, full hits): learning the profile costs at
+    most 3/√(2N) of the floor beyond the plane fit's own result."""
+    geometry = paper_geometry()
+    sim = simulate(geometry, paper_config(n_events=50_000, seed=11))
+    plain = quiet_calibrate(sim.hits, geometry, CalibrationConfig())
+    learned = quiet_calibrate(sim.hits, geometry, CalibrationConfig(selection=LEARN))
+    spread = 3 / np.sqrt(2 * geometry.n_detectors)
+    assert learned.converged
+    assert rms_over_floor(learned, sim.true_offsets_ns) < \
+        rms_over_floor(plain, sim.true_offsets_ns) + spread
+
+
+@pytest.mark.parametrize("front", ["cone", "parabola"])
+def test_curved_fronts_are_learned(grid, front, cone, cone_learned):
+    """(d) On the realistic simulator's curved fronts the offsets reach
+    ≤ 1.3 floors and the profile follows the true delay (less its value at
+    the first node, which the LDF core's errors blur) to 25 %."""
+    sim, result = (cone, cone_learned) if front == "cone" else (
+        realistic(grid, front), None)
+    if result is None:
+        result = quiet_calibrate(sim.hits, grid, CalibrationConfig(selection=LEARN_LDF))
+    real = sim.config.realism
+    p = result.front_profile
+    rho = p.nodes_m[1:-1]
+    rho = rho[rho < 100.0]
+    truth = (real.front_slope_ns_per_m * rho if front == "cone"
+             else real.front_curvature_ns_per_m2 * rho ** 2)
+    found = p.delay_at(rho, 1.0)
+    assert np.all(np.abs((found - found[0]) - (truth - truth[0])) <= 0.25 * truth + 0.1)
+    assert rms_over_floor(result, sim.true_offsets_ns) < 1.3
+    assert rms_over_floor(quiet_calibrate(sim.hits, grid, CalibrationConfig()),
+                          sim.true_offsets_ns) > rms_over_floor(result, sim.true_offsets_ns)
+
+
+def test_saved_profile_applies_to_the_same_offsets(tmp_path, grid, cone, cone_learned):
+    """(e) Save → apply: a fixed profile has the learned offsets as its fixed
+    point (up to the convergence tolerance)."""
+    path = tmp_path / "p.csv"
+    write_profile_csv(cone_learned.front_profile, path)
+    applied = quiet_calibrate(cone.hits, grid, CalibrationConfig(
+        selection=EventSelection(front_profile=path, core="ldf")))
+    assert applied.front_profile.delay_ns.tolist() == \
+        cone_learned.front_profile.delay_ns.tolist()
+    assert np.max(np.abs(applied.offsets_ns - cone_learned.offsets_ns)) < \
+        0.1 * cone_learned.floor_ns
+
+
+@pytest.mark.parametrize("text, message", [
+    ("band,rho_m\n0,0\n", "missing column"),
+    ("band,cos_lo,cos_hi,size_lo,size_hi,rho_m,delay_ns,error_ns\n0,0,1,0,inf,0,x,0\n",
+     "'x' is not a number"),
+    ("band,cos_lo,cos_hi,size_lo,size_hi,rho_m,delay_ns,error_ns\n0,0,1,0,inf,5,0,0\n",
+     "nodes must start at 0"),
+    ("band,cos_lo,cos_hi,size_lo,size_hi,rho_m,delay_ns,error_ns\n0,0,1,0,inf,0,0,0\n"
+     "0,0,1,1,inf,9,1,0\n", "shower-size bands"),
+])
+def test_a_bad_profile_csv_is_one_input_error(tmp_path, text, message):
+    path = tmp_path / "p.csv"
+    path.write_text(text)
+    with pytest.raises(InputError, match=message) as info:
+        EventSelection(front_profile=path)
+    assert str(path) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_the_cli_learns_saves_and_refuses(tmp_path, grid):
+    sim = realistic(grid, "cone", n_events=3_000)
+    hits, geometry = tmp_path / "h.parquet", tmp_path / "g.csv"
+    io.write_hits(sim.hits, grid, hits)
+    io.write_geometry(grid, geometry)
+    base = [sys.executable, "-m", "eascal.cli", "calibrate", str(hits), "--geometry",
+            str(geometry), "--output", str(tmp_path / "o.csv"), "--min-hits", "10"]
+    ok = subprocess.run(base + ["--front-profile", "learn", "--front-profile-output",
+                                str(tmp_path / "p.csv"), "--summary", str(tmp_path / "s.json")],
+                        capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    profile = read_profile_csv(tmp_path / "p.csv")
+    import json
+
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["front_profile"]["nodes_m"] == profile.nodes_m.tolist()
+    (tmp_path / "bad.csv").write_text("band\n0\n")
+    for extra in (["--front-profile", str(tmp_path / "bad.csv")],
+                  ["--front-profile", "learn", "--front-slope", "0.05"]):
+        bad = subprocess.run(base + extra, capture_output=True, text=True)
+        assert bad.returncode == 2
+        assert len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+    rec = subprocess.run([sys.executable, "-m", "eascal.cli", "reconstruct", str(hits),
+                          "--geometry", str(geometry), "--output", str(tmp_path / "e.parquet"),
+                          "--front-profile", str(tmp_path / "p.csv")],
+                         capture_output=True, text=True)
+    assert rec.returncode == 0, rec.stderr
+
+
+def test_the_stream_source_learns_the_same(tmp_path, grid, cone):
+    """(f) ParquetSource in chunks: the same profile and offsets as in memory."""
+    path = tmp_path / "h.parquet"
+    io.write_hits(cone.hits, grid, path)
+    config = CalibrationConfig(selection=LEARN)
+    memory = quiet_calibrate(cone.hits, grid, config)
+    streamed = quiet_calibrate(ParquetSource(path, grid, chunk_hits=100_000), grid, config)
+    np.testing.assert_allclose(streamed.offsets_ns, memory.offsets_ns, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(streamed.front_profile.delay_ns, memory.front_profile.delay_ns,
+                               rtol=0, atol=1e-9)
+
+
+def test_the_profile_is_not_combined_with_a_cone():
+    with pytest.raises(InputError, match="not combined with a cone"):
+        EventSelection(front_profile="learn", front_slope_ns_per_m=0.05)
+    with pytest.raises(InputError, match="learned by a calibration"):
+        replace(LEARN).kernel_array()
