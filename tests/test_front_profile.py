@@ -74,7 +74,8 @@ def test_a_constant_in_the_profile_is_t0s(cone, grid):
     np.testing.assert_array_equal(fits[0].status, fits[1].status)
     np.testing.assert_allclose(fits[1].l[ok], fits[0].l[ok], rtol=0, atol=1e-12)
     np.testing.assert_allclose(fits[1].m[ok], fits[0].m[ok], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(fits[1].t0_ns[ok] - fits[0].t0_ns[ok], 5.0, rtol=0, atol=1e-9)
+    # The times less P + c: t0 takes −c.
+    np.testing.assert_allclose(fits[1].t0_ns[ok] - fits[0].t0_ns[ok], -5.0, rtol=0, atol=1e-9)
     results = [quiet_calibrate(cone.hits, grid, CalibrationConfig(
         selection=EventSelection(front_profile=p))) for p in (profile, shifted)]
     np.testing.assert_allclose(results[1].offsets_ns, results[0].offsets_ns, rtol=0, atol=1e-9)

@@ -32,13 +32,19 @@ import numpy as np
 
 from eascal.kernels.constants import C_M_PER_NS
 from eascal.kernels.profile import (PROFILE_EVENTS, PROFILE_HITS, PROFILE_L, PROFILE_LX,
-                                    PROFILE_INSIDE, PROFILE_M, PROFILE_MY, PROFILE_SWR2, PROFILE_X,
-                                    PROFILE_Y)
+                                    PROFILE_INSIDE, PROFILE_M, PROFILE_MY, PROFILE_R2A, PROFILE_SWR2,
+                                    PROFILE_X, PROFILE_XA, PROFILE_Y, PROFILE_YA)
 from eascal.reco.profile import FINE_SEC_EDGES, FrontProfile, profile_nodes
 
 #: Events a zenith band of a learned profile needs: with ≳ 10 hits an event
 #: and ~10 nodes, ≥ 2·10⁴ hits per node, node errors ≲ σ_t/100.
 MIN_BAND_EVENTS = 20_000
+#: RMS spread of the cores, in detector spacings, below which the profile is
+#: not identifiable (not learned: it stays flat).
+MIN_CORE_SPREAD = 1.0
+#: What sets the offsets' quadratic mode: 'tilt' (the fitted directions do
+#: not follow the cores) or 'residuals' (the residuals, through inclined showers).
+MODE_CONDITION = "tilt"
 #: Nodes whose projected Gram diagonal is below this fraction of the
 #: largest in their band are not solved for (no data there): they follow
 #: their neighbours (constant extrapolation).
@@ -65,6 +71,7 @@ class ProfileLearning:
     errors: np.ndarray | None = None   # (bands, K)
     changes: list = field(default_factory=list)
     offsets_step: np.ndarray | None = None   # the offsets' step of the latest pass
+    identifiable: bool = True          # the cores move enough (cores_move)
 
     @classmethod
     def start(cls, geometry, used=None) -> "ProfileLearning":
@@ -101,10 +108,20 @@ class ProfileLearning:
         gram, rhs, pstats = stats.profile_gram, stats.profile_rhs, stats.profile_stats
         if self.groups is None:
             self.groups = band_groups(pstats[:, PROFILE_EVENTS])
+            self.identifiable = cores_move(pstats, self.nodes)
+        if not self.identifiable:
+            # P(ρ_j) would be a function of the detector: the offsets' (flat P).
+            self.errors = np.full((len(self.groups), self.nodes.size), np.nan)
+            self.changes.append(0.0)
+            return 0.0, 0.0
         k = self.nodes.size
         bands = [(gram[a:b].sum(axis=0), rhs[a:b].sum(axis=0)) for a, b in self.groups]
         tilt = None
-        if offsets_mode:
+        if offsets_mode and MODE_CONDITION == "fixed0":
+            tilt = None
+        elif offsets_mode and MODE_CONDITION == "residuals":
+            tilt = "residuals"
+        elif offsets_mode:
             ptilt = stats.profile_tilt
             tilt = direction_core_tilt(pstats, [ptilt[a:b].sum(axis=0) for a, b in self.groups],
                                        stats.profile_detector_tilt, delta)
@@ -192,13 +209,18 @@ def solve_bands(bands, tilt=None) -> tuple[list, float, list]:
         vec[sl] = rhs[idx]
         if tilt is not None:
             big[sl, n] = gram[idx, k]
+        if tilt == "residuals":
+            big[n, sl] = gram[k, idx]
+            big[n, n] += gram[k, k]
+            vec[n] += rhs[k]
+        elif tilt is not None:
             big[n, sl] = tilt[1][b][idx]
             big[n, n] += tilt[1][b][k]
         at += idx.size
     if tilt is None or big[n, n] == 0.0:
         big[n, :] = big[:, n] = 0.0
         big[n, n] = 1.0
-    else:
+    elif tilt != "residuals":
         vec[n] = -tilt[0]
     try:
         solution = np.linalg.solve(big, vec)
@@ -221,6 +243,23 @@ def solve_bands(bands, tilt=None) -> tuple[list, float, list]:
         variances.append(var)
         at += idx.size
     return steps, float(solution[n]) if tilt is not None else 0.0, variances
+
+
+def cores_move(pstats, nodes) -> bool:
+    """Whether the events' cores spread over at least :data:`MIN_CORE_SPREAD`
+    of the first node (the detector spacing): with a core that does not move
+    (every detector hit in every event: the centroid is the array's), ρ_j is
+    a function of the detector and P(ρ_j) one of the offsets.
+
+    >>> stats = np.zeros((1, 14)); stats[0, 0] = 10; stats[0, 13] = 10 * 4.0 ** 2
+    >>> cores_move(stats, np.array([0.0, 10.0])), cores_move(stats, np.array([0.0, 3.0]))
+    (False, True)
+    """
+    total = pstats.sum(axis=0)
+    n = max(total[PROFILE_EVENTS], 1.0)
+    spread2 = (total[PROFILE_R2A] / n - (total[PROFILE_XA] / n) ** 2
+               - (total[PROFILE_YA] / n) ** 2)
+    return bool(spread2 >= (MIN_CORE_SPREAD * nodes[1]) ** 2)
 
 
 def band_groups(events) -> list[tuple[int, int]]:

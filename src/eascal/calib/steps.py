@@ -225,7 +225,7 @@ def update_offsets(state: CalibrationState) -> float:
     a, b = characteristic_plane(*state.last.moments.mean_lm, state.assumed_l, state.assumed_m)
     xc, yc = state.centred_xy()
     delta, da, db = residual_step(state)
-    if state.profile is not None:
+    if state.profile is not None and state.profile.identifiable:
         # That mode is the profile step's (eascal.calib.profile).
         from eascal.calib.profile import offsets_mode, without_offsets_mode
 

@@ -45,7 +45,9 @@ from .planefit import hit_time, residual
 PROFILE_EVENTS, PROFILE_HITS, PROFILE_SW, PROFILE_SWR2 = 0, 1, 2, 3
 PROFILE_LX, PROFILE_L, PROFILE_MY, PROFILE_M, PROFILE_X, PROFILE_Y = 4, 5, 6, 7, 8, 9
 PROFILE_INSIDE = 10
-PROFILE_STATS = 11
+#: ... and over every event Σ X, Σ Y, Σ (X² + Y²): whether the cores move.
+PROFILE_XA, PROFILE_YA, PROFILE_R2A = 11, 12, 13
+PROFILE_STATS = 14
 #: Rows of PassSums.profile_tilt, per band and column k: Σ X a_k,x, Σ a_k,x,
 #: Σ Y a_k,y, Σ a_k,y, a_k the gradient (ns/m) of the event's fit of B_k;
 #: PassSums.profile_detector_tilt holds the same per detector, a the
@@ -224,6 +226,9 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
     stats[PROFILE_HITS] += n_hits
     stats[PROFILE_SW] += sw
     stats[PROFILE_SWR2] += swr2
+    stats[PROFILE_XA] += fit.core_x - qx
+    stats[PROFILE_YA] += fit.core_y - qy
+    stats[PROFILE_R2A] += (fit.core_x - qx) ** 2 + (fit.core_y - qy) ** 2
     quad = selection.profile_quad
     if not (quad[3] <= fit.core_x <= quad[4] and quad[5] <= fit.core_y <= quad[6]):
         return
