@@ -44,7 +44,7 @@ MIN_BAND_EVENTS = 20_000
 MIN_CORE_SPREAD = 1.0
 #: What sets the offsets' quadratic mode: 'tilt' (the fitted directions do
 #: not follow the cores) or 'residuals' (the residuals, through inclined showers).
-MODE_CONDITION = "tilt"
+MODE_CONDITION = "residuals"
 #: Nodes whose projected Gram diagonal is below this fraction of the
 #: largest in their band are not solved for (no data there): they follow
 #: their neighbours (constant extrapolation).
