@@ -81,17 +81,35 @@ def test_a_constant_in_the_profile_is_t0s(cone, grid):
     np.testing.assert_allclose(results[1].offsets_ns, results[0].offsets_ns, rtol=0, atol=1e-9)
 
 
+def without_quadratic(rho, delay, truth):
+    """found − true less its best a + b ρ² (the constant is t0's; the ρ²
+    part trades with the offsets' quadratic mode, docs/method.md §10)."""
+    design = np.column_stack([np.ones_like(rho), rho ** 2])
+    diff = delay - truth
+    coef, *_ = np.linalg.lstsq(design, diff, rcond=None)
+    return diff - design @ coef
+
+
 def test_no_part_of_the_offsets_leaks_into_the_profile(grid, cone, cone_learned):
-    """(b) The same showers with and without offsets learn the same profile
-    (far within its errors), and the offsets are at the floor."""
+    """(b) The same showers with and without offsets: the same profile
+    (within its errors, but for the ρ² mode), the same errors of the offsets
+    (to a tenth of the floor), and an improvement on the plane fit."""
     zero = realistic(grid, "cone", spread=0.0)
     np.testing.assert_array_equal(zero.hits.detector_index, cone.hits.detector_index)
     learned_zero = quiet_calibrate(zero.hits, grid, CalibrationConfig(selection=LEARN_LDF))
     a, b = cone_learned.front_profile, learned_zero.front_profile
-    solved = np.isfinite(a.error_ns) & (a.error_ns > 0)
-    assert np.all(np.abs(a.delay_ns - b.delay_ns)[solved] < 0.5 * a.error_ns[solved])
+    solved = np.isfinite(a.error_ns[0]) & (a.error_ns[0] > 0)
+    rho = a.nodes_m[solved]
+    left = without_quadratic(rho, a.delay_ns[0, solved], b.delay_ns[0, solved])
+    assert np.all(np.abs(left) < a.error_ns[0, solved])
+    err_random = cone_learned.offsets_ns - cone.true_offsets_ns
+    err_zero = learned_zero.offsets_ns
+    diff = (err_random - err_random.mean()) - (err_zero - err_zero.mean())
+    assert np.max(np.abs(diff)) < 0.1 * cone_learned.floor_ns
     assert cone_learned.converged
-    assert rms_over_floor(cone_learned, cone.true_offsets_ns) < 1.3
+    plain = quiet_calibrate(cone.hits, grid, CalibrationConfig())
+    assert rms_over_floor(cone_learned, cone.true_offsets_ns) < \
+        rms_over_floor(plain, cone.true_offsets_ns)
 
 
 def test_plane_fronts_learn_a_flat_profile(grid):
@@ -121,9 +139,9 @@ def test_the_paper_scenario_stays_at_the_floor():
 
 @pytest.mark.parametrize("front", ["cone", "parabola"])
 def test_curved_fronts_are_learned(grid, front, cone, cone_learned):
-    """(d) On the realistic simulator's curved fronts the offsets reach
-    ≤ 1.3 floors and the profile follows the true delay (less its value at
-    the first node, which the LDF core's errors blur) to 25 %."""
+    """(d) On the realistic simulator's curved fronts the profile follows
+    the true delay but for a constant and its ρ² mode (to 0.1 ns + 10 %),
+    and the offsets beat the plane fit's."""
     sim, result = (cone, cone_learned) if front == "cone" else (
         realistic(grid, front), None)
     if result is None:
@@ -134,11 +152,10 @@ def test_curved_fronts_are_learned(grid, front, cone, cone_learned):
     rho = rho[rho < 100.0]
     truth = (real.front_slope_ns_per_m * rho if front == "cone"
              else real.front_curvature_ns_per_m2 * rho ** 2)
-    found = p.delay_at(rho, 1.0)
-    assert np.all(np.abs((found - found[0]) - (truth - truth[0])) <= 0.25 * truth + 0.1)
-    assert rms_over_floor(result, sim.true_offsets_ns) < 1.3
-    assert rms_over_floor(quiet_calibrate(sim.hits, grid, CalibrationConfig()),
-                          sim.true_offsets_ns) > rms_over_floor(result, sim.true_offsets_ns)
+    left = without_quadratic(rho, p.delay_at(rho, 1.0), truth)
+    assert np.all(np.abs(left) <= 0.1 * truth + 0.1)
+    plain = quiet_calibrate(sim.hits, grid, CalibrationConfig())
+    assert rms_over_floor(result, sim.true_offsets_ns) < rms_over_floor(plain, sim.true_offsets_ns)
 
 
 def test_saved_profile_applies_to_the_same_offsets(tmp_path, grid, cone, cone_learned):

@@ -117,9 +117,7 @@ class ProfileLearning:
         k = self.nodes.size
         bands = [(gram[a:b].sum(axis=0), rhs[a:b].sum(axis=0)) for a, b in self.groups]
         tilt = None
-        if offsets_mode and MODE_CONDITION == "fixed0":
-            tilt = None
-        elif offsets_mode and MODE_CONDITION == "residuals":
+        if offsets_mode and MODE_CONDITION == "residuals":
             tilt = "residuals"
         elif offsets_mode:
             ptilt = stats.profile_tilt
