@@ -196,7 +196,8 @@ def test_the_cli_learns_saves_and_refuses(tmp_path, grid):
     base = [sys.executable, "-m", "eascal.cli", "calibrate", str(hits), "--geometry",
             str(geometry), "--output", str(tmp_path / "o.csv"), "--min-hits", "10"]
     ok = subprocess.run(base + ["--front-profile", "learn", "--front-profile-output",
-                                str(tmp_path / "p.csv"), "--summary", str(tmp_path / "s.json")],
+                                str(tmp_path / "p.csv"), "--summary", str(tmp_path / "s.json"),
+                                "--report", str(tmp_path / "r.html")],
                         capture_output=True, text=True)
     assert ok.returncode == 0, ok.stderr
     profile = read_profile_csv(tmp_path / "p.csv")
@@ -204,6 +205,7 @@ def test_the_cli_learns_saves_and_refuses(tmp_path, grid):
 
     summary = json.loads((tmp_path / "s.json").read_text())
     assert summary["front_profile"]["nodes_m"] == profile.nodes_m.tolist()
+    assert 'id="profile"' in (tmp_path / "r.html").read_text()
     (tmp_path / "bad.csv").write_text("band\n0\n")
     for extra in (["--front-profile", str(tmp_path / "bad.csv")],
                   ["--front-profile", "learn", "--front-slope", "0.05"]):
