@@ -236,3 +236,15 @@ def test_the_profile_is_not_combined_with_a_cone():
         EventSelection(front_profile="learn", front_slope_ns_per_m=0.05)
     with pytest.raises(InputError, match="learned by a calibration"):
         replace(LEARN).kernel_array()
+    with pytest.raises(InputError, match="front_profile_mode must be one of residuals, tilt"):
+        EventSelection(front_profile="learn", front_profile_mode="guess")
+
+
+def test_the_tilt_condition_learns_a_rising_profile(grid, cone):
+    """The 'tilt' mode condition runs through the same passes and learns a
+    delay that rises with ρ on the cone (its accuracy on the realistic
+    simulator is not asserted: there the true directions follow the cores)."""
+    sel = EventSelection(front_profile="learn", core="ldf", front_profile_mode="tilt")
+    result = quiet_calibrate(cone.hits, grid, CalibrationConfig(selection=sel, max_passes=15))
+    delay = result.front_profile.delay_ns[0, :5]
+    assert np.all(np.isfinite(delay)) and np.all(np.diff(delay) > 0)

@@ -42,9 +42,6 @@ MIN_BAND_EVENTS = 20_000
 #: RMS spread of the cores, in detector spacings, below which the profile is
 #: not identifiable (not learned: it stays flat).
 MIN_CORE_SPREAD = 1.0
-#: What sets the offsets' quadratic mode: 'tilt' (the fitted directions do
-#: not follow the cores) or 'residuals' (the residuals, through inclined showers).
-MODE_CONDITION = "residuals"
 #: Nodes whose projected Gram diagonal is below this fraction of the
 #: largest in their band are not solved for (no data there): they follow
 #: their neighbours (constant extrapolation).
@@ -98,13 +95,14 @@ class ProfileLearning:
         return ((geometry.x - cx) ** 2 + (geometry.y - cy) ** 2) * inv_s2
 
     def update(self, stats, relaxation: float = 1.0, *, offsets_mode: bool = True,
-               delta=None) -> tuple[float, float]:
+               delta=None, condition: str = "residuals") -> tuple[float, float]:
         """Add the step δP of the pass ``stats`` (PassStatistics with profile
         sums) times ``relaxation``; returns the largest |δP| (ns) and the
         step γ of the offsets' mode (offsets += γ q; 0 with ``offsets_mode``
         False: offsets held fixed). ``delta``: the offsets' step of the same
         pass, whose effect on the directions the mode's step takes into
-        account."""
+        account; ``condition`` what sets that mode
+        (EventSelection.front_profile_mode)."""
         gram, rhs, pstats = stats.profile_gram, stats.profile_rhs, stats.profile_stats
         if self.groups is None:
             self.groups = band_groups(pstats[:, PROFILE_EVENTS])
@@ -117,7 +115,7 @@ class ProfileLearning:
         k = self.nodes.size
         bands = [(gram[a:b].sum(axis=0), rhs[a:b].sum(axis=0)) for a, b in self.groups]
         tilt = None
-        if offsets_mode and MODE_CONDITION == "residuals":
+        if offsets_mode and condition == "residuals":
             tilt = "residuals"
         elif offsets_mode:
             ptilt = stats.profile_tilt

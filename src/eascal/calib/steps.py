@@ -251,7 +251,8 @@ def update_profile(state: CalibrationState) -> float:
         return 0.0
     from eascal.calib.profile import learning_selection, offsets_mode
 
-    change, gamma = state.profile.update(state.last, delta=state.profile.offsets_step)
+    change, gamma = state.profile.update(state.last, delta=state.profile.offsets_step,
+                                         condition=state.selection.front_profile_mode)
     state.selection = learning_selection(state.selection, state.profile)
     # The offsets' mode that a front ∝ ρ² mimics: solved with the profile.
     shift = gamma * offsets_mode(state.geometry, state.used, state.profile)

@@ -24,6 +24,8 @@ from eascal.options import option
 #: says where they come from) and the LDF core fit's defaults.
 NKG_AGE = 1.2
 NKG_MOLIERE_RADIUS_M = 120.0
+#: What sets the offsets' mode of a learned front profile (eascal.calib.profile).
+PROFILE_MODES = ("residuals", "tilt")
 #: r_τ (m) and b of the front thickness τ(ρ) = τ0 (1 + ρ/r_τ)^b: the simulated
 #: showers' and the thickness correction's defaults.
 THICKNESS_RADIUS_M = 30.0
@@ -141,6 +143,11 @@ class EventSelection:
         'learn' has the calibration learn it with the offsets
         (:mod:`eascal.calib.profile`). Not combined with a cone
         (``front_slope_ns_per_m``, ``fit_front_slope``) or the thickness.
+    front_profile_mode : {'residuals', 'tilt'}
+        What sets the mode that a learned profile shares with the offsets
+        (docs/method.md §10): the residuals (through inclined showers; no
+        cost on plane fronts), or the condition that the fitted directions
+        do not follow the cores.
     """
 
     reject_sigma: float | None = field(default=None, metadata=option(
@@ -196,6 +203,11 @@ class EventSelection:
         "plane vs the distance rho from the axis per zenith band: 'learn' it from the data "
         "with the offsets, or apply one saved by --front-profile-output (a CSV); the core is "
         "set by --core", metavar="learn|P.csv", default_text="none"))
+    front_profile_mode: str = field(default="residuals", metadata=option(
+        "--front-profile-mode", "what sets the one mode a learned profile shares with the "
+        "offsets (a front ∝ rho² is an offsets pattern ∝ |r − c|²): the residuals of inclined "
+        "showers, or tilt: the fitted directions must not follow the cores",
+        choices=PROFILE_MODES))
 
     def __post_init__(self):
         from eascal.reco.profile import FrontProfile, read_profile_csv
@@ -248,6 +260,8 @@ class EventSelection:
              "front_thickness_ns needs a conical front (front_slope_ns_per_m > 0)"),
             (self.front_thickness_ns is None or not self.fit_front_slope,
              "front_thickness_ns is not combined with fit_front_slope"),
+            (self.front_profile_mode in PROFILE_MODES,
+             f"front_profile_mode must be one of {', '.join(PROFILE_MODES)}"),
             (self.front_profile is None or not (self.front_slope_ns_per_m or self.fit_front_slope
                                                 or self.front_thickness_ns),
              "front_profile is not combined with a cone (front_slope_ns_per_m, "
