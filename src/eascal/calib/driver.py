@@ -15,6 +15,9 @@
    is below the tolerance; detectors with too few hits, a high hit rate or
    (once converged) wide residuals are excluded on the way; the χ² cut
    applies once the offsets have converged or stalled without it.
+   With ``front_profile='learn'`` the front profile takes its step from the
+   same pass, and the largest change is over the offsets and the profile's
+   nodes (:mod:`eascal.calib.profile`).
 5. *Two detectors* (a 2-detector geometry, or only two with ``min_hits``
    hits): no plane fits; their relative offset is the mean time difference,
    the CP condition on one baseline (:mod:`eascal.calib.pair`).
@@ -134,7 +137,7 @@ def converge(state: CalibrationState) -> None:
         steps.check_events(state)
         if steps.drop_starved(state):
             continue
-        change = steps.update_offsets(state)
+        change = max(steps.update_offsets(state), steps.update_profile(state))
         if change < state.config.tolerance_ns:
             if steps.release_chi2_cut(state) or steps.drop_wide(state):
                 continue

@@ -72,6 +72,9 @@ class CalibrationResult:
     l_before, m_before, ok_before, l_after, m_after, ok_after : ndarray or None
         Direction cosines of the first and the last pass, for plots (None
         when the passes streamed the data).
+    front_profile : FrontProfile or None
+        The front profile learned with the offsets (``front_profile='learn'``,
+        with errors) or applied; None without one.
 
     Examples
     --------
@@ -119,6 +122,7 @@ class CalibrationResult:
     ok_after: np.ndarray | None = field(default=None, repr=False)
     dropped_hits: np.ndarray | None = None
     flagged: list = field(default_factory=list)
+    front_profile: object = None
 
     @property
     def ok(self) -> np.ndarray:
@@ -163,6 +167,8 @@ class CalibrationResult:
             "config": self.config.to_dict(),
             "detectors": self.detector_table(),
             "azimuth_histograms": self.azimuth_histograms(),
+            "front_profile": (None if self.front_profile is None
+                              else self.front_profile.to_dict()),
         }
 
     def detector_table(self) -> dict:
@@ -231,7 +237,15 @@ def calibration_result(state) -> CalibrationResult:
         moments_before=first.moments, moments_after=last.moments,
         **_event_arrays(first, last),
         dropped_hits=(None if state.selection.noise_window_ns is None or last.dropped is None
-                      else last.dropped.copy()), flagged=state.flagged)
+                      else last.dropped.copy()), flagged=state.flagged,
+        front_profile=_front_profile(state))
+
+
+def _front_profile(state):
+    """The learned profile (with errors), the applied one, or None."""
+    if state.profile is not None:
+        return state.profile.result()
+    return state.config.selection.front_profile
 
 
 def detector_errors(state, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

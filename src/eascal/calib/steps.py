@@ -11,6 +11,8 @@ in the order of docs/conventions.md §3:
   paper's mean residual per detector or a global solver (:mod:`eascal.calib.solver`).
 - :func:`update_offsets`: residual step, CP step (Eq. 3-4, :mod:`eascal.calib.cp`)
   and gauge; returns the largest change.
+- :func:`update_profile`: with ``front_profile='learn'``, the profile's step
+  from the same pass (:mod:`eascal.calib.profile`); returns its largest change.
 - :func:`release_chi2_cut`: the χ² cut, once the offsets have converged, or
   (:func:`offsets_stalled`) have stopped converging without it.
 - :func:`flag_noisy`: the ``noisy`` flag of the last pass's dropped hits.
@@ -51,6 +53,7 @@ True
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 
@@ -232,6 +235,12 @@ def update_offsets(state: CalibrationState) -> float:
     a, b = characteristic_plane(*state.last.moments.mean_lm, state.assumed_l, state.assumed_m)
     xc, yc = state.centred_xy()
     delta, da, db = residual_step(state)
+    if state.profile is not None and state.profile.identifiable:
+        # That mode is the profile step's (eascal.calib.profile).
+        from eascal.calib.profile import offsets_mode, without_offsets_mode
+
+        delta = without_offsets_mode(delta, offsets_mode(state.geometry, used, state.profile))
+        state.profile.offsets_step = np.where(used, delta, 0.0)
     new = state.offsets + delta
     remove_plane(new, used, a + da, b + db, xc, yc)
     state.gauge(new)
@@ -244,6 +253,24 @@ def update_offsets(state: CalibrationState) -> float:
     return change
 
 
+def update_profile(state: CalibrationState) -> float:
+    """With a front profile being learned, its step from the latest pass
+    (the same pass as the offsets' update), and the selection of the next
+    pass with it; returns the largest change of a node (ns; 0 without)."""
+    if state.profile is None:
+        return 0.0
+    from eascal.calib.profile import learning_selection, offsets_mode
+
+    change, gamma = state.profile.update(state.last, delta=state.profile.offsets_step,
+                                         condition=state.selection.front_profile_mode)
+    state.selection = learning_selection(state.selection, state.profile)
+    # The offsets' mode that a front ∝ ρ² mimics: solved with the profile.
+    shift = gamma * offsets_mode(state.geometry, state.used, state.profile)
+    state.offsets = state.offsets + shift
+    state.gauge(state.offsets)
+    return max(change, float(np.max(np.abs(shift[state.used]))))
+
+
 def release_chi2_cut(state: CalibrationState) -> bool:
     """Once the offsets are right, the χ² cut measures the events, not the
     offsets: apply it. True when it was not applied yet (pass again).
@@ -252,9 +279,10 @@ def release_chi2_cut(state: CalibrationState) -> bool:
     (:func:`offsets_stalled`): with noise they may never reach the
     tolerance without the cut, and a cut held until they do would then
     never act."""
-    if state.selection is state.config.selection:
+    wanted = state.config.selection.max_chi2_ndf
+    if state.selection.max_chi2_ndf == wanted:
         return False
-    state.selection = state.config.selection
+    state.selection = replace(state.selection, max_chi2_ndf=wanted)
     return True
 
 

@@ -92,6 +92,11 @@ class Selection(NamedTuple):
     thickness_radius: float     # r_τ, m
     thickness_index: float      # b
     noise_window: float         # ns: keep the hits of the densest window this wide (≤ 0: all)
+    # The learned front profile (eascal.kernels.profile); no nodes: none.
+    profile_nodes: np.ndarray   # ρ_k, m, ascending from 0 (K ≥ 2, or size 0)
+    profile_sec: np.ndarray     # interior sec θ edges of the bands, ascending
+    profile_values: np.ndarray  # P_b(ρ_k), ns, (bands, K)
+    profile_quad: np.ndarray    # learning: c_x, c_y, 1/S² of q_j = |r_j − c|²/S², core box
 
 
 class EventFit(NamedTuple):
@@ -114,6 +119,7 @@ class EventFit(NamedTuple):
     n_dropped: int              # hits outside the noise window (marked in ``rejected``)
     window_lo: float            # the noise window of t − Δ̂: [lo, lo + width], ns
     window_width: float         # ns (inf: no window)
+    core_z: float               # height of the core, NaN for a plane
 
 
 class PassSums(NamedTuple):
@@ -128,6 +134,13 @@ class PassSums(NamedTuple):
     rejected: np.ndarray        # int64: hits rejected by the robust fit
     dropped: np.ndarray         # int64: hits outside the noise window
     span: np.ndarray            # float64 (blocks,): the largest time span of an event's hits, ns
+    # The front profile's normal equations (eascal.kernels.profile), per band;
+    # no rows: not learned.
+    profile_gram: np.ndarray    # (blocks, bands, K, K)
+    profile_rhs: np.ndarray     # (blocks, bands, K)
+    profile_stats: np.ndarray   # (blocks, bands, profile.PROFILE_STATS)
+    profile_tilt: np.ndarray    # (blocks, bands, K + 1, profile.PROFILE_TILT)
+    profile_detector_tilt: np.ndarray  # (blocks, detectors, profile.PROFILE_TILT)
 
 
 class OperatorSums(NamedTuple):
