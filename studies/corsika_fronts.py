@@ -72,7 +72,10 @@ VARIANTS = (
     ("pre-modulation auto", ("--premodulation", "auto")),
 )
 #: The learned front profile (branch ``profile``): measured when EventSelection has it.
-PROFILE_VARIANTS = (("front profile learned", ("--front-profile", "learn")),)
+PROFILE_VARIANTS = (("front profile learned", ("--front-profile", "learn")),
+                    ("front profile learned, LDF core", ("--front-profile", "learn", "--core", "ldf")),
+                    ("front profile learned, LDF core, tilt mode",
+                     ("--front-profile", "learn", "--core", "ldf", "--front-profile-mode", "tilt")))
 CONTROLS = (("plane front (control), default", ()),
             ("plane front (control), cone 0.05, fitted slope",
              ("--front-slope", "0.05", "--fit-front-slope")))

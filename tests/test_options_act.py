@@ -237,15 +237,15 @@ def test_more_reject_iterations_reject_more_late_hits(paper_geometry):
     eascal.kernels.eventfit), decided afresh every round against the latest
     fit.
 
-    Round 1 rejects exactly what a plain fit's residuals and leverages
-    predict (computed here): with the late hits in, that fit displaces the
-    good hits near them, and round 1 also rejects ~12,900 good hits; the
-    next rounds take them back: measured 12 856, 357, 99 good hits rejected
-    after 1, 2, 3 rounds, then no change (10 rounds give the same as 3), and
-    every late hit of the fitted events rejected from round 3 on. Bounds:
-    round 2 takes back ≥ 95 % of round 1's good hits; from 3 rounds ≥ 99.5 %
-    of the late hits and ≤ 200 good ones (2 Φ(−4) × 2.8e5 = 18 from the
-    jitter alone, plus those still displaced)."""
+    A round's cut is never below half the worst deviation of the fitted
+    hits, so round 1 rejects exactly what a plain fit's residuals and
+    leverages predict with that bound (computed here): the worst late hits
+    first, not the good hits the late ones displaced. Measured: 9 449,
+    13 948, 14 907 and 14 918 of the 14 918 late hits of the fitted events
+    after 1, 2, 3 and 10 rounds, and 1, 4, 6, 9 good hits. Bounds: more
+    rounds catch more late hits; from 3 rounds >= 99.5 % of them and <= 200
+    good ones (2 Phi(-4) x 2.8e5 = 18 from the jitter alone, plus those still
+    displaced)."""
     g = paper_geometry
     sim = simulate(g, SimulationConfig(n_events=3000, jitter_ns=1.0, seed=60))
     h = sim.hits
@@ -265,25 +265,24 @@ def test_more_reject_iterations_reject_more_late_hits(paper_geometry):
         dr = plain.residuals_ns[a:b] / (1.0 - lever)
         width = max(1.4826 * np.median(np.abs(dr - np.median(dr))) * np.sqrt((b - a) / (b - a - 3)),
                     1.0)
-        first_round[e] = np.sum(np.abs(dr) > 4.0 * width)
+        first_round[e] = np.sum(np.abs(dr) > max(4.0 * width, 0.5 * np.abs(dr).max()))
 
-    good = {}
+    good, caught = {}, {}
     for rounds in (1, 2, 3, 10):
         f = reconstruct(spoiled, g, sim.true_offsets_ns, residuals=True,
                         selection=EventSelection(reject_sigma=4.0, reject_iterations=rounds))
         fitted = f.ok[event]
         rejected = np.isnan(f.residuals_ns) & fitted
         good[rounds] = (rejected & ~late).sum()
+        caught[rounds] = (rejected & late).sum()
         if rounds == 1:
             ok = f.ok & plain.ok
             np.testing.assert_array_equal(f.n_rejected[ok], first_round[ok])
         if rounds >= 3:
             assert (rejected & late).sum() >= 0.995 * (late & fitted).sum()
             assert good[rounds] <= 200
-        if rounds == 3:
-            three = f.n_rejected
-    assert good[2] <= 0.05 * good[1]
-    np.testing.assert_array_equal(f.n_rejected, three)
+    # Each round more of the late hits: the worst go first.
+    assert caught[1] < caught[2] < caught[3] <= caught[10]
 
 
 # ============================================================ zenith cut

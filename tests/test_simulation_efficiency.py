@@ -163,7 +163,10 @@ def test_no_efficiency_output_is_unchanged(paper_geometry):
         n_events=3_000, jitter_ns=1.0, harmonics=((2, 0.03, 0.1),), seed=11,
         realism=ShowerRealism(noise_rate_hz=1000.0)))
     assert real.hits.time_ns.size == 67904
-    assert float(real.hits.time_ns.sum()) == pytest.approx(3719779.444296102, rel=1e-13)
+    # The noise pulses' window is centred on the trigger time since issue 11
+    # (kernels/simulate.py; was the plane-front time at the array centre):
+    # the same draws, the noise times shifted; fingerprint recomputed then.
+    assert float(real.hits.time_ns.sum()) == pytest.approx(3719880.7097636415, rel=1e-13)
     assert float(real.l.sum()) == pytest.approx(12.328784993739426, rel=1e-12)
     assert float(real.m.sum()) == pytest.approx(8.521305038990757, rel=1e-12)
     l, m, _ = simulate_directions(10_000, seed=3, harmonics=((1, 0.1, 0.0),))

@@ -193,7 +193,18 @@ def wide_residuals(statistics, used, config):
         time_ratio = np.sqrt(np.maximum(ratio - lam, 0.0) / (1.0 - lam))
         rms, rms_expected = np.sqrt(rss / n), np.sqrt(sigma2 * (1.0 - lam))
     threshold = evidence_threshold(idx.size, config.health_sigma)
-    wide = (z > threshold) & (time_ratio > config.width_factor) \
+    # Also an outlier among its peers: a few gross outliers (noise pulses
+    # inside the noise window, late particles) inflate a residual variance
+    # far beyond the Gaussian expectation that z assumes, on many detectors
+    # at once; a detector is wide only if it stands out from the others'
+    # time ratios too (their median, and 1.4826 × MAD, at least the
+    # resolution), by ``health_sigma`` robust σ and ``width_factor`` times.
+    median = float(np.nanmedian(time_ratio))
+    spread = max(1.4826 * float(np.nanmedian(np.abs(time_ratio - median))),
+                 WIDTH_RESOLUTION_NS)
+    peer = (time_ratio > median + config.health_sigma * spread) \
+        & (time_ratio > config.width_factor * median)
+    wide = (z > threshold) & (time_ratio > config.width_factor) & peer \
         & (rms - rms_expected > WIDTH_RESOLUTION_NS)
     mask = np.zeros(used.size, dtype=bool)
     mask[idx] = wide

@@ -11,7 +11,8 @@ whose deletion residual r/(1 − h) (h the hit's leverage,
 :func:`hit_leverages`: a far, lone hit pulls the fit onto itself) exceeds
 k times the event's robust scale of them (:func:`robust_scale`: 1.4826 ×
 MAD, never below σ_t; not the RMS, which the outliers themselves
-inflate), and refit; each round decides afresh for every hit in the
+inflate; and never below half the worst deviation, so that the worst
+go first), and refit; each round decides afresh for every hit in the
 window (a rejected hit's deviation is its residual from the fit without
 it), so that the good hits a distorted first fit put beyond the cut come
 back. Then the cuts, in this order:
@@ -223,6 +224,7 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
         # from the fit of the other hits.
         hit_leverages(hits, detectors, start, stop, rejected, l / n, m / n, lever)
         n_r = 0
+        worst = 0.0
         for h in range(start, stop):
             d = detector_index[h]
             if used[d] and not (windowing and outside_window(time_ns[h] - offsets[d],
@@ -234,8 +236,15 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
                 else:
                     lever[h - start] = r / max(1.0 - lever[h - start], MIN_FREEDOM)
                     work[n_r] = lever[h - start]
+                    worst = max(worst, abs(work[n_r]))
                     n_r += 1
-        cut = k * robust_scale(work, n_r, n_par, selection.sigma_t)
+        # Never below half the worst deviation of the fitted hits: a fit that
+        # gross outliers distort puts many good hits beyond k robust σ, and
+        # rejecting them all at once leaves a worse fit (a lone 150 ns hit
+        # at 50° moves good ones by 15 ns). The worst go first; the good hits
+        # return in the next rounds, and on clean events the bound is below
+        # the cut (half of a ~2.5σ maximum).
+        cut = max(k * robust_scale(work, n_r, n_par, selection.sigma_t), 0.5 * worst)
         # Every round decides afresh, against the latest fit: a good hit
         # that a distorted first fit put beyond the cut comes back.
         changed = 0
