@@ -10,6 +10,8 @@
   from its particle files (``corsikaio``, optional).
 - :mod:`eascal.sim.corsika_showers`: :func:`simulate_corsika`, hits from those
   particles (real fronts) on an array.
+- :mod:`eascal.sim.trigger`: the multiplicity trigger both realistic
+  simulators share (which attempts become events).
 """
 
 from eascal.sim.simulation import Simulation, SimulationConfig, simulate

@@ -55,6 +55,7 @@ from eascal.kernels.records import ShowerHits, ShowerTruth, SimulatedDetectors
 from eascal.options import option
 from eascal.sim.corsika import ShowerLibrary, read_corsika
 from eascal.sim.directions import direction_law
+from eascal.sim.trigger import triggered_attempts
 from eascal.sim.simulation import (
     ShowerRealism,
     Simulation,
@@ -274,25 +275,14 @@ def simulate_corsika(geometry: ArrayGeometry, config: SimulationConfig, corsika:
 
 def _triggered_attempts(kern, config, corsika, law, sampling, grid, detectors):
     """(attempts, hit counts, attempts drawn): the first ``n_events`` attempts
-    with at least ``trigger_hits`` hits, in attempt order, counted in batches
-    sized by the trigger efficiency measured so far."""
-    ne = int(config.n_events)
-    kept, kept_counts = [], []
-    n_kept = attempt0 = n_attempts = 0
-    batch = min(ne + 1024, 1 << 16)
-    while n_kept < ne:
+    with at least ``trigger_hits`` hits (:func:`eascal.sim.trigger.triggered_attempts`)."""
+    def count(attempt0, batch):
         counts = np.empty(batch, dtype=np.int64)
         kern.count_corsika_hits(config.seed, attempt0, law, sampling, grid, detectors, counts)
-        triggered = np.flatnonzero(counts >= corsika.trigger_hits)[: ne - n_kept]
-        kept.append(attempt0 + triggered)
-        kept_counts.append(counts[triggered])
-        n_kept += triggered.size
-        n_attempts = attempt0 + (int(triggered[-1]) + 1 if n_kept == ne else batch)
-        attempt0 += batch
-        if n_kept == 0 and attempt0 >= MAX_ATTEMPTS_WITHOUT_TRIGGER:
-            raise InputError(f"CORSIKA showers: no shower triggered in {attempt0} tries "
-                             f"(trigger_hits = {corsika.trigger_hits}): lower trigger_hits, "
-                             "shrink the core margin or enlarge the detectors")
-        efficiency = max(n_kept, 1) / attempt0
-        batch = int(min(max(1.1 * (ne - n_kept) / efficiency + 1024, 4096), 1 << 22))
-    return np.concatenate(kept).astype(np.int64), np.concatenate(kept_counts), n_attempts
+        return counts, counts
+
+    return triggered_attempts(
+        count, config.n_events, corsika.trigger_hits, MAX_ATTEMPTS_WITHOUT_TRIGGER,
+        "CORSIKA showers: no shower triggered in {tries} tries (trigger_hits = "
+        f"{corsika.trigger_hits}): lower trigger_hits, shrink the core margin or enlarge the "
+        "detectors")

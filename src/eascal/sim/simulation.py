@@ -44,6 +44,7 @@ from eascal.kernels.records import (FRONT_CONE, FRONT_PARABOLA, FRONT_PLANE, Qua
                                     ShowerHits, ShowerModel, ShowerTruth, SimulatedDetectors)
 from eascal.options import option
 from eascal.sim.directions import direction_law, harmonic_density
+from eascal.sim.trigger import triggered_attempts
 from eascal.reco.selection import (NKG_AGE, NKG_MOLIERE_RADIUS_M, THICKNESS_INDEX,
                                    THICKNESS_RADIUS_M)
 
@@ -657,8 +658,6 @@ def _shower_model(geometry: ArrayGeometry, config: SimulationConfig) -> ShowerMo
 
 #: Showers drawn without a single trigger after which :func:`simulate` gives up.
 _MAX_ATTEMPTS_WITHOUT_TRIGGER = 10_000_000
-#: Largest batch of the count pass (its per-attempt arrays are 16 B a shower).
-_MAX_BATCH = 1 << 22
 
 
 def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
@@ -683,30 +682,18 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
     law = direction_law(config)
 
     ne = int(config.n_events)
-    kept, kept_counts = [], []
-    n_kept = 0
-    attempt0 = 0
-    n_attempts = 0
-    batch = min(ne + 1024, 1 << 16)  # a pilot batch measures the efficiency
-    while n_kept < ne:
+
+    def count(attempt0, batch):
         shower_counts = np.empty(batch, dtype=np.int64)
         total_counts = np.empty(batch, dtype=np.int64)
         kern.count_realistic_hits(config.seed, attempt0, law, shower, tree,
                                   int(realism.trigger_hits), shower_counts, total_counts)
-        triggered = np.flatnonzero(shower_counts >= realism.trigger_hits)[: ne - n_kept]
-        kept.append(attempt0 + triggered)
-        kept_counts.append(total_counts[triggered])
-        n_kept += triggered.size
-        n_attempts = attempt0 + (int(triggered[-1]) + 1 if n_kept == ne else batch)
-        attempt0 += batch
-        if n_kept == 0 and attempt0 >= _MAX_ATTEMPTS_WITHOUT_TRIGGER:
-            raise InputError(f"shower realism: no shower triggered in {attempt0} tries "
-                             f"(trigger_hits = {realism.trigger_hits}): raise size_min, lower "
-                             "trigger_hits or shrink core_margin_m")
-        efficiency_so_far = max(n_kept, 1) / attempt0
-        batch = int(min(max(1.1 * (ne - n_kept) / efficiency_so_far + 1024, 4096), _MAX_BATCH))
-    attempts = np.concatenate(kept).astype(np.int64)
-    counts = np.concatenate(kept_counts)
+        return shower_counts, total_counts
+
+    attempts, counts, n_attempts = triggered_attempts(
+        count, ne, realism.trigger_hits, _MAX_ATTEMPTS_WITHOUT_TRIGGER,
+        "shower realism: no shower triggered in {tries} tries (trigger_hits = "
+        f"{realism.trigger_hits}): raise size_min, lower trigger_hits or shrink core_margin_m")
 
     event_offsets = np.zeros(ne + 1, dtype=np.int64)
     np.cumsum(counts, out=event_offsets[1:])
