@@ -274,3 +274,56 @@ def test_cli_scheduler_and_workers_equal_in_memory(client, data, geometry, tmp_p
         np.testing.assert_allclose(offsets, found["memory"][0], rtol=0, atol=TOL_NS)
         assert source["kind"] == ("memory" if name == "memory" else "dask")
     assert found["scheduler"][1]["partitions"] > 3
+
+
+# ------------------------------------- the noise window and the front profile
+@pytest.fixture(scope="module")
+def realistic(geometry, tmp_path_factory):
+    """Realistic showers with cores spread over the array (so that a profile
+    can be learned) and 2 kHz of noise over a 10 µs readout window (about
+    0.7 noise hits per event on 36 detectors), as one file cut inside
+    events; charges from the simulation's LDF."""
+    from eascal.sim.simulation import ShowerRealism
+    realism = ShowerRealism(front="cone", thickness_ns=0.0, core_margin_m=10.0,
+                            noise_rate_hz=2_000.0, noise_window_ns=10_000.0)
+    sim = simulate(geometry, SimulationConfig(n_events=6_000, jitter_ns=1.0, seed=5,
+                                              realism=realism))
+    path = tmp_path_factory.mktemp("dask_realistic") / "noisy.parquet"
+    io.write_hits(sim.hits, geometry, path, row_group_size=5_000)
+    return {"hits": io.read_hits(path, geometry), "path": path}
+
+
+REALISTIC_CASES = {
+    "noise window and robust rejection": EventSelection(noise_window_ns=300.0, reject_sigma=4.0),
+    "learned front profile, centroid cores": EventSelection(front_profile="learn"),
+    "learned front profile, tilt mode, in a noise window": EventSelection(
+        front_profile="learn", front_profile_mode="tilt", noise_window_ns=300.0),
+}
+
+
+@pytest.mark.parametrize("case", list(REALISTIC_CASES))
+def test_dask_equals_in_memory_on_noisy_curved_fronts(client, realistic, geometry, case):
+    """The noise window's dropped hits, the robust rejection and the profile's
+    sums are merged like every other statistic: the same result as in
+    memory to the rounding (TOL_NS), the same learned profile."""
+    import warnings
+    config = CalibrationConfig(min_hits=50, selection=REALISTIC_CASES[case])
+    source = DaskSource(realistic["path"], geometry, client=client, chunk_hits=CHUNK,
+                        partition_hits=12_000)
+    assert len(source.partitions) > 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # an unconverged run must still agree
+        memory = calibrate(realistic["hits"], geometry, config)
+        result = calibrate(source, geometry, config)
+    assert_same_result(memory, result)
+    if config.selection.noise_window_ns is not None:
+        # The window acted: it dropped noise hits (about 0.7 an event,
+        # Poisson: thousands), counted per detector, the same on the workers.
+        assert memory.dropped_hits.sum() > 1_000
+        np.testing.assert_array_equal(result.dropped_hits, memory.dropped_hits)
+    if config.selection.front_profile == "learn":
+        assert memory.front_profile is not None and result.front_profile is not None
+        np.testing.assert_allclose(result.front_profile.delay_ns, memory.front_profile.delay_ns,
+                                   rtol=0, atol=TOL_NS)
+        # The cone's delay rises with ρ: the profile learned something.
+        assert np.max(memory.front_profile.delay_ns) > 1.0
