@@ -93,8 +93,10 @@ def test_two_detector_station_through_the_command_line(tmp_path):
     assert (tmp_path / "r.html").stat().st_size > 0
 
 
-def test_two_detector_station_needs_the_hits_in_memory(tmp_path):
-    """A MemorySource is in memory; a streamed source is one line of InputError."""
+def test_two_detector_station_streams_its_hits(tmp_path):
+    """In memory, as a MemorySource and streamed in chunks of 1000 hits
+    (ParquetSource, ``--out-of-core``): the same Δt samples, so the same
+    offsets to the bit; a Dask source is one line of InputError."""
     from eascal.io import write_hits
     from eascal.sources import MemorySource, ParquetSource
 
@@ -104,6 +106,36 @@ def test_two_detector_station_needs_the_hits_in_memory(tmp_path):
     assert np.array_equal(calibrate(MemorySource(sim.hits), g).offsets_ns, direct.offsets_ns)
     path = tmp_path / "hits.parquet"
     write_hits(sim.hits, g, path)
-    with pytest.raises(InputError, match="in memory") as err:
-        calibrate(ParquetSource(path, g), g)
+    source = ParquetSource(path, g, chunk_hits=1_000)
+    assert sum(1 for _ in source.chunks()) > 2
+    streamed = calibrate(source, g)
+    assert np.array_equal(streamed.offsets_ns, direct.offsets_ns)
+    assert np.array_equal(streamed.sigma_ns, direct.sigma_ns)
+    # A file holds no event without hits: count against the file read whole.
+    from eascal.io import read_hits
+    assert streamed.event_counts == calibrate(read_hits(path, g), g).event_counts
+
+    class Workers:            # what a DaskSource offers: passes, not chunks
+        n_events = None
+    with pytest.raises(InputError, match="in one process") as err:
+        calibrate(Workers(), g)
     assert "\n" not in str(err.value)
+
+
+def test_two_detector_station_out_of_core_on_the_command_line(tmp_path):
+    """``--out-of-core --chunk-hits`` on a two-detector station: exit 0 and the
+    offsets CSV of the run in memory."""
+    from eascal.cli import main
+    from eascal.io import write_geometry, write_hits
+
+    g = hisparc_like(2)
+    sim = simulate(g, SimulationConfig(n_events=3_000, hit_probability=0.8, seed=3))
+    write_hits(sim.hits, g, tmp_path / "h.parquet")
+    write_geometry(g, tmp_path / "g.csv")
+    outputs = {}
+    for name, extra in (("memory", []), ("stream", ["--out-of-core", "--chunk-hits", "500"])):
+        assert main(["calibrate", str(tmp_path / "h.parquet"), "--geometry",
+                     str(tmp_path / "g.csv"), "--output", str(tmp_path / f"{name}.csv"),
+                     *extra]) == 0
+        outputs[name] = (tmp_path / f"{name}.csv").read_text()
+    assert outputs["memory"] == outputs["stream"]

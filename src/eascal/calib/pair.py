@@ -73,26 +73,38 @@ def mean_cos_zenith(law=None) -> float:
     return float(np.trapezoid(pdf * np.cos(theta), theta) / np.trapezoid(pdf, theta))
 
 
-def pair_difference(hits: Hits, geometry: ArrayGeometry, j: int, k: int,
+def pair_samples(hits: Hits, j: int, k: int) -> np.ndarray:
+    """Δt = t_k − t_j of the events of ``hits`` that hit both detectors (the
+    first hit of each: a front's earliest particle), in event order.
+
+    >>> hits = Hits.from_rows([0, 0, 1, 2, 2], [0, 1, 0, 1, 0], [0.0, -8.0, 0.0, 12.0, 5.0],
+    ...                       n_detectors=2)
+    >>> pair_samples(hits, 0, 1).tolist()
+    [-8.0, 7.0]
+    """
+    event = np.repeat(np.arange(hits.n_events), np.diff(hits.event_offsets))
+    t = np.full((2, hits.n_events), np.nan)
+    for row, d in enumerate((j, k)):
+        mine = hits.detector_index == d
+        order = np.flatnonzero(mine)[::-1]
+        t[row, event[order]] = hits.time_ns[order]
+    return (t[1] - t[0])[np.isfinite(t[0]) & np.isfinite(t[1])]
+
+
+def pair_difference(dt: np.ndarray, geometry: ArrayGeometry, j: int, k: int,
                     premodulation=(0.0, 0.0)) -> tuple[float, float, int]:
-    """Δ_k − Δ_j, its error and the number of events used (see the module docstring).
+    """Δ_k − Δ_j, its error and the number of events used from the samples
+    ``dt`` of :func:`pair_samples` (see the module docstring).
 
     Two detectors 10 m apart on x, detector k 2 ns late, showers with
     l = ±0.3 (⟨l⟩ = 0): Δt = 2 ∓ 10 ns.
 
     >>> from eascal.arrays import hisparc_like
     >>> hits = Hits.from_rows([0, 0, 1, 1], [0, 1, 0, 1], [0.0, -8.0, 0.0, 12.0], n_detectors=2)
-    >>> [round(v, 3) for v in pair_difference(hits, hisparc_like(2), 0, 1)]
+    >>> dt = pair_samples(hits, 0, 1)
+    >>> [round(v, 3) for v in pair_difference(dt, hisparc_like(2), 0, 1)]
     [2.0, 10.0, 2]
     """
-    event = np.repeat(np.arange(hits.n_events), np.diff(hits.event_offsets))
-    t = np.full((2, hits.n_events), np.nan)
-    for row, d in enumerate((j, k)):
-        mine = hits.detector_index == d
-        # The first hit of the detector in each event (a front's earliest particle).
-        order = np.flatnonzero(mine)[::-1]
-        t[row, event[order]] = hits.time_ns[order]
-    dt = (t[1] - t[0])[np.isfinite(t[0]) & np.isfinite(t[1])]
     if dt.size < 2:
         raise InputError(f"detectors {int(geometry.detector_id[j])} and "
                          f"{int(geometry.detector_id[k])} share fewer than 2 events")
@@ -106,6 +118,21 @@ def pair_difference(hits: Hits, geometry: ArrayGeometry, j: int, k: int,
     n_mean = mean_cos_zenith() if dz != 0.0 else 0.0
     delta = float(dt.mean() + (big_l * dx + big_m * dy + n_mean * dz) / C_M_PER_NS)
     return delta, float(dt.std(ddof=1) / np.sqrt(dt.size)), int(dt.size)
+
+
+def pair_chunks(source):
+    """The hits of a two-detector calibration as chunks of whole events: the
+    Hits themselves (or a MemorySource's), or one read of a streamed
+    source's dataset (:class:`eascal.sources.ParquetSource`): the pair keeps
+    only Δt, 8 bytes an event, never the hits."""
+    hits = getattr(source, "hits", source)            # a MemorySource holds its Hits
+    if isinstance(hits, Hits):
+        return iter((hits,))
+    chunks = getattr(source, "chunks", None)
+    if chunks is None:
+        raise InputError("a two-detector calibration reads its hits in one process: leave out "
+                         "--workers and --scheduler")
+    return (chunk for _, chunk in chunks())
 
 
 def pair_plane(geometry: ArrayGeometry, j: int, k: int, delta: float, error: float) -> dict:
@@ -149,15 +176,16 @@ def pair_calibration(hits: Hits, geometry: ArrayGeometry, config: CalibrationCon
     if config.premodulation == "auto":
         raise InputError("premodulation 'auto' needs fitted directions: a two-detector "
                          "station takes 'none' or given L,M")
-    hits = getattr(hits, "hits", hits)           # a MemorySource holds its Hits
-    if not isinstance(hits, Hits):
-        raise InputError("a two-detector calibration needs the hits in memory: leave out "
-                         "--out-of-core, --chunk-hits, --workers and --scheduler")
     j, k = pair
-    premodulation = config.premodulation if isinstance(config.premodulation, tuple) else (0.0, 0.0)
-    delta, error, n_events = pair_difference(hits, geometry, j, k, premodulation)
     nd = geometry.n_detectors
-    counts = np.bincount(hits.detector_index, minlength=nd)
+    samples, counts, n_total = [], np.zeros(nd, dtype=np.int64), 0
+    for chunk in pair_chunks(hits):
+        samples.append(pair_samples(chunk, j, k))
+        counts += np.bincount(chunk.detector_index, minlength=nd)
+        n_total += chunk.n_events
+    premodulation = config.premodulation if isinstance(config.premodulation, tuple) else (0.0, 0.0)
+    delta, error, n_events = pair_difference(np.concatenate(samples), geometry, j, k,
+                                             premodulation)
     status = np.where(counts == 0, "no_hits", "too_few_hits").astype(object)
     status[[j, k]] = "ok"
     health = [{"detector_id": int(geometry.detector_id[d]), "reason": str(status[d]),
@@ -173,19 +201,19 @@ def pair_calibration(hits: Hits, geometry: ArrayGeometry, config: CalibrationCon
         other = k if match[0] == j else j
         offsets[[match[0], other]] = 0.0, (delta if other == k else -delta)
         sigma[[match[0], other]] = 0.0, error
-    moments = DirectionMoments.of(np.full(hits.n_events, STATUS_NAMES.index("too_few_hits"),
+    moments = DirectionMoments.of(np.full(n_total, STATUS_NAMES.index("too_few_hits"),
                                           dtype=np.int8),
-                                  np.full(hits.n_events, np.nan), np.full(hits.n_events, np.nan),
+                                  np.full(n_total, np.nan), np.full(n_total, np.nan),
                                   config.premodulation_shape)
-    event_counts = {"total": hits.n_events, "fitted": 0,
-                    "skipped_too_few_hits": hits.n_events, "pair": n_events}
+    event_counts = {"total": n_total, "fitted": 0,
+                    "skipped_too_few_hits": n_total, "pair": n_events}
     cp = pair_plane(geometry, j, k, delta, error)
     pm = {"mode": config.premodulation if isinstance(config.premodulation, str) else "given",
           "shape": config.premodulation_shape, "L": premodulation[0], "M": premodulation[1]}
     used = np.zeros(nd, dtype=bool)
     used[[j, k]] = True
     # Per-event directions as a calibration in memory has them: none fitted.
-    no_direction, no_fit = np.full(hits.n_events, np.nan), np.zeros(hits.n_events, dtype=bool)
+    no_direction, no_fit = np.full(n_total, np.nan), np.zeros(n_total, dtype=bool)
     return CalibrationResult(
         geometry=geometry, offsets_ns=offsets, sigma_ns=sigma, sigma_cp_ns=sigma.copy(),
         sigma_residual_ns=np.where(used, 0.0, np.nan), n_hits=np.where(used, n_events, 0),
