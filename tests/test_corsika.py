@@ -300,9 +300,76 @@ def test_efficiency_and_jitter_act(plain):
     assert full.hits.n_hits > 0
 
 
+def test_readout_window_noise_on_real_fronts(plain):
+    """2 kHz per detector over 10 µs (p = 1 − e^(−0.02) a detector and
+    event): the shower hits are those of the noiseless run (the noise has
+    streams of its own), the noise pulses per event are Binomial(100, p)
+    (their count over 2,000 events within 5 σ), the noise-only hits lie
+    in the window about the trigger (the 3rd earliest shower hit), and the
+    trigger counts shower hits only."""
+    clean = _run(plain, trigger_hits=3)
+    noisy = _run(plain, trigger_hits=3, noise_rate_hz=2_000.0, noise_window_ns=10_000.0)
+    assert np.array_equal(clean.l, noisy.l) and np.array_equal(clean.core_x, noisy.core_x)
+    shower = noisy.hit_particles > 0
+    # Shower hits whose time a noise pulse did not replace are the noiseless hits.
+    kept = shower & ~noisy.hit_is_noise
+    key = lambda sim, mask: set(zip(np.repeat(np.arange(sim.hits.n_events),
+                                              np.diff(sim.hits.event_offsets))[mask],
+                                    sim.hits.detector_index[mask], sim.hits.time_ns[mask]))
+    clean_hits = key(clean, np.ones(clean.hits.n_hits, bool))
+    assert key(noisy, kept) <= clean_hits
+    assert int(shower.sum()) == clean.hits.n_hits
+    p = -np.expm1(-2_000.0 * 1e-9 * 10_000.0)
+    expected, sd = 2_000 * 100 * p, np.sqrt(2_000 * 100 * p * (1 - p))
+    pulses = int(noisy.hit_is_noise.sum())       # one first pulse per noisy detector
+    only = ~shower
+    # A noise pulse later than the shower hit it competes with is not seen:
+    # the noise-only hits plus the replaced ones are a lower bound.
+    assert pulses <= expected + 5 * sd and only.sum() > 0.5 * expected
+    event = np.repeat(np.arange(noisy.hits.n_events), np.diff(noisy.hits.event_offsets))
+    trigger = np.array([np.sort(noisy.hits.time_ns[(event == e) & shower])[2]
+                        for e in range(noisy.hits.n_events)])
+    late = noisy.hits.time_ns[only] - trigger[event[only]]
+    assert np.all(np.abs(late) <= 5_000.0)
+    assert np.bincount(event[shower], minlength=noisy.hits.n_events).min() >= 3
+
+
+def test_the_noise_window_calibrates_noisy_real_fronts(plain):
+    """The plane-front control with 2 kHz over 10 µs (≈ 2 noise hits an
+    event of ≈ 8 shower hits): without a noise window the offsets are tens
+    of ns off (42 ns at this seed); with ``noise_window_ns`` = 300 and the
+    robust rejection they are back within 3 floors of the truth (1.5 at
+    this seed; the noise-free plane control sits at about 1 floor,
+    docs/realism.md, and an RMS over 100 offsets scatters by about
+    1/√200 = 7 % about its expectation: 3 floors is a failure, not chance)."""
+    import warnings
+    from eascal import CalibrationConfig, calibrate
+    from eascal.reco.selection import EventSelection
+
+    config = SimulationConfig(n_events=8_000, offset_spread_ns=3.0, jitter_ns=1.0, seed=4)
+    sim = simulate_corsika(GEOMETRY, config, CorsikaShowers(
+        plane_front=True, noise_rate_hz=2_000.0, noise_window_ns=10_000.0), library=plain)
+    truth = sim.true_offsets_ns - sim.true_offsets_ns.mean()
+
+    def error(selection):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = calibrate(sim.hits, GEOMETRY, CalibrationConfig(selection=selection))
+        err = result.offsets_ns[result.ok] - truth[result.ok]
+        return float(np.sqrt(np.mean((err - err.mean()) ** 2))), result.floor_ns
+
+    raw, _ = error(EventSelection())
+    windowed, floor = error(EventSelection(noise_window_ns=300.0, reject_sigma=4.0))
+    assert raw > 10.0 and windowed < 3.0 * floor
+
+
 def test_the_simulation_refuses_bad_settings(plain):
     with pytest.raises(InputError, match="detector_area_m2 must be > 0"):
         CorsikaShowers(detector_area_m2=0.0)
+    with pytest.raises(InputError, match="noise_rate_hz must be >= 0"):
+        CorsikaShowers(noise_rate_hz=-1.0)
+    with pytest.raises(InputError, match="noise_window_ns must be > 0"):
+        CorsikaShowers(noise_window_ns=0.0)
     with pytest.raises(InputError, match="exceeds the 100 detectors"):
         _run(plain, trigger_hits=101)
     with pytest.raises(InputError, match="offsets must be 100 finite numbers"):
@@ -339,6 +406,22 @@ def test_cli_refuses_mixed_options(tmp_path, capsys):
     assert main(["simulate", "--output", str(out), "--corsika", str(PLAIN), "--realistic"]) == 2
     one_line_error(capsys, "exclude each other")
     assert not out.exists()
+
+
+def test_cli_simulate_corsika_with_noise(tmp_path):
+    """``--noise-rate`` and ``--readout-window`` act with ``--corsika``: more
+    hits than the same showers without noise."""
+    from eascal import io
+    n_hits = []
+    for name, extra in (("clean", []), ("noisy", ["--noise-rate", "20000",
+                                                  "--readout-window", "10000"])):
+        out = tmp_path / name
+        assert main(["simulate", "--output", str(out), "--corsika", str(PLAIN),
+                     "--events", "300", "--seed", "3", *extra]) == 0
+        geometry = io.read_geometry(out / "geometry.csv")
+        n_hits.append(io.read_hits(out / "hits.parquet", geometry).n_hits)
+    # 20 kHz × 10 µs: p = 0.18 a detector, about 18 noise hits an event.
+    assert n_hits[1] > n_hits[0] + 300 * 10
 
 
 def test_cli_simulate_corsika_then_calibrate(tmp_path, capsys):

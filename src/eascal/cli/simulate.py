@@ -197,12 +197,13 @@ def corsika_showers(args):
         raise InputError("--corsika and --realistic exclude each other: the CORSIKA showers "
                          "replace the model showers")
     realism = option_values(ShowerRealism, args)
-    shared = {name: realism.pop(name) for name in ("core_margin_m", "trigger_hits")
+    shared = {name: realism.pop(name) for name in ("core_margin_m", "trigger_hits",
+                                                  "noise_rate_hz", "noise_window_ns")
               if name in realism}
     if realism:
         flags = ", ".join(declared_options(ShowerRealism)[name].flag for name in realism)
         raise InputError(f"{flags}: not an option of --corsika (the CORSIKA showers bring their "
-                         "own front and sizes; they have no noise)")
+                         "own front and sizes)")
     return CorsikaShowers(tuple(str(f) for f in files), **given, **shared)
 
 

@@ -12,8 +12,10 @@ detector needs to look in the one cell that holds its centre.
 
 Streams per *attempt* a (a shower proposed before the trigger; see .rng):
 0 direction and t0 (eascal.kernels.simulate.sample_direction), 1 detector
-efficiencies, 2 timing jitter, 3 shower, rotation and core. The count and
-the fill pass replay the same streams, so they agree hit for hit.
+efficiencies, 2 timing jitter, 3 shower, rotation and core, 6 which
+detectors have noise and 7 noise times (both in
+eascal.kernels.simulate.add_noise_hits, as for the model showers). The
+count and the fill pass replay the same streams, so they agree hit for hit.
 """
 
 from typing import NamedTuple
@@ -23,7 +25,8 @@ from numba import njit, prange
 
 from .constants import C_M_PER_NS
 from .rng import next_uniform, stream_key
-from .simulate import add_jitter, sample_direction
+from .simulate import (add_jitter, add_noise_hits, emit_event_hits, event_buffers,
+                       noise_only_hits, sample_direction)
 
 #: Cells per side of a shower's key space (±K/2 cells around its core).
 GRID_K = 1 << 21
@@ -53,6 +56,9 @@ class CorsikaSampling(NamedTuple):
     core_y_hi: float
     core_z: float
     jitter: float
+    noise_rate: float = 0.0     # ν, noise pulses per ns and detector
+    noise_window: float = 1000.0  # W, ns: the readout window about the trigger
+    trigger_rank: int = 1       # K: the trigger fires at the K-th earliest hit
 
 
 @njit(cache=True)
@@ -195,26 +201,38 @@ def event_hits(seed, attempt, law, sampling, grid, x, y, z, efficiency, offsets,
 
 
 @njit(parallel=True, cache=True)
-def count_corsika_hits(seed, attempt0, law, sampling, grid, detectors, counts):
-    """Hits of attempts attempt0 … attempt0 + len(counts) − 1."""
-    n_att = counts.size
+def count_corsika_hits(seed, attempt0, law, sampling, grid, detectors, min_hits, shower_counts,
+                       total_counts):
+    """Count pass over attempts attempt0 … attempt0 + len(shower_counts) − 1:
+    the shower hits of each (what the trigger counts), and, for those with
+    at least ``min_hits``, the hits once the noise-only detectors are added."""
+    n_att = shower_counts.size
     chunk = 256  # fixed: the scratch is per chunk, the results per attempt
     for ci in prange((n_att + chunk - 1) // chunk):
-        _count_chunk(seed, attempt0, law, sampling, grid, detectors, ci * chunk,
-                     min((ci + 1) * chunk, n_att), counts)
+        _count_chunk(seed, attempt0, law, sampling, grid, detectors, min_hits, ci * chunk,
+                     min((ci + 1) * chunk, n_att), shower_counts, total_counts)
 
 
 @njit(cache=True, nogil=True)
-def _count_chunk(seed, attempt0, law, sampling, grid, detectors, lo, hi, counts):
+def _count_chunk(seed, attempt0, law, sampling, grid, detectors, min_hits, lo, hi,
+                 shower_counts, total_counts):
     x, y, z = detectors.x, detectors.y, detectors.z
     eff, offsets = detectors.hit_probability, detectors.offsets
     n_det = x.size
-    det = np.empty(n_det, dtype=np.int64)
-    time = np.empty(n_det)
-    k = np.empty(n_det, dtype=np.int64)
+    det, time, k, _noise = event_buffers(n_det)
+    p_noise = -np.expm1(-sampling.noise_rate * sampling.noise_window)
+    noise = np.empty(n_det, dtype=np.int64)
+    mark = np.full(n_det, -1, dtype=np.int64)
     for i in range(lo, hi):
-        counts[i] = event_hits(seed, attempt0 + i, law, sampling, grid, x, y, z, eff, offsets,
-                               det, time, k)[0]
+        a = attempt0 + i
+        ns = event_hits(seed, a, law, sampling, grid, x, y, z, eff, offsets, det, time, k)[0]
+        shower_counts[i] = ns
+        total = ns
+        if ns >= min_hits and p_noise > 0.0:
+            for h in range(ns):
+                mark[det[h]] = a
+            total += noise_only_hits(seed, a, p_noise, noise, mark)
+        total_counts[i] = total
 
 
 @njit(parallel=True, cache=True)
@@ -224,7 +242,10 @@ def fill_corsika_hits(seed, attempts, event_offsets, law, sampling, grid, detect
     event_offsets[e]:event_offsets[e + 1] of ``out`` (a ShowerHits; charge =
     particles = k), its truth to row e of ``truth`` (a ShowerTruth; size left
     to the caller) and its shower's index to shower[e]; Gaussian jitter σ =
-    ``sampling.jitter`` from stream 2."""
+    ``sampling.jitter`` from stream 2; with ``sampling.noise_rate`` > 0 the
+    noise of a readout window about the trigger
+    (:func:`eascal.kernels.simulate.add_noise_hits`; is_noise marks it,
+    charge 1 and particles 0 for a noise-only hit)."""
     ne_all = attempts.size
     chunk = 64
     for ci in prange((ne_all + chunk - 1) // chunk):
@@ -237,13 +258,17 @@ def _fill_chunk(seed, attempts, event_offsets, law, sampling, grid, detectors, o
                 shower, lo, hi):
     x, y, z = detectors.x, detectors.y, detectors.z
     eff, offsets = detectors.hit_probability, detectors.offsets
-    detector_index, time_ns, charge = out.detector_index, out.time_ns, out.charge
-    particles, is_noise = out.particles, out.is_noise
     n_det = x.size
-    det = np.empty(n_det, dtype=np.int64)
-    time = np.empty(n_det)
-    k = np.empty(n_det, dtype=np.int64)
+    ev = event_buffers(n_det)
+    det, time, k, is_noise = ev
+    noise = np.empty(n_det, dtype=np.int64)
+    mark = np.full(n_det, -1, dtype=np.int64)
+    where = np.empty(n_det, dtype=np.int64)
+    key_sort = np.empty(n_det, dtype=np.int64)
+    trig = np.empty(n_det)
     jitter = sampling.jitter
+    rate, window = sampling.noise_rate, sampling.noise_window
+    inv_c = 1.0 / C_M_PER_NS
     for e in range(lo, hi):
         a = attempts[e]
         nh, le, me, ne, te, xc, yc, sh = event_hits(seed, a, law, sampling, grid, x, y, z, eff,
@@ -257,10 +282,14 @@ def _fill_chunk(seed, attempts, event_offsets, law, sampling, grid, detectors, o
         shower[e] = sh
         if jitter > 0.0:
             add_jitter(stream_key(seed, a, 2), jitter, time, 0, nh)
-        h0 = event_offsets[e]
         for i in range(nh):
-            detector_index[h0 + i] = det[i]
-            time_ns[h0 + i] = time[i]
-            particles[h0 + i] = k[i]
-            charge[h0 + i] = k[i]
-            is_noise[h0 + i] = False
+            is_noise[i] = False
+            mark[det[i]] = a
+            where[det[i]] = i
+        total = nh
+        if rate > 0.0:
+            # Without shower hits the window opens about the plane front at the core.
+            t_core = te - (le * xc + me * yc + ne * sampling.core_z) * inv_c
+            total = add_noise_hits(seed, a, rate, window, sampling.trigger_rank, t_core,
+                                   offsets, nh, ev, noise, mark, where, trig)
+        emit_event_hits(ev, total, event_offsets[e], key_sort, out)

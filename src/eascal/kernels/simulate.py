@@ -440,6 +440,91 @@ def noise_detectors(key, p_noise, n_det, out):
     return count
 
 
+@njit(cache=True, nogil=True)
+def noise_only_hits(seed, attempt, p_noise, noise, mark):
+    """Detectors with noise pulses (stream 6, :func:`noise_detectors`) that
+    the shower did not hit (``mark[j] != attempt``): the noise-only hits the
+    count pass adds. ``noise`` is scratch of one entry per detector."""
+    nn = noise_detectors(stream_key(seed, attempt, 6), p_noise, noise.size, noise)
+    extra = 0
+    for k in range(nn):
+        if mark[noise[k]] != attempt:
+            extra += 1
+    return extra
+
+
+@njit(cache=True)
+def event_buffers(n_det):
+    """Scratch for one event's hits, one entry per detector: (detector,
+    time, particles, is noise)."""
+    return (np.empty(n_det, dtype=np.int64), np.empty(n_det), np.empty(n_det, dtype=np.int64),
+            np.empty(n_det, dtype=np.bool_))
+
+
+@njit(cache=True, nogil=True)
+def add_noise_hits(seed, attempt, rate, window, rank, t_centre, offsets, ns, ev, noise, mark,
+                   where, trig):
+    """Add the noise of attempt ``attempt`` to its ``ns`` shower hits in
+    ``ev`` (:func:`event_buffers`; shower hit i of detector j has
+    ``mark[j] == attempt`` and ``where[j] == i``); returns the event's hits.
+
+    A detector with noise pulses (Poisson, rate ν over the readout window W
+    centred on the trigger time t_trig; stream 6 says which, stream 7 when)
+    gets the time of its first pulse, t_trig − W/2 + T + Δ_j, T ~ Exp(ν)
+    truncated to [0, W) (uniform when ν W ≪ 1); a detector also hit by the
+    shower keeps the earlier of the two times. t_trig is the time of the
+    K-th earliest shower hit, K = ``rank`` (the times as measured: jitter
+    and offsets included), or ``t_centre`` without shower hits."""
+    ev_det, ev_time, ev_k, ev_noise = ev
+    p_noise = -np.expm1(-rate * window)
+    nn = noise_detectors(stream_key(seed, attempt, 6), p_noise, noise.size, noise)
+    s_t = stream_key(seed, attempt, 7)
+    if ns > 0:
+        trig[:ns] = ev_time[:ns]
+        trig[:ns].sort()
+        t_trig = trig[min(rank, ns) - 1]
+    else:
+        t_trig = t_centre
+    t_open = t_trig - 0.5 * window
+    total = ns
+    for i in range(nn):
+        j = noise[i]
+        u, s_t = next_uniform(s_t)
+        # first pulse of a Poisson process of rate ν, given one in [0, W)
+        t = t_open - np.log1p(-u * p_noise) / rate + offsets[j]
+        if mark[j] == attempt:
+            w = where[j]
+            if t < ev_time[w]:
+                ev_time[w] = t
+                ev_noise[w] = True
+        else:
+            ev_det[total] = j
+            ev_time[total] = t
+            ev_k[total] = 0
+            ev_noise[total] = True
+            total += 1
+    return total
+
+
+@njit(cache=True, nogil=True)
+def emit_event_hits(ev, total, h0, key_sort, out):
+    """Write the ``total`` hits of ``ev`` (:func:`event_buffers`) to rows
+    h0 … of ``out`` (a ShowerHits) in detector order; charge = particles,
+    1 for a noise-only hit. ``key_sort`` is scratch of one entry per detector."""
+    ev_det, ev_time, ev_k, ev_noise = ev
+    # order by detector index: sort (detector << 32 | row) in place
+    for i in range(total):
+        key_sort[i] = (ev_det[i] << 32) | i
+    key_sort[:total].sort()
+    for i in range(total):
+        o = key_sort[i] & 0xFFFFFFFF
+        out.detector_index[h0 + i] = ev_det[o]
+        out.time_ns[h0 + i] = ev_time[o]
+        out.particles[h0 + i] = ev_k[o]
+        out.charge[h0 + i] = ev_k[o] if ev_k[o] > 0 else 1.0
+        out.is_noise[h0 + i] = ev_noise[o]
+
+
 @njit(parallel=True, cache=True)
 def count_realistic_hits(seed, attempt0, law, shower, tree, min_hits, shower_counts,
                          total_counts):
@@ -478,10 +563,7 @@ def _count_chunk(seed, attempt0, law, shower, tree, bound_table, min_hits, lo, h
         if ns >= min_hits and p_noise > 0.0:
             for k in range(ns):
                 mark[tree_det[pos[k]]] = a
-            nn = noise_detectors(stream_key(seed, a, 6), p_noise, n_det, noise)
-            for k in range(nn):
-                if mark[noise[k]] != a:
-                    total += 1
+            total += noise_only_hits(seed, a, p_noise, noise, mark)
         total_counts[i] = total
 
 
@@ -501,16 +583,12 @@ def fill_realistic_hits(seed, attempts, event_offsets, law, shower, tree, detect
 
     D(r) = 0, α r or β r² (front shape); δ ~ Exp(mean τ(r)/k), the first of
     k particles whose delays are Exp(τ(r)), τ(r) = τ0 (1 + r/r_τ)^b.
-    Noise: a detector with noise pulses (Poisson, rate ν over the readout
-    window W centred on the trigger time t_trig) gets the time of the first
-    pulse, t_trig − W/2 + T + Δ_j, T ~ Exp(ν) truncated to [0, W) (uniform
-    when ν W ≪ 1); a detector also hit by the shower keeps the earlier of
-    the two times. t_trig is the time of the event's K-th earliest shower
-    hit, K = max(1, shower.trigger_hits) (the times as measured: jitter and
-    offsets included), when a K-fold multiplicity trigger fires; an event
-    without shower hits takes the plane-front time at the centre point.
-    charge = k (shower particles), 1 for a noise-only hit; particles = k
-    (0 for a noise-only hit); is_noise: the time is a noise pulse's.
+    Noise (:func:`add_noise_hits`): in a readout window centred on the time
+    of the K-th earliest shower hit, K = max(1, shower.trigger_hits), when a
+    K-fold multiplicity trigger fires; an event without shower hits takes
+    the plane-front time at the centre point. charge = k (shower
+    particles), 1 for a noise-only hit; particles = k (0 for a noise-only
+    hit); is_noise: the time is a noise pulse's.
     """
     bound_table = nkg_bound_table(shower.age, shower.inv_moliere_radius)
     ne_all = attempts.size
@@ -525,8 +603,6 @@ def _fill_chunk(seed, attempts, event_offsets, law, shower, tree, detectors, out
                 bound_table, lo, hi):
     """Events lo … hi − 1 of :func:`fill_realistic_hits`."""
     x, y, z, offsets = detectors.x, detectors.y, detectors.z, detectors.offsets
-    detector_index, time_ns, charge = out.detector_index, out.time_ns, out.charge
-    particles, is_noise = out.particles, out.is_noise
     l, m, n, t0 = truth.l, truth.m, truth.n, truth.t0
     core_x, core_y, size = truth.core_x, truth.core_y, truth.size
     tree_det, levels = tree.detector, tree.levels
@@ -548,10 +624,8 @@ def _fill_chunk(seed, attempts, event_offsets, law, shower, tree, detectors, out
     mark = np.full(n_det, -1, dtype=np.int64)
     stack = np.empty((4 * levels + 4, 4), dtype=np.int64)
     where = np.empty(n_det, dtype=np.int64)
-    ev_det = np.empty(n_det, dtype=np.int64)
-    ev_time = np.empty(n_det)
-    ev_k = np.empty(n_det, dtype=np.int64)
-    ev_noise = np.empty(n_det, dtype=np.bool_)
+    ev = event_buffers(n_det)
+    ev_det, ev_time, ev_k, ev_noise = ev
     key_sort = np.empty(n_det, dtype=np.int64)
     trig = np.empty(n_det)
     rank = max(int(shower.trigger_hits), 1)
@@ -593,41 +667,8 @@ def _fill_chunk(seed, attempts, event_offsets, law, shower, tree, detectors, out
             add_jitter(stream_key(seed, a, 2), jitter, ev_time, 0, ns)
         total = ns
         if p_noise > 0.0:
-            nn = noise_detectors(stream_key(seed, a, 6), p_noise, n_det, noise)
-            s_t = stream_key(seed, a, 7)
-            if ns > 0:
-                trig[:ns] = ev_time[:ns]
-                trig[:ns].sort()
-                t_trig = trig[min(rank, ns) - 1]
-            else:
-                t_trig = te - (le * shower.centre_x + me * shower.centre_y
-                               + nz * shower.centre_z) * inv_c
-            t_open = t_trig - 0.5 * window
-            for i in range(nn):
-                j = noise[i]
-                u, s_t = next_uniform(s_t)
-                # first pulse of a Poisson process of rate ν, given one in [0, W)
-                t = t_open - np.log1p(-u * p_noise) / rate + offsets[j]
-                if mark[j] == a:
-                    w = where[j]
-                    if t < ev_time[w]:
-                        ev_time[w] = t
-                        ev_noise[w] = True
-                else:
-                    ev_det[total] = j
-                    ev_time[total] = t
-                    ev_k[total] = 0
-                    ev_noise[total] = True
-                    total += 1
-        # order by detector index: sort (detector << 32 | row) in place
-        for i in range(total):
-            key_sort[i] = (ev_det[i] << 32) | i
-        key_sort[:total].sort()
-        h0 = event_offsets[e]
-        for i in range(total):
-            o = key_sort[i] & 0xFFFFFFFF
-            detector_index[h0 + i] = ev_det[o]
-            time_ns[h0 + i] = ev_time[o]
-            particles[h0 + i] = ev_k[o]
-            charge[h0 + i] = ev_k[o] if ev_k[o] > 0 else 1.0
-            is_noise[h0 + i] = ev_noise[o]
+            t_centre = te - (le * shower.centre_x + me * shower.centre_y
+                             + nz * shower.centre_z) * inv_c
+            total = add_noise_hits(seed, a, rate, window, rank, t_centre, offsets, ns,
+                                   ev, noise, mark, where, trig)
+        emit_event_hits(ev, total, event_offsets[e], key_sort, out)

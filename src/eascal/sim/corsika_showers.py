@@ -60,7 +60,7 @@ from eascal.sim.simulation import (
     ShowerRealism,
     Simulation,
     SimulationConfig,
-    _event_timestamps,
+    event_timestamps,
     draw_offsets,
 )
 
@@ -93,6 +93,10 @@ class CorsikaShowers:
     plane_front : bool
         A control: the same hits and charges with every delay δ_min set to 0
         (a plane front). Default False.
+    noise_rate_hz, noise_window_ns : float
+        Noise pulses per second per detector over a readout window (ns)
+        centred on the trigger, as for the model showers (``--noise-rate``,
+        ``--readout-window``; defaults those of ShowerRealism: no noise).
 
     Examples
     --------
@@ -113,6 +117,8 @@ class CorsikaShowers:
     core_margin_m: float = ShowerRealism.core_margin_m
     trigger_hits: int = ShowerRealism.trigger_hits
     plane_front: bool = False
+    noise_rate_hz: float = ShowerRealism.noise_rate_hz
+    noise_window_ns: float = ShowerRealism.noise_window_ns
 
     def __post_init__(self):
         object.__setattr__(self, "files", tuple(str(f) for f in (
@@ -130,6 +136,10 @@ class CorsikaShowers:
             (isinstance(self.trigger_hits, (int, np.integer))
              and not isinstance(self.trigger_hits, bool) and self.trigger_hits >= 0,
              "trigger_hits must be an integer >= 0"),
+            (finite(self.noise_rate_hz) and self.noise_rate_hz >= 0,
+             "noise_rate_hz must be >= 0"),
+            (finite(self.noise_window_ns) and self.noise_window_ns > 0,
+             "noise_window_ns must be > 0"),
         ]
         for ok, message in checks:
             if not ok:
@@ -248,7 +258,8 @@ def simulate_corsika(geometry: ArrayGeometry, config: SimulationConfig, corsika:
     sampling = kern.CorsikaSampling(
         float(geometry.x.min() - margin), float(geometry.x.max() + margin),
         float(geometry.y.min() - margin), float(geometry.y.max() + margin), cz,
-        float(config.jitter_ns))
+        float(config.jitter_ns), float(corsika.noise_rate_hz) * 1e-9,
+        float(corsika.noise_window_ns), max(int(corsika.trigger_hits), 1))
     detectors = SimulatedDetectors(geometry.x, geometry.y, geometry.z, offsets, efficiency)
     law = direction_law(config)
     attempts, counts, n_attempts = _triggered_attempts(kern, config, corsika, law, sampling, grid,
@@ -266,7 +277,7 @@ def simulate_corsika(geometry: ArrayGeometry, config: SimulationConfig, corsika:
                            out, truth, shower)
     size = lib.sizes()[shower]
     hits = Hits(event_offsets, out.detector_index, out.time_ns, np.arange(ne, dtype=np.int64),
-                out.charge, _event_timestamps(config, ne))
+                out.charge, event_timestamps(config, ne))
     return Simulation(hits, geometry, offsets, truth.l, truth.m, truth.n, truth.t0, config,
                       core_x=truth.core_x, core_y=truth.core_y, size=size,
                       hit_particles=out.particles, hit_is_noise=out.is_noise,
@@ -277,9 +288,11 @@ def _triggered_attempts(kern, config, corsika, law, sampling, grid, detectors):
     """(attempts, hit counts, attempts drawn): the first ``n_events`` attempts
     with at least ``trigger_hits`` hits (:func:`eascal.sim.trigger.triggered_attempts`)."""
     def count(attempt0, batch):
-        counts = np.empty(batch, dtype=np.int64)
-        kern.count_corsika_hits(config.seed, attempt0, law, sampling, grid, detectors, counts)
-        return counts, counts
+        shower_counts = np.empty(batch, dtype=np.int64)
+        total_counts = np.empty(batch, dtype=np.int64)
+        kern.count_corsika_hits(config.seed, attempt0, law, sampling, grid, detectors,
+                                corsika.trigger_hits, shower_counts, total_counts)
+        return shower_counts, total_counts
 
     return triggered_attempts(
         count, config.n_events, corsika.trigger_hits, MAX_ATTEMPTS_WITHOUT_TRIGGER,

@@ -564,11 +564,20 @@ def simulate(geometry: ArrayGeometry, config: SimulationConfig = SimulationConfi
                    float(config.jitter_ns), detector_index, time_ns, l, m, n, t0)
 
     hits = Hits(event_offsets, detector_index, time_ns, np.arange(ne, dtype=np.int64),
-                None, _event_timestamps(config, ne))
+                None, event_timestamps(config, ne))
     return Simulation(hits, geometry, offsets, l, m, n, t0, config)
 
 
-def _event_timestamps(config: SimulationConfig, ne: int) -> np.ndarray:
+def event_timestamps(config: SimulationConfig, ne: int) -> np.ndarray:
+    """The int64 timestamps (ns) of ``ne`` events: exponential gaps at
+    ``config.event_rate_hz`` from ``config.start_time_ns``, rounded to the ns,
+    from a stream of their own (seed, 0x7135) so that they do not depend on
+    the showers.
+
+    >>> t = event_timestamps(SimulationConfig(n_events=3, event_rate_hz=1e3, seed=1), 3)
+    >>> t.dtype.name, bool(np.all(np.diff(t) > 0)), bool(t[0] > SimulationConfig().start_time_ns)
+    ('int64', True, True)
+    """
     rng = np.random.default_rng([config.seed, 0x7135])
     gaps = rng.exponential(1e9 / config.event_rate_hz, ne)
     return config.start_time_ns + np.cumsum(np.round(gaps).astype(np.int64))
@@ -710,7 +719,7 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
                              ShowerHits(detector_index, time_ns, charge, particles, is_noise),
                              ShowerTruth(l, m, n, t0, core_x, core_y, size))
     hits = Hits(event_offsets, detector_index, time_ns, np.arange(ne, dtype=np.int64),
-                charge, _event_timestamps(config, ne))
+                charge, event_timestamps(config, ne))
     return Simulation(hits, geometry, offsets, l, m, n, t0, config, core_x=core_x,
                       core_y=core_y, size=size, hit_particles=particles,
                       hit_is_noise=is_noise, n_attempts=n_attempts)
