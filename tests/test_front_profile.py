@@ -242,9 +242,48 @@ def test_the_profile_is_not_combined_with_a_cone():
 
 def test_the_tilt_condition_learns_a_rising_profile(grid, cone):
     """The 'tilt' mode condition runs through the same passes and learns a
-    delay that rises with ρ on the cone (its accuracy on the realistic
-    simulator is not asserted: there the true directions follow the cores)."""
+    delay that rises with ρ on the cone (its accuracy is not asserted: the
+    condition's noise, the chance correlation of the sample's true
+    directions with its cores, is ~0.6 floors of the offsets' mode at any
+    number of showers; docs/method.md §10)."""
     sel = EventSelection(front_profile="learn", core="ldf", front_profile_mode="tilt")
     result = quiet_calibrate(cone.hits, grid, CalibrationConfig(selection=sel, max_passes=15))
     delay = result.front_profile.delay_ns[0, :5]
     assert np.all(np.isfinite(delay)) and np.all(np.diff(delay) > 0)
+
+
+def test_a_node_moving_within_its_error_does_not_hold_up_convergence():
+    """Regression (issue 11, CORSIKA fronts): the outermost node, with few
+    hits of delays spread by ~100 ns, jumped by up to its error from pass to
+    pass after the offsets had stopped, and the calibration ended
+    unconverged at max_passes. A step below the node's own error is still."""
+    from types import SimpleNamespace
+
+    from eascal.calib.profile import MIN_BAND_EVENTS, ProfileLearning
+    from eascal.kernels.profile import (PROFILE_EVENTS, PROFILE_HITS, PROFILE_R2A, PROFILE_STATS,
+                                        PROFILE_SWR2)
+    from eascal.reco.profile import FINE_SEC_EDGES
+
+    def one_pass(rhs_nodes):
+        # One band; node k ≥ 1 has Gram 100 and the residual variance is 1 ns²,
+        # so each node's error is 0.1 ns and its step rhs/100.
+        learning = ProfileLearning.start(ArrayGeometry.square_grid(3, side=30.0))
+        k, bands = learning.nodes.size, len(FINE_SEC_EDGES) + 1
+        gram = np.zeros((bands, k + 1, k + 1))
+        gram[0, 1:k, 1:k] = 100.0 * np.eye(k - 1)
+        rhs = np.zeros((bands, k + 1))
+        rhs[0, 1:k] = rhs_nodes
+        stats = np.zeros((bands, PROFILE_STATS))
+        n = MIN_BAND_EVENTS
+        stats[0, [PROFILE_EVENTS, PROFILE_HITS, PROFILE_SWR2, PROFILE_R2A]] = \
+            [n, 4 * n, n, n * 100.0 ** 2]
+        change, _ = learning.update(SimpleNamespace(profile_gram=gram, profile_rhs=rhs,
+                                                    profile_stats=stats), offsets_mode=False)
+        return change, learning
+
+    change, learning = one_pass([0.5, 0.5, 0.5, 5.0])      # steps 0.005 … 0.05 ns < 0.1 ns
+    assert np.allclose(learning.errors[0, 1:], 0.1)
+    assert np.allclose(learning.values[0, 1:], [0.005, 0.005, 0.005, 0.05])   # still taken
+    assert change == 0.0                                    # but below the tolerance: converged
+    change, _ = one_pass([0.5, 0.5, 0.5, 50.0])             # a step of 5 errors still moves
+    assert change == pytest.approx(0.5)

@@ -9,7 +9,9 @@ the pass, :meth:`ProfileLearning.update` merges the fine bands into the
 bands of the profile, solves each band's equations for δP (a Gauss-Newton
 step at fixed offsets: the plane fits absorb no part of it) and adds it,
 together with the offsets' update of the same pass (Jacobi); the
-calibration has converged when neither moves by more than the tolerance.
+calibration has converged when neither moves by more than the tolerance, a
+node whose step is below its own statistical error counting as still
+(:func:`moving_change`).
 
 Gauge: P_b(0) = 0 (node 0 is not solved for). The hat functions sum to 1,
 so a constant in P is a shift of every event's t0, which the fits take; no
@@ -42,6 +44,9 @@ MIN_BAND_EVENTS = 20_000
 #: RMS spread of the cores, in detector spacings, below which the profile is
 #: not identifiable (not learned: it stays flat).
 MIN_CORE_SPREAD = 1.0
+#: A node whose step is below this fraction of its statistical error has
+#: stopped moving (:func:`moving_change`): its steps are then its noise.
+STILL_NODE_FRACTION = 1.0
 #: Nodes whose projected Gram diagonal is below this fraction of the
 #: largest in their band are not solved for (no data there): they follow
 #: their neighbours (constant extrapolation).
@@ -130,7 +135,7 @@ class ProfileLearning:
             s2 = s[PROFILE_SWR2] / dof if dof > 0 else np.nan
             errors[g] = np.sqrt(s2 * cov[g])
             step = relaxation * steps[g]
-            change = max(change, float(np.max(np.abs(step))))
+            change = max(change, moving_change(step, errors[g]))
             self.values[a:b] = self.values[a] + step
         self.errors = errors
         self.changes.append(change)
@@ -143,6 +148,27 @@ class ProfileLearning:
             (len(groups), self.nodes.size), np.nan)
         edges = [FINE_SEC_EDGES[b - 1] for _, b in groups[:-1]]
         return FrontProfile(self.nodes, self.values[[a for a, _ in groups]], errors, edges)
+
+
+def moving_change(step, errors) -> float:
+    """The largest |step| (ns) of the nodes that still move: a node whose
+    step is below :data:`STILL_NODE_FRACTION` of its own statistical error
+    is still: iterating on would only move it within its noise. On CORSIKA
+    fronts the outermost node (few hits, delays of ~100 ns spread) jumps by
+    up to its error from pass to pass for as long as one lets it, after the
+    offsets have stopped (docs/method.md §10). Nodes without an error (NaN)
+    count with their whole step.
+
+    >>> moving_change(np.array([0.0, 0.05, 0.2]), np.array([0.0, 0.1, 0.1]))
+    0.2
+    >>> moving_change(np.array([0.0, 0.05, 0.09]), np.array([0.0, 0.1, np.nan]))
+    0.09
+    >>> moving_change(np.array([0.0, 0.05, 0.09]), np.array([0.0, 0.1, 0.1]))
+    0.0
+    """
+    step = np.abs(np.asarray(step, dtype=np.float64))
+    still = np.isfinite(errors) & (step < STILL_NODE_FRACTION * np.asarray(errors))
+    return float(np.max(np.where(still, 0.0, step), initial=0.0))
 
 
 def direction_core_tilt(pstats, ptilt, detector_tilt=None, delta=None) -> tuple[float, list]:
