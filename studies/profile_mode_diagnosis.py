@@ -19,6 +19,8 @@ Run (each ~10–30 s at 10⁵ showers with the true cores, a few minutes with LD
     .venv/bin/python studies/profile_mode_diagnosis.py --events 100000 --seed 1 --core given --mode tilt
     .venv/bin/python studies/profile_mode_diagnosis.py --events 100000 --seed 1 --core given --all-events
     .venv/bin/python studies/profile_mode_diagnosis.py --events 20000 --seed 1 --core given --tdump
+    .venv/bin/python studies/profile_mode_diagnosis.py --events 100000 --seed 1 --core given --all-events --core-noise 8
+    .venv/bin/python studies/profile_mode_diagnosis.py --events 100000 --seed 1 --core given --all-events --core-pull 0.1
 """
 import argparse, dataclasses, sys, time, warnings
 from pathlib import Path
@@ -56,6 +58,11 @@ def main(argv=None) -> int:
     p.add_argument("--tdump", action="store_true")
     p.add_argument("--all-events", action="store_true", help="direction-core sums over every event, not the box")
     p.add_argument("--theta-max", type=float, default=None)
+    p.add_argument("--core-pull", type=float, default=0.0, metavar="F",
+                   help="with --core given: pull the true cores towards the array's centre by "
+                   "the fraction F (an LDF-like inward bias)")
+    p.add_argument("--core-noise", type=float, default=0.0, metavar="M",
+                   help="with --core given: add Gaussian errors of M m (each axis) to the true cores")
     a = p.parse_args(argv)
     t0 = time.perf_counter()
     files = [sapphire_shower()]
@@ -68,6 +75,13 @@ def main(argv=None) -> int:
     keep = np.zeros(hits.n_events, bool); keep[a.skip:a.first] = True
     if not keep.all():
         hits = hits.select_events(keep); cx, cy = cx[keep], cy[keep]
+    if a.core_pull:
+        cx = geometry.x.mean() + (1.0 - a.core_pull) * (cx - geometry.x.mean())
+        cy = geometry.y.mean() + (1.0 - a.core_pull) * (cy - geometry.y.mean())
+    if a.core_noise:
+        rng = np.random.default_rng(a.seed)
+        cx = cx + rng.normal(0.0, a.core_noise, cx.size)
+        cy = cy + rng.normal(0.0, a.core_noise, cy.size)
     REG[id(hits.event_offsets)] = (cx, cy)
     flags = ["--front-profile", "learn", "--front-profile-mode", a.mode, "--max-passes", str(a.max_passes)]
     if a.core not in ("given",):
@@ -111,6 +125,7 @@ def main(argv=None) -> int:
     amp, res = mode_amp(np.asarray(r.offsets_ns), ok)
     print("TRACE", " ".join(f"{p}:{x:+.3f}/{s:.3f}" for p, x, s in TR[::max(1, len(TR)//12)]))
     print(f"RESULT ev={hits.n_events} seed={a.seed} core={a.core} mode={a.mode} [{a.skip}:{a.first}] "
+          f"all_events={a.all_events} core_noise={a.core_noise} core_pull={a.core_pull} "
           f"total={rms/fl:.2f} mode_amp={amp/fl:+.2f}fl ({amp:+.3f}ns) resid={res/fl:.2f} "
           f"floor={fl:.4f}ns conv={r.converged} passes={r.passes} excl={int((~ok).sum())} "
           f"t={time.perf_counter()-t0:.0f}s", flush=True)
