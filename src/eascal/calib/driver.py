@@ -14,7 +14,10 @@
 4. Repeat (one pass = one read of all hits) until the largest change of Δ̂
    is below the tolerance; detectors with too few hits, a high hit rate or
    (once converged) wide residuals are excluded on the way; the χ² cut
-   applies once the offsets have converged or stalled without it.
+   applies once the offsets have converged or stalled without it; once they
+   have stalled far below their statistical errors (hits at a cut's edge
+   flipping from pass to pass), the hit selection and the cuts are decided
+   at fixed offsets from then on (``steps.freeze_decisions``).
    With ``front_profile='learn'`` the front profile takes its step from the
    same pass, and the largest change is over the offsets and the profile's
    nodes (:mod:`eascal.calib.profile`).
@@ -137,7 +140,9 @@ def converge(state: CalibrationState) -> None:
         steps.check_events(state)
         if steps.drop_starved(state):
             continue
+        before = state.offsets.copy()
         change = max(steps.update_offsets(state), steps.update_profile(state))
+        steps.record_step(state, before)
         if change < state.config.tolerance_ns:
             if steps.release_chi2_cut(state) or steps.drop_wide(state):
                 continue
@@ -145,5 +150,7 @@ def converge(state: CalibrationState) -> None:
             return
         if steps.offsets_stalled(state):
             # A cut that waits for converged offsets must not be what keeps
-            # them from converging.
-            steps.release_chi2_cut(state)
+            # them from converging; nor must the hits at a cut's edge that
+            # flip from pass to pass (steps.freeze_decisions).
+            if not steps.release_chi2_cut(state):
+                steps.freeze_decisions(state)

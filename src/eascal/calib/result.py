@@ -75,6 +75,10 @@ class CalibrationResult:
     front_profile : FrontProfile or None
         The front profile learned with the offsets (``front_profile='learn'``,
         with errors) or applied; None without one.
+    decisions_frozen_at : int or None
+        The pass after which the offsets had stalled far below their errors
+        and the hit selection and cuts were decided at the offsets of then
+        (:func:`eascal.calib.steps.freeze_decisions`); None if they were not.
 
     Examples
     --------
@@ -123,6 +127,7 @@ class CalibrationResult:
     dropped_hits: np.ndarray | None = None
     flagged: list = field(default_factory=list)
     front_profile: object = None
+    decisions_frozen_at: int | None = None
 
     @property
     def ok(self) -> np.ndarray:
@@ -163,7 +168,8 @@ class CalibrationResult:
             "selection": {**self.config.selection.to_dict(),
                           "rejected_hits": int(self.rejected_hits.sum()),
                           **({} if self.dropped_hits is None else
-                             {"dropped_hits": int(self.dropped_hits.sum())})},
+                             {"dropped_hits": int(self.dropped_hits.sum())}),
+                          "decisions_frozen_at_pass": self.decisions_frozen_at},
             "config": self.config.to_dict(),
             "detectors": self.detector_table(),
             "azimuth_histograms": self.azimuth_histograms(),
@@ -238,7 +244,7 @@ def calibration_result(state) -> CalibrationResult:
         **_event_arrays(first, last),
         dropped_hits=(None if state.selection.noise_window_ns is None or last.dropped is None
                       else last.dropped.copy()), flagged=state.flagged,
-        front_profile=_front_profile(state))
+        front_profile=_front_profile(state), decisions_frozen_at=state.frozen_at)
 
 
 def _front_profile(state):

@@ -71,6 +71,13 @@ class CalibrationState:
         The front profile being learned (``selection.front_profile='learn'``;
         :mod:`eascal.calib.profile`); ``selection`` then carries its current
         values.
+    frozen_at : int or None
+        The pass after which the hit selection and the cuts were frozen at
+        the offsets of then (``selection.decision_offsets_ns``;
+        :func:`eascal.calib.steps.freeze_decisions`), None while they are not.
+    recent_steps : list of ndarray
+        |change| of every detector's offset in each of the latest
+        :data:`eascal.calib.steps.STALL_UPDATES` updates.
     """
 
     source: object
@@ -100,6 +107,8 @@ class CalibrationState:
                                                          "used": None})
     flagged: list = field(default_factory=list)
     profile: object = None
+    frozen_at: int | None = None
+    recent_steps: list = field(default_factory=list)
 
     @classmethod
     def start(cls, source, geometry: ArrayGeometry, config: CalibrationConfig,

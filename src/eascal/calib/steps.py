@@ -15,6 +15,10 @@ in the order of docs/conventions.md §3:
   from the same pass (:mod:`eascal.calib.profile`); returns its largest change.
 - :func:`release_chi2_cut`: the χ² cut, once the offsets have converged, or
   (:func:`offsets_stalled`) have stopped converging without it.
+- :func:`record_step`, :func:`freeze_decisions`: once the offsets have
+  stalled far below their statistical errors, decide the hit selection and
+  the cuts at fixed offsets, so that the passes converge
+  (:func:`thaw_decisions` undoes it).
 - :func:`flag_noisy`: the ``noisy`` flag of the last pass's dropped hits.
 - :func:`premodulation_update_step`: (L, M) from the first harmonic (Sec. 3.2).
 
@@ -71,6 +75,14 @@ ILL_CONDITIONED_K = 0.1
 #: offsets count as stalled (:func:`offsets_stalled`).
 STALL_UPDATES = 3
 
+#: A stall whose offset changes (each detector's largest over the last
+#: :data:`STALL_UPDATES` updates) have an RMS below this fraction of the
+#: residual term of the floor (RMS of :func:`residual_errors_ns`), none above its
+#: own error, lets :func:`freeze_decisions` fix the hit selection: a hard
+#: cut then defines the offsets no better than that, and where in that
+#: range they stop adds at most 0.1² = 1 % to the floor's variance.
+FREEZE_FRACTION = 0.1
+
 
 def run_pass(state: CalibrationState) -> None:
     """One data pass with the current offsets; with the 'cg' solver, the
@@ -116,6 +128,8 @@ def drop(state: CalibrationState, mask: np.ndarray, reason: str, values: np.ndar
         state.health.append(entry)
     state.used &= ~mask
     state.offsets[~state.used] = 0.0
+    # The fits change: decide afresh.
+    thaw_decisions(state)
     ref = state.reference
     if ref is not None and not state.used[ref]:
         raise InputError(f"reference detector {state.config.reference_detector} {why}")
@@ -302,6 +316,98 @@ def offsets_stalled(state: CalibrationState) -> bool:
     return len(changes) > n and min(changes[-n:]) >= min(changes[:-n])
 
 
+def residual_errors_ns(state: CalibrationState) -> np.ndarray:
+    """σ_res,j of the calibrated detectors after the latest pass, the
+    residual term of their errors (:func:`eascal.calib.result.detector_errors`;
+    the per-detector std(r)/√n_eff where that has none), ns. The CP term is
+    left out: it is one plane, which a few flipping hits do not move."""
+    from eascal.calib.result import detector_errors
+
+    _, sigma_res = detector_errors(state, np.zeros((2, 2)))
+    sigma_res = sigma_res[state.used]
+    if not np.all(np.isfinite(sigma_res)):
+        sigma_res = np.sqrt(state.last.residual_term_variance()[state.used])
+    return sigma_res
+
+
+def record_step(state: CalibrationState, before: np.ndarray) -> None:
+    """Keep |change| of every offset since ``before`` (the offsets before the
+    latest update) among the last :data:`STALL_UPDATES` (``state.recent_steps``)."""
+    state.recent_steps = (state.recent_steps + [np.abs(state.offsets - before)])[-STALL_UPDATES:]
+
+
+def freeze_decisions(state: CalibrationState) -> bool:
+    """Decide the hit selection (noise window, rejection) and the cuts of
+    every later pass at the current offsets, and fit the kept hits at the
+    offsets of each pass (``EventSelection.decision_offsets_ns``,
+    :func:`eascal.kernels.eventfit.refit_decided`), when the offsets of the
+    last :data:`STALL_UPDATES` updates moved by an RMS below
+    :data:`FREEZE_FRACTION` of the residual floor (RMS of
+    :func:`residual_errors_ns`) and none by its own error. True when it
+    froze them.
+
+    A hard cut makes a pass a discontinuous function of the offsets: near
+    the fixed point hits at the cut's edge flip from pass to pass, each
+    moving its detector by its deviation over the detector's hits: ~20 of
+    4·10⁴ rejected hits wander at random (~5·10⁻³ ns), or one noise hit
+    ~150 ns off, at the edge of a cut that its own pull on the fit set,
+    makes a 2-cycle of its detector (~0.03 ns): both far below the floor,
+    but above the tolerance, forever. With the decisions fixed a pass is a
+    smooth (for a plane front linear) function of the offsets and the
+    passes converge as on clean data; a stall far above the floor is left
+    alone and still ends unconverged, with a warning.
+
+    Four detectors with σ_res = 0.1 ns (the 'cg' solver's term), stalled
+    at changes of ~5·10⁻³ ns:
+
+    >>> from types import SimpleNamespace
+    >>> from eascal import ArrayGeometry
+    >>> from eascal.reco.selection import EventSelection
+    >>> last = SimpleNamespace(residual_term_variance=lambda: np.full(4, 0.1 ** 2))
+    >>> state = SimpleNamespace(
+    ...     selection=EventSelection(reject_sigma=4.0), passes=9, frozen_at=None,
+    ...     recent_steps=[np.full(4, 0.005)] * 3, used=np.ones(4, bool),
+    ...     offsets=np.array([0.5, -0.5, 0.0, 0.0]), last=last, reference=None,
+    ...     geometry=ArrayGeometry.square_grid(2, side=10.0), config=SimpleNamespace(solver="cg"),
+    ...     solver_covariance=lambda: None)
+    >>> residual_errors_ns(state).tolist()
+    [0.1, 0.1, 0.1, 0.1]
+    >>> freeze_decisions(state), state.frozen_at, state.selection.decision_offsets_ns.tolist()
+    (True, 9, [0.5, -0.5, 0.0, 0.0])
+    >>> thaw_decisions(state); state.selection.decision_offsets_ns, state.frozen_at
+    (None, None)
+
+    A stall at an RMS of 0.02 ns (0.2 σ_res), or one detector moving by
+    more than its error, is not frozen:
+
+    >>> state.recent_steps[-1] = np.full(4, 0.02)
+    >>> freeze_decisions(state), state.selection.decision_offsets_ns
+    (False, None)
+    >>> state.recent_steps[-1] = np.array([0.15, 0.0, 0.0, 0.0])   # 1.5 σ_res
+    >>> freeze_decisions(state)
+    False
+    """
+    steps = state.recent_steps
+    if state.selection.decision_offsets_ns is not None or len(steps) < STALL_UPDATES:
+        return False
+    moved = np.max(steps, axis=0)[state.used]
+    sigma = residual_errors_ns(state)
+    floor = float(np.sqrt(np.mean(sigma ** 2)))
+    if np.sqrt(np.mean(moved ** 2)) >= FREEZE_FRACTION * floor or np.any(moved >= sigma):
+        return False
+    state.selection = replace(state.selection, decision_offsets_ns=state.offsets.copy())
+    state.frozen_at = state.passes
+    return True
+
+
+def thaw_decisions(state: CalibrationState) -> None:
+    """Decide at the offsets of each pass again (after an exclusion or a
+    pre-modulation step, which move the fits by more than a stall)."""
+    if state.selection.decision_offsets_ns is not None:
+        state.selection = replace(state.selection, decision_offsets_ns=None)
+    state.frozen_at = None
+
+
 def flag_noisy(state: CalibrationState) -> bool:
     """Flag (not exclude) the calibrated detectors whose hits the noise
     window dropped far more often than the array's (``noisy``,
@@ -375,6 +481,7 @@ def premodulation_update_step(state: CalibrationState) -> bool:
                       IllConditionedWarning, stacklevel=3)
     state.assumed_l += update.delta_l
     state.assumed_m += update.delta_m
+    thaw_decisions(state)
     # The CP step with the new (L, M) moves Δ̂ by this plane: apply it now,
     # so that the next pass starts converged.
     state.offsets = state.offsets + shift

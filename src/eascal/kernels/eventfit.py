@@ -17,6 +17,12 @@ window (a rejected hit's deviation is its residual from the fit without
 it), so that the good hits a distorted first fit put beyond the cut come
 back. Then the cuts, in this order:
 hits left, χ²/ndf, zenith (status codes: eascal.kernels.status).
+
+With decision offsets (``Selection.decision_offsets``, set by a
+calibration whose offsets have stalled: eascal.calib.steps.freeze_decisions)
+the window, the rejection and the cuts are decided at those offsets and
+the kept hits are then fitted at the current ones (:func:`refit_decided`),
+so that a pass is a smooth function of the offsets.
 """
 
 import numpy as np
@@ -25,7 +31,7 @@ from numba import njit
 from .front import CORE_CENTROID, CORE_KEPT, CORE_LDF, fit_front
 from .ldf import ldf_moments
 from .planefit import fit_event, hit_time, residual
-from .records import EventFit
+from .records import Detectors, EventFit
 from .status import CUT_CHI2, CUT_HITS, CUT_ZENITH, OK
 
 #: 1/Φ⁻¹(3/4): the MAD of a normal distribution times this is its σ.
@@ -150,7 +156,80 @@ def robust_scale(values, n, n_par, floor):
 
 
 @njit(cache=True, nogil=True)
+def event_chi2(hits, detectors, start, stop, rejected, rejecting, corr, correcting, t0, l, m,
+               n):
+    """(χ², Σ w) of the fit (t0, l, m, n) over the used, not rejected hits
+    start … stop − 1 (the times corrected by ``corr`` when ``correcting``)."""
+    detector_index, time_ns, weight = hits.detector_index, hits.time_ns, hits.weight
+    x, y, z = detectors.x, detectors.y, detectors.z
+    offsets, used = detectors.offsets, detectors.used
+    weighted = weight.size > 0
+    chi2 = 0.0
+    sw = 0.0
+    for h in range(start, stop):
+        d = detector_index[h]
+        if used[d] and not (rejecting and rejected[h - start]):
+            w = weight[h] if weighted else 1.0
+            r = residual(hit_time(time_ns, h, corr, h - start, correcting), offsets[d], t0,
+                         l, m, n, x[d], y[d], z[d])
+            chi2 += w * r * r
+            sw += w
+    return chi2, sw
+
+
+@njit(cache=True, nogil=True)
 def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_chi2):
+    """Fit event ``event`` of ``hits`` on ``detectors`` with the selection
+    of ``selection``: :func:`fit_event_deciding`, which decides which hits
+    the fit keeps (window, rejection) and whether the event passes the
+    cuts at the offsets it fits with; with decision offsets
+    (``selection.decision_offsets`` of one entry per detector) it decides
+    at those instead and :func:`refit_decided` fits the hits it kept with
+    ``detectors.offsets``. Same arguments and result."""
+    if selection.decision_offsets.size == 0:
+        return fit_event_deciding(hits, detectors, selection, event, rejected, corr, want_chi2)
+    deciding = Detectors(detectors.x, detectors.y, detectors.z, selection.decision_offsets,
+                         detectors.used)
+    decided = fit_event_deciding(hits, deciding, selection, event, rejected, corr, False)
+    return refit_decided(hits, detectors, selection, event, rejected, corr, want_chi2, decided)
+
+
+@njit(cache=True, nogil=True)
+def refit_decided(hits, detectors, selection, event, rejected, corr, want_chi2, decided):
+    """The fit of event ``event`` on ``detectors`` with what ``decided`` (its
+    :func:`fit_event_deciding` at the decision offsets, with its
+    ``rejected`` buffer) chose: the same hits, core (an LDF core is kept),
+    LDF size, status of the cuts and counts of dropped and rejected hits.
+    An event that failed at the decision offsets keeps that fit.
+
+    Fixed decisions make a pass a smooth function of the offsets: near
+    convergence a hard cut otherwise flips a few hits at its edge from pass
+    to pass, and the offsets wander (:func:`eascal.calib.steps.freeze_decisions`).
+    """
+    if decided.status != OK and decided.status < CUT_HITS:
+        return decided
+    start = hits.event_offsets[event]
+    stop = hits.event_offsets[event + 1]
+    rejecting, correcting = decided.rejecting, decided.correcting
+    use_ldf = correcting and selection.core_ldf
+    st, l, m, n, t0, nu, alpha, xc, yc, zc = fit_front(
+        hits, detectors, selection, start, stop, event, rejected, rejecting, corr, correcting,
+        CORE_KEPT if use_ldf else CORE_CENTROID, (decided.core_x, decided.core_y, decided.core_z))
+    if not correcting:
+        alpha = np.nan
+    chi2 = np.nan
+    if st == OK:
+        st = decided.status
+        if want_chi2:
+            chi2, _sw = event_chi2(hits, detectors, start, stop, rejected, rejecting, corr,
+                                   correcting, t0, l, m, n)
+    return EventFit(st, l, m, n, t0, nu, chi2, decided.n_rejected, rejecting, correcting, alpha,
+                    xc, yc, decided.size, decided.n_dropped, decided.window_lo,
+                    decided.window_width, zc)
+
+
+@njit(cache=True, nogil=True)
+def fit_event_deciding(hits, detectors, selection, event, rejected, corr, want_chi2):
     """Fit event ``event`` of ``hits`` on ``detectors`` with the hit
     rejection, front and cuts of ``selection`` (records of
     eascal.kernels.records). Returns an :class:`~eascal.kernels.records.EventFit`.
@@ -174,10 +253,9 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
     """
     start = hits.event_offsets[event]
     stop = hits.event_offsets[event + 1]
-    detector_index, time_ns, weight = hits.detector_index, hits.time_ns, hits.weight
+    detector_index, time_ns = hits.detector_index, hits.time_ns
     x, y, z = detectors.x, detectors.y, detectors.z
     offsets, used = detectors.offsets, detectors.used
-    weighted = weight.size > 0
     k = selection.reject_k
     width = selection.noise_window
     windowing = width > 0.0
@@ -272,15 +350,8 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
     sw = 0.0
     chi2_cut = selection.max_chi2_ndf < np.inf
     if st == OK and (want_chi2 or chi2_cut):
-        chi2 = 0.0
-        for h in range(start, stop):
-            d = detector_index[h]
-            if used[d] and not (rejecting and rejected[h - start]):
-                w = weight[h] if weighted else 1.0
-                r = residual(hit_time(time_ns, h, corr, h - start, correcting), offsets[d], t0,
-                             l, m, n, x[d], y[d], z[d])
-                chi2 += w * r * r
-                sw += w
+        chi2, sw = event_chi2(hits, detectors, start, stop, rejected, rejecting, corr,
+                              correcting, t0, l, m, n)
     # The cuts, in this order: hits left, χ²/ndf, zenith.
     if st == OK:
         sigma_t = selection.sigma_t

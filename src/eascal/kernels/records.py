@@ -97,6 +97,10 @@ class Selection(NamedTuple):
     profile_sec: np.ndarray     # interior sec θ edges of the bands, ascending
     profile_values: np.ndarray  # P_b(ρ_k), ns, (bands, K)
     profile_quad: np.ndarray    # learning: c_x, c_y, 1/S² of q_j = |r_j − c|²/S², core box
+    # Offsets Δ̂ at which the hits are selected and the cuts decided, the fit
+    # then made at the current ones (eascal.kernels.eventfit.refit_decided);
+    # size 0: at the current ones.
+    decision_offsets: np.ndarray  # ns, one per detector, or size 0
 
 
 class EventFit(NamedTuple):

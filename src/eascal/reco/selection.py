@@ -36,6 +36,11 @@ def _finite(v) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and bool(np.isfinite(v))
 
 
+def _finite_vector(v) -> bool:
+    v = np.asarray(v)
+    return v.ndim == 1 and v.dtype.kind in "iuf" and bool(np.all(np.isfinite(v)))
+
+
 def nkg_normalisation(age: float) -> float:
     """C(s) = Γ(4.5 − s) / (2π Γ(s) Γ(4.5 − 2s)) of the NKG density.
 
@@ -163,6 +168,12 @@ class EventSelection:
         (docs/method.md §10): the residuals (through inclined showers; no
         cost on plane fronts), or the condition that the fitted directions
         do not follow the cores.
+    decision_offsets_ns : ndarray, optional
+        Set by a calibration whose offsets stalled, not an option: decide
+        the window, the rejection and the cuts with the times corrected by
+        these offsets (one per detector), then fit the kept hits with the
+        current ones (eascal.calib.steps.freeze_decisions). None: decide
+        at the current offsets.
     """
 
     reject_sigma: float | None = field(default=None, metadata=option(
@@ -227,6 +238,7 @@ class EventSelection:
         "offsets (a front ∝ rho² is an offsets pattern ∝ |r − c|²): the residuals of inclined "
         "showers, or tilt: the fitted directions must not follow the cores",
         choices=PROFILE_MODES))
+    decision_offsets_ns: object = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         from eascal.reco.profile import FrontProfile, read_profile_csv
@@ -288,6 +300,8 @@ class EventSelection:
                                                 or self.front_thickness_ns),
              "front_profile is not combined with a cone (front_slope_ns_per_m, "
              "fit_front_slope) or front_thickness_ns"),
+            (self.decision_offsets_ns is None or _finite_vector(self.decision_offsets_ns),
+             "decision_offsets_ns must be None or a vector of finite numbers"),
         ]
         for ok, message in checks:
             if not ok:
@@ -343,7 +357,9 @@ class EventSelection:
             thickness_radius=float(self.front_thickness_radius_m),
             thickness_index=float(self.front_thickness_index),
             noise_window=-1.0 if self.noise_window_ns is None else float(self.noise_window_ns),
-            **profile)
+            **profile,
+            decision_offsets=(np.empty(0) if self.decision_offsets_ns is None else
+                              np.ascontiguousarray(self.decision_offsets_ns, dtype=float)))
 
     def to_dict(self) -> dict:
         """The fields as plain values (a profile as 'learn', 'applied' or None).
@@ -354,7 +370,9 @@ class EventSelection:
         from dataclasses import asdict
 
         profile = self.front_profile
-        plain = asdict(replace(self, front_profile=None))
+        # The decision offsets are the calibration's state, not a setting.
+        plain = asdict(replace(self, front_profile=None, decision_offsets_ns=None))
+        del plain["decision_offsets_ns"]
         plain["front_profile"] = profile if profile is None or isinstance(profile, str) \
             else "applied"
         return plain
