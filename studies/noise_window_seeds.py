@@ -5,8 +5,9 @@ Reproduces docs/realism.md, "Readout-window noise". Each run simulates realistic
 ``--km2a``) with noise at RATE Hz per detector uniform over a 10 µs readout window centred on
 the trigger, calibrates with the given options and prints, per seed and as a mean over the
 seeds, RMS(true − found)/result.floor_ns (eascal.calib.truth.offset_differences), whether it
-converged, and the 68 % containment of the space angle between the reconstructed (with the
-found offsets and the same selection) and the true directions. ``--reference`` also runs the
+converged (and the pass at which a stall froze its hit selection:
+eascal.calib.steps.freeze_decisions), and the 68 % containment of the space angle between
+the reconstructed (with the found offsets and the same selection) and the true directions. ``--reference`` also runs the
 same showers without noise, calibrated and reconstructed with ``--reference-options``.
 
 Run (about 1 min for the grid at the documented size)::
@@ -39,7 +40,7 @@ READOUT_NS = 10_000.0
 
 def run(geometry, realism, n_events, seed, selection, solver):
     """(RMS/floor, converged, 68 % space angle (deg), passes, flagged, RMS (ns),
-    floor (ns)) of one run."""
+    floor (ns), the pass the decisions were frozen at or None) of one run."""
     sim = simulate(geometry, SimulationConfig(n_events=n_events, jitter_ns=1.0, seed=seed,
                                               realism=realism))
     with warnings.catch_warnings():
@@ -53,7 +54,7 @@ def run(geometry, realism, n_events, seed, selection, solver):
     angle = np.degrees(space_angle(fits.l[ok], fits.m[ok], fits.n[ok], sim.l[ok], sim.m[ok],
                                    sim.n[ok]))
     return (rms / result.floor_ns, result.converged, float(np.quantile(angle, 0.68)),
-            result.passes, len(result.flagged), rms, result.floor_ns)
+            result.passes, len(result.flagged), rms, result.floor_ns, result.decisions_frozen_at)
 
 
 def selection_of(text):
@@ -105,7 +106,8 @@ def main(argv=None) -> int:
         rows["noisy"].append(run(geometry, noisy, args.events, seed, selection, args.solver))
         print(f"seed {seed} noisy:     RMS/floor {rows['noisy'][-1][0]:.2f} converged "
               f"{rows['noisy'][-1][1]} 68% angle {rows['noisy'][-1][2]:.3f} deg passes "
-              f"{rows['noisy'][-1][3]} noisy flags {rows['noisy'][-1][4]}", flush=True)
+              f"{rows['noisy'][-1][3]} noisy flags {rows['noisy'][-1][4]} frozen at "
+              f"{rows['noisy'][-1][7]}", flush=True)
         if args.reference:
             rows["noiseless"].append(run(geometry, clean, args.events, seed, reference,
                                          args.solver))
