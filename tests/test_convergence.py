@@ -152,7 +152,7 @@ def test_a_stall_above_the_statistical_floor_still_warns(grid):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", ConvergenceWarning)
             result = calibrate(sim.hits, grid, CalibrationConfig(selection=SELECTION, min_hits=20),
-                               on_update=lambda passes, o: offsets.append(o))
+                               on_update=lambda passes, o, kept=offsets: kept.append(o))
         warned = any(issubclass(w.category, ConvergenceWarning) for w in caught)
         assert warned != result.converged, seed
         if result.converged:

@@ -148,9 +148,8 @@ def converge(state: CalibrationState) -> None:
                 continue
             state.converged = True
             return
-        if steps.offsets_stalled(state):
-            # A cut that waits for converged offsets must not be what keeps
-            # them from converging; nor must the hits at a cut's edge that
-            # flip from pass to pass (steps.freeze_decisions).
-            if not steps.release_chi2_cut(state):
-                steps.freeze_decisions(state)
+        # A cut that waits for converged offsets must not be what keeps them
+        # from converging; nor must the hits at a cut's edge that flip from
+        # pass to pass (steps.freeze_decisions).
+        if steps.offsets_stalled(state) and not steps.release_chi2_cut(state):
+            steps.freeze_decisions(state)
