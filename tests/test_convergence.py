@@ -166,3 +166,22 @@ def test_a_stall_above_the_statistical_floor_still_warns(grid):
         assert (np.sqrt(np.mean(moved ** 2)) >= steps.FREEZE_FRACTION * floor
                 or np.any(moved >= sigma)), seed
     assert stalled >= 1
+
+
+def test_frozen_decisions_stream_as_in_memory(tmp_path, grid):
+    # The decision offsets travel in the selection, so every source applies
+    # them: a Parquet stream in chunks gives the sums of the memory pass.
+    from eascal import io
+    from eascal.sources import ParquetSource, as_source
+
+    sim = noisy_run(grid, 1e4, 3000, seed=23)
+    io.write_hits(sim.hits, grid, tmp_path / "h.parquet")
+    decide = sim.true_offsets_ns
+    current = decide + np.random.default_rng(2).normal(0.0, 0.5, grid.n_detectors)
+    selection = EventSelection(**{**SELECTION.to_dict(), "decision_offsets_ns": decide})
+    used = np.ones(grid.n_detectors, bool)
+    passes = [source.run_pass(grid, current, used, None, selection, "flat") for source in
+              (as_source(sim.hits), ParquetSource(tmp_path / "h.parquet", grid, chunk_hits=5000))]
+    np.testing.assert_array_equal(passes[0].count, passes[1].count)
+    np.testing.assert_array_equal(passes[0].rejected, passes[1].rejected)
+    np.testing.assert_allclose(passes[0].sum_wr, passes[1].sum_wr, rtol=0, atol=1e-9)
