@@ -15,9 +15,11 @@ found offsets (and the learned profile, the same selection) and the true ones, a
 wall time; then the means over the seeds with their standard errors, and the noisy run's
 angular resolution over the noiseless one's with the same recipe.
 
-Run (``--events 50000 --seeds 2``: about 25 min on one core; see docs/realism.md)::
+Run time on the project's machine (2 cores shared with other jobs): at 5·10⁴ showers a
+noisy run takes 3–3.5 min and a noiseless one 1–1.5 min, so the four runs of docs/realism.md
+(one seed, two recipes) 9 min; at 2·10⁵ about four times that::
 
-    .venv/bin/python studies/km2a_noise.py --events 50000 --seeds 2
+    .venv/bin/python studies/km2a_noise.py --events 50000 --seeds 1 --only 'profile tilt' cone
     .venv/bin/python studies/km2a_noise.py --events 200000 --seeds 2 --only 'profile tilt'
 """
 
@@ -53,7 +55,6 @@ RECIPES = {
     "cone": {"front_slope_ns_per_m": 0.05},                               # --front-slope 0.05
     "profile": {"front_profile": "learn"},                                # --front-profile learn
     "profile tilt": {"front_profile": "learn", "front_profile_mode": "tilt"},
-    "profile tilt ldf": {"front_profile": "learn", "front_profile_mode": "tilt", "core": "ldf"},
 }
 
 
