@@ -7,6 +7,13 @@ for a detector not hit, under the NKG lateral distribution, with the plane
 fit's direction; once per event, kept through the rejection rounds. Its
 cost is a few passes over all used detectors per event. The model's
 parameters are the ``ldf_*`` fields of the :class:`eascal.kernels.records.Selection`.
+
+On real showers (issue 11's CORSIKA case, docs/method.md §10,
+studies/ldf_core_bias.py) the NKG of the defaults follows the lateral
+distribution within 15 % from 3 to 200 m, and the cores inside the array
+are unbiased (tests/test_ldf_corsika.py); the cores of showers that fall
+outside, whose hits hold one or two particles, are fitted tens of metres
+inside it: the inward pull of the core comes from them.
 """
 
 import math
