@@ -34,14 +34,18 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from corsika_fronts import sapphire_shower  # noqa: E402
+from corsika_fronts import sapphire_shower
 
-from eascal.reco.reconstruction import reconstruct  # noqa: E402
-from eascal.reco.selection import (NKG_AGE, NKG_MOLIERE_RADIUS_M, EventSelection,  # noqa: E402
-                                   nkg_normalisation)
-from eascal.sim.corsika import read_corsika  # noqa: E402
-from eascal.sim.corsika_showers import simulate_corsika  # noqa: E402
-from eascal.sim.scenarios import corsika_scenario  # noqa: E402
+from eascal.reco.reconstruction import reconstruct
+from eascal.reco.selection import (
+    NKG_AGE,
+    NKG_MOLIERE_RADIUS_M,
+    EventSelection,
+    nkg_normalisation,
+)
+from eascal.sim.corsika import read_corsika
+from eascal.sim.corsika_showers import simulate_corsika
+from eascal.sim.scenarios import corsika_scenario
 
 EDGES_M = (0, 1, 2, 3, 5, 7, 10, 15, 20, 30, 40, 50, 70, 100, 150, 200, 300, 500, 1000)
 
@@ -93,7 +97,8 @@ def main(argv=None) -> int:
     radial = (ex * (cx - x0) + ey * (cy - y0)) / radius
     print(f"\ncore errors, {ok.sum()} fitted events (seed {a.seed}); radial + outwards")
     for name, m in (("inside by a spacing", big <= half - spacing),
-                    ("at the edge (± a spacing)", (big > half - spacing) & (big <= half + spacing)),
+                    ("at the edge (± a spacing)",
+                     (big > half - spacing) & (big <= half + spacing)),
                     ("outside by a spacing", big > half + spacing)):
         m = m & ok
         se = 1.2533 * np.std(radial[m]) / np.sqrt(m.sum())
@@ -161,7 +166,7 @@ def core_errors(hits, geometry, fits, ok) -> np.ndarray:
     ``eascal.kernels.ldf.ldf_moments`` at the fitted core and direction, the
     NKG shape of the fit (s, r_M, flat inside 5 m), the size profiled out."""
     s, rm, r_min = NKG_AGE, NKG_MOLIERE_RADIUS_M, EventSelection().ldf_min_radius_m
-    eo, di, q = hits.event_offsets, hits.detector_index, hits.charge
+    eo, q = hits.event_offsets, hits.charge
     out = np.full(hits.n_events, np.inf)
     for e in np.flatnonzero(ok):
         l, m = fits.l[e], fits.m[e]

@@ -20,11 +20,11 @@ if _SPEC is None:
                 allow_module_level=True)
 SHOWER = Path(_SPEC.origin).parent / "tests" / "corsika" / "test_data" / "1_2" / "DAT000000"
 
-from eascal.reco.reconstruction import reconstruct  # noqa: E402
-from eascal.reco.selection import EventSelection  # noqa: E402
-from eascal.sim.corsika import read_corsika  # noqa: E402
-from eascal.sim.corsika_showers import simulate_corsika  # noqa: E402
-from eascal.sim.scenarios import corsika_scenario  # noqa: E402
+from eascal.reco.reconstruction import reconstruct
+from eascal.reco.selection import EventSelection
+from eascal.sim.corsika import read_corsika
+from eascal.sim.corsika_showers import simulate_corsika
+from eascal.sim.scenarios import corsika_scenario
 
 K_SIGMA = 3.5
 SELECTION = EventSelection(front_slope_ns_per_m=0.05, core="ldf")
