@@ -136,7 +136,6 @@ def main(argv=None) -> int:
             print("  band", fp.cos_bounds()[b], fp.delay_ns[b].round(2).tolist())
     if a.tdump:
         from eascal.reco.reconstruction import reconstruct
-        from eascal.kernels.constants import C_M_PER_NS
         st = LAST["stats"]
         learning = cp.ProfileLearning.start(geometry, ok)
         pst = st.profile_stats; groups = cp.band_groups(pst[:, 0])

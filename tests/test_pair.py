@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from eascal import ArrayGeometry, CalibrationConfig, Hits, SimulationConfig, calibrate, simulate
+from eascal import ArrayGeometry, CalibrationConfig, SimulationConfig, calibrate, simulate
 from eascal.arrays import hisparc_like
 from eascal.errors import InputError
 
