@@ -47,7 +47,6 @@ from eascal.calib.truth import offset_differences
 from eascal.cli import build_parser
 from eascal.cli.calibrate import calibration_config
 from eascal.errors import ConvergenceWarning
-from eascal.frame import C_M_PER_NS
 from eascal.reco.selection import EventSelection
 from eascal.sim.corsika import PROFILE_EDGES_M, delay_profile, read_corsika
 from eascal.sim.corsika_showers import simulate_corsika
@@ -102,20 +101,6 @@ def ratio(sim, geometry, config):
         r = calibrate(sim.hits, geometry, config)
     _, rms = offset_differences(sim.true_offsets_ns, r.offsets_ns, r.ok)
     return rms / r.floor_ns, int(np.count_nonzero(~np.asarray(r.ok))), bool(r.converged)
-
-
-def hit_delays(sim):
-    """(δ, ρ) per hit of a run without offsets and jitter: the hit time less
-    the true plane front, and the distance to the true axis."""
-    h, g = sim.hits, sim.geometry
-    e = np.repeat(np.arange(h.n_events), np.diff(h.event_offsets))
-    j = h.detector_index
-    l, m, n = sim.l[e], sim.m[e], sim.n[e]
-    plane = sim.t0_ns[e] - (l * g.x[j] + m * g.y[j] + n * g.z[j]) / C_M_PER_NS
-    dx, dy, dz = g.x[j] - sim.core_x[e], g.y[j] - sim.core_y[e], g.z[j] - g.centroid()[2]
-    along = l * dx + m * dy + n * dz
-    rho = np.sqrt(np.maximum(dx * dx + dy * dy + dz * dz - along ** 2, 0.0))
-    return h.time_ns - plane, rho
 
 
 def main(argv=None) -> int:
@@ -180,7 +165,7 @@ def main(argv=None) -> int:
     sim = simulate_corsika(geometry, dataclasses.replace(config, jitter_ns=0.0,
                                                          offset_spread_ns=0.0),
                            corsika, library=library)
-    delay, rho = hit_delays(sim)
+    delay, rho = sim.front_delays()   # no offsets, no jitter in this run
     which = np.digitize(rho, PROFILE_EDGES_M) - 1
     medians = [float(np.median(delay[which == b])) if np.any(which == b) else np.nan
                for b in range(len(PROFILE_EDGES_M) - 1)]

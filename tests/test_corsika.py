@@ -51,19 +51,11 @@ def _raw_particles(path, thinning):
 
 
 def _plane_delays(sim):
-    """(δ, ρ, k, event) per hit: time minus the plane front of the true
-    direction (no offsets, no jitter in the runs that use it), distance to
-    the true axis through the true core, particles."""
-    h = sim.hits
-    e = np.repeat(np.arange(h.n_events), np.diff(h.event_offsets))
-    j = h.detector_index
-    g = sim.geometry
-    l, m, n = sim.l[e], sim.m[e], sim.n[e]
-    plane = sim.t0_ns[e] - (l * g.x[j] + m * g.y[j] + n * g.z[j]) / C_M_PER_NS
-    dx, dy, dz = g.x[j] - sim.core_x[e], g.y[j] - sim.core_y[e], g.z[j] - g.centroid()[2]
-    along = l * dx + m * dy + n * dz
-    rho = np.sqrt(np.maximum(dx * dx + dy * dy + dz * dz - along ** 2, 0.0))
-    return h.time_ns - plane - sim.true_offsets_ns[j], rho, sim.hit_particles, e
+    """(δ, ρ, k, event) per hit: Simulation.front_delays, the particles and
+    each hit's event."""
+    delay, rho = sim.front_delays()
+    e = np.repeat(np.arange(sim.hits.n_events), np.diff(sim.hits.event_offsets))
+    return delay, rho, sim.hit_particles, e
 
 
 # --- the reader --------------------------------------------------------------------------

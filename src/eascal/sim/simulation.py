@@ -37,7 +37,7 @@ import numpy as np
 from scipy import special
 
 from eascal.errors import InputError
-from eascal.frame import angles_from_cosines
+from eascal.frame import C_M_PER_NS, angles_from_cosines
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
 from eascal.kernels.records import (FRONT_CONE, FRONT_PARABOLA, FRONT_PLANE, Quadtree,
@@ -469,6 +469,34 @@ class Simulation:
     @property
     def phi(self):
         return angles_from_cosines(self.l, self.m)[1]
+
+    def front_delays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(δ, ρ) of every hit from the truth: its time less the true plane
+        front t0 − u·r_j/c and its detector's true offset (ns: the front's
+        delay plus the jitter), and the distance of its detector from the true
+        axis through the true core (m; the core at the detectors' mean
+        height, as both shower simulators put it). Needs the cores of a
+        realistic or CORSIKA simulation.
+
+        >>> real = ShowerRealism(front="cone", thickness_ns=0.0)
+        >>> sim = simulate(ArrayGeometry.square_grid(4, side=45.0),
+        ...                SimulationConfig(n_events=200, seed=1, realism=real))
+        >>> delay, rho = sim.front_delays()
+        >>> bool(np.allclose(delay, real.front_slope_ns_per_m * rho))   # the cone, no jitter
+        True
+        """
+        if self.core_x is None:
+            raise InputError("front delays need the true cores (a realistic or CORSIKA "
+                             "simulation)")
+        h, g = self.hits, self.geometry
+        e = np.repeat(np.arange(h.n_events), np.diff(h.event_offsets))
+        j = h.detector_index
+        l, m, n = self.l[e], self.m[e], self.n[e]
+        plane = self.t0_ns[e] - (l * g.x[j] + m * g.y[j] + n * g.z[j]) / C_M_PER_NS
+        dx, dy, dz = g.x[j] - self.core_x[e], g.y[j] - self.core_y[e], g.z[j] - g.centroid()[2]
+        along = l * dx + m * dy + n * dz
+        rho = np.sqrt(np.maximum(dx * dx + dy * dy + dz * dz - along ** 2, 0.0))
+        return h.time_ns - plane - self.true_offsets_ns[j], rho
 
     def truth_events(self) -> dict[str, np.ndarray]:
         """Columns of ``truth_events.parquet``."""
