@@ -147,22 +147,22 @@ def run(args) -> int:
     """
     from eascal import io
     from eascal.cli.inputs import read_hits
+    from eascal.cli.preflight import check_calibrate, check_truth
     from eascal.cli.sources import open_source, streamed
 
     config = calibration_config(args)
     windows = window_config(args)
-    _distinct_outputs(args, ("output", "summary", "report", "windows_output",
-                             "front_profile_output"))
     kind = streamed(args)
+    if kind is not None and (args.window is not None or args.events is not None):
+        raise InputError("--window and --events need the hits in memory: leave out "
+                         "--out-of-core, --chunk-hits, --workers and --scheduler")
+    check_calibrate(args)
+    geometry = io.read_geometry(args.geometry)
+    check_truth(args.truth, geometry)
     if kind is not None:
-        if args.window is not None or args.events is not None:
-            raise InputError("--window and --events need the hits in memory: leave out "
-                             "--out-of-core, --chunk-hits, --workers and --scheduler")
-        geometry = io.read_geometry(args.geometry)
         with open_source(args, geometry, kind) as source:
             _calibrate_from(args, config, geometry, source, None)
         return EXIT_OK
-    geometry = io.read_geometry(args.geometry)
     hits = read_hits(args, geometry)
     if args.events is not None:
         from eascal.calib.windows import attach_timestamps
@@ -245,8 +245,9 @@ def _print_windows(windowed, windows) -> None:
     """The windows and their jumps on stdout; the failed windows on stderr."""
     from eascal.calib.windows import format_time_ns
 
-    print(f"{windowed.n_events.size} windows, {len(windowed.jumps)} jumps above "
-          f"{windows.jump_sigma:g} σ")
+    n, failed = windowed.n_events.size, len(windowed.failures)
+    counted = f" ({n - failed} calibrated, {failed} failed)" if failed else ""
+    print(f"{n} windows{counted}, {len(windowed.jumps)} jumps above {windows.jump_sigma:g} σ")
     for j in windowed.jumps:
         print(f"  jump: detector {j['detector_id']} at window {j['window']} "
               f"({format_time_ns(windowed.edges_ns[j['window']])}): "
@@ -265,9 +266,9 @@ def _truth(directory: Path, geometry, hits, result) -> dict:
     """The summary's ``truth`` section from the files of ``eascal simulate``."""
     from eascal import io
     from eascal.calib.truth import truth_section
+    from eascal.cli.preflight import truth_files
 
-    offsets_file = directory / "truth_offsets.csv"
-    events_file = directory / "truth_events.parquet"
+    offsets_file, events_file = truth_files(directory)
     true_offsets = io.read_offsets(offsets_file, geometry)
     events = io.read_events(events_file)
     for column in ("l", "m", "n"):
@@ -284,17 +285,3 @@ def _truth(directory: Path, geometry, hits, result) -> dict:
     return truth_section(result, hits.event_id, true_offsets, events["event_id"], events["l"],
                          events["m"], events["n"], file=events_file)
 
-
-def _distinct_outputs(args, names) -> None:
-    """Two options naming the same output file is a usage error (exit 2),
-    found before any work is done."""
-    seen = {}
-    for name in names:
-        path = getattr(args, name)
-        if path is None:
-            continue
-        key = path.resolve()
-        if key in seen:
-            raise InputError(f"--{seen[key].replace('_', '-')} and --{name.replace('_', '-')} "
-                             "name the same file", file=path)
-        seen[key] = name

@@ -15,7 +15,8 @@ HELP = "convert hits between Parquet, ROOT (flat or jagged) and CSV"
 DESCRIPTION = """\
 Convert a hits file between Parquet, ROOT and CSV, streaming it chunk by chunk
 with every check of the readers. The output format follows the suffix of DST:
-.root, .csv, else Parquet. The output appears whole or not at all."""
+.parquet, .root or .csv (any other is refused). The output appears whole or not
+at all."""
 EPILOG = """\
 examples:
   eascal convert hits.parquet hits.root --geometry geometry.csv
@@ -43,8 +44,8 @@ def add_parser(subparsers):
                         help="hits to read: a Parquet file or a directory of *.parquet files, "
                         "a .root file or a .csv file")
     parser.add_argument("dst", type=Path, metavar="DST",
-                        help="file to write; its suffix sets the format: .root (ROOT), .csv "
-                        "(CSV), anything else Parquet")
+                        help="file to write; its suffix sets the format: .parquet (Parquet), "
+                        ".root (ROOT) or .csv (CSV)")
     parser.add_argument("--geometry", required=True, type=Path, metavar="G.csv",
                         help="geometry CSV: every detector id of SRC must be in it")
     add_root_input_arguments(parser, "SRC")
@@ -85,11 +86,13 @@ def run(args) -> int:
     """
     from eascal import io
     from eascal.cli.inputs import input_layout, layout_from_options
+    from eascal.cli.preflight import check_convert
     from eascal.io.convert import convert
 
     src_layout = input_layout(args.src, args)
     dst_layout = layout_from_options(args.dst, args.out_tree, args.out_layout, args.out_branch,
                                      "--out-tree, --out-layout and --out-branch")
+    check_convert(args)
     geometry = io.read_geometry(args.geometry)
     done = convert(args.src, args.dst, geometry, src_layout=src_layout, dst_layout=dst_layout,
                    chunk_hits=args.chunk_hits, use_charge=not args.no_charge)

@@ -72,6 +72,7 @@ def run(args) -> int:
     eascal.errors.InputError: --target must be > 0 ns, not -1.0
     """
     from eascal import io
+    from eascal.cli.preflight import check_plan
 
     if args.premodulation not in ("none", "auto"):
         raise InputError(f"--premodulation must be none or auto, not '{args.premodulation}'")
@@ -88,6 +89,7 @@ def run(args) -> int:
     for ok, message in checks:
         if not ok:
             raise InputError(message)
+    check_plan(args)
     geometry = (io.read_geometry(args.geometry) if args.geometry is not None
                 else ArrayGeometry.from_grid_spec(args.grid))
     law = ZenithLaw(p=args.zenith_index, theta_max=math.radians(args.theta_max))

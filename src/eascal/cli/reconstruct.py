@@ -64,10 +64,12 @@ def run(args) -> int:
 
     from eascal import io
     from eascal.cli.inputs import read_hits
+    from eascal.cli.preflight import check_reconstruct
     from eascal.cli.selection import selection_from_args
     from eascal.reco.reconstruction import STATUS_NAMES, reconstruct
 
     selection = selection_from_args(args)
+    check_reconstruct(args)
     geometry = io.read_geometry(args.geometry)
     offsets = None if args.offsets is None else io.read_offsets(args.offsets, geometry)
     hits = read_hits(args, geometry)

@@ -46,8 +46,10 @@ def run(args) -> int:
     Traceback (most recent call last):
     eascal.errors.InputError: .../missing.json: ...
     """
+    from eascal.cli.preflight import check_report
     from eascal.report import load_summary, write_report
 
+    check_report(args)
     write_report(load_summary(args.summary), args.output)
     print(f"report → {args.output}")
     return EXIT_OK

@@ -13,8 +13,6 @@ from eascal.errors import InputError
 __all__ = ["HELP", "add_parser", "corsika_showers", "run", "simulation_config"]
 
 HELP = "simulate showers (the paper's fast geometrical simulation)"
-#: The files of a simulated run, in DIR.
-RUN_FILES = ("hits.parquet", "geometry.csv", "truth_offsets.csv", "truth_events.parquet")
 
 
 def add_parser(subparsers):
@@ -28,6 +26,7 @@ def add_parser(subparsers):
     (((1, 0.05, 0.3),), 1.0, None)
     """
     from eascal.cli.arguments import add_options
+    from eascal.io.runfolder import RUN_FILES
     from eascal.sim.scenarios import DEMO_JITTER_NS, PAPER_GRID
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
 
@@ -36,6 +35,9 @@ def add_parser(subparsers):
                               + ", ".join(f"DIR/{n}" for n in RUN_FILES[:-1])
                               + f" and DIR/{RUN_FILES[-1]}.")
     p.add_argument("--output", required=True, type=Path, metavar="DIR")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the run in DIR, a folder that holds only the files of a run "
+                   "(default: DIR must be new or empty)")
     where = p.add_mutually_exclusive_group()
     n, side = PAPER_GRID
     grid = f"{n}x{n}:{side:g}"
@@ -107,16 +109,17 @@ def run(args) -> int:
     eascal.errors.InputError: the realistic-shower options need --realistic
     """
     from eascal import io
+    from eascal.cli.preflight import check_run_folder, check_simulate
     from eascal.geometry import ArrayGeometry
+    from eascal.io.runfolder import RUN_FILES
     from eascal.sim.simulation import simulate
 
-    geometry = (io.read_geometry(args.geometry) if args.geometry is not None
-                else ArrayGeometry.from_grid_spec(args.grid))
     config = simulation_config(args)
     corsika = corsika_showers(args)
+    check_simulate(args)
+    geometry = (io.read_geometry(args.geometry) if args.geometry is not None
+                else ArrayGeometry.from_grid_spec(args.grid))
     out = args.output
-    if out.exists() and not out.is_dir():
-        raise InputError("exists and is not a directory", file=out)
     t = time.perf_counter()
     if corsika is None:
         sim = simulate(geometry, config)
@@ -124,6 +127,7 @@ def run(args) -> int:
         from eascal.sim.corsika_showers import simulate_corsika
 
         sim = simulate_corsika(geometry, config, corsika)
+    check_run_folder(out, args.overwrite)  # again: the folder may have changed meanwhile
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -55,15 +55,25 @@ def streamed(args) -> str | None:
     Raises
     ------
     InputError
-        For --partition-hits or --no-persist without a Dask cluster.
+        For --partition-hits or --no-persist without a Dask cluster, or
+        --out-of-core with one (they exclude each other).
 
     Examples
     --------
     >>> import argparse
-    >>> streamed(argparse.Namespace(workers=2, scheduler=None))
+    >>> streamed(argparse.Namespace(workers=2, scheduler=None, out_of_core=False))
     'dask'
+    >>> streamed(argparse.Namespace(workers=2, scheduler=None, out_of_core=True))
+    Traceback (most recent call last):
+    eascal.errors.InputError: --out-of-core and --workers exclude each other: the workers hold the partitions in their memory (--no-persist reads them again on every pass)
     """
-    if args.workers is not None or args.scheduler is not None:
+    cluster = "--workers" if args.workers is not None else (
+        "--scheduler" if args.scheduler is not None else None)
+    if cluster is not None:
+        if args.out_of_core:
+            raise InputError(f"--out-of-core and {cluster} exclude each other: the workers "
+                             "hold the partitions in their memory (--no-persist reads them "
+                             "again on every pass)")
         return "dask"
     if args.partition_hits is not None or args.no_persist:
         raise InputError("--partition-hits and --no-persist need --workers or --scheduler")

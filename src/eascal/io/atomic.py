@@ -16,7 +16,7 @@ from pathlib import Path
 
 from eascal.errors import InputError
 
-__all__ = ["atomic_output", "atomic_outputs"]
+__all__ = ["atomic_output", "atomic_outputs", "check_writable"]
 
 
 def _check_writable_target(path: Path) -> None:
@@ -173,3 +173,23 @@ def atomic_outputs(paths):
         for target in renamed:
             _remove_quietly(target)
         raise
+
+
+def check_writable(path) -> None:
+    """Raise InputError unless ``path`` can be written: the test of
+    :func:`atomic_output`, run ahead of the work (a temporary file is created
+    next to ``path`` and removed at once; ``path`` is not touched).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     check_writable(Path(d) / "o.csv")
+    ...     print(list(Path(d).iterdir()))
+    []
+    >>> check_writable("no/such/dir/o.csv")
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: no/such/dir/o.csv: cannot write here: directory 'no/such/dir' does not exist
+    """
+    _remove_quietly(_reserve_temp(Path(path)))

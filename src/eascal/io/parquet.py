@@ -25,6 +25,7 @@ from eascal.io import formats
 from eascal.io.atomic import atomic_output
 from eascal.io.formats import (HIT_FIELDS, ROW_GROUP_ROWS, HitsFormat, HitsWriter,
                                event_of_rows, open_hits_writer, register_format)
+from eascal.io.runfolder import HITS_FILE, is_run_folder
 from eascal.io.validate import (INT64_MAX, RawBatch, check_hit_types, existing_file,
                                 first_line, int64_values)
 
@@ -150,7 +151,9 @@ def _read_column(pf: pq.ParquetFile, path: Path, name: str, dtype=None, *, safe=
 
 
 def hits_directory_files(directory: Path) -> list[Path]:
-    """The ``*.parquet`` files of a directory, in the order of their names.
+    """The ``*.parquet`` files of a directory, in the order of their names;
+    of the folder of a simulated run (:func:`eascal.io.runfolder.is_run_folder`),
+    its hits file alone.
 
     >>> import tempfile
     >>> with tempfile.TemporaryDirectory() as d:
@@ -158,7 +161,15 @@ def hits_directory_files(directory: Path) -> list[Path]:
     ...         _ = (Path(d) / name).write_bytes(b"")
     ...     print([p.name for p in hits_directory_files(Path(d))])
     ['part-02.parquet', 'part-10.parquet']
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     for name in ("hits.parquet", "truth_events.parquet", "events.parquet"):
+    ...         _ = (Path(d) / name).write_bytes(b"")
+    ...     print([p.name for p in hits_directory_files(Path(d))])
+    ['hits.parquet']
     """
+    if is_run_folder(directory):
+        # The truth events beside the hits are no hits file.
+        return [directory / HITS_FILE]
     # Hidden files are skipped as the shell's glob does: they are not data
     # (editor backups, temporary files of a writer still at work).
     files = sorted((p for p in directory.iterdir()

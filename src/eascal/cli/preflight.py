@@ -1,0 +1,264 @@
+"""What each command checks before it reads any data.
+
+Every check that does not need the hits runs first, so that a fault costs
+well under a second whatever the size of the data: the paths of the inputs
+and outputs (:func:`eascal.cli.paths.check_paths`: no output is an input,
+lies inside an input directory, collides with another output or has the
+wrong suffix, and each can be created), the inputs exist, and the small
+inputs that must agree with the geometry (the ``--truth`` offsets) do. The
+options that exclude or need each other are checked where they are parsed
+(:mod:`eascal.cli.sources`, :mod:`eascal.cli.selection`,
+:func:`eascal.cli.calibrate.window_config`), before these.
+
+One function per command: :func:`check_calibrate` (then :func:`check_truth`
+once the geometry is read), :func:`check_reconstruct`, :func:`check_convert`,
+:func:`check_report`, :func:`check_plan`, :func:`check_simulate`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from eascal.cli.paths import Input, Output, check_paths, existing_input
+from eascal.errors import InputError
+from eascal.io.runfolder import RUN_FILES, TRUTH_EVENTS_FILE, TRUTH_OFFSETS_FILE
+
+__all__ = ["check_calibrate", "check_truth", "truth_files", "check_reconstruct",
+           "check_convert", "check_report", "check_plan", "check_simulate", "check_run_folder"]
+
+CSV, JSON, HTML, PARQUET = (".csv",), (".json",), (".html",), (".parquet",)
+
+
+def _front_profile(args) -> Input:
+    """The ``--front-profile P.csv`` input; no path for ``learn`` or none."""
+    profile = getattr(args, "front_profile", None)
+    return Input("--front-profile", None if profile in (None, "learn") else Path(profile))
+
+
+def truth_files(directory) -> tuple[Path, Path]:
+    """The true offsets and the true events of a ``--truth`` directory.
+
+    >>> [p.name for p in truth_files("run1")]
+    ['truth_offsets.csv', 'truth_events.parquet']
+    """
+    directory = Path(directory)
+    return directory / TRUTH_OFFSETS_FILE, directory / TRUTH_EVENTS_FILE
+
+
+def _inputs_exist(items) -> None:
+    """Each (Input, kind) with a path exists as its kind."""
+    for item, kind in items:
+        if item.path is not None:
+            existing_input(item, kind)
+
+
+def check_calibrate(args) -> None:
+    """The paths of ``eascal calibrate``; the inputs exist.
+
+    The ``--truth`` directory gives two inputs, its files: eascal reads
+    nothing else there, so outputs may lie beside them (a run folder holds
+    the calibration of its run); a directory of hits gives all of its files.
+
+    Raises
+    ------
+    InputError
+        The first fault (exit 2).
+
+    Examples
+    --------
+    >>> import argparse
+    >>> args = argparse.Namespace(hits=Path("s/hits.parquet"), geometry=Path("s/g.csv"),
+    ...                           events=None, truth=None, front_profile=None,
+    ...                           output=Path("s/hits.parquet"), summary=None, report=None,
+    ...                           windows_output=None, front_profile_output=None)
+    >>> check_calibrate(args)
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: s/hits.parquet: --output and HITS name the same file (an input is never written)
+    """
+    truth_inputs = ([] if args.truth is None else
+                    [Input("--truth", f) for f in truth_files(args.truth)])
+    inputs = [Input("HITS", args.hits), Input("--geometry", args.geometry),
+              Input("--events", args.events), _front_profile(args), *truth_inputs]
+    check_paths(inputs, [
+        Output("--output", args.output, "the offsets CSV", CSV),
+        Output("--summary", args.summary, "the summary JSON", JSON),
+        Output("--report", args.report, "the HTML report", HTML),
+        Output("--windows-output", args.windows_output, "the windows CSV", CSV),
+        Output("--front-profile-output", args.front_profile_output, "the front profile CSV",
+               CSV)])
+    if args.truth is not None:
+        existing_input(Input("--truth", args.truth), "directory")
+    _inputs_exist([(inputs[0], "any"), *((i, "file") for i in inputs[1:])])
+
+
+def check_truth(directory, geometry) -> None:
+    """The ``--truth`` offsets cover the geometry's detectors: a truth of
+    another array, or with detectors missing, gives no meaningful RMS.
+
+    Raises
+    ------
+    InputError
+        For a detector of the truth not in the geometry, or one of the
+        geometry without a true offset.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from eascal import ArrayGeometry, io
+    >>> geometry = ArrayGeometry.square_grid(2, side=10.0)
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     io.write_offsets(Path(d) / "truth_offsets.csv", [0, 1, 2], [0.5, -0.5, 0.1],
+    ...                      [0.0] * 3, [10] * 3, ["ok"] * 3)
+    ...     check_truth(d, geometry)
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: .../truth_offsets.csv: no true offset of detector 3 of the geometry (--truth of another array?)
+    """
+    import numpy as np
+
+    from eascal import io
+
+    if directory is None:
+        return
+    offsets_file, _ = truth_files(directory)
+    true = io.read_offsets(offsets_file, geometry)
+    missing = np.flatnonzero(~np.isfinite(true))
+    if missing.size:
+        raise InputError(f"no true offset of detector {geometry.detector_id[missing[0]]} of "
+                         "the geometry (--truth of another array?)", file=offsets_file)
+
+
+def check_reconstruct(args) -> None:
+    """The paths of ``eascal reconstruct``; the inputs exist.
+
+    >>> import argparse
+    >>> check_reconstruct(argparse.Namespace(
+    ...     hits=Path("h.parquet"), geometry=Path("g.csv"), offsets=Path("o.csv"),
+    ...     front_profile=None, output=Path("o.csv"), front_profile_output=None))
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: o.csv: --output and --offsets name the same file (an input is never written)
+    """
+    inputs = [Input("HITS", args.hits), Input("--geometry", args.geometry),
+              Input("--offsets", args.offsets), _front_profile(args)]
+    check_paths(inputs, [
+        Output("--output", args.output, "the events Parquet file", PARQUET),
+        Output("--front-profile-output", args.front_profile_output, "the front profile CSV",
+               CSV)])
+    _inputs_exist([(inputs[0], "any"), *((i, "file") for i in inputs[1:])])
+
+
+def check_convert(args) -> None:
+    """The paths of ``eascal convert``: DST's suffix chooses its format,
+    one of the hits formats.
+
+    >>> import argparse
+    >>> check_convert(argparse.Namespace(src=Path("h.csv"), dst=Path("h.txt"),
+    ...                                  geometry=Path("g.csv")))
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: h.txt: DST writes hits in the format of its suffix: its name must end in .parquet, .csv or .root
+    """
+    from eascal.io.formats import DEFAULT_FORMAT, hits_formats
+
+    names = sorted(hits_formats(), key=lambda name: (name != DEFAULT_FORMAT, name))
+    suffixes = tuple(s for name in names for s in hits_formats()[name].suffixes)
+    inputs = [Input("SRC", args.src), Input("--geometry", args.geometry)]
+    check_paths(inputs, [Output("DST", args.dst, "hits in the format of its suffix",
+                                suffixes)])
+    _inputs_exist([(inputs[0], "any"), (inputs[1], "file")])
+
+
+def check_report(args) -> None:
+    """The paths of ``eascal report``.
+
+    >>> import argparse
+    >>> check_report(argparse.Namespace(summary=Path("s.json"), output=Path("s.json")))
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: s.json: --output and SUMMARY.json name the same file (an input is never written)
+    """
+    summary = Input("SUMMARY.json", args.summary)
+    check_paths([summary], [Output("--output", args.output, "the HTML report", HTML)])
+    existing_input(summary)
+
+
+def check_plan(args) -> None:
+    """The paths of ``eascal plan``.
+
+    >>> import argparse
+    >>> check_plan(argparse.Namespace(geometry=None, json="plan.txt"))
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: plan.txt: --json writes the plan JSON: its name must end in .json
+    """
+    geometry = Input("--geometry", None if args.geometry is None else Path(args.geometry))
+    check_paths([geometry], [Output("--json", None if args.json is None else Path(args.json),
+                                    "the plan JSON", JSON)])
+    _inputs_exist([(geometry, "file")])
+
+
+def check_simulate(args) -> None:
+    """The paths of ``eascal simulate``: the output folder holds no input,
+    can be written, and is new, empty, or (with ``--overwrite``) a run.
+
+    >>> import argparse, tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     _ = (Path(d) / "geometry.csv").write_text("detector_id,x,y\\n")
+    ...     check_simulate(argparse.Namespace(output=Path(d), geometry=Path(d) / "geometry.csv",
+    ...                                       corsika=None, overwrite=True))
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: .../geometry.csv: the input --geometry lies inside the output directory of --output (...)
+    """
+    inputs = [Input("--geometry", args.geometry),
+              *(Input("--corsika", Path(f)) for f in (getattr(args, "corsika", None) or ()))]
+    check_paths(inputs, [Output("--output", args.output, directory=True)])
+    _inputs_exist((i, "file") for i in inputs)
+    check_run_folder(args.output, args.overwrite)
+
+
+def check_run_folder(directory: Path, overwrite: bool) -> None:
+    """Refuse to simulate into a folder that holds anything, unless
+    ``overwrite`` and it holds only the files of a run (:data:`RUN_FILES`),
+    which are then all replaced: no file of the old run is left beside the
+    new ones, and no file eascal did not write there is ever deleted.
+
+    Raises
+    ------
+    InputError
+        For a folder that is not empty (without ``overwrite``), or that
+        holds anything but the files of a run (with it).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     for name in RUN_FILES:
+    ...         _ = (Path(d) / name).write_bytes(b"")
+    ...     check_run_folder(Path(d), overwrite=True)
+    ...     check_run_folder(Path(d), overwrite=False)
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: ...: the output folder is not empty (4 entries): give --overwrite to replace the run in it, or another folder
+    """
+    directory = Path(directory)
+    if not directory.exists():
+        return
+    if not directory.is_dir():
+        raise InputError("exists and is not a directory", file=directory)
+    entries = sorted(directory.iterdir(), key=lambda p: p.name)
+    if not entries:
+        return
+    if not overwrite:
+        raise InputError(f"the output folder is not empty ({len(entries)} entries): give "
+                         "--overwrite to replace the run in it, or another folder",
+                         file=directory)
+    foreign = [p.name for p in entries if p.name not in RUN_FILES or not p.is_file()]
+    if foreign:
+        more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
+        raise InputError(f"--overwrite replaces only the files of a run ({', '.join(RUN_FILES)}), "
+                         f"and the folder also holds '{foreign[0]}'{more}: eascal deletes no "
+                         "file it did not write; remove them or give another folder",
+                         file=directory)
