@@ -24,6 +24,10 @@ def run_dir(tmp_path_factory):
     return out
 
 
+#: The suffix of the --output of a command: the format it writes.
+SUFFIX = {"calibrate": "csv", "reconstruct": "parquet"}
+
+
 def one_line_error(capsys, *needles):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
@@ -128,7 +132,7 @@ def _bad_inputs(run_dir, tmp_path):
 def test_bad_hits_give_one_line_exit_2_and_no_output(run_dir, tmp_path, capsys):
     for name, path, words in _bad_inputs(run_dir, tmp_path):
         for command in ("calibrate", "reconstruct"):
-            out = tmp_path / f"{name}-{command}.out"
+            out = tmp_path / f"{name}-{command}.{SUFFIX[command]}"
             code = main([command, str(path), "--geometry", str(run_dir / "geometry.csv"),
                          "--output", str(out)])
             assert code == 2, name
@@ -279,7 +283,7 @@ def test_bad_geometry_and_hopeless_data_are_exit_2(run_dir, tmp_path, capsys):
     }
     for name, (content, words) in cases.items():
         (tmp_path / name).write_text("\n".join(content) + "\n")
-        out = tmp_path / f"{name}.out"
+        out = tmp_path / f"{name}.out.csv"
         assert main(["calibrate", hits, "--geometry", str(tmp_path / name),
                      "--output", str(out)]) == 2, name
         one_line_error(capsys, *words)
@@ -287,13 +291,13 @@ def test_bad_geometry_and_hopeless_data_are_exit_2(run_dir, tmp_path, capsys):
     # All detectors on one line: no event can be fitted.
     line = tmp_path / "line.csv"
     line.write_text("detector_id,x,y\n" + "".join(f"{i},{i}.0,0.0\n" for i in range(100)))
-    assert main(["calibrate", hits, "--geometry", str(line), "--output", str(tmp_path / "l.out")]) == 2
+    assert main(["calibrate", hits, "--geometry", str(line), "--output", str(tmp_path / "l.out.csv")]) == 2
     one_line_error(capsys, "collinear")
     # Fewer events than the minimum.
     assert main(["calibrate", hits, "--geometry", str(run_dir / "geometry.csv"), "--output",
-                 str(tmp_path / "m.out"), "--min-events", "1000000"]) == 2
+                 str(tmp_path / "m.out.csv"), "--min-events", "1000000"]) == 2
     one_line_error(capsys, "at least 1000000")
-    assert not list(tmp_path.glob("*.out"))
+    assert not list(tmp_path.glob("*.out.csv"))
 
 
 def test_disk_full_while_writing_is_exit_1_and_leaves_nothing(run_dir, tmp_path, capsys,
@@ -408,7 +412,7 @@ def test_charge_weights_need_positive_charges(run_dir, tmp_path, capsys):
     path = tmp_path / "q.parquet"
     _write_table(path, **{n: table[n].to_numpy() for n in table.column_names}, charge=charge)
     for command in ("calibrate", "reconstruct"):
-        out = tmp_path / f"{command}.out"
+        out = tmp_path / f"{command}.{SUFFIX[command]}"
         assert main([command, str(path), "--geometry", str(run_dir / "geometry.csv"),
                      "--output", str(out), "--weights", "charge"]) == 2
         one_line_error(capsys, "q.parquet", "charge", "row 7")
@@ -546,7 +550,9 @@ def test_failed_windows_are_shown_on_stderr(run_dir, tmp_path, capsys):
                  "--events", str(run_dir / "truth_events.parquet"), "--window", "run",
                  "--split-at", str(split), "--summary", str(summary)])
     assert code == 0
-    err = capsys.readouterr().err.splitlines()
+    captured = capsys.readouterr()
+    err = captured.err.splitlines()
+    assert "2 windows (1 calibrated, 1 failed), 0 jumps above" in captured.out
     failures = json.loads(summary.read_text())["windows"]["failures"]
     assert list(failures) == ["1"]
     assert "1 of 2 windows failed (no offsets; status window_failed):" in err

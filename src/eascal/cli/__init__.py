@@ -10,7 +10,9 @@ What they share: :mod:`~eascal.cli.types` (the value types of the options),
 their declarations in :mod:`eascal.options`), :mod:`~eascal.cli.inputs`
 (reading the hits), :mod:`~eascal.cli.selection` (the fit and event-selection
 options), :mod:`~eascal.cli.sources` (the passes over data larger than
-memory) and :mod:`~eascal.cli.exit_codes`.
+memory), :mod:`~eascal.cli.paths` (no output is an input: the paths resolved
+and compared), :mod:`~eascal.cli.preflight` (each command's checks before any
+data are read) and :mod:`~eascal.cli.exit_codes`.
 
 Exit codes (docs/conventions.md §5): 0 success; 2 bad input or usage, with one line
 on stderr that names the file, column or row, and no output left behind; 1
