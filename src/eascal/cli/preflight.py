@@ -21,7 +21,7 @@ from pathlib import Path
 
 from eascal.cli.paths import Input, Output, check_paths, existing_input
 from eascal.errors import InputError
-from eascal.io.runfolder import RUN_FILES, TRUTH_EVENTS_FILE, TRUTH_OFFSETS_FILE
+from eascal.runfolder import RUN_FILES, TRUTH_EVENTS_FILE, TRUTH_OFFSETS_FILE
 
 __all__ = ["check_calibrate", "check_truth", "truth_files", "check_reconstruct",
            "check_convert", "check_report", "check_plan", "check_simulate", "check_run_folder"]
@@ -257,8 +257,8 @@ def check_run_folder(directory: Path, overwrite: bool) -> None:
                          file=directory)
     foreign = [p.name for p in entries if p.name not in RUN_FILES or not p.is_file()]
     if foreign:
-        more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
+        more, them = (f" and {len(foreign) - 1} more", "them") if len(foreign) > 1 else ("", "it")
         raise InputError(f"--overwrite replaces only the files of a run ({', '.join(RUN_FILES)}), "
                          f"and the folder also holds '{foreign[0]}'{more}: eascal deletes no "
-                         "file it did not write; remove them or give another folder",
+                         f"file it did not write; move {them} away or give another folder",
                          file=directory)

@@ -26,7 +26,7 @@ def add_parser(subparsers):
     (((1, 0.05, 0.3),), 1.0, None)
     """
     from eascal.cli.arguments import add_options
-    from eascal.io.runfolder import RUN_FILES
+    from eascal.runfolder import RUN_FILES
     from eascal.sim.scenarios import DEMO_JITTER_NS, PAPER_GRID
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
 
@@ -111,7 +111,7 @@ def run(args) -> int:
     from eascal import io
     from eascal.cli.preflight import check_run_folder, check_simulate
     from eascal.geometry import ArrayGeometry
-    from eascal.io.runfolder import RUN_FILES
+    from eascal.runfolder import RUN_FILES
     from eascal.sim.simulation import simulate
 
     config = simulation_config(args)

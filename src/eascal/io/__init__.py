@@ -45,8 +45,6 @@ One concern each; this package re-exports their public API.
 - :mod:`~eascal.io.csvfiles`: the geometry and offsets CSV files.
 - :mod:`~eascal.io.chunks`: hits read in chunks of whole events.
 - :mod:`~eascal.io.jsonfiles`: the JSON summaries.
-- :mod:`~eascal.io.runfolder`: the files of a simulated run, and a run folder
-  read as hits.
 """
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ from eascal.io import formats
 from eascal.io.atomic import atomic_output
 from eascal.io.formats import (HIT_FIELDS, ROW_GROUP_ROWS, HitsFormat, HitsWriter,
                                event_of_rows, open_hits_writer, register_format)
-from eascal.io.runfolder import HITS_FILE, is_run_folder
+from eascal.runfolder import HITS_FILE, is_run_folder
 from eascal.io.validate import (INT64_MAX, RawBatch, check_hit_types, existing_file,
                                 first_line, int64_values)
 
@@ -152,7 +152,7 @@ def _read_column(pf: pq.ParquetFile, path: Path, name: str, dtype=None, *, safe=
 
 def hits_directory_files(directory: Path) -> list[Path]:
     """The ``*.parquet`` files of a directory, in the order of their names;
-    of the folder of a simulated run (:func:`eascal.io.runfolder.is_run_folder`),
+    of the folder of a simulated run (:func:`eascal.runfolder.is_run_folder`),
     its hits file alone.
 
     >>> import tempfile

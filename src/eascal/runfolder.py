@@ -4,7 +4,9 @@ A run folder holds :data:`RUN_FILES`: the hits, the geometry, the true
 offsets and the true events (docs/conventions.md §5). It can be given where a
 directory of hits is expected (:func:`is_run_folder`: its hits are
 :data:`HITS_FILE` alone, not every ``*.parquet`` beside it) and as the
-``--truth`` of ``eascal calibrate``.
+``--truth`` of ``eascal calibrate``. It sits beside :mod:`eascal.hits`, below
+:mod:`eascal.io` (which reads a run folder as hits) and :mod:`eascal.cli`
+(which writes and checks it), and imports nothing of the package.
 """
 
 from __future__ import annotations
