@@ -17,6 +17,7 @@ from eascal.calib.config import CalibrationConfig
 from eascal.calib.cp import characteristic_plane, plane_angles, plane_variance_ns2
 from eascal.calib.health import DETECTOR_STATUSES, FALSE_EXCLUSION_RATE, residual_rms
 from eascal.calib.premodulation import cp_covariance
+from eascal.calib.verdict import pooled_time_rms
 from eascal.frame import wrap_phase
 from eascal.geometry import ArrayGeometry
 from eascal.physics.floor import calibrated_residual_variance
@@ -79,6 +80,12 @@ class CalibrationResult:
         The pass after which the offsets had stalled far below their errors
         and the hit selection and cuts were decided at the offsets of then
         (:func:`eascal.calib.steps.freeze_decisions`); None if they were not.
+    time_rms_ns, time_rms_dof : float or None
+        Time RMS of the last pass's hits, pooled over the calibrated
+        detectors and unfolded for the fits' leverage, and its degrees of
+        freedom (:func:`eascal.calib.verdict.pooled_time_rms`).
+    last_step_ns : ndarray or None
+        |change| of each offset in the last update.
 
     Examples
     --------
@@ -128,6 +135,9 @@ class CalibrationResult:
     flagged: list = field(default_factory=list)
     front_profile: object = None
     decisions_frozen_at: int | None = None
+    time_rms_ns: float | None = None
+    time_rms_dof: float = 0.0
+    last_step_ns: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def ok(self) -> np.ndarray:
@@ -175,7 +185,15 @@ class CalibrationResult:
             "azimuth_histograms": self.azimuth_histograms(),
             "front_profile": (None if self.front_profile is None
                               else self.front_profile.to_dict()),
+            "verdict": self.verdict(),
         }
+
+    def verdict(self) -> dict:
+        """Whether the result is to be trusted: ``ok``, ``warning`` or
+        ``failed`` with the reasons (:func:`eascal.calib.verdict.verdict`)."""
+        from eascal.calib.verdict import verdict
+
+        return verdict(self)
 
     def detector_table(self) -> dict:
         """Per-detector columns: id, position, offset, σ and its terms, hits,
@@ -219,6 +237,7 @@ def calibration_result(state) -> CalibrationResult:
     cov = cp_covariance(last.moments, response)
     sigma_cp, sigma_res = detector_errors(state, cov)
     sigma = np.sqrt(sigma_cp ** 2 + sigma_res ** 2)
+    time_rms, time_dof = pooled_time_rms(last, used)
 
     a, b = characteristic_plane(*first.moments.mean_lm, state.assumed_l, state.assumed_m)
     # Error of a = ⟨l'⟩ − L against the true CP ⟨l' − l⟩: that of ⟨l⟩ − L, the
@@ -244,7 +263,9 @@ def calibration_result(state) -> CalibrationResult:
         **_event_arrays(first, last),
         dropped_hits=(None if state.selection.noise_window_ns is None or last.dropped is None
                       else last.dropped.copy()), flagged=state.flagged,
-        front_profile=_front_profile(state), decisions_frozen_at=state.frozen_at)
+        front_profile=_front_profile(state), decisions_frozen_at=state.frozen_at,
+        time_rms_ns=time_rms, time_rms_dof=time_dof,
+        last_step_ns=np.where(used, state.recent_steps[-1], np.nan) if state.recent_steps else None)
 
 
 def _front_profile(state):
