@@ -246,7 +246,8 @@ def test_api_summary_with_numpy_arrays_renders_like_the_json(calibrated, summary
 
 
 def test_optional_sections_absent(summary):
-    for key in ("inputs", "azimuth_histograms", "health", "selection", "truth", "windows"):
+    for key in ("inputs", "azimuth_histograms", "health", "selection", "truth", "windows",
+                "verdict"):
         summary.pop(key, None)
     page = render_report(summary)
     assert sections(page) == {"headline", "offsets", "harmonics", "detectors", "configuration"}
@@ -256,8 +257,8 @@ def test_optional_sections_absent(summary):
 
 def test_optional_sections_present(full_summary):
     page = render_report(full_summary)
-    assert sections(page) == {"headline", "offsets", "azimuth", "truth", "windows", "harmonics",
-                              "detectors", "configuration", "health", "selection"}
+    assert sections(page) == {"verdict", "headline", "offsets", "azimuth", "truth", "windows",
+                              "harmonics", "detectors", "configuration", "health", "selection"}
     assert page.count("<img ") == 5
     for anchor in sections(page):
         assert f'href="#{anchor}"' in page
@@ -750,7 +751,7 @@ def test_chromium_decodes_every_image_without_console_errors(chromium, report_fi
     assert errors == []
     assert urls[0] == report_file.as_uri()
     assert all(u.startswith("data:image/png;base64,") for u in urls[1:])  # nothing else fetched
-    assert n_sections == 10
+    assert n_sections == 11  # the verdict banner, the ten sections of the summary
 
 
 @pytest.mark.slow

@@ -8,7 +8,6 @@ import time
 from pathlib import Path
 
 from eascal import __version__
-from eascal.cli.exit_codes import EXIT_OK
 from eascal.errors import InputError
 
 __all__ = ["HELP", "add_parser", "run", "calibration_config", "window_config"]
@@ -32,6 +31,7 @@ def add_parser(subparsers):
     from eascal.cli.inputs import add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
     from eascal.cli.sources import add_source_arguments
+    from eascal.cli.verdict import add_strict_argument
 
     p = subparsers.add_parser("calibrate", help=HELP,
                               description="Calibrate the detector time offsets with the residual "
@@ -67,6 +67,7 @@ def add_parser(subparsers):
     add_selection_options(p)
     add_profile_output(p)
     add_root_input_arguments(p)
+    add_strict_argument(p)
     p.set_defaults(run=run)
     return p
 
@@ -148,6 +149,7 @@ def run(args) -> int:
     from eascal import io
     from eascal.cli.inputs import read_hits
     from eascal.cli.sources import open_source, streamed
+    from eascal.cli.verdict import exit_code
 
     config = calibration_config(args)
     windows = window_config(args)
@@ -160,8 +162,8 @@ def run(args) -> int:
                              "--out-of-core, --chunk-hits, --workers and --scheduler")
         geometry = io.read_geometry(args.geometry)
         with open_source(args, geometry, kind) as source:
-            _calibrate_from(args, config, geometry, source, None)
-        return EXIT_OK
+            verdict = _calibrate_from(args, config, geometry, source, None)
+        return exit_code(verdict, args.strict)
     geometry = io.read_geometry(args.geometry)
     hits = read_hits(args, geometry)
     if args.events is not None:
@@ -172,19 +174,22 @@ def run(args) -> int:
             raise InputError("missing column 'timestamp_ns'", file=args.events)
         hits = attach_timestamps(hits, events["event_id"], events["timestamp_ns"],
                                  file=args.events)
-    _calibrate_from(args, config, geometry, hits, windows)
-    return EXIT_OK
+    verdict = _calibrate_from(args, config, geometry, hits, windows)
+    return exit_code(verdict, args.strict)
 
 
-def _calibrate_from(args, config, geometry, hits, windows) -> None:
-    """Calibrate ``hits`` (Hits, or a pass source) and write the outputs."""
+def _calibrate_from(args, config, geometry, hits, windows) -> dict:
+    """Calibrate ``hits`` (Hits, or a pass source) and write the outputs;
+    the verdict."""
     from eascal import io
     from eascal.calib import calibrate
+    from eascal.cli.verdict import print_reasons, reported_by_verdict
     from eascal.hits import Hits
 
     in_memory = isinstance(hits, Hits)
     t = time.perf_counter()
-    result = calibrate(hits, geometry, config, progress=None)
+    with reported_by_verdict():
+        result = calibrate(hits, geometry, config, progress=None)
     windowed = None
     if windows is not None:
         from eascal.calib.windows import calibrate_windows
@@ -199,7 +204,9 @@ def _calibrate_from(args, config, geometry, hits, windows) -> None:
                          "n_detectors": geometry.n_detectors,
                          "source": ({"kind": "memory"} if in_memory else hits.description)}
     if windowed is not None:
-        summary["windows"] = windowed.summary()
+        from eascal.calib.verdict import window_verdicts
+
+        summary["windows"] = {**windowed.summary(), "verdicts": window_verdicts(windowed)}
     if args.truth is not None:
         summary["truth"] = _truth(args.truth, geometry, hits, result)
     summary["eascal_version"] = __version__
@@ -236,9 +243,12 @@ def _calibrate_from(args, config, geometry, hits, windows) -> None:
     state = "converged" if result.converged else "NOT converged"
     print(f"calibrated {int(result.ok.sum())}/{geometry.n_detectors} detectors in "
           f"{result.passes} passes ({state}, {elapsed:.1f} s); CP θ0 = {cp['theta0_rad']:.3g} rad, "
-          f"φ0 = {cp['phi0_rad']:.3f} rad; floor {result.floor_ns:.3g} ns → {args.output}")
+          f"φ0 = {cp['phi0_rad']:.3f} rad; floor {result.floor_ns:.3g} ns → {args.output}; "
+          f"verdict {summary['verdict']['status']}")
+    print_reasons(summary["verdict"])
     if windowed is not None:
         _print_windows(windowed, windows)
+    return summary["verdict"]
 
 
 def _print_windows(windowed, windows) -> None:

@@ -86,6 +86,38 @@ def _card(title: str, main: str, rows: list[tuple[str, str]], state: str = "") -
             f'<dl>{items}</dl></div>')
 
 
+#: The banner's class and headline of each verdict (eascal.calib.verdict).
+_VERDICT_TEXT = {"ok": ("verdict-ok", "Verdict: ok — no check says the result is not to be trusted"),
+                 "warning": ("verdict-warning", "Verdict: warning — check the reasons below"),
+                 "failed": ("verdict-failed", "Verdict: failed — the result is very likely wrong")}
+
+
+def _verdict_banner(summary: dict) -> str:
+    """The verdict banner at the top of the report: the status and one line
+    per reason (check, value against its threshold, message); none for a
+    summary written before the verdict existed.
+
+    >>> html = _verdict_banner({"verdict": {"status": "warning", "reasons": [
+    ...     {"check": "not_converged", "level": "warning", "value": 0.3, "threshold": 1e-3,
+    ...      "message": "no convergence in 50 passes"}]}})
+    >>> 'class="verdict verdict-warning"' in html, "no convergence in 50 passes" in html
+    (True, True)
+    >>> _verdict_banner({})
+    ''
+    """
+    verdict = summary.get("verdict")
+    if verdict is None:
+        return ""
+    css, headline = _VERDICT_TEXT[verdict["status"]]
+    items = "".join(
+        f'<li><span class="{"bad" if r["level"] == "failed" else "warn"}">{escape(r["level"])}'
+        f'</span> <code>{escape(r["check"])}</code>: {escape(r["message"])} '
+        f'<span class="na">(value {number(r["value"])}, threshold {number(r["threshold"])})'
+        "</span></li>" for r in verdict["reasons"])
+    return (f'<section id="verdict" class="verdict {css}"><h2>{escape(headline)}</h2>'
+            + (f"<ul>{items}</ul>" if items else "") + "</section>")
+
+
 def _cp_errors(cp: dict) -> tuple[float, float]:
     """σ(θ0), σ(φ0) of the CP: the summary's own when it has both, else
     propagated from σ(a), σ(b) (:func:`eascal.frame.cp_angle_errors`)."""
@@ -344,7 +376,7 @@ def _optional_table(summary: dict, key: str, title: str) -> str:
 
 
 # ------------------------------------------------------------- the page
-_NAV = {"headline": "Summary", "offsets": "Offsets", "azimuth": "Azimuth",
+_NAV = {"verdict": "Verdict", "headline": "Summary", "offsets": "Offsets", "azimuth": "Azimuth",
         "profile": "Profile", "truth": "Truth",
         "windows": "Windows", "harmonics": "Harmonics", "detectors": "Detectors",
         "configuration": "Configuration", "health": "Health", "selection": "Selection"}
@@ -395,6 +427,7 @@ def render_report(summary: dict, *, generated_at: datetime | None = None) -> str
     det = Detectors(summary)
     with report_style():
         sections = [
+            _verdict_banner(summary),
             _headline(summary, det),
             _offsets_section(det),
             _azimuth_section(summary),

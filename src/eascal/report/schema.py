@@ -145,6 +145,9 @@ def _check(summary) -> None:
                 values = _require(band, key, f"front_profile.bands[{b}]")
                 if len(values) != nodes.size:
                     raise _Bad(f"'front_profile.bands[{b}].{key}' needs {nodes.size} values")
+    verdict = summary.get("verdict")
+    if verdict is not None:
+        _check_verdict(verdict)
     for key in ("health", "selection"):
         if key in summary and summary[key] is not None and not isinstance(summary[key], dict):
             raise _Bad(f"'{key}' is not an object")
@@ -152,6 +155,22 @@ def _check(summary) -> None:
     if excluded is not None and not (isinstance(excluded, list)
                                      and all(isinstance(e, dict) for e in excluded)):
         raise _Bad("'health.excluded' must be a list of objects")
+
+
+def _check_verdict(verdict) -> None:
+    """The ``verdict`` section (:func:`eascal.calib.verdict.verdict`)."""
+    from eascal.calib.verdict import VERDICTS
+
+    if _require(verdict, "status", "verdict") not in VERDICTS:
+        raise _Bad(f"'verdict.status' must be one of {', '.join(VERDICTS)}")
+    reasons = _require(verdict, "reasons", "verdict")
+    if not isinstance(reasons, list):
+        raise _Bad("'verdict.reasons' is not a list")
+    for i, reason in enumerate(reasons):
+        for key in ("check", "level", "value", "threshold", "message"):
+            _require(reason, key, f"verdict.reasons[{i}]")
+        if reason["level"] not in VERDICTS[1:]:
+            raise _Bad(f"'verdict.reasons[{i}].level' must be warning or failed")
 
 
 def _check_windows(windows, n: int) -> None:
