@@ -53,7 +53,7 @@ VERDICTS = ("ok", "warning", "failed")
 FALSE_ALARM_RATE = 1e-3
 
 #: Chance, per calibration, below which the evidence is overwhelming
-#: enough for ``failed`` (about 7.3 σ, one-sided, for each of the two checks).
+#: enough for ``failed`` (7.13 σ one-sided, 7.23 σ two-sided, for each of the two checks).
 FAILURE_RATE = 1e-12
 
 #: The checks that test a significance (each gets half the rates above).
