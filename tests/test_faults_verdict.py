@@ -29,6 +29,10 @@ CASES = [
      "eascal calibrate: warning: the pre-modulation step did not settle in 1 updates"),
     (f"{NOISY} --strict", EXIT_NOT_TRUSTED, "eascal calibrate: failed: the model does not fit"),
     (f"{NOISY}", EXIT_OK, "verdict failed"),
+    # The window takes most of the noise out: still 7× the resolution, but the
+    # offsets are within their floor (docs/method.md §11): a warning.
+    (f"{NOISY} --noise-window 300 --strict", EXIT_NOT_TRUSTED,
+     "eascal calibrate: warning: the model does not fit"),
     (f"{CAL} --strict --max-passes 0", EXIT_BAD_INPUT, "--max-passes"),
 ]
 
@@ -61,3 +65,21 @@ def test_verdict_fault(runs, tmp_path, capsys, command, code, fragment):
         assert (tmp_path / "o.csv").exists()
         lines = [line for line in err.splitlines() if line.startswith("eascal calibrate: ")]
         assert all(line.split(": ")[1] in ("warning", "failed") for line in lines), err
+
+
+def test_each_window_has_its_verdict(runs, tmp_path, capsys):
+    # Two windows split at the 10,000th event's time, each of 10⁴ showers: both ok.
+    import json
+
+    import numpy as np
+
+    from eascal import io
+
+    run = runs["run"]
+    events = io.read_events(run / "truth_events.parquet")
+    split = int(np.sort(events["timestamp_ns"])[10_000])
+    summary = tmp_path / "s.json"
+    argv = shlex.split(f"{CAL.format(out=tmp_path, run=run)} --events {run}/truth_events.parquet "
+                       f"--window run --split-at {split} --summary {summary}")
+    assert main(argv) == EXIT_OK, capsys.readouterr().err
+    assert json.loads(summary.read_text())["windows"]["verdicts"] == ["ok", "ok"]

@@ -63,9 +63,14 @@ SIGNIFICANCE_CHECKS = ("residual_width", "radial_pattern")
 #: fit (warning): a time variance 4× the one the fits assume.
 WIDTH_RATIO = 2.0
 
-#: ... and above which the result is failed: a variance 16× (outliers,
-#: noise inside the fits, a wrong front).
-WIDTH_RATIO_FAILED = 4.0
+#: ... and above which the result is failed: a variance 100× the assumed,
+#: the fits dominated by hits that are not the front's (noise µs away: 200×
+#: without a noise window on docs/realism.md's array, whose offsets end 3.5×
+#: worse than uncalibrated). Below it, a few outliers per event (7× with a
+#: 300 ns window) widen the residuals but average out of the detectors'
+#: means, and the floor, which is made of the same residual variance,
+#: already says how much they cost.
+WIDTH_RATIO_FAILED = 10.0
 
 #: RMS over the detectors of the radial part of the offsets, over the pooled
 #: time RMS, above which a radial pattern is reported (warning): an offset
