@@ -216,7 +216,7 @@ def _still_moving(result) -> list:
         return []
     floor = result.floor_ns
     ratio = float(np.sqrt(np.mean(step[result.ok] ** 2)) / floor) if floor > 0 else 0.0
-    if ratio < MOVING_FRACTION:
+    if not ratio >= MOVING_FRACTION:      # NaN too: no floor to compare with
         return []
     level, threshold = (("failed", MOVING_FAILED) if ratio >= MOVING_FAILED
                         else ("warning", MOVING_FRACTION))
