@@ -9,6 +9,7 @@
 - :mod:`eascal.calib.health`: which detectors get no offset, and why.
 - :mod:`eascal.calib.pair`: two-detector stations, the offset from ⟨Δt⟩.
 - :mod:`eascal.calib.result`: :class:`CalibrationResult`, offsets with errors.
+- :mod:`eascal.calib.verdict`: whether the result is to be trusted (ok, warning, failed).
 - :mod:`eascal.calib.solver`: the global least-squares solvers ('cg', 'direct').
 - :mod:`eascal.calib.windows`: calibration per time window, jumps.
 - :mod:`eascal.calib.truth`: a calibration against the truth of a simulation.
