@@ -188,9 +188,11 @@ def _convergence(result) -> list:
 
     reasons, pm = [], result.premodulation
     unsettled = pm.get("settled") is False
-    if not result.converged and not unsettled and result.max_change_ns:
-        last = float(result.max_change_ns[-1])
-        stalled = offsets_stalled(SimpleNamespace(changes=list(result.max_change_ns)))
+    if not result.converged and not unsettled:
+        changes = list(result.max_change_ns)
+        # No update at all: the passes ran out on the health checks' refits.
+        last = float(changes[-1]) if changes else float("nan")
+        stalled = offsets_stalled(SimpleNamespace(changes=changes))
         reasons.append(_reason(
             "not_converged", "warning", last, result.config.tolerance_ns,
             f"no convergence in {result.passes} passes: the largest offset change of the last "
