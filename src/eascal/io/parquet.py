@@ -8,6 +8,12 @@
 - :func:`open_parquet`, :func:`check_hits_schema` and
   :func:`hits_directory_files` open and check hits files for other readers
   (the partitions of :mod:`eascal.sources.distributed`).
+
+Every file is written with page checksums and opened with their
+verification, its footer checked and its decoded values checked against
+the footer's statistics (:mod:`eascal.io.parquet_integrity`); the files
+of ``eascal simulate`` carry a run id in their key-value metadata
+(:mod:`eascal.io.run_id`).
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ from eascal.io import formats
 from eascal.io.atomic import atomic_output
 from eascal.io.formats import (HIT_FIELDS, ROW_GROUP_ROWS, HitsFormat, HitsWriter,
                                event_of_rows, open_hits_writer, register_format)
+from eascal.io.parquet_integrity import (READ_OPTIONS, WRITE_OPTIONS, DecodedCheck,
+                                         check_footer, read_failure)
 from eascal.io.validate import (INT64_MAX, RawBatch, check_hit_types, existing_file,
                                 first_line, int64_values)
 
@@ -41,6 +49,9 @@ _PARQUET_BUFFER_BYTES = 1 << 20
 def open_parquet(path: Path, *, streaming: bool = False) -> pq.ParquetFile:
     """Open a Parquet file; a missing, truncated or corrupt one is an InputError.
 
+    Its page checksums, where it has them, are verified as pages are read,
+    and its footer is checked at once (:func:`~eascal.io.parquet_integrity.check_footer`).
+
     ``streaming`` reads the column chunks through a small buffer instead of
     pre-buffering whole row groups, so that :meth:`~pyarrow.parquet.ParquetFile.iter_batches`
     holds about one batch (pre-buffering, the default, holds whole row groups
@@ -56,10 +67,18 @@ def open_parquet(path: Path, *, streaming: bool = False) -> pq.ParquetFile:
     """
     try:
         if streaming:
-            return pq.ParquetFile(path, pre_buffer=False, buffer_size=_PARQUET_BUFFER_BYTES)
-        return pq.ParquetFile(path)
+            pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=_PARQUET_BUFFER_BYTES,
+                                **READ_OPTIONS)
+        else:
+            pf = pq.ParquetFile(path, **READ_OPTIONS)
     except (pa.ArrowException, OSError) as err:
         raise InputError(f"not a readable Parquet file: {first_line(err)}", file=path) from None
+    try:
+        check_footer(pf, path)
+    except BaseException:
+        pf.close()
+        raise
+    return pf
 
 
 def _type_name(arrow_type: pa.DataType) -> str:
@@ -122,6 +141,18 @@ def _first_null_row(column: pa.ChunkedArray) -> int:
     return -1
 
 
+def _checked_column(pf: pq.ParquetFile, path: Path, name: str) -> pa.ChunkedArray:
+    """One whole column, its decoded values checked against the footer."""
+    try:
+        column = pf.read(columns=[name], use_threads=True).column(0)
+    except (pa.ArrowException, OSError) as err:
+        raise read_failure(path, err, [name]) from None
+    check = DecodedCheck(pf, path, [name])
+    check.check(name, column, 0)
+    check.finish()
+    return column
+
+
 def _read_column(pf: pq.ParquetFile, path: Path, name: str, dtype=None, *, safe=True) -> np.ndarray:
     """One column as a numpy array, checked for nulls and cast to ``dtype``
     (with ``safe``, a value that does not fit is an InputError naming its row).
@@ -131,10 +162,7 @@ def _read_column(pf: pq.ParquetFile, path: Path, name: str, dtype=None, *, safe=
     nulls becomes a zero-copy (read-only) view; several chunks are joined by
     one copy.
     """
-    try:
-        column = pf.read(columns=[name], use_threads=True).column(0)
-    except (pa.ArrowException, OSError) as err:
-        raise InputError(f"cannot read the column: {first_line(err)}", file=path, column=name) from None
+    column = _checked_column(pf, path, name)
     if column.null_count:
         raise InputError("missing value (null)", file=path, column=name, row=_first_null_row(column))
     if dtype is not None and column.type != dtype:
@@ -218,11 +246,7 @@ def read_events(path) -> dict[str, np.ndarray]:
             if strict:
                 columns[name] = _read_column(pf, path, name, pa.int64())
             else:
-                try:
-                    columns[name] = pf.read(columns=[name]).column(0).to_numpy(zero_copy_only=False)
-                except (pa.ArrowException, OSError) as err:
-                    raise InputError(f"cannot read the column: {first_line(err)}",
-                                     file=path, column=name) from None
+                columns[name] = _checked_column(pf, path, name).to_numpy(zero_copy_only=False)
     event_id = columns["event_id"]
     order = np.argsort(event_id, kind="stable")
     repeat = np.flatnonzero(event_id[order][1:] == event_id[order][:-1])
@@ -234,7 +258,7 @@ def read_events(path) -> dict[str, np.ndarray]:
     return columns
 
 
-def write_events(path, columns: dict[str, np.ndarray]) -> None:
+def write_events(path, columns: dict[str, np.ndarray], *, metadata=None) -> None:
     """Write the events Parquet file.
 
     Parameters
@@ -244,6 +268,8 @@ def write_events(path, columns: dict[str, np.ndarray]) -> None:
     columns : dict of str to array_like
         1-D columns of one length; ``event_id`` (integers, written as int64)
         is required, ``timestamp_ns`` must be int64 ns when present.
+    metadata : dict of str to str, optional
+        Key-value metadata of the file (the run id of a simulation).
 
     Raises
     ------
@@ -271,9 +297,9 @@ def write_events(path, columns: dict[str, np.ndarray]) -> None:
     for name, values in arrays.items():
         if values.ndim != 1 or values.shape != n:
             raise ValueError(f"column {name!r} must be 1-D with one entry per event")
-    table = pa.table(arrays)
+    table = pa.table(arrays, metadata=metadata or None)
     with atomic_output(path) as temp:
-        pq.write_table(table, temp)
+        pq.write_table(table, temp, **WRITE_OPTIONS)
 
 
 # ============================================================ hits source
@@ -325,17 +351,24 @@ class ParquetHitsSource:
         return int(sum(self.n_rows))
 
     @staticmethod
-    def record_batches(pf, file: Path, columns: list[str], batch_rows: int):
-        """Arrow record batches of ``pf``; a read error is an InputError."""
-        batches = pf.iter_batches(batch_size=batch_rows, columns=columns, use_threads=True)
+    def record_batches(pf, file: Path, columns: list[str], batch_rows: int, row_groups=None):
+        """Arrow record batches of ``pf`` (of ``row_groups`` only, when given),
+        their values checked against the footer; a read error is an InputError."""
+        batches = pf.iter_batches(batch_size=batch_rows, row_groups=row_groups, columns=columns,
+                                  use_threads=True)
+        check = DecodedCheck(pf, file, columns, row_groups)
+        start = 0
         while True:
             try:
                 batch = next(batches)
             except StopIteration:
+                check.finish()
                 return
             except (pa.ArrowException, OSError) as err:
-                raise InputError(f"not a readable Parquet file: {first_line(err)}",
-                                 file=file) from None
+                raise read_failure(file, err, columns, row_groups) from None
+            for name in columns:
+                check.check(name, batch.column(name), start)
+            start += batch.num_rows
             yield batch
 
     def batches(self, file: Path, with_charge: bool, batch_rows: int):
@@ -402,7 +435,9 @@ class ParquetHitsWriter(HitsWriter):
         if self.with_charge:
             fields.append(pa.field("charge", pa.float64(), nullable=False))
         self._schema = pa.schema(fields)
-        self._writer = pq.ParquetWriter(self._temp, self._schema)
+        if self.metadata:
+            self._schema = self._schema.with_metadata(self.metadata)
+        self._writer = pq.ParquetWriter(self._temp, self._schema, **WRITE_OPTIONS)
 
     def _write(self, hits: Hits) -> None:
         for start in range(0, hits.n_hits, self._row_group_size):
@@ -421,7 +456,7 @@ class ParquetHitsWriter(HitsWriter):
 
 
 def write_hits(hits: Hits, geometry: ArrayGeometry, path, *,
-               row_group_size: int = ROW_GROUP_ROWS) -> None:
+               row_group_size: int = ROW_GROUP_ROWS, metadata=None) -> None:
     """Write hits as one Parquet file of the data contract.
 
     Columns: ``event_id`` int64 (repeated on every hit of the event),
@@ -441,6 +476,8 @@ def write_hits(hits: Hits, geometry: ArrayGeometry, path, *,
         whatever its suffix.
     row_group_size : int, optional
         Rows per Parquet row group.
+    metadata : dict of str to str, optional
+        Key-value metadata of the file (the run id of a simulation).
 
     Raises
     ------
@@ -458,7 +495,8 @@ def write_hits(hits: Hits, geometry: ArrayGeometry, path, *,
     ...     print(pq.read_table(Path(d) / "h.parquet").to_pydict())
     {'event_id': [7, 7], 'detector_id': [11, 10], 'time_ns': [0.0, 1.5]}
     """
-    with open_hits_writer(path, geometry, format="parquet", row_group_size=row_group_size) as w:
+    with open_hits_writer(path, geometry, format="parquet", row_group_size=row_group_size,
+                          metadata=metadata) as w:
         w.write(hits)
 
 

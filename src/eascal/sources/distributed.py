@@ -256,8 +256,8 @@ class _RowRangeParquet(ParquetHitsSource):
                 first = pos if first is None else first
             pos += n
         pos = first
-        wrapped = _RowGroupFile(pf, groups)
-        for batch in ParquetHitsSource.record_batches(wrapped, file, columns, batch_rows):
+        for batch in ParquetHitsSource.record_batches(pf, file, columns, batch_rows,
+                                                      row_groups=groups):
             lo, hi = max(a - pos, 0), min(b - pos, batch.num_rows)
             pos += batch.num_rows
             if hi > lo:
@@ -276,16 +276,6 @@ class _RowRangeParquet(ParquetHitsSource):
                 raise
             raise InputError(err.reason, file=err.file, column=err.column,
                              row=err.row + offset) from None
-
-
-class _RowGroupFile:
-    """A ParquetFile whose iter_batches reads only some row groups."""
-
-    def __init__(self, pf, row_groups):
-        self._pf, self._row_groups = pf, row_groups
-
-    def iter_batches(self, **kwargs):
-        return self._pf.iter_batches(row_groups=self._row_groups, **kwargs)
 
 
 # ================================================================= tasks
