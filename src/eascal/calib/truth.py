@@ -6,6 +6,8 @@
   and the space angles between the true and the reconstructed directions of
   the first and the last pass; :func:`truth_section_of_chunks` the same for
   a calibration whose passes streamed the data (:mod:`eascal.sources`).
+- :func:`check_truth_run`: that a truth directory of ``eascal simulate``
+  belongs to the hits it is compared with (the same run id), before any work.
 """
 
 from __future__ import annotations
@@ -14,6 +16,77 @@ import numpy as np
 
 from eascal.errors import InputError
 from eascal.frame import space_angle
+
+
+#: The files of the truth of a run, in the directory of ``eascal simulate``.
+TRUTH_OFFSETS_FILE, TRUTH_EVENTS_FILE = "truth_offsets.csv", "truth_events.parquet"
+
+
+def check_truth_run(hits_path, truth_dir) -> str | None:
+    """Check that the truth in ``truth_dir`` is that of the simulation of the
+    hits at ``hits_path``; the shared run id (None when neither has one).
+
+    Only the footers of the Parquet files and the truth offsets CSV are
+    read. Hits and truth written before run ids existed (neither has one)
+    pass, since nothing tells them apart.
+
+    Raises
+    ------
+    InputError
+        For two different run ids (both are named); for hits without a run id
+        (a ROOT or CSV file, or Parquet written by another tool) with a truth
+        that has one, or the reverse: ``eascal simulate`` stamps every file of
+        a run, so the two cannot be of one run, or it cannot be told; for
+        truth files that disagree with each other.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from eascal import io, ArrayGeometry
+    >>> from eascal.io.run_id import run_id_metadata
+    >>> g = ArrayGeometry([1], [0.0], [0.0])
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     io.write_events(Path(d) / "h.parquet", {"event_id": [1]},
+    ...                     metadata=run_id_metadata("aaaa"))
+    ...     io.write_events(Path(d) / TRUTH_EVENTS_FILE, {"event_id": [1]},
+    ...                     metadata=run_id_metadata("bbbb"))
+    ...     check_truth_run(Path(d) / "h.parquet", Path(d))
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: ...: the truth is of another simulation: run id bbbb, the hits' is aaaa
+    """
+    from pathlib import Path
+
+    from eascal.io.run_id import csv_run_id, hits_run_id, parquet_run_id
+
+    truth_dir = Path(truth_dir)
+    if not Path(hits_path).exists():
+        return None  # the read of the hits names the missing file
+    events_file, offsets_file = truth_dir / TRUTH_EVENTS_FILE, truth_dir / TRUTH_OFFSETS_FILE
+    truth = parquet_run_id(events_file) if events_file.is_file() else None
+    if offsets_file.is_file():
+        offsets_run = csv_run_id(offsets_file)
+        if truth is not None and offsets_run != truth:
+            raise InputError(f"run id {offsets_run or 'none'} where {events_file.name} has "
+                             f"{truth}: the truth files are of different simulations",
+                             file=offsets_file)
+        truth = offsets_run if truth is None else truth
+    hits = hits_run_id(hits_path)
+    if hits == truth:
+        return hits
+    if hits is None:
+        raise InputError(f"the hits carry no run id but the truth is of run {truth}: which "
+                         "simulation they are cannot be told (ROOT and CSV files keep no run "
+                         "id: give the hits.parquet of eascal simulate, or a Parquet conversion "
+                         "of it)",
+                         file=hits_path)
+    if truth is None:
+        raise InputError(f"the truth carries no run id but the hits are of run {hits}: "
+                         "eascal simulate stamps both, so they are of different simulations",
+                         file=truth_dir)
+    raise InputError(f"the truth is of another simulation: run id {truth}, the hits' is {hits}",
+                     file=truth_dir)
 
 
 def offset_differences(true_offsets_ns, found_offsets_ns, ok):

@@ -153,6 +153,10 @@ def run(args) -> int:
     windows = window_config(args)
     _distinct_outputs(args, ("output", "summary", "report", "windows_output",
                              "front_profile_output"))
+    if args.truth is not None:
+        from eascal.calib.truth import check_truth_run
+
+        check_truth_run(args.hits, args.truth)  # footers only: a wrong truth costs no work
     kind = streamed(args)
     if kind is not None:
         if args.window is not None or args.events is not None:
@@ -264,10 +268,10 @@ def _print_windows(windowed, windows) -> None:
 def _truth(directory: Path, geometry, hits, result) -> dict:
     """The summary's ``truth`` section from the files of ``eascal simulate``."""
     from eascal import io
-    from eascal.calib.truth import truth_section
+    from eascal.calib.truth import TRUTH_EVENTS_FILE, TRUTH_OFFSETS_FILE, truth_section
 
-    offsets_file = directory / "truth_offsets.csv"
-    events_file = directory / "truth_events.parquet"
+    offsets_file = directory / TRUTH_OFFSETS_FILE
+    events_file = directory / TRUTH_EVENTS_FILE
     true_offsets = io.read_offsets(offsets_file, geometry)
     events = io.read_events(events_file)
     for column in ("l", "m", "n"):

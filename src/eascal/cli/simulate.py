@@ -108,6 +108,8 @@ def run(args) -> int:
     """
     from eascal import io
     from eascal.geometry import ArrayGeometry
+    from eascal.io.run_id import run_id_metadata, stamp_csv
+    from eascal.sim.run_id import run_id
     from eascal.sim.simulation import simulate
 
     geometry = (io.read_geometry(args.geometry) if args.geometry is not None
@@ -124,6 +126,7 @@ def run(args) -> int:
         from eascal.sim.corsika_showers import simulate_corsika
 
         sim = simulate_corsika(geometry, config, corsika)
+    run = run_id(geometry, config, corsika)
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -131,18 +134,20 @@ def run(args) -> int:
         raise InputError(f"cannot create the directory: {err.strerror}", file=out) from None
     try:
         with io.atomic_outputs([out / n for n in RUN_FILES]) as (hits_p, geo_p, off_p, ev_p):
-            io.write_hits(sim.hits, geometry, hits_p)
+            io.write_hits(sim.hits, geometry, hits_p, metadata=run_id_metadata(run))
             io.write_geometry(geometry, geo_p)
             n = geometry.n_detectors
             io.write_offsets(off_p, geometry.detector_id, sim.true_offsets_ns,
                              [0.0] * n, sim.hits.detector_hit_counts(n), ["ok"] * n)
-            io.write_events(ev_p, sim.truth_events())
+            stamp_csv(off_p, run)
+            io.write_events(ev_p, sim.truth_events(), metadata=run_id_metadata(run))
     except BaseException:
         if created:
             _remove_empty_dir(out)
         raise
     print(f"simulated {sim.hits.n_events} events, {sim.hits.n_hits} hits on "
-          f"{geometry.n_detectors} detectors in {time.perf_counter() - t:.1f} s → {out}/")
+          f"{geometry.n_detectors} detectors in {time.perf_counter() - t:.1f} s → {out}/ "
+          f"(run id {run})")
     return EXIT_OK
 
 

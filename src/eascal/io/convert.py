@@ -11,7 +11,9 @@ error, a full disk or Ctrl-C leaves no output file behind (nor an old one
 changed).
 
 Times are float64 in every format and written exactly (CSV with ``repr``),
-so a conversion, and a conversion back, keeps them bit for bit.
+so a conversion, and a conversion back, keeps them bit for bit. The run id
+of a simulated Parquet input (:mod:`eascal.io.run_id`) is carried into a
+Parquet output, so that ``--truth`` still matches it; ROOT and CSV keep none.
 
 ``eascal convert`` (:mod:`eascal.cli.convert`) is its command line.
 """
@@ -24,6 +26,7 @@ from pathlib import Path
 from eascal import io
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
+from eascal.io.run_id import hits_run_id, run_id_metadata
 
 __all__ = ["Conversion", "convert"]
 
@@ -63,6 +66,15 @@ class Conversion:
     n_hits: int
     n_chunks: int
     has_charge: bool
+
+
+def _source_run_id(src: Path) -> str | None:
+    """The run id to carry over: that of a simulated Parquet input (None
+    for other inputs, and for files of a directory from different runs)."""
+    try:
+        return hits_run_id(src)
+    except InputError:
+        return None  # the files disagree: no one id describes the output
 
 
 def convert(src, dst, geometry: ArrayGeometry, *, src_layout: io.RootLayout | None = None,
@@ -126,7 +138,8 @@ def convert(src, dst, geometry: ArrayGeometry, *, src_layout: io.RootLayout | No
             raise InputError(f"the output layout names a charge branch '{dst_layout.charge}' "
                              f"but the input {why}", file=src)
         n_chunks = 0
-        with io.open_hits_writer(dst, geometry, layout=dst_layout) as writer:
+        with io.open_hits_writer(dst, geometry, layout=dst_layout,
+                                 metadata=run_id_metadata(_source_run_id(src))) as writer:
             for chunk in stream:
                 writer.write(chunk)
                 n_chunks += 1

@@ -162,6 +162,8 @@ class HitsWriter:
         self._n_detectors = len(geometry)
         self._ids = file_detector_ids(geometry)
         self.with_charge: bool | None = None
+        #: Key-value metadata of the file, for the formats that keep it (Parquet).
+        self.metadata: dict[str, str] = {}
         self.n_events = 0
         self.n_hits = 0
 
@@ -318,7 +320,7 @@ def hits_source(path, layout=None) -> HitsSource:
 
 @contextlib.contextmanager
 def open_hits_writer(path, geometry: ArrayGeometry, *, format: str | None = None,
-                     layout=None, row_group_size: int = ROW_GROUP_ROWS):
+                     layout=None, row_group_size: int = ROW_GROUP_ROWS, metadata=None):
     """Write a hits file chunk by chunk, atomically (:func:`~eascal.io.atomic_output`).
 
     Yields a :class:`HitsWriter`; the file appears when the block ends and
@@ -337,6 +339,9 @@ def open_hits_writer(path, geometry: ArrayGeometry, *, format: str | None = None
         ``RootLayout()``: a flat tree ``hits``). Only for ROOT.
     row_group_size : int, optional
         Rows per Parquet row group.
+    metadata : dict of str to str, optional
+        Key-value metadata of the file (such as the run id of a simulation,
+        :mod:`eascal.io.run_id`); kept by Parquet, dropped by the other formats.
 
     Raises
     ------
@@ -369,6 +374,7 @@ def open_hits_writer(path, geometry: ArrayGeometry, *, format: str | None = None
     fmt.writer.check_available()  # before creating anything
     with atomic_output(path) as temp:
         writer = fmt.writer.open(temp, geometry, layout=layout, row_group_size=row_group_size)
+        writer.metadata = dict(metadata or {})
         try:
             yield writer
         except BaseException:
