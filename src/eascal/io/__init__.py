@@ -42,6 +42,9 @@ One concern each; this package re-exports their public API.
   writer) and which format a path gets.
 - :mod:`~eascal.io.parquet`, :mod:`~eascal.io.root`, :mod:`~eascal.io.csvhits`:
   the hits formats (and the events file, in Parquet).
+- :mod:`~eascal.io.parquet_integrity`: page checksums, footers, row counts and
+  decoded values of Parquet files checked.
+- :mod:`~eascal.io.run_id`: the run id of a simulation in its files.
 - :mod:`~eascal.io.csvfiles`: the geometry and offsets CSV files.
 - :mod:`~eascal.io.chunks`: hits read in chunks of whole events.
 - :mod:`~eascal.io.jsonfiles`: the JSON summaries.

@@ -82,8 +82,9 @@ def check_footer(pf: pq.ParquetFile, path: Path) -> None:
         for j in range(group.num_columns):
             chunk = group.column(j)
             name = chunk.path_in_schema
-            begin = min(o for o in (chunk.dictionary_page_offset, chunk.data_page_offset)
-                        if o is not None)
+            # 0 stands for "no page" (pyarrow writes it for an empty row group).
+            begin = min((o for o in (chunk.dictionary_page_offset, chunk.data_page_offset) if o),
+                        default=4)
             end = begin + chunk.total_compressed_size
             if begin < 4 or end > size - _TAIL_BYTES:
                 raise _corrupt(k, f"the footer puts the column chunk at bytes {begin}–{end} "

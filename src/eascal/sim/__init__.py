@@ -12,6 +12,7 @@
   particles (real fronts) on an array.
 - :mod:`eascal.sim.trigger`: the multiplicity trigger both realistic
   simulators share (which attempts become events).
+- :mod:`eascal.sim.run_id`: the id of a simulation, stamped into its files.
 """
 
 from eascal.sim.simulation import Simulation, SimulationConfig, simulate
