@@ -188,6 +188,14 @@ def test_simulate_stamps_one_deterministic_run_id(files, tmp_path):
         assert (again / name).read_bytes() == (run / name).read_bytes(), name
 
 
+def test_truth_run_check_leaves_missing_files_to_their_readers(files, tmp_path):
+    from eascal.calib.truth import check_truth_run
+    assert check_truth_run(files["run"] / "hits.parquet", tmp_path / "none") is None
+    assert check_truth_run(tmp_path / "none.parquet", files["run"]) is None
+    # Neither with a run id (written before they existed): nothing to compare.
+    assert check_truth_run(files["csv"], files["old_truth"]) is None
+
+
 def test_truth_offsets_with_run_id_still_read_as_offsets(files):
     g = io.read_geometry(files["geometry"])
     truth = io.read_offsets(files["run"] / "truth_offsets.csv", g)

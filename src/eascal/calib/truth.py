@@ -28,7 +28,8 @@ def check_truth_run(hits_path, truth_dir) -> str | None:
 
     Only the footers of the Parquet files and the truth offsets CSV are
     read. Hits and truth written before run ids existed (neither has one)
-    pass, since nothing tells them apart.
+    pass, since nothing tells them apart; so do missing files, which their
+    readers report.
 
     Raises
     ------
@@ -61,9 +62,9 @@ def check_truth_run(hits_path, truth_dir) -> str | None:
     from eascal.io.run_id import csv_run_id, hits_run_id, parquet_run_id
 
     truth_dir = Path(truth_dir)
-    if not Path(hits_path).exists():
-        return None  # the read of the hits names the missing file
     events_file, offsets_file = truth_dir / TRUTH_EVENTS_FILE, truth_dir / TRUTH_OFFSETS_FILE
+    if not Path(hits_path).exists() or not (events_file.is_file() or offsets_file.is_file()):
+        return None  # the readers name the missing file
     truth = parquet_run_id(events_file) if events_file.is_file() else None
     if offsets_file.is_file():
         offsets_run = csv_run_id(offsets_file)
