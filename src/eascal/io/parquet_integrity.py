@@ -24,6 +24,7 @@ group whose times straddle 0). Files eascal writes have checksums.
 from __future__ import annotations
 
 import bisect
+import math
 from pathlib import Path
 
 import pyarrow as pa
@@ -205,7 +206,8 @@ class DecodedCheck:
             return
         extremes = pc.min_max(part)
         low, high = extremes["min"].as_py(), extremes["max"].as_py()
-        if low is None or low != low:  # all NaN: no min or max (NaN is not in the statistics)
+        # All NaN: no min or max (the statistics leave NaN out).
+        if low is None or (isinstance(low, float) and math.isnan(low)):
             return
         if low < b.low:
             raise _corrupt(self.groups[g], f"decoded minimum {low!r} below the footer's "
