@@ -159,6 +159,10 @@ def run(args) -> int:
         raise InputError("--window and --events need the hits in memory: leave out "
                          "--out-of-core, --chunk-hits, --workers and --scheduler")
     check_calibrate(args)
+    if args.truth is not None:
+        from eascal.calib.truth import check_truth_run
+
+        check_truth_run(args.hits, args.truth)  # footers only: a wrong truth costs no work
     geometry = io.read_geometry(args.geometry)
     check_truth(args.truth, geometry)
     if kind is not None:
