@@ -159,12 +159,12 @@ def run(args) -> int:
         raise InputError("--window and --events need the hits in memory: leave out "
                          "--out-of-core, --chunk-hits, --workers and --scheduler")
     check_calibrate(args)
+    geometry = io.read_geometry(args.geometry)
+    check_truth(args.truth, geometry)
     if args.truth is not None:
         from eascal.calib.truth import check_truth_run
 
         check_truth_run(args.hits, args.truth)  # footers only: a wrong truth costs no work
-    geometry = io.read_geometry(args.geometry)
-    check_truth(args.truth, geometry)
     if kind is not None:
         with open_source(args, geometry, kind) as source:
             verdict = _calibrate_from(args, config, geometry, source, None)
