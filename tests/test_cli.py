@@ -204,7 +204,7 @@ def test_interrupt_leaves_no_partial_output(run_dir, tmp_path, capsys, monkeypat
     out, summary = tmp_path / "o.csv", tmp_path / "s.json"
     code = main(["calibrate", str(run_dir / "hits.parquet"), "--geometry",
                  str(run_dir / "geometry.csv"), "--output", str(out), "--summary", str(summary)])
-    assert code == 1
+    assert code == 130          # Ctrl-C's exit code (docs/conventions.md §5)
     assert not out.exists() and not summary.exists()
     assert list(tmp_path.iterdir()) == []
     assert "interrupted" in capsys.readouterr().err

@@ -31,12 +31,12 @@ first use and are cached on disk.
 __version__ = "0.1.0"
 
 from eascal.errors import InputError
-from eascal.frame import C_M_PER_NS
-from eascal.geometry import ArrayGeometry
-from eascal.hits import Hits
 
-#: Public names imported on first use (PEP 562), by the module that holds them.
+#: Public names imported on first use (PEP 562), by the module that holds them:
+#: ``import eascal`` stays light (no numpy), which the command's entry needs to
+#: install its signal handlers first (eascal.cli.entry).
 _LAZY = {
+    "C_M_PER_NS": "eascal.frame", "ArrayGeometry": "eascal.geometry", "Hits": "eascal.hits",
     "CalibrationConfig": "eascal.calib", "CalibrationResult": "eascal.calib",
     "calibrate": "eascal.calib",
     "EventSelection": "eascal.reco", "EventFits": "eascal.reco", "reconstruct": "eascal.reco",
@@ -46,7 +46,7 @@ _LAZY = {
     "RootLayout": "eascal.io",
 }
 
-__all__ = ["__version__", "InputError", "C_M_PER_NS", "ArrayGeometry", "Hits", *_LAZY]
+__all__ = ["__version__", "InputError", *_LAZY]
 
 
 def __getattr__(name):

@@ -14,32 +14,44 @@ memory) and :mod:`~eascal.cli.exit_codes`.
 
 Exit codes (docs/conventions.md §5): 0 success; 2 bad input or usage, with one line
 on stderr that names the file, column or row, and no output left behind; 1
-anything else. This module holds the parser, the dispatch and the one place
-that turns every failure into its exit code and one line.
+anything else; 130 and 143 when SIGINT or SIGTERM ended the run. This module
+holds the parser, the dispatch and the one place that turns every failure
+into its exit code and one line. The process's entry, that installs the
+signal handlers before anything heavy is imported, is
+:mod:`~eascal.cli.entry`.
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib
+# Only light imports here: this module comes before the signal handlers
+# (eascal.cli.entry); argparse, importlib and warnings are imported on use.
 import sys
-import warnings
 
-from eascal import __version__
-from eascal.cli.exit_codes import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK
+from eascal import __version__, interrupts
+from eascal.cli.exit_codes import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, exit_code_of_signal
 from eascal.errors import InputError
 
-__all__ = ["main", "build_parser", "COMMANDS", "EXIT_OK", "EXIT_FAILURE", "EXIT_BAD_INPUT"]
+__all__ = ["main", "build_parser", "interrupted", "COMMANDS", "EXIT_OK", "EXIT_FAILURE",
+           "EXIT_BAD_INPUT"]
 
 #: The subcommands, in the order of ``eascal --help``; each the module of its name.
 COMMANDS = ("simulate", "reconstruct", "calibrate", "convert", "plan", "report", "paper", "demo")
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line usage errors (exit code 2)."""
+_PARSER_CLASS = []
 
-    def error(self, message):
-        raise InputError(f"{message} (see '{self.prog} --help')")
+
+def _parser_class():
+    """argparse with one-line usage errors (exit code 2), defined on first use."""
+    if not _PARSER_CLASS:
+        import argparse
+
+        class _Parser(argparse.ArgumentParser):
+            def error(self, message):
+                raise InputError(f"{message} (see '{self.prog} --help')")
+
+        _PARSER_CLASS.append(_Parser)
+    return _PARSER_CLASS[0]
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -60,10 +72,13 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     Traceback (most recent call last):
     eascal.errors.InputError: the following arguments are required: --target (see 'eascal plan --help')
     """
-    parser = _Parser(prog="eascal", description="Off-line timing calibration of EAS arrays "
-                     "with the Characteristic Plane method (He et al. 2007).")
+    import importlib
+
+    parser_class = _parser_class()
+    parser = parser_class(prog="eascal", description="Off-line timing calibration of EAS "
+                          "arrays with the Characteristic Plane method (He et al. 2007).")
     parser.add_argument("--version", action="version", version=f"eascal {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=parser_class)
     for name in COMMANDS:
         module = importlib.import_module(f"eascal.cli.{name}")
         if command is None or command == name:
@@ -80,33 +95,52 @@ def _command_of(argv) -> str | None:
 
 
 def main(argv=None) -> int:
-    """Run ``eascal`` with ``argv`` (default ``sys.argv[1:]``); the exit code.
+    """Run ``eascal`` with ``argv``; the exit code.
+
+    ``argv=None`` runs the process's command, ``sys.argv[1:]``, with the
+    signal handlers of :mod:`eascal.cli.entry` (the console script of an
+    install older than that entry point lands here).
 
     >>> main(["calibrate"])
     2
     """
-    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv is None:
+        from eascal.cli.entry import main as entry
+
+        return entry()
+    argv = list(argv)
     prog = "eascal"
     try:
         args = build_parser(_command_of(argv)).parse_args(argv)
         prog = f"eascal {args.command}"
+        import warnings
+
         with warnings.catch_warnings():
             warnings.simplefilter("always")
             warnings.showwarning = _show_warning
-            return args.run(args)
+            code = args.run(args)
+        # A signal whose exception a library swallowed still ends the run.
+        interrupts.check()
+        return code
+    except KeyboardInterrupt as err:
+        return interrupted(prog, err)
     except InputError as err:
+        if interrupts.received() is not None:
+            return interrupted(prog)
         print(f"{prog}: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted; no output written", file=sys.stderr)
-        return EXIT_FAILURE
     except OSError as err:
+        if interrupts.received() is not None:
+            return interrupted(prog)
         # The machine, not the input: a full disk, a vanished mount. Outputs
         # are written atomically, so nothing partial is left.
         where = f"{err.filename}: " if err.filename else ""
         print(f"{prog}: error: {where}{err.strerror or err}; no output written", file=sys.stderr)
         return EXIT_FAILURE
     except Exception as err:  # noqa: BLE001 - the one place that turns any failure into exit 1
+        if interrupts.received() is not None:
+            # A library that turned the signal's exception into its own.
+            return interrupted(prog)
         import traceback
 
         traceback.print_exc()
@@ -114,9 +148,31 @@ def main(argv=None) -> int:
         return EXIT_FAILURE
 
 
+def interrupted(prog: str, err: BaseException | None = None) -> int:
+    """Print the one line of a run that a signal ended; its exit code.
+
+    The signal is ``err``'s (:class:`eascal.interrupts.Interrupted`), else the
+    first one received; a plain ``KeyboardInterrupt`` (no handler installed)
+    counts as SIGINT. The line says which outputs stand: none, or those
+    published before the signal was raised (docs/conventions.md §5).
+
+    >>> import contextlib, io
+    >>> with contextlib.redirect_stderr(io.StringIO()) as err:
+    ...     code = interrupted("eascal calibrate", KeyboardInterrupt())
+    >>> code, err.getvalue()
+    (130, 'eascal calibrate: interrupted (SIGINT); no output written\\n')
+    """
+    err = err if isinstance(err, interrupts.Interrupted) else None
+    signum = err.signum if err else interrupts.received() or interrupts.SIGINT
+    name = interrupts.Interrupted(signum).name
+    written = interrupts.written()
+    outputs = (f"the outputs written before it stand complete: {', '.join(written)}" if written
+               else "no output written")
+    print(f"{prog}: interrupted ({name}); {outputs}", file=sys.stderr)
+    return exit_code_of_signal(signum)
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"eascal: warning: {message}", file=sys.stderr)
 
 
-if __name__ == "__main__":
-    sys.exit(main())

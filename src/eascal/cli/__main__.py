@@ -1,7 +1,7 @@
-"""``python -m eascal.cli``: the eascal command."""
+"""``python -m eascal.cli``: the eascal command (:mod:`eascal.cli.entry`)."""
 
 import sys
 
-from eascal.cli import main
+from eascal.cli.entry import main
 
 sys.exit(main())

@@ -14,6 +14,7 @@ import os
 import secrets
 from pathlib import Path
 
+from eascal import interrupts
 from eascal.errors import InputError
 
 __all__ = ["atomic_output", "atomic_outputs"]
@@ -75,7 +76,8 @@ def atomic_output(path):
     ``path`` (``os.replace``: atomic on POSIX, an old file is replaced). On any
     exception, including ``KeyboardInterrupt`` and ``OSError`` such as a full
     disk, the temporary file is removed, ``path`` is left as it was, and the
-    exception propagates.
+    exception propagates. The signals of :mod:`eascal.interrupts` are held
+    as in :func:`atomic_outputs`.
 
     Parameters
     ----------
@@ -105,15 +107,8 @@ def atomic_output(path):
     False
     detector_id,offset_ns
     """
-    target = Path(path)
-    temp = _reserve_temp(target)
-    try:
+    with atomic_outputs([path]) as (temp,):
         yield temp
-        _sync(temp)
-        os.replace(temp, target)
-    except BaseException:
-        _remove_quietly(temp)
-        raise
 
 
 @contextlib.contextmanager
@@ -125,6 +120,13 @@ def atomic_outputs(paths):
     removed and no target is touched. Should a rename itself fail (the block
     having succeeded), the targets already renamed are removed too, so that
     no incomplete set of outputs is left behind.
+
+    Under the ``eascal`` command (:func:`eascal.interrupts.install`), a
+    SIGINT or SIGTERM received at any time before the renames publishes
+    nothing, even when some library swallowed its exception; one received
+    during the renames is raised once they are all done, the outputs
+    standing complete. Reserving and removing the temporary files are not
+    split by a signal either, so none is left behind.
 
     Parameters
     ----------
@@ -157,19 +159,40 @@ def atomic_outputs(paths):
     if len({os.path.abspath(t) for t in targets}) != len(targets):
         raise ValueError("atomic_outputs needs distinct paths")
     temps: list[Path] = []
-    renamed: list[Path] = []
     try:
         for target in targets:
-            temps.append(_reserve_temp(target))
+            # A temp created but not yet in the list would escape the clean-up.
+            with interrupts.held():
+                temps.append(_reserve_temp(target))
         yield list(temps)
         for temp in temps:
             _sync(temp)
-        for temp, target in zip(temps, targets):
-            os.replace(temp, target)
-            renamed.append(target)
+        _commit(temps, targets)
     except BaseException:
-        for temp in temps:
-            _remove_quietly(temp)
-        for target in renamed:
-            _remove_quietly(target)
+        with interrupts.held():
+            for temp in temps:
+                _remove_quietly(temp)
         raise
+
+
+def _commit(temps: list[Path], targets: list[Path]) -> None:
+    """Rename every temporary file onto its target: all or none.
+
+    A signal received before the first rename (even one whose exception
+    some code swallowed) publishes nothing. The renames themselves are one
+    section that a signal does not split: one received during them is raised
+    after the last, and the outputs stand (docs/conventions.md §5). Should a
+    rename fail, the targets already renamed are removed.
+    """
+    with interrupts.held():
+        interrupts.check()
+        renamed: list[Path] = []
+        try:
+            for temp, target in zip(temps, targets):
+                os.replace(temp, target)
+                renamed.append(target)
+        except BaseException:
+            for target in renamed:
+                _remove_quietly(target)
+            raise
+        interrupts.record_written(targets)
