@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 
+from eascal import interrupts
 from eascal.cli.inputs import check_source_charge, input_layout, uses_charge
 from eascal.errors import InputError
 
@@ -110,19 +111,38 @@ def open_source(args, geometry, kind):
 
     with contextlib.ExitStack() as stack:
         if args.workers is not None:
-            client = local_client(args.workers)
-            stack.callback(client.cluster.close)
+            # A cluster interrupted while it starts cannot be closed (and
+            # distributed's own clean-up at exit then fails with a
+            # traceback): a signal waits until it is up and closes it.
+            with interrupts.held():
+                client = local_client(args.workers)
+                stack.callback(client.cluster.close)
+                stack.callback(client.close)
             where = f"LocalCluster of {args.workers} workers"
         else:
             client = connect_client(args.scheduler)
+            stack.callback(client.close)
             where = args.scheduler
-        stack.callback(client.close)
         source = DaskSource(args.hits, geometry, client=client, chunk_hits=chunk,
                             partition_hits=args.partition_hits, use_charge=use_charge,
                             persist=not args.no_persist, layout=layout)
         stack.callback(source.release)
+        stack.push(_quiet_on_interrupt)
         source.description = {"kind": "dask", "cluster": where, "chunk_hits": chunk,
                               "partitions": len(source.partitions),
                               "persist": source.persist}
         check_source_charge(args, source.has_charge)
         yield source
+
+
+def _quiet_on_interrupt(exc_type, exc, tb) -> bool:
+    """On an interrupt, silence distributed and asyncio in this process
+    before the cluster closes: the tasks it cancels then log their
+    cancellation (with a traceback) on stderr, where the interrupt's one
+    line must stand alone."""
+    if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
+        import logging
+
+        for name in ("distributed", "asyncio"):
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+    return False
