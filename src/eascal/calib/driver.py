@@ -56,8 +56,10 @@ def calibrate(hits, geometry: ArrayGeometry,
         dataset read in chunks, a Dask cluster).
     geometry : ArrayGeometry
     config : CalibrationConfig
-    progress : bool or None
-        Show a progress bar (None: only on a terminal).
+    progress : bool, None or "auto"
+        Show the progress of the passes (:func:`eascal.progress.progress_bar`):
+        False none, True a bar, None a bar only on a terminal, ``"auto"`` a
+        bar on a terminal and one line per pass elsewhere.
     on_update : callable, optional
         Called as ``on_update(passes, offsets)`` after every update of the
         offsets, with the data passes so far and a copy of the offsets (NaN
@@ -96,7 +98,8 @@ def calibrate(hits, geometry: ArrayGeometry,
         return pair_calibration(hits, geometry, config, pair)
     state = CalibrationState.start(as_source(hits), geometry, config, on_update)
     state.source.check(geometry, config)
-    state.bar = progress_bar("calibrating", unit="pass", enabled=progress)
+    state.bar = progress_bar("calibrating", total=config.max_passes, unit="pass",
+                             enabled=progress)
     try:
         while True:
             converge(state)

@@ -258,12 +258,14 @@ def update_offsets(state: CalibrationState) -> float:
     new = state.offsets + delta
     remove_plane(new, used, a + da, b + db, xc, yc)
     state.gauge(new)
-    change = float(np.max(np.abs(new[used] - state.offsets[used])))
+    step = new[used] - state.offsets[used]
+    change = float(np.max(np.abs(step)))
     state.offsets = new
     state.changes.append(change)
     if state.on_update is not None:
         state.on_update(state.passes, np.where(used, new, np.nan))
-    state.bar.set_postfix(change_ns=f"{change:.2g}")
+    state.bar.set_postfix({"largest change": f"{change:.2g} ns",
+                           "RMS change": f"{float(np.sqrt(np.mean(step ** 2))):.2g} ns"})
     return change
 
 

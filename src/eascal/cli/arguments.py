@@ -16,7 +16,8 @@ import dataclasses
 
 from eascal.options import Option, declared_options
 
-__all__ = ["add_options", "option_values", "config_from_args", "field_defaults", "show_default"]
+__all__ = ["add_options", "option_values", "config_from_args", "field_defaults", "show_default",
+           "add_quiet_option", "progress_mode"]
 
 
 def field_defaults(config_class) -> dict:
@@ -165,3 +166,30 @@ def config_from_args(config_class, args: argparse.Namespace, **fixed):
     (2.0, 25.0, 1.0)
     """
     return config_class(**option_values(config_class, args), **fixed)
+
+
+def add_quiet_option(parser) -> None:
+    """``--quiet`` of a long command: no progress on stderr (errors and
+    warnings still print; the result lines on stdout are unchanged).
+
+    >>> p = argparse.ArgumentParser()
+    >>> add_quiet_option(p)
+    >>> progress_mode(p.parse_args([])), progress_mode(p.parse_args(["--quiet"]))
+    ('auto', False)
+    """
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="no progress on stderr (by default a bar with an ETA on a "
+                        "terminal, one line per pass and every few seconds of reading "
+                        "elsewhere); errors and warnings still print")
+
+
+def progress_mode(args):
+    """The ``progress`` of :func:`eascal.progress.progress_bar` that the
+    options ask for: ``"auto"``, or False with ``--quiet``.
+
+    >>> progress_mode(argparse.Namespace())   # a command without --quiet
+    'auto'
+    """
+    from eascal.progress import AUTO
+
+    return False if getattr(args, "quiet", False) else AUTO

@@ -28,7 +28,7 @@ def add_parser(subparsers):
     """
     from eascal.calib.config import CalibrationConfig
     from eascal.calib.windows import WindowConfig
-    from eascal.cli.arguments import add_options
+    from eascal.cli.arguments import add_options, add_quiet_option
     from eascal.cli.inputs import add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
     from eascal.cli.sources import add_source_arguments
@@ -67,6 +67,7 @@ def add_parser(subparsers):
     add_selection_options(p)
     add_profile_output(p)
     add_root_input_arguments(p)
+    add_quiet_option(p)
     p.set_defaults(run=run)
     return p
 
@@ -180,16 +181,20 @@ def _calibrate_from(args, config, geometry, hits, windows) -> None:
     """Calibrate ``hits`` (Hits, or a pass source) and write the outputs."""
     from eascal import io
     from eascal.calib import calibrate
+    from eascal.cli.arguments import progress_mode
     from eascal.hits import Hits
 
     in_memory = isinstance(hits, Hits)
     t = time.perf_counter()
-    result = calibrate(hits, geometry, config, progress=None)
+    progress = progress_mode(args)
+    result = calibrate(hits, geometry, config, progress=progress)
     windowed = None
     if windows is not None:
         from eascal.calib.windows import calibrate_windows
 
-        windowed = calibrate_windows(hits, geometry, config, windows, progress=None,
+        # Off a terminal, no lines for the passes of every window.
+        windowed = calibrate_windows(hits, geometry, config, windows,
+                                     progress=None if progress else False,
                                      log=lambda line: print(line, file=sys.stderr))
     elapsed = time.perf_counter() - t
     summary = result.summary()

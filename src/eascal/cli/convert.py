@@ -33,6 +33,7 @@ def add_parser(subparsers):
     >>> p.parse_args(["a.root", "b.parquet", "--geometry", "g.csv", "--chunk-hits", "1e3"]).chunk_hits
     1000
     """
+    from eascal.cli.arguments import add_quiet_option
     from eascal.cli.inputs import add_root_input_arguments
     from eascal.cli.types import field_branch, positive_int
     from eascal.io import DEFAULT_CHUNK_HITS
@@ -64,6 +65,7 @@ def add_parser(subparsers):
                         metavar="N",
                         help="hits read, checked and written at a time; memory grows with it "
                         f"(~30 bytes a hit; default {DEFAULT_CHUNK_HITS})")
+    add_quiet_option(parser)
     parser.set_defaults(run=run)
     return parser
 
@@ -84,6 +86,7 @@ def run(args) -> int:
     eascal.errors.InputError: in.parquet: --tree, --layout and --branch apply to a .root file only
     """
     from eascal import io
+    from eascal.cli.arguments import progress_mode
     from eascal.cli.inputs import input_layout, layout_from_options
     from eascal.io.convert import convert
 
@@ -92,7 +95,8 @@ def run(args) -> int:
                                      "--out-tree, --out-layout and --out-branch")
     geometry = io.read_geometry(args.geometry)
     done = convert(args.src, args.dst, geometry, src_layout=src_layout, dst_layout=dst_layout,
-                   chunk_hits=args.chunk_hits, use_charge=not args.no_charge)
+                   chunk_hits=args.chunk_hits, use_charge=not args.no_charge,
+                   progress=progress_mode(args))
     charge = "with" if done.has_charge else "without"
     print(f"converted {done.n_events} events, {done.n_hits} hits ({charge} charge): "
           f"{done.source} ({done.source_format}) → {done.output} ({done.output_format})")

@@ -145,8 +145,10 @@ def read_hits(args, geometry):
 
     from eascal import io
 
+    from eascal.cli.arguments import progress_mode
+
     hits = io.read_hits(args.hits, geometry, use_charge=uses_charge(args),
-                        layout=input_layout(args.hits, args))
+                        layout=input_layout(args.hits, args), progress=progress_mode(args))
     for flag in charge_flags(args):
         if hits.charge is None:
             raise InputError(f"{flag} needs a 'charge' column (the particle counts)",

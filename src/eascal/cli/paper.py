@@ -23,7 +23,7 @@ def add_parser(subparsers):
     >>> args.events, args.seed
     (1000000, 1)
     """
-    from eascal.cli.arguments import add_options
+    from eascal.cli.arguments import add_options, add_quiet_option
     from eascal.sim.scenarios import DEMO_SEED, PAPER_EVENTS
     from eascal.sim.simulation import SimulationConfig
 
@@ -35,6 +35,7 @@ def add_parser(subparsers):
     p.add_argument("--output", required=True, type=Path, metavar="DIR")
     add_options(p, SimulationConfig, ("n_events", "seed"),
                 defaults={"n_events": PAPER_EVENTS, "seed": DEMO_SEED})
+    add_quiet_option(p)
     p.set_defaults(run=run)
     return p
 
@@ -60,7 +61,11 @@ def run(args) -> int:
     import shutil
     import tempfile
 
+    from eascal.cli.arguments import progress_mode
+    from eascal.progress import progress_note
     from eascal.studies.paper import reproduce
+
+    progress = progress_mode(args)
 
     out = args.output
     if out.exists() and not out.is_dir():
@@ -76,7 +81,8 @@ def run(args) -> int:
         raise InputError(f"cannot write here: {err.strerror}", file=out) from None
     try:
         t = time.perf_counter()
-        numbers = reproduce(tmp, n_events=args.events, seed=args.seed)
+        numbers = reproduce(tmp, n_events=args.events, seed=args.seed,
+                            log=lambda line: progress_note(f"paper: {line.strip()}", progress))
         out.mkdir(exist_ok=True)
         for f in sorted(tmp.iterdir()):
             f.replace(out / f.name)

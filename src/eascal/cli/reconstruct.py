@@ -23,7 +23,7 @@ def add_parser(subparsers):
     ('charge', 3)
     """
     from eascal.calib.config import CalibrationConfig
-    from eascal.cli.arguments import add_options
+    from eascal.cli.arguments import add_options, add_quiet_option
     from eascal.cli.inputs import add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
 
@@ -39,6 +39,7 @@ def add_parser(subparsers):
     add_selection_options(p)
     add_profile_output(p)
     add_root_input_arguments(p)
+    add_quiet_option(p)
     p.set_defaults(run=run)
     return p
 

@@ -27,7 +27,7 @@ def add_parser(subparsers):
     >>> config.harmonics, config.jitter_ns, config.realism
     (((1, 0.05, 0.3),), 1.0, None)
     """
-    from eascal.cli.arguments import add_options
+    from eascal.cli.arguments import add_options, add_quiet_option
     from eascal.sim.scenarios import DEMO_JITTER_NS, PAPER_GRID
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
 
@@ -57,6 +57,7 @@ def add_parser(subparsers):
                                    "noise_window_ns", "core_margin_m", "size_min",
                                    "trigger_hits"), given_only=True)
     _add_corsika_options(p)
+    add_quiet_option(p)
     p.set_defaults(run=run)
     return p
 
@@ -107,7 +108,9 @@ def run(args) -> int:
     eascal.errors.InputError: the realistic-shower options need --realistic
     """
     from eascal import io
+    from eascal.cli.arguments import progress_mode
     from eascal.geometry import ArrayGeometry
+    from eascal.progress import progress_note
     from eascal.sim.simulation import simulate
 
     geometry = (io.read_geometry(args.geometry) if args.geometry is not None
@@ -118,6 +121,8 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise InputError("exists and is not a directory", file=out)
     t = time.perf_counter()
+    progress_note(f"simulating: {config.n_events:,} events on {geometry.n_detectors} detectors",
+                  progress_mode(args))
     if corsika is None:
         sim = simulate(geometry, config)
     else:

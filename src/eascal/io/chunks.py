@@ -36,6 +36,7 @@ from eascal.hits import Hits, first_repeated_run
 from eascal.io import formats
 from eascal.io.formats import hits_source
 from eascal.io.validate import DetectorLookup, EventIdSet, Segment, also, checked_segment
+from eascal.progress import LINE_EVERY_S, progress_bar
 
 if TYPE_CHECKING:
     from eascal.io.root import RootLayout
@@ -448,7 +449,7 @@ def count_hits(path, *, layout: RootLayout | None = None) -> int:
 
 
 def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
-              layout: RootLayout | None = None) -> Hits:
+              layout: RootLayout | None = None, progress: bool | str | None = False) -> Hits:
     """Read shower hits from a Parquet, ROOT or CSV file, or a directory of Parquet files.
 
     Columns (docs/conventions.md §5): ``event_id`` (any integer type), ``detector_id``
@@ -478,6 +479,9 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
     layout : RootLayout, optional
         Tree, layout and branches of a ROOT file (default: a flat tree
         ``hits`` with branches named as the columns). Only for ``.root``.
+    progress : bool, None or "auto", optional
+        Report the hits read (:func:`eascal.progress.progress_bar`, its
+        total from the Parquet footers or the ROOT metadata); default none.
 
     Returns
     -------
@@ -538,6 +542,8 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
         charge = np.empty(total, dtype=np.float64) if stream.has_charge else None
         event_ids, starts, filled = [], [], 0
         chunk = first
+        bar = progress_bar("reading hits", total=total, unit="hits", enabled=progress,
+                           line_every_s=LINE_EVERY_S)
         while chunk is not None:
             stop = filled + chunk.n_hits
             if stop > total:
@@ -548,9 +554,11 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
                 charge[filled:stop] = chunk.charge
             event_ids.append(chunk.event_id)
             starts.append(chunk.event_offsets[:-1] + filled)
+            bar.update(chunk.n_hits)
             filled = stop
             chunk = None  # let it go before the next one is built
             chunk = next(stream, None)
+        bar.close()
     if filled != total:
         raise InputError("the file changed while being read", file=stream.path)
     offsets = np.concatenate(starts + [np.array([total], dtype=np.int64)])

@@ -24,6 +24,7 @@ from pathlib import Path
 from eascal import io
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
+from eascal.progress import LINE_EVERY_S, progress_bar
 
 __all__ = ["Conversion", "convert"]
 
@@ -67,7 +68,8 @@ class Conversion:
 
 def convert(src, dst, geometry: ArrayGeometry, *, src_layout: io.RootLayout | None = None,
             dst_layout: io.RootLayout | None = None,
-            chunk_hits: int = io.DEFAULT_CHUNK_HITS, use_charge: bool = True) -> Conversion:
+            chunk_hits: int = io.DEFAULT_CHUNK_HITS, use_charge: bool = True,
+            progress: bool | str | None = False) -> Conversion:
     """Stream the hits of ``src`` into ``dst``, in the format of its suffix.
 
     Parameters
@@ -88,6 +90,9 @@ def convert(src, dst, geometry: ArrayGeometry, *, src_layout: io.RootLayout | No
         Most hits in memory at a time (see :func:`eascal.io.iter_hits`).
     use_charge : bool, optional
         Carry the charge over when ``src`` has one (default).
+    progress : bool, None or "auto", optional
+        Report the hits converted (:func:`eascal.progress.progress_bar`);
+        default none.
 
     Returns
     -------
@@ -126,9 +131,13 @@ def convert(src, dst, geometry: ArrayGeometry, *, src_layout: io.RootLayout | No
             raise InputError(f"the output layout names a charge branch '{dst_layout.charge}' "
                              f"but the input {why}", file=src)
         n_chunks = 0
+        bar = progress_bar("converting hits", total=stream.source.count(), unit="hits",
+                           enabled=progress, line_every_s=LINE_EVERY_S)
         with io.open_hits_writer(dst, geometry, layout=dst_layout) as writer:
             for chunk in stream:
                 writer.write(chunk)
                 n_chunks += 1
+                bar.update(chunk.n_hits)
+        bar.close()
     return Conversion(src, dst, stream.format, out_format, writer.n_events, writer.n_hits,
                       n_chunks, stream.has_charge)
