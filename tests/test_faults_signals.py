@@ -9,7 +9,8 @@ argument parsing, the reading, the numba kernels (loaded from the cache or
 compiled), the passes, the writing, the commit and after the exit. Whatever
 the instant, the rule of §5 holds:
 
-- exit 130 (SIGINT) or 143 (SIGTERM), one line on stderr, no traceback;
+- exit 130 (SIGINT) or 143 (SIGTERM), one line on stderr (after the lines of
+  progress that came before the signal), no traceback;
 - either no output at all ("no output written": the signal came before the
   commit), or every output complete ("… stand complete": it came during or
   after the renames of the commit, which a signal does not split);
@@ -38,6 +39,8 @@ from eascal.io import atomic_outputs
 #: What the console script runs (pyproject's [project.scripts]): the entry that
 #: installs the handlers before any heavy import.
 ENTRY = [sys.executable, "-c", "import sys; from eascal.cli.entry import main; sys.exit(main())"]
+#: The lines of progress (eascal.progress) that may precede the interrupt's one line.
+PROGRESS = ("calibrating: ", "reading hits: ", "simulating: ")
 #: The run simulated once for the commands that read one, and each simulate.
 SIMULATE = ["simulate", "--events", "2000", "--grid", "5x5:100", "--seed", "3"]
 N_DETECTORS = 25
@@ -189,7 +192,7 @@ def test_signal_at_any_instant(timings, command, signum, code, fragment, n_insta
             seen.add("finished")
             continue
         assert rc == code, where
-        lines = stderr.strip().splitlines()
+        lines = [line for line in stderr.strip().splitlines() if not line.startswith(PROGRESS)]
         assert len(lines) == 1 and fragment in lines[0], where
         if lines[0].endswith("no output written"):
             assert not any(p.exists() for p in outputs), where

@@ -94,12 +94,15 @@ def _command_of(argv) -> str | None:
     return next((word for word in argv if not word.startswith("-")), None)
 
 
-def main(argv=None) -> int:
+def main(argv=None, *, progress_lines: bool = False) -> int:
     """Run ``eascal`` with ``argv``; the exit code.
 
     ``argv=None`` runs the process's command, ``sys.argv[1:]``, with the
     signal handlers of :mod:`eascal.cli.entry` (the console script of an
-    install older than that entry point lands here).
+    install older than that entry point lands here). ``progress_lines``:
+    the progress off a terminal as lines on stderr (the command's own
+    process); by default only a bar on a terminal, the stderr of a Python
+    caller being its own.
 
     >>> main(["calibrate"])
     2
@@ -113,6 +116,7 @@ def main(argv=None) -> int:
     try:
         args = build_parser(_command_of(argv)).parse_args(argv)
         prog = f"eascal {args.command}"
+        args.progress_lines = progress_lines
         import warnings
 
         with warnings.catch_warnings():

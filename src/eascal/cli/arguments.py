@@ -175,7 +175,7 @@ def add_quiet_option(parser) -> None:
     >>> p = argparse.ArgumentParser()
     >>> add_quiet_option(p)
     >>> progress_mode(p.parse_args([])), progress_mode(p.parse_args(["--quiet"]))
-    ('auto', False)
+    (None, False)
     """
     parser.add_argument("-q", "--quiet", action="store_true",
                         help="no progress on stderr (by default a bar with an ETA on a "
@@ -185,11 +185,20 @@ def add_quiet_option(parser) -> None:
 
 def progress_mode(args):
     """The ``progress`` of :func:`eascal.progress.progress_bar` that the
-    options ask for: ``"auto"``, or False with ``--quiet``.
+    options ask for: False with ``--quiet``; else ``"auto"`` (a bar on a
+    terminal, lines elsewhere) when the command runs as its own process
+    (``args.progress_lines``, set by :func:`eascal.cli.main` from its
+    caller, :mod:`eascal.cli.entry`), None (a bar on a terminal only) when
+    :func:`eascal.cli.main` is called from Python, whose stderr is the
+    caller's.
 
-    >>> progress_mode(argparse.Namespace())   # a command without --quiet
+    >>> progress_mode(argparse.Namespace(progress_lines=True))
     'auto'
+    >>> progress_mode(argparse.Namespace(progress_lines=True, quiet=True))
+    False
     """
     from eascal.progress import AUTO
 
-    return False if getattr(args, "quiet", False) else AUTO
+    if getattr(args, "quiet", False):
+        return False
+    return AUTO if getattr(args, "progress_lines", False) else None

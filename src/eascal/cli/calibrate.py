@@ -194,7 +194,7 @@ def _calibrate_from(args, config, geometry, hits, windows) -> None:
 
         # Off a terminal, no lines for the passes of every window.
         windowed = calibrate_windows(hits, geometry, config, windows,
-                                     progress=None if progress else False,
+                                     progress=False if progress is False else None,
                                      log=lambda line: print(line, file=sys.stderr))
     elapsed = time.perf_counter() - t
     summary = result.summary()

@@ -35,7 +35,7 @@ def main() -> int:
     try:
         from eascal.cli import main as run_command
 
-        code = run_command(sys.argv[1:])
+        code = run_command(sys.argv[1:], progress_lines=True)
         interrupts.ignore()
     except KeyboardInterrupt as err:
         # Between the handlers and the command's own guard, or just after it.
