@@ -36,6 +36,7 @@ statistical floor, the RMS of those errors, that no unbiased method beats
 
 from __future__ import annotations
 
+from eascal import interrupts
 from eascal.calib import steps
 from eascal.calib.config import CalibrationConfig
 from eascal.calib.result import CalibrationResult, calibration_result
@@ -137,6 +138,9 @@ def converge(state: CalibrationState) -> None:
     """
     state.converged = False
     while state.passes < state.config.max_passes:
+        # A signal whose exception a library swallowed ends the run here, not
+        # after the last pass (eascal.interrupts; a no-op outside the command).
+        interrupts.check()
         steps.run_pass(state)
         if steps.first_pass_health(state):
             continue

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from eascal import interrupts
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits, first_repeated_run
@@ -555,6 +556,7 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
             event_ids.append(chunk.event_id)
             starts.append(chunk.event_offsets[:-1] + filled)
             bar.update(chunk.n_hits)
+            interrupts.check()  # a signal a library swallowed (eascal.interrupts)
             filled = stop
             chunk = None  # let it go before the next one is built
             chunk = next(stream, None)
