@@ -4,6 +4,7 @@ fit in memory (:mod:`eascal.sources`): the options and the source they open."""
 from __future__ import annotations
 
 import contextlib
+import sys
 
 from eascal import interrupts
 from eascal.cli.inputs import check_source_charge, input_layout, uses_charge
@@ -132,7 +133,14 @@ def open_source(args, geometry, kind):
                               "partitions": len(source.partitions),
                               "persist": source.persist}
         check_source_charge(args, source.has_charge)
-        yield source
+        try:
+            yield source
+        except BaseException:
+            # A second Ctrl-C while the cluster closes would leave it half
+            # closed: its closing is a section that a signal does not split.
+            with interrupts.held():
+                stack.__exit__(*sys.exc_info())
+            raise
 
 
 def _quiet_on_interrupt(exc_type, exc, tb) -> bool:
