@@ -10,7 +10,7 @@ from eascal import interrupts
 from eascal.cli.inputs import check_source_charge, input_layout, uses_charge
 from eascal.errors import InputError
 
-__all__ = ["add_source_arguments", "streamed", "open_source"]
+__all__ = ["add_source_arguments", "streamed", "open_source", "silence_distributed_logs"]
 
 
 def add_source_arguments(parser) -> None:
@@ -128,7 +128,7 @@ def open_source(args, geometry, kind):
                             partition_hits=args.partition_hits, use_charge=use_charge,
                             persist=not args.no_persist, layout=layout)
         stack.callback(source.release)
-        stack.push(_quiet_on_interrupt)
+        stack.push(_quiet_on_interrupt(client))
         source.description = {"kind": "dask", "cluster": where, "chunk_hits": chunk,
                               "partitions": len(source.partitions),
                               "persist": source.persist}
@@ -143,14 +143,33 @@ def open_source(args, geometry, kind):
             raise
 
 
-def _quiet_on_interrupt(exc_type, exc, tb) -> bool:
-    """On an interrupt, silence distributed and asyncio in this process
-    before the cluster closes: the tasks it cancels then log their
-    cancellation (with a traceback) on stderr, where the interrupt's one
-    line must stand alone."""
-    if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
-        import logging
+def _quiet_on_interrupt(client):
+    """The exit callback that, on an interrupt, silences distributed and
+    asyncio here and in the workers before the cluster closes: the tasks it
+    cancels log their cancellation (a traceback here, a warning there) on
+    stderr, where the interrupt's one line must stand alone."""
 
-        for name in ("distributed", "asyncio"):
-            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
-    return False
+    def quiet(exc_type, exc, tb) -> bool:
+        if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
+            silence_distributed_logs()
+            # The workers' loops answer while their threads compute.
+            client.run(silence_distributed_logs, on_error="ignore")
+        return False
+
+    return quiet
+
+
+def silence_distributed_logs() -> None:
+    """No more log records from distributed and asyncio in this process.
+
+    >>> import logging
+    >>> silence_distributed_logs()
+    >>> logging.getLogger("distributed.worker").isEnabledFor(logging.CRITICAL)
+    False
+    >>> for name in ("distributed", "asyncio"):
+    ...     logging.getLogger(name).setLevel(logging.NOTSET)
+    """
+    import logging
+
+    for name in ("distributed", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
