@@ -128,7 +128,7 @@ def open_source(args, geometry, kind):
                             partition_hits=args.partition_hits, use_charge=use_charge,
                             persist=not args.no_persist, layout=layout)
         stack.callback(source.release)
-        stack.push(_quiet_on_interrupt(client))
+        stack.push(_quiet_on_interrupt(client if args.workers is not None else None))
         source.description = {"kind": "dask", "cluster": where, "chunk_hits": chunk,
                               "partitions": len(source.partitions),
                               "persist": source.persist}
@@ -143,17 +143,20 @@ def open_source(args, geometry, kind):
             raise
 
 
-def _quiet_on_interrupt(client):
+def _quiet_on_interrupt(local_client):
     """The exit callback that, on an interrupt, silences distributed and
-    asyncio here and in the workers before the cluster closes: the tasks it
-    cancels log their cancellation (a traceback here, a warning there) on
-    stderr, where the interrupt's one line must stand alone."""
+    asyncio here and in the workers of ``local_client`` (a cluster of this
+    run; None for a shared one, whose workers are not ours to silence)
+    before the cluster closes: the tasks it cancels log their cancellation
+    (a traceback here, a warning there) on stderr, where the interrupt's one
+    line must stand alone."""
 
     def quiet(exc_type, exc, tb) -> bool:
         if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
             silence_distributed_logs()
-            # The workers' loops answer while their threads compute.
-            client.run(silence_distributed_logs, on_error="ignore")
+            if local_client is not None:
+                # The workers' loops answer while their threads compute.
+                local_client.run(silence_distributed_logs, on_error="ignore")
         return False
 
     return quiet
