@@ -36,6 +36,7 @@ statistical floor, the RMS of those errors, that no unbiased method beats
 
 from __future__ import annotations
 
+from eascal import interrupts
 from eascal.calib import steps
 from eascal.calib.config import CalibrationConfig
 from eascal.calib.result import CalibrationResult, calibration_result
@@ -56,8 +57,10 @@ def calibrate(hits, geometry: ArrayGeometry,
         dataset read in chunks, a Dask cluster).
     geometry : ArrayGeometry
     config : CalibrationConfig
-    progress : bool or None
-        Show a progress bar (None: only on a terminal).
+    progress : bool, None or "auto"
+        Show the progress of the passes (:func:`eascal.progress.progress_bar`):
+        False none, True a bar, None a bar only on a terminal, ``"auto"`` a
+        bar on a terminal and one line per pass elsewhere.
     on_update : callable, optional
         Called as ``on_update(passes, offsets)`` after every update of the
         offsets, with the data passes so far and a copy of the offsets (NaN
@@ -96,7 +99,8 @@ def calibrate(hits, geometry: ArrayGeometry,
         return pair_calibration(hits, geometry, config, pair)
     state = CalibrationState.start(as_source(hits), geometry, config, on_update)
     state.source.check(geometry, config)
-    state.bar = progress_bar("calibrating", unit="pass", enabled=progress)
+    state.bar = progress_bar("calibrating", total=config.max_passes, unit="pass",
+                             enabled=progress)
     try:
         while True:
             converge(state)
@@ -134,6 +138,9 @@ def converge(state: CalibrationState) -> None:
     """
     state.converged = False
     while state.passes < state.config.max_passes:
+        # A signal whose exception a library swallowed ends the run here, not
+        # after the last pass (eascal.interrupts; a no-op outside the command).
+        interrupts.check()
         steps.run_pass(state)
         if steps.first_pass_health(state):
             continue

@@ -16,7 +16,8 @@ import dataclasses
 
 from eascal.options import Option, declared_options
 
-__all__ = ["add_options", "option_values", "config_from_args", "field_defaults", "show_default"]
+__all__ = ["add_options", "option_values", "config_from_args", "field_defaults", "show_default",
+           "add_quiet_option", "progress_mode"]
 
 
 def field_defaults(config_class) -> dict:
@@ -165,3 +166,39 @@ def config_from_args(config_class, args: argparse.Namespace, **fixed):
     (2.0, 25.0, 1.0)
     """
     return config_class(**option_values(config_class, args), **fixed)
+
+
+def add_quiet_option(parser) -> None:
+    """``--quiet`` of a long command: no progress on stderr (errors and
+    warnings still print; the result lines on stdout are unchanged).
+
+    >>> p = argparse.ArgumentParser()
+    >>> add_quiet_option(p)
+    >>> progress_mode(p.parse_args([])), progress_mode(p.parse_args(["--quiet"]))
+    (None, False)
+    """
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="no progress on stderr (by default a bar with an ETA on a "
+                        "terminal, one line per pass and every few seconds of reading "
+                        "elsewhere); errors and warnings still print")
+
+
+def progress_mode(args):
+    """The ``progress`` of :func:`eascal.progress.progress_bar` that the
+    options ask for: False with ``--quiet``; else ``"auto"`` (a bar on a
+    terminal, lines elsewhere) when the command runs as its own process
+    (``args.progress_lines``, set by :func:`eascal.cli.main` from its
+    caller, :mod:`eascal.cli.entry`), None (a bar on a terminal only) when
+    :func:`eascal.cli.main` is called from Python, whose stderr is the
+    caller's.
+
+    >>> progress_mode(argparse.Namespace(progress_lines=True))
+    'auto'
+    >>> progress_mode(argparse.Namespace(progress_lines=True, quiet=True))
+    False
+    """
+    from eascal.progress import AUTO
+
+    if getattr(args, "quiet", False):
+        return False
+    return AUTO if getattr(args, "progress_lines", False) else None

@@ -27,7 +27,7 @@ def add_parser(subparsers):
     """
     from eascal.calib.config import CalibrationConfig
     from eascal.calib.windows import WindowConfig
-    from eascal.cli.arguments import add_options
+    from eascal.cli.arguments import add_options, add_quiet_option
     from eascal.cli.inputs import add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
     from eascal.cli.sources import add_source_arguments
@@ -68,6 +68,7 @@ def add_parser(subparsers):
     add_profile_output(p)
     add_root_input_arguments(p)
     add_strict_argument(p)
+    add_quiet_option(p)
     p.set_defaults(run=run)
     return p
 
@@ -188,17 +189,21 @@ def _calibrate_from(args, config, geometry, hits, windows) -> dict:
     from eascal import io
     from eascal.calib import calibrate
     from eascal.cli.verdict import print_reasons, reported_by_verdict
+    from eascal.cli.arguments import progress_mode
     from eascal.hits import Hits
 
     in_memory = isinstance(hits, Hits)
     t = time.perf_counter()
+    progress = progress_mode(args)
     with reported_by_verdict():
-        result = calibrate(hits, geometry, config, progress=None)
+        result = calibrate(hits, geometry, config, progress=progress)
     windowed = None
     if windows is not None:
         from eascal.calib.windows import calibrate_windows
 
-        windowed = calibrate_windows(hits, geometry, config, windows, progress=None,
+        # Off a terminal, no lines for the passes of every window.
+        windowed = calibrate_windows(hits, geometry, config, windows,
+                                     progress=False if progress is False else None,
                                      log=lambda line: print(line, file=sys.stderr))
     elapsed = time.perf_counter() - t
     summary = result.summary()

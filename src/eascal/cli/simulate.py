@@ -25,7 +25,7 @@ def add_parser(subparsers):
     >>> config.harmonics, config.jitter_ns, config.realism
     (((1, 0.05, 0.3),), 1.0, None)
     """
-    from eascal.cli.arguments import add_options
+    from eascal.cli.arguments import add_options, add_quiet_option
     from eascal.runfolder import RUN_FILES
     from eascal.sim.scenarios import DEMO_JITTER_NS, PAPER_GRID
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
@@ -59,6 +59,7 @@ def add_parser(subparsers):
                                    "noise_window_ns", "core_margin_m", "size_min",
                                    "trigger_hits"), given_only=True)
     _add_corsika_options(p)
+    add_quiet_option(p)
     p.set_defaults(run=run)
     return p
 
@@ -109,10 +110,12 @@ def run(args) -> int:
     eascal.errors.InputError: the realistic-shower options need --realistic
     """
     from eascal import io
+    from eascal.cli.arguments import progress_mode
     from eascal.cli.preflight import check_run_folder, check_simulate
     from eascal.geometry import ArrayGeometry
-    from eascal.runfolder import RUN_FILES
     from eascal.io.run_id import run_id_metadata, stamp_csv
+    from eascal.progress import progress_note
+    from eascal.runfolder import RUN_FILES
     from eascal.sim.run_id import run_id
     from eascal.sim.simulation import simulate
 
@@ -123,6 +126,8 @@ def run(args) -> int:
                 else ArrayGeometry.from_grid_spec(args.grid))
     out = args.output
     t = time.perf_counter()
+    progress_note(f"simulating: {config.n_events:,} events on {geometry.n_detectors} detectors",
+                  progress_mode(args))
     if corsika is None:
         sim = simulate(geometry, config)
     else:

@@ -4,11 +4,13 @@ fit in memory (:mod:`eascal.sources`): the options and the source they open."""
 from __future__ import annotations
 
 import contextlib
+import sys
 
+from eascal import interrupts
 from eascal.cli.inputs import check_source_charge, input_layout, uses_charge
 from eascal.errors import InputError
 
-__all__ = ["add_source_arguments", "streamed", "open_source"]
+__all__ = ["add_source_arguments", "streamed", "open_source", "silence_distributed_logs"]
 
 
 def add_source_arguments(parser) -> None:
@@ -120,19 +122,67 @@ def open_source(args, geometry, kind):
 
     with contextlib.ExitStack() as stack:
         if args.workers is not None:
-            client = local_client(args.workers)
-            stack.callback(client.cluster.close)
+            # A cluster interrupted while it starts cannot be closed (and
+            # distributed's own clean-up at exit then fails with a
+            # traceback): a signal waits until it is up and closes it.
+            with interrupts.held():
+                client = local_client(args.workers)
+                stack.callback(client.cluster.close)
+                stack.callback(client.close)
             where = f"LocalCluster of {args.workers} workers"
         else:
             client = connect_client(args.scheduler)
+            stack.callback(client.close)
             where = args.scheduler
-        stack.callback(client.close)
         source = DaskSource(args.hits, geometry, client=client, chunk_hits=chunk,
                             partition_hits=args.partition_hits, use_charge=use_charge,
                             persist=not args.no_persist, layout=layout)
         stack.callback(source.release)
+        stack.push(_quiet_on_interrupt(client if args.workers is not None else None))
         source.description = {"kind": "dask", "cluster": where, "chunk_hits": chunk,
                               "partitions": len(source.partitions),
                               "persist": source.persist}
         check_source_charge(args, source.has_charge)
-        yield source
+        try:
+            yield source
+        except BaseException:
+            # A second Ctrl-C while the cluster closes would leave it half
+            # closed: its closing is a section that a signal does not split.
+            with interrupts.held():
+                stack.__exit__(*sys.exc_info())
+            raise
+
+
+def _quiet_on_interrupt(local_client):
+    """The exit callback that, on an interrupt, silences distributed and
+    asyncio here and in the workers of ``local_client`` (a cluster of this
+    run; None for a shared one, whose workers are not ours to silence)
+    before the cluster closes: the tasks it cancels log their cancellation
+    (a traceback here, a warning there) on stderr, where the interrupt's one
+    line must stand alone."""
+
+    def quiet(exc_type, exc, tb) -> bool:
+        if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
+            silence_distributed_logs()
+            if local_client is not None:
+                # The workers' loops answer while their threads compute.
+                local_client.run(silence_distributed_logs, on_error="ignore")
+        return False
+
+    return quiet
+
+
+def silence_distributed_logs() -> None:
+    """No more log records from distributed and asyncio in this process.
+
+    >>> import logging
+    >>> silence_distributed_logs()
+    >>> logging.getLogger("distributed.worker").isEnabledFor(logging.CRITICAL)
+    False
+    >>> for name in ("distributed", "asyncio"):
+    ...     logging.getLogger(name).setLevel(logging.NOTSET)
+    """
+    import logging
+
+    for name in ("distributed", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
