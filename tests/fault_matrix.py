@@ -46,8 +46,11 @@ Every bad-input and fault case that the tests run, with the exit code and a
 fragment of the one line eascal prints (docs/conventions.md §5: 0 success, 1
 an internal failure, 2 bad input or usage, 3 a calibration whose verdict is
 not `ok` under `--strict`, 130 and 143 SIGINT and SIGTERM). In every case of
-exit 2, 130 and 143 nothing is written and no temporary file is left; no
-case prints a traceback. The placeholders in braces are the files each test
+exit 2 nothing is written, and nothing the user gave is changed; after a
+signal nothing is written either, unless it came during the renames that
+publish the outputs, which it does not split (the line then names the
+outputs, which stand complete); no temporary file is ever left and no case
+prints a traceback. The placeholders in braces are the files each test
 builds: see the docstring of its test file.
 
 Generated from the rows of `tests/test_faults_*.py` by
@@ -65,8 +68,8 @@ def _command(words) -> str:
     """A command line as the user types it, with its placeholders."""
     if isinstance(words, str):
         return words
-    return " ".join(w if w.startswith("{") and w.endswith("}") else shlex.quote(w)
-                    for w in words)
+    return " ".join(w if shlex.quote(w.replace("{", "").replace("}", "")) == w.replace(
+        "{", "").replace("}", "") else shlex.quote(w) for w in words)
 
 
 def _cell(text: str) -> str:

@@ -192,7 +192,12 @@ def test_internal_failure_is_exit_1_and_writes_nothing(run_dir, tmp_path, capsys
     code = main(["calibrate", str(run_dir / "hits.parquet"), "--geometry",
                  str(run_dir / "geometry.csv"), "--output", str(out)])
     assert code == 1 and not out.exists()
-    assert "simulated failure" in capsys.readouterr().err
+    err = one_line_error(capsys, "internal error: RuntimeError: simulated failure")
+    # No traceback reaches the user: it is in a file of its own, for a report.
+    assert "Traceback" not in err
+    report = Path(err.split("the traceback is in ")[1].split(" (please")[0])
+    assert "simulated failure" in report.read_text() and "Traceback" in report.read_text()
+    report.unlink()
 
 
 def test_interrupt_leaves_no_partial_output(run_dir, tmp_path, capsys, monkeypatch):

@@ -15,8 +15,10 @@ and compared), :mod:`~eascal.cli.preflight` (each command's checks before any
 data are read) and :mod:`~eascal.cli.exit_codes`.
 
 Exit codes (docs/conventions.md §5): 0 success; 2 bad input or usage, with one line
-on stderr that names the file, column or row, and no output left behind; 1
-anything else; 130 and 143 when SIGINT or SIGTERM ended the run. This module
+on stderr that names the file, column or row, and no output left behind; 3
+``calibrate --strict`` and a verdict that is not ok; 1 anything else (an
+internal error: one line, its traceback in a file of its own, see
+:func:`crash_report`); 130 and 143 when SIGINT or SIGTERM ended the run. This module
 holds the parser, the dispatch and the one place that turns every failure
 into its exit code and one line. The process's entry, that installs the
 signal handlers before anything heavy is imported, is
@@ -27,13 +29,14 @@ from __future__ import annotations
 
 # Only light imports here: this module comes before the signal handlers
 # (eascal.cli.entry); argparse, importlib and warnings are imported on use.
+import os
 import sys
 
 from eascal import __version__, interrupts
 from eascal.cli.exit_codes import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, exit_code_of_signal
 from eascal.errors import InputError
 
-__all__ = ["main", "build_parser", "interrupted", "COMMANDS", "EXIT_OK", "EXIT_FAILURE",
+__all__ = ["main", "build_parser", "interrupted", "crash_report", "COMMANDS", "EXIT_OK", "EXIT_FAILURE",
            "EXIT_BAD_INPUT"]
 
 #: The subcommands, in the order of ``eascal --help``; each the module of its name.
@@ -147,11 +150,39 @@ def main(argv=None, *, progress_lines: bool = False) -> int:
         if interrupts.received() is not None:
             # A library that turned the signal's exception into its own.
             return interrupted(prog)
-        import traceback
-
-        traceback.print_exc()
-        print(f"{prog}: internal error: {type(err).__name__}: {err}", file=sys.stderr)
+        report = crash_report(err)
+        where = f"; the traceback is in {report} (please report it)" if report else ""
+        print(f"{prog}: internal error: {type(err).__name__}: {' '.join(str(err).split())}{where}",
+              file=sys.stderr)
         return EXIT_FAILURE
+
+
+def crash_report(err: BaseException) -> str | None:
+    """Write the traceback of an internal error to a file of its own in the
+    system's temporary folder; its name (None when it cannot be written).
+
+    The user sees one line; the traceback, for a bug report, is kept apart
+    from the outputs (none is written) and from the user's folders.
+
+    >>> from pathlib import Path
+    >>> try:
+    ...     raise RuntimeError("a bug")
+    ... except RuntimeError as err:
+    ...     path = Path(crash_report(err))
+    >>> text = path.read_text(); path.unlink()
+    >>> text.splitlines()[0], text.splitlines()[-1]
+    ('Traceback (most recent call last):', 'RuntimeError: a bug')
+    """
+    import tempfile
+    import traceback
+
+    try:
+        fd, path = tempfile.mkstemp(prefix="eascal-crash-", suffix=".txt")
+        with os.fdopen(fd, "w") as f:
+            f.write("".join(traceback.format_exception(type(err), err, err.__traceback__)))
+    except OSError:
+        return None
+    return path
 
 
 def interrupted(prog: str, err: BaseException | None = None) -> int:
