@@ -563,3 +563,23 @@ def test_failed_windows_are_shown_on_stderr(run_dir, tmp_path, capsys):
     assert "1 of 2 windows failed (no offsets; status window_failed):" in err
     line = [e for e in err if e.startswith("  window 1 (")]
     assert len(line) == 1 and line[0].endswith(f"20 events): {failures['1']}"), err
+
+
+def test_reconstruct_writes_the_profile_and_the_events_together(run_dir, tmp_path, capsys,
+                                                                 monkeypatch):
+    # Regression: the learned profile was written before the events, apart,
+    # so that a failure writing the events left the profile behind.
+    import errno
+
+    import eascal.io
+
+    def full(path, columns):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(eascal.io, "write_events", full)
+    code = main(["reconstruct", str(run_dir / "hits.parquet"), "--geometry",
+                 str(run_dir / "geometry.csv"), "--output", str(tmp_path / "e.parquet"),
+                 "--front-profile", "learn", "--front-profile-output", str(tmp_path / "p.csv")])
+    assert code == 1
+    one_line_error(capsys, "No space left on device")
+    assert list(tmp_path.iterdir()) == []

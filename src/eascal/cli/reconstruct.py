@@ -76,10 +76,6 @@ def run(args) -> int:
     hits = read_hits(args, geometry)
     if selection.front_profile == "learn":
         selection = _learned(args, geometry, hits, offsets, selection)
-    if args.front_profile_output is not None:
-        from eascal.reco.profile import write_profile_csv
-
-        write_profile_csv(selection.front_profile, args.front_profile_output)
     fits = reconstruct(hits, geometry, offsets, weights=args.weights, selection=selection)
     columns = {"event_id": hits.event_id, "theta": fits.theta, "phi": fits.phi, "l": fits.l,
                "m": fits.m, "n": fits.n, "t0_ns": fits.t0_ns, "chi2": fits.chi2,
@@ -88,7 +84,15 @@ def run(args) -> int:
     for name in ("front_slope_ns_per_m", "core_x", "core_y", "core_size"):
         if getattr(fits, name) is not None:
             columns[name] = getattr(fits, name)
-    io.write_events(args.output, columns)
+    # The events and the profile together, all or none.
+    paths = [args.output] + ([] if args.front_profile_output is None
+                             else [args.front_profile_output])
+    with io.atomic_outputs(paths) as temps:
+        io.write_events(temps[0], columns)
+        if args.front_profile_output is not None:
+            from eascal.reco.profile import write_profile_csv
+
+            write_profile_csv(selection.front_profile, temps[1])
     counts = ", ".join(f"{v} {k}" for k, v in fits.status_counts().items() if v)
     print(f"reconstructed {hits.n_events} events ({counts}) → {args.output}")
     return EXIT_OK
