@@ -216,7 +216,8 @@ def test_interrupt_leaves_no_partial_output(run_dir, tmp_path, capsys, monkeypat
     assert code == 130          # Ctrl-C's exit code (docs/conventions.md §5)
     assert not out.exists() and not summary.exists()
     assert list(tmp_path.iterdir()) == []
-    assert "interrupted" in capsys.readouterr().err
+    # The outputs of the runs before, in this process, are not named: none of this run stands.
+    assert "interrupted (SIGINT); no output written" in capsys.readouterr().err
 
 
 def test_demo_prints_its_table(capsys):

@@ -35,8 +35,8 @@ from __future__ import annotations
 
 import _signal
 
-__all__ = ["SIGINT", "SIGTERM", "SIGNALS", "Interrupted", "install", "ignore", "held", "check", "received",
-           "record_written", "written"]
+__all__ = ["SIGINT", "SIGTERM", "SIGNALS", "Interrupted", "install", "ignore", "held", "check",
+           "received", "begin_run", "record_written", "written"]
 
 SIGINT, SIGTERM = _signal.SIGINT, _signal.SIGTERM
 #: The signals that end a run with clean-up (docs/conventions.md §5), by name.
@@ -171,6 +171,16 @@ class held:
         if not _state.holding and _state.deferred:
             _state.deferred = False
             check()
+
+
+def begin_run() -> None:
+    """Forget the outputs published by an earlier run of this process (a
+    Python caller's earlier ``eascal.cli.main``); the signals received stay.
+
+    >>> record_written(["a.csv"]); begin_run(); written()
+    []
+    """
+    _state.written.clear()
 
 
 def record_written(paths) -> None:

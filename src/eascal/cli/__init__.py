@@ -117,6 +117,7 @@ def main(argv=None, *, progress_lines: bool = False) -> int:
 
         return entry()
     argv = list(argv)
+    interrupts.begin_run()
     prog = "eascal"
     try:
         args = build_parser(_command_of(argv)).parse_args(argv)
@@ -194,6 +195,7 @@ def interrupted(prog: str, err: BaseException | None = None) -> int:
     published before the signal was raised (docs/conventions.md §5).
 
     >>> import contextlib, io
+    >>> interrupts.begin_run()      # a new run: nothing published yet
     >>> with contextlib.redirect_stderr(io.StringIO()) as err:
     ...     code = interrupted("eascal calibrate", KeyboardInterrupt())
     >>> code, err.getvalue()

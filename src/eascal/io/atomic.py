@@ -20,6 +20,10 @@ from eascal.errors import InputError
 __all__ = ["atomic_output", "atomic_outputs", "check_writable"]
 
 
+#: The target sets of the atomic_outputs blocks open now, outermost first.
+_open_sets: list[list[Path]] = []
+
+
 def _check_writable_target(path: Path) -> None:
     """Raise InputError unless ``path`` can be created in its directory."""
     directory = path.parent
@@ -159,6 +163,7 @@ def atomic_outputs(paths):
     if len({os.path.abspath(t) for t in targets}) != len(targets):
         raise ValueError("atomic_outputs needs distinct paths")
     temps: list[Path] = []
+    _open_sets.append(targets)
     try:
         for target in targets:
             # A temp created but not yet in the list would escape the clean-up.
@@ -173,6 +178,8 @@ def atomic_outputs(paths):
             for temp in temps:
                 _remove_quietly(temp)
         raise
+    finally:
+        _open_sets.pop()
 
 
 def check_writable(path) -> None:
@@ -215,4 +222,7 @@ def _commit(temps: list[Path], targets: list[Path]) -> None:
             for target in renamed:
                 _remove_quietly(target)
             raise
-        interrupts.record_written(targets)
+        if len(_open_sets) == 1:
+            # Only the outermost set is published: a writer's own atomic file
+            # inside it lands on a temporary file of that set.
+            interrupts.record_written(targets)
