@@ -58,6 +58,8 @@ def main(argv=None) -> int:
     p.add_argument("--tdump", action="store_true")
     p.add_argument("--all-events", action="store_true", help="direction-core sums over every event, not the box")
     p.add_argument("--theta-max", type=float, default=None)
+    p.add_argument("--weights", default="unit", choices=("unit", "learned"),
+                   help="--front-profile-weights of the calibration")
     p.add_argument("--core-pull", type=float, default=0.0, metavar="F",
                    help="with --core given: pull the true cores towards the array's centre by "
                    "the fraction F (an LDF-like inward bias)")
@@ -83,7 +85,8 @@ def main(argv=None) -> int:
         cx = cx + rng.normal(0.0, a.core_noise, cx.size)
         cy = cy + rng.normal(0.0, a.core_noise, cy.size)
     REG[id(hits.event_offsets)] = (cx, cy)
-    flags = ["--front-profile", "learn", "--front-profile-mode", a.mode, "--max-passes", str(a.max_passes)]
+    flags = ["--front-profile", "learn", "--front-profile-mode", a.mode,
+             "--front-profile-weights", a.weights, "--max-passes", str(a.max_passes)]
     if a.core not in ("given",):
         flags += ["--core", a.core]
     cfg = config_of(flags)
@@ -125,7 +128,7 @@ def main(argv=None) -> int:
     amp, res = mode_amp(np.asarray(r.offsets_ns), ok)
     print("TRACE", " ".join(f"{p}:{x:+.3f}/{s:.3f}" for p, x, s in TR[::max(1, len(TR)//12)]))
     print(f"RESULT ev={hits.n_events} seed={a.seed} core={a.core} mode={a.mode} [{a.skip}:{a.first}] "
-          f"all_events={a.all_events} core_noise={a.core_noise} core_pull={a.core_pull} "
+          f"all_events={a.all_events} weights={a.weights} core_noise={a.core_noise} core_pull={a.core_pull} "
           f"total={rms/fl:.2f} mode_amp={amp/fl:+.2f}fl ({amp:+.3f}ns) resid={res/fl:.2f} "
           f"floor={fl:.4f}ns conv={r.converged} passes={r.passes} excl={int((~ok).sum())} "
           f"t={time.perf_counter()-t0:.0f}s", flush=True)

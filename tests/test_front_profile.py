@@ -27,6 +27,7 @@ from eascal.sources import ParquetSource
 
 LEARN = EventSelection(front_profile="learn")
 LEARN_LDF = EventSelection(front_profile="learn", core="ldf")
+LEARN_WEIGHTS = EventSelection(front_profile="learn", front_profile_weights="learned")
 
 
 def rms_over_floor(result, truth) -> float:
@@ -208,7 +209,8 @@ def test_the_cli_learns_saves_and_refuses(tmp_path, grid):
     assert 'id="profile"' in (tmp_path / "r.html").read_text()
     (tmp_path / "bad.csv").write_text("band\n0\n")
     for extra in (["--front-profile", str(tmp_path / "bad.csv")],
-                  ["--front-profile", "learn", "--front-slope", "0.05"]):
+                  ["--front-profile", "learn", "--front-slope", "0.05"],
+                  ["--front-profile-weights", "learned"]):
         bad = subprocess.run(base + extra, capture_output=True, text=True)
         assert bad.returncode == 2
         assert len(bad.stderr.strip().splitlines()) == 1, bad.stderr
@@ -287,3 +289,54 @@ def test_a_node_moving_within_its_error_does_not_hold_up_convergence():
     assert change == 0.0                                    # but below the tolerance: converged
     change, _ = one_pass([0.5, 0.5, 0.5, 50.0])             # a step of 5 errors still moves
     assert change == pytest.approx(0.5)
+
+
+def test_learned_weights_follow_the_spread_of_the_delays(grid):
+    """With the front thickness (the first of k particles, each late by an
+    exponential of mean τ(ρ) = 1 ns (1 + ρ/30 m)), the learned variance of
+    the delays rises with ρ and falls with the particle count: at the node
+    near 50 m the k = 1 class's variance is ≥ τ² + σ_t² ≈ 8 ns² less a
+    third, that of k ≥ 10 below 2 ns² (≈ σ_t² + (τ/10)²); thousands of hits
+    each, so their estimates' errors are a few per cent."""
+    from eascal.calib.profile import ProfileLearning, learning_selection
+    from eascal.sources import as_source
+
+    real = ShowerRealism(front="cone", core_margin_m=20.0)
+    sim = simulate(grid, SimulationConfig(n_events=10_000, jitter_ns=1.0, seed=5,
+                                          offset_spread_ns=3.0, realism=real))
+    learning = ProfileLearning.start(grid)
+    source, used = as_source(sim.hits), np.ones(grid.n_detectors, bool)
+    for _ in range(3):
+        stats = source.run_pass(grid, sim.true_offsets_ns, used, None,
+                                learning_selection(LEARN_WEIGHTS, learning), "flat")
+        learning.update(stats, offsets_mode=False)
+    node = int(np.argmin(np.abs(learning.nodes - 50.0)))
+    tau = 1.0 + learning.nodes[node] / 30.0
+    variance = learning.variance
+    assert variance[0, node] > (2 / 3) * (tau ** 2 + 1.0)
+    assert variance[-1, node] < 2.0
+    assert np.all(np.diff(variance[:, node]) < 0)
+    assert variance[0, node] > variance[0, 1]
+
+
+def test_learned_weights_cost_nothing_on_plane_fronts(grid):
+    """Plane fronts: with learned weights the offsets stay at the floor (as
+    test_plane_fronts_learn_a_flat_profile), and on the paper's Sec. 3.1
+    scenario they cost at most 3/√(2N) of the floor beyond the plane fit."""
+    sim = realistic(grid, "plane", seed=7)
+    result = quiet_calibrate(sim.hits, grid, CalibrationConfig(selection=LEARN_WEIGHTS))
+    assert rms_over_floor(result, sim.true_offsets_ns) < 1.3
+    geometry = paper_geometry()
+    sim = simulate(geometry, paper_config(n_events=50_000, seed=11))
+    plain = quiet_calibrate(sim.hits, geometry, CalibrationConfig())
+    learned = quiet_calibrate(sim.hits, geometry, CalibrationConfig(selection=LEARN_WEIGHTS))
+    assert learned.converged
+    assert rms_over_floor(learned, sim.true_offsets_ns) < \
+        rms_over_floor(plain, sim.true_offsets_ns) + 3 / np.sqrt(2 * geometry.n_detectors)
+
+
+def test_learned_weights_need_a_learned_profile():
+    with pytest.raises(InputError, match="front_profile_weights='learned' needs"):
+        EventSelection(front_profile_weights="learned")
+    with pytest.raises(InputError, match="front_profile_weights must be one of unit, learned"):
+        EventSelection(front_profile="learn", front_profile_weights="charge")

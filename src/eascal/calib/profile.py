@@ -24,6 +24,12 @@ from the vertical on until each band has :data:`MIN_BAND_EVENTS` events
 (the rest joins the last band), decided once, from the first pass.
 
 Errors: s² (Gᵀ)⁻¹ per band, s² = Σ w r² / (hits − 3 events) of the band.
+
+Learned weights (``front_profile_weights='learned'``): each pass also sums
+the delays' variance per node and particle-count class
+(:func:`eascal.kernels.profile.add_variance_sums`); :func:`variance_table`
+turns them into σ²_c(ρ_k), and the next pass's fits weight each hit by
+1/σ²_c(ρ) (:func:`eascal.kernels.profile.learned_weights`).
 """
 
 from __future__ import annotations
@@ -35,7 +41,8 @@ import numpy as np
 from eascal.kernels.constants import C_M_PER_NS
 from eascal.kernels.profile import (PROFILE_EVENTS, PROFILE_HITS, PROFILE_L, PROFILE_LX,
                                     PROFILE_INSIDE, PROFILE_M, PROFILE_MY, PROFILE_R2A, PROFILE_SWR2,
-                                    PROFILE_X, PROFILE_XA, PROFILE_Y, PROFILE_YA)
+                                    PROFILE_VAR_N, PROFILE_VAR_R2, PROFILE_X, PROFILE_XA,
+                                    PROFILE_Y, PROFILE_YA, WEIGHT_CLASSES)
 from eascal.reco.profile import FINE_SEC_EDGES, FrontProfile, profile_nodes
 
 #: Events a zenith band of a learned profile needs: with ≳ 10 hits an event
@@ -51,6 +58,10 @@ STILL_NODE_FRACTION = 1.0
 #: largest in their band are not solved for (no data there): they follow
 #: their neighbours (constant extrapolation).
 EMPTY_NODE_RTOL = 1e-9
+#: Hits (Σ B_k (1 − h)) of the pooled variance of a node that a class's own
+#: estimate there is shrunk towards: a class with few hits at a node takes
+#: the node's variance over all classes.
+VARIANCE_PRIOR_HITS = 10.0
 
 
 @dataclass(eq=False)
@@ -74,6 +85,7 @@ class ProfileLearning:
     changes: list = field(default_factory=list)
     offsets_step: np.ndarray | None = None   # the offsets' step of the latest pass
     identifiable: bool = True          # the cores move enough (cores_move)
+    variance: np.ndarray | None = None  # σ²_c(ρ_k), (WEIGHT_CLASSES, K), ns² (variance_table)
 
     @classmethod
     def start(cls, geometry, used=None) -> "ProfileLearning":
@@ -89,10 +101,17 @@ class ProfileLearning:
                    quad_mode=(float(cx), float(cy), float(1.0 / nodes[-1] ** 2),
                               *(float(v) for v in box)))
 
-    def pass_profile(self) -> FrontProfile:
-        """The profile of the next pass, on the fine bands, its sums requested."""
+    def pass_profile(self, weights: str = "unit") -> FrontProfile:
+        """The profile of the next pass, on the fine bands, its sums requested;
+        with ``weights`` 'learned' also the variance sums and, once a pass
+        has measured it, the variance table of the fits' weights."""
+        quad = self.quad_mode
+        if weights == "learned":
+            table = (np.full((WEIGHT_CLASSES, self.nodes.size), np.nan)
+                     if self.variance is None else self.variance)
+            quad = (*quad, *(float(v) for v in table.ravel()))
         return FrontProfile(self.nodes, self.values, None, FINE_SEC_EDGES, learning=True,
-                            quad_mode=self.quad_mode)
+                            quad_mode=quad)
 
     def quad_pattern(self, geometry) -> np.ndarray:
         """q_j of every detector."""
@@ -109,6 +128,7 @@ class ProfileLearning:
         account; ``condition`` what sets that mode
         (EventSelection.front_profile_mode)."""
         gram, rhs, pstats = stats.profile_gram, stats.profile_rhs, stats.profile_stats
+        self.variance = variance_table(stats.profile_tilt)
         if self.groups is None:
             self.groups = band_groups(pstats[:, PROFILE_EVENTS])
             self.identifiable = cores_move(pstats, self.nodes)
@@ -169,6 +189,44 @@ def moving_change(step, errors) -> float:
     step = np.abs(np.asarray(step, dtype=np.float64))
     still = np.isfinite(errors) & (step < STILL_NODE_FRACTION * np.asarray(errors))
     return float(np.max(np.where(still, 0.0, step), initial=0.0))
+
+
+def variance_table(ptilt):
+    """σ²_c(ρ_k) (WEIGHT_CLASSES, K) from the variance sums of the bands'
+    ``ptilt`` (PassSums.profile_tilt summed over its blocks, (bands, K + 1,
+    PROFILE_TILT)), pooled over the bands: Σ B_k r² / Σ B_k (1 − h) of each
+    class and node, shrunk towards the node's pooled value by
+    :data:`VARIANCE_PRIOR_HITS`; a node without hits takes its nearest
+    neighbour's (below first); never below the smallest pooled value, so
+    that no hit weighs without bound. None without sums.
+
+    >>> from eascal.kernels.profile import PROFILE_TILT
+    >>> t = np.zeros((1, 4, PROFILE_TILT))
+    >>> t[0, :3, PROFILE_VAR_R2] = [10.0, 40.0, 0.0]; t[0, :3, PROFILE_VAR_N] = [10, 10, 0]
+    >>> t[0, :3, PROFILE_VAR_R2 + 1] = [2.0, 80.0, 0.0]; t[0, :3, PROFILE_VAR_N + 1] = [2, 990, 0]
+    >>> variance_table(t)[:2].round(2).tolist()
+    [[1.0, 2.06, 0.12], [1.0, 0.12, 0.12]]
+    """
+    ptilt = np.asarray(ptilt, dtype=np.float64)
+    if ptilt.size == 0 or ptilt.shape[-1] <= PROFILE_VAR_N:
+        return None
+    sums = ptilt.sum(axis=0)[:-1]                      # (K, columns): the mode's row off
+    r2 = sums[:, PROFILE_VAR_R2:PROFILE_VAR_R2 + WEIGHT_CLASSES].T
+    n = sums[:, PROFILE_VAR_N:PROFILE_VAR_N + WEIGHT_CLASSES].T
+    n_node = n.sum(axis=0)
+    filled = np.flatnonzero(n_node > 0)
+    if filled.size == 0:
+        return None
+    pooled = np.full(n_node.size, np.nan)
+    pooled[filled] = r2.sum(axis=0)[filled] / n_node[filled]
+    floor = float(np.min(pooled[filled]))
+    # Nodes without hits: the nearest filled node's value (below first).
+    nearest = filled[np.clip(np.searchsorted(filled, np.arange(n_node.size), side="right") - 1,
+                             0, None)]
+    pooled = pooled[nearest]
+    table = (r2 + VARIANCE_PRIOR_HITS * pooled) / (n + VARIANCE_PRIOR_HITS)
+    table[:, n_node == 0] = pooled[n_node == 0]
+    return np.maximum(table, max(floor, 1e-300))
 
 
 def direction_core_tilt(pstats, ptilt, detector_tilt=None, delta=None) -> tuple[float, list]:
@@ -338,7 +396,8 @@ def without_offsets_mode(delta, mode) -> np.ndarray:
 
 def learning_selection(selection, learning: ProfileLearning):
     """``selection`` with the profile of ``learning``'s next pass."""
-    return replace(selection, front_profile=learning.pass_profile())
+    return replace(selection,
+                   front_profile=learning.pass_profile(selection.front_profile_weights))
 
 
 def learn_profile(source, geometry, offsets, used, weights, selection, *, tolerance_ns=0.01,

@@ -23,6 +23,12 @@ calibration whose offsets have stalled: eascal.calib.steps.freeze_decisions)
 the window, the rejection and the cuts are decided at those offsets and
 the kept hits are then fitted at the current ones (:func:`refit_decided`),
 so that a pass is a smooth function of the offsets.
+
+With learned hit weights (a learned front profile's variance table,
+eascal.kernels.profile.weights_learned) each event is fitted twice: once
+with the hits' own weights, then, with the weights of
+eascal.kernels.profile.learned_weights at that fit's axis and core, again
+from the start (:func:`fit_event_selected`).
 """
 
 import numpy as np
@@ -31,7 +37,8 @@ from numba import njit
 from .front import CORE_CENTROID, CORE_KEPT, CORE_LDF, fit_front
 from .ldf import ldf_moments
 from .planefit import fit_event, hit_time, residual
-from .records import Detectors, EventFit
+from .profile import learned_weights, weights_learned
+from .records import Detectors, EventFit, EventHits
 from .status import CUT_CHI2, CUT_HITS, CUT_ZENITH, OK
 
 #: 1/Φ⁻¹(3/4): the MAD of a normal distribution times this is its σ.
@@ -185,7 +192,37 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
     cuts at the offsets it fits with; with decision offsets
     (``selection.decision_offsets`` of one entry per detector) it decides
     at those instead and :func:`refit_decided` fits the hits it kept with
-    ``detectors.offsets``. Same arguments and result."""
+    ``detectors.offsets``. Same arguments and result. With learned hit
+    weights the event is then refitted with them (:func:`reweighted_hits`),
+    its buffers indexed as before."""
+    fit = fit_event_decided(hits, detectors, selection, event, rejected, corr, want_chi2)
+    if fit.status != OK or not weights_learned(selection):
+        return fit
+    return fit_event_decided(reweighted_hits(hits, detectors, selection, event, fit), detectors,
+                             selection, 0, rejected, corr, want_chi2)
+
+
+@njit(cache=True, nogil=True)
+def reweighted_hits(hits, detectors, selection, event, fit):
+    """The hits of event ``event`` alone (as event 0, views of its rows),
+    their weights those of eascal.kernels.profile.learned_weights at the
+    axis and core of ``fit``."""
+    start = hits.event_offsets[event]
+    stop = hits.event_offsets[event + 1]
+    weight = np.empty(stop - start)
+    learned_weights(hits, detectors, start, stop, (fit.core_x, fit.core_y, fit.core_z),
+                    (fit.l, fit.m, fit.n), selection, weight)
+    offsets = np.zeros(2, dtype=hits.event_offsets.dtype)
+    offsets[1] = stop - start
+    charge = hits.charge[start:stop] if hits.charge.size > 0 else hits.charge
+    cores = hits.cores[event:event + 1] if hits.cores.shape[0] > 0 else hits.cores
+    return EventHits(offsets, hits.detector_index[start:stop], hits.time_ns[start:stop], weight,
+                     charge, cores)
+
+
+@njit(cache=True, nogil=True)
+def fit_event_decided(hits, detectors, selection, event, rejected, corr, want_chi2):
+    """:func:`fit_event_selected` with the hits' own weights."""
     if selection.decision_offsets.size == 0:
         return fit_event_deciding(hits, detectors, selection, event, rejected, corr, want_chi2)
     deciding = Detectors(detectors.x, detectors.y, detectors.z, selection.decision_offsets,

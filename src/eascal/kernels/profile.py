@@ -48,11 +48,28 @@ PROFILE_INSIDE = 10
 #: ... and over every event Σ X, Σ Y, Σ (X² + Y²): whether the cores move.
 PROFILE_XA, PROFILE_YA, PROFILE_R2A = 11, 12, 13
 PROFILE_STATS = 14
-#: Rows of PassSums.profile_tilt, per band and column k: Σ X a_k,x, Σ a_k,x,
+#: Particle counts k that start the classes of the learned hit weights
+#: (:func:`learned_weights`): k < 2, 2–3, 4–9, ≥ 10. At fixed ρ the earliest
+#: of k particles is late by ~1/k of one particle's delay (on CORSIKA fronts,
+#: 20–40 m: 7.2 ns at k = 1, 2.5 ns at k = 2–3, 1.1 ns at k = 4–9), and so
+#: spread.
+WEIGHT_CLASS_EDGES = (2.0, 4.0, 10.0)
+WEIGHT_CLASSES = len(WEIGHT_CLASS_EDGES) + 1
+#: Columns of PassSums.profile_tilt, per band and column k: Σ X a_k,x, Σ a_k,x,
 #: Σ Y a_k,y, Σ a_k,y, a_k the gradient (ns/m) of the event's fit of B_k;
 #: PassSums.profile_detector_tilt holds the same per detector, a the
-#: gradient of the fit of the detector's indicator.
-PROFILE_TILT = 4
+#: gradient of the fit of the detector's indicator. From column
+#: PROFILE_VAR_R2 on, per node k < K and weight class c, the sums of the
+#: delays' variance (:func:`add_variance_sums`): Σ B_k r² at PROFILE_VAR_R2 + c,
+#: Σ B_k (1 − h) at PROFILE_VAR_N + c (unused in the detector rows).
+PROFILE_VAR_R2 = 4
+PROFILE_VAR_N = PROFILE_VAR_R2 + WEIGHT_CLASSES
+PROFILE_TILT = PROFILE_VAR_N + WEIGHT_CLASSES
+#: Entries of ``Selection.profile_quad`` of a learning pass (c_x, c_y, 1/S²
+#: and the core box); with learned weights it goes on with the variance
+#: table σ²_c(ρ_k), WEIGHT_CLASSES rows of K (row-major; NaN before the
+#: first pass has measured it: unit weights, the sums still taken).
+PROFILE_QUAD_SIZE = 7
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -107,6 +124,99 @@ def profile_corrections(hits, detectors, start, stop, core, axis, selection, cor
 
 
 @njit(cache=True, nogil=True, inline="always")
+def weight_class(charge, h):
+    """The weight class of hit ``h`` (:data:`WEIGHT_CLASS_EDGES` of its
+    particle count ``charge[h]``); 0 without charges.
+
+    >>> weight_class(np.array([1.0, 3.0, 12.0]), 2), weight_class(np.empty(0), 0)
+    (3, 0)
+    """
+    if charge.size == 0:
+        return 0
+    c = 0
+    for e in WEIGHT_CLASS_EDGES:
+        if charge[h] >= e:
+            c += 1
+    return c
+
+
+@njit(cache=True, nogil=True, inline="always")
+def sums_variance(selection):
+    """Whether a learning pass sums the delays' variance (learned weights).
+
+    >>> from eascal.reco.selection import EventSelection
+    >>> sums_variance(EventSelection().kernel_array())
+    False
+    """
+    return selection.profile_quad.size > PROFILE_QUAD_SIZE
+
+
+@njit(cache=True, nogil=True, inline="always")
+def weights_learned(selection):
+    """Whether the fits weight the hits by a learned variance table (one
+    that a pass has measured: not NaN).
+
+    >>> from eascal.reco.selection import EventSelection
+    >>> sel = EventSelection().kernel_array()
+    >>> weights_learned(sel._replace(profile_quad=np.r_[np.zeros(7), np.nan, np.nan]))
+    False
+    """
+    return sums_variance(selection) and np.isfinite(selection.profile_quad[PROFILE_QUAD_SIZE])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def hit_variance(selection, c, i, f):
+    """σ²_c(ρ) of the table in ``selection.profile_quad`` between nodes i
+    and i + 1 at the fraction f (linear, constant beyond the last node).
+
+    >>> from eascal.reco.selection import EventSelection
+    >>> sel = EventSelection().kernel_array()._replace(
+    ...     profile_nodes=np.array([0.0, 10.0]), profile_quad=np.r_[np.zeros(7), 1.0, 4.0, 9.0, 16.0])
+    >>> hit_variance(sel, 1, 0, 0.5)
+    12.5
+    """
+    table = selection.profile_quad
+    k = selection.profile_nodes.size
+    at = PROFILE_QUAD_SIZE + c * k + i
+    return (1.0 - f) * table[at] + f * table[at + 1]
+
+
+@njit(cache=True, nogil=True)
+def learned_weights(hits, detectors, start, stop, core, axis, selection, out):
+    """``out[h − start]`` = w_h / σ²_c(ρ_h) for every hit of the event: its
+    weight (1 without weights) over the learned variance of the delays at
+    its distance ρ_h from the axis ``axis`` through ``core`` and in its
+    particle-count class c (:func:`weight_class`). Inverse-variance weights
+    make the fit's direction error uncorrelated, to first order, with its
+    residuals: with unit weights the hits far from the axis, whose delays
+    spread by tens of ns, set the direction, and ρ about that direction
+    then follows the residuals (docs/method.md §10).
+
+    >>> from eascal.kernels.records import Detectors, EventHits
+    >>> from eascal.reco.selection import EventSelection
+    >>> sel = EventSelection().kernel_array()._replace(
+    ...     profile_nodes=np.array([0.0, 10.0]), profile_quad=np.r_[np.zeros(7), 1.0, 4.0, 1.0, 1.0])
+    >>> hits = EventHits(np.array([0, 2]), np.array([0, 1], np.int32), np.zeros(2), np.empty(0),
+    ...                  np.array([1.0, 1.0]), np.empty((0, 2)))
+    >>> detectors = Detectors(np.array([0.0, 10.0]), np.zeros(2), np.zeros(2), np.zeros(2),
+    ...                       np.ones(2, np.bool_))
+    >>> out = np.empty(2)
+    >>> learned_weights(hits, detectors, 0, 2, (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), sel, out)
+    >>> out.tolist()
+    [1.0, 0.25]
+    """
+    detector_index, weight, charge = hits.detector_index, hits.weight, hits.charge
+    x, y, z = detectors.x, detectors.y, detectors.z
+    nodes = selection.profile_nodes
+    weighted = weight.size > 0
+    for h in range(start, stop):
+        d = detector_index[h]
+        i, f = hat_position(nodes, axis_distance(x[d], y[d], z[d], core, axis))
+        w = weight[h] if weighted else 1.0
+        out[h - start] = w / hit_variance(selection, weight_class(charge, h), i, f)
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _add_pair(gram, i, bi, j, bj, w):
     """gram[i, j] and gram[j, i] += w b_i b_j (once on the diagonal)."""
     gram[i, j] += w * bi * bj
@@ -125,15 +235,20 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
     q_j = |r_j − c|²/S² (``selection.profile_quad`` = (c_x, c_y, 1/S², the
     box x_lo, x_hi, y_lo, y_hi of the cores that enter the direction–core
     sums: those of cores outside the array are pulled inwards, and their
-    errors tilt the fits).
+    errors tilt the fits). With learned weights (:func:`weights_learned`)
+    every hit's weight is that of :func:`learned_weights` at the fit's
+    axis, and with :func:`sums_variance` the variance sums of the delays
+    (:func:`add_variance_sums`) are taken too.
     ``work`` is a (3, K + 1) buffer."""
     a = hits.event_offsets[event]
     z_end = hits.event_offsets[event + 1]
     detector_index, time_ns, weight = hits.detector_index, hits.time_ns, hits.weight
+    charge = hits.charge
     x, y, z = detectors.x, detectors.y, detectors.z
     offsets, used = detectors.offsets, detectors.used
     nodes = selection.profile_nodes
     k_nodes = nodes.size
+    learned = weights_learned(selection)
     n_cols = k_nodes + 1
     qx, qy, q_scale = selection.profile_quad[0], selection.profile_quad[1], \
         selection.profile_quad[2]
@@ -163,6 +278,8 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
         r = residual(hit_time(time_ns, h, corr, h - a, fit.correcting), offsets[d], te, le, me,
                      ne, x[d], y[d], z[d])
         i, f = hat_position(nodes, axis_distance(x[d], y[d], z[d], core, axis))
+        if learned:
+            w /= hit_variance(selection, weight_class(charge, h), i, f)
         bi = 1.0 - f
         q = ((x[d] - qx) ** 2 + (y[d] - qy) ** 2) * q_scale
         _add_pair(gram, i, bi, i, bi, w)
@@ -229,6 +346,10 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
     stats[PROFILE_XA] += fit.core_x - qx
     stats[PROFILE_YA] += fit.core_y - qy
     stats[PROFILE_R2A] += (fit.core_x - qx) ** 2 + (fit.core_y - qy) ** 2
+    if sums_variance(selection):
+        add_variance_sums(hits, detectors, selection, fit, rejected, corr,
+                          sums.profile_tilt[block, band], a, z_end,
+                          (sw, u0 + mean_u, v0 + mean_v, gxx, gxy, gyy))
     quad = selection.profile_quad
     if not (quad[3] <= fit.core_x <= quad[4] and quad[5] <= fit.core_y <= quad[6]):
         return
@@ -250,6 +371,9 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
         if not used[d] or (fit.rejecting and rejected[h - a]):
             continue
         w = weight[h] if weighted else 1.0
+        if learned:
+            i, f = hat_position(nodes, axis_distance(x[d], y[d], z[d], core, axis))
+            w /= hit_variance(selection, weight_class(charge, h), i, f)
         du = x[d] - gl * z[d] - xcen
         dv = y[d] - gm * z[d] - ycen
         ax = w * (gxx * du + gxy * dv)
@@ -266,3 +390,45 @@ def add_profile_sums(hits, detectors, selection, event, block, fit, rejected, co
         tilt[k, 1] += ax
         tilt[k, 2] += cy * ay
         tilt[k, 3] += ay
+
+
+@njit(cache=True, nogil=True)
+def add_variance_sums(hits, detectors, selection, fit, rejected, corr, tilt, a, z_end, hat):
+    """Add the hits of one fitted event (hits a … z_end − 1) to the variance
+    sums of their band's rows ``tilt`` (PassSums.profile_tilt[block, band]):
+    per node k and weight class c, Σ B_k r² and Σ B_k (1 − h), h the hit's
+    leverage in the event's fit (``hat`` = (Σ w, ū, v̄, S⁻¹ as xx, xy, yy),
+    the fit's weights), so that their ratio estimates σ²_c(ρ_k) without the
+    shrinkage of the residuals by the fit (E r² = σ² (1 − h) for
+    inverse-variance weights)."""
+    detector_index, time_ns, weight, charge = (hits.detector_index, hits.time_ns, hits.weight,
+                                               hits.charge)
+    x, y, z = detectors.x, detectors.y, detectors.z
+    offsets, used = detectors.offsets, detectors.used
+    nodes = selection.profile_nodes
+    weighted = weight.size > 0
+    learned = weights_learned(selection)
+    le, me, ne, te = fit.l, fit.m, fit.n, fit.t0
+    core = (fit.core_x, fit.core_y, fit.core_z)
+    axis = (le, me, ne)
+    gl, gm = le / ne, me / ne
+    sw, ubar, vbar, gxx, gxy, gyy = hat
+    for h in range(a, z_end):
+        d = detector_index[h]
+        if not used[d] or (fit.rejecting and rejected[h - a]):
+            continue
+        r = residual(hit_time(time_ns, h, corr, h - a, fit.correcting), offsets[d], te, le, me,
+                     ne, x[d], y[d], z[d])
+        i, f = hat_position(nodes, axis_distance(x[d], y[d], z[d], core, axis))
+        c = weight_class(charge, h)
+        w = weight[h] if weighted else 1.0
+        if learned:
+            w /= hit_variance(selection, c, i, f)
+        du = x[d] - gl * z[d] - ubar
+        dv = y[d] - gm * z[d] - vbar
+        free = max(1.0 - w * (1.0 / sw + du * (gxx * du + gxy * dv)
+                              + dv * (gxy * du + gyy * dv)), 0.0)
+        tilt[i, PROFILE_VAR_R2 + c] += (1.0 - f) * r * r
+        tilt[i, PROFILE_VAR_N + c] += (1.0 - f) * free
+        tilt[i + 1, PROFILE_VAR_R2 + c] += f * r * r
+        tilt[i + 1, PROFILE_VAR_N + c] += f * free

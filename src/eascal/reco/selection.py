@@ -26,6 +26,8 @@ NKG_AGE = 1.2
 NKG_MOLIERE_RADIUS_M = 120.0
 #: What sets the offsets' mode of a learned front profile (eascal.calib.profile).
 PROFILE_MODES = ("residuals", "tilt")
+#: The hit weights of a learned front profile's fits (eascal.calib.profile).
+PROFILE_WEIGHTS = ("unit", "learned")
 #: r_τ (m) and b of the front thickness τ(ρ) = τ0 (1 + ρ/r_τ)^b: the simulated
 #: showers' and the thickness correction's defaults.
 THICKNESS_RADIUS_M = 30.0
@@ -168,6 +170,11 @@ class EventSelection:
         (docs/method.md §10): the residuals (through inclined showers; no
         cost on plane fronts), or the condition that the fitted directions
         do not follow the cores.
+    front_profile_weights : {'unit', 'learned'}
+        The hit weights of the fits while a profile is learned: the hits'
+        own, or those times 1/σ²_c(ρ), the variance of the delays learned
+        with the profile per node and particle-count class
+        (docs/method.md §10).
     decision_offsets_ns : ndarray, optional
         Set by a calibration whose offsets stalled, not an option: decide
         the window, the rejection and the cuts with the times corrected by
@@ -238,6 +245,10 @@ class EventSelection:
         "offsets (a front ∝ rho² is an offsets pattern ∝ |r − c|²): the residuals of inclined "
         "showers, or tilt: the fitted directions must not follow the cores",
         choices=PROFILE_MODES))
+    front_profile_weights: str = field(default="unit", metadata=option(
+        "--front-profile-weights", "hit weights of the fits while a profile is learned: unit, "
+        "or learned: the inverse variance of the delays, learned with the profile per rho "
+        "and particle count", choices=PROFILE_WEIGHTS))
     decision_offsets_ns: object = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
@@ -296,6 +307,11 @@ class EventSelection:
              "noise_window_ns must be None or a finite number > 0"),
             (self.front_profile_mode in PROFILE_MODES,
              f"front_profile_mode must be one of {', '.join(PROFILE_MODES)}"),
+            (self.front_profile_weights in PROFILE_WEIGHTS,
+             f"front_profile_weights must be one of {', '.join(PROFILE_WEIGHTS)}"),
+            (self.front_profile_weights == "unit" or self.front_profile == "learn"
+             or getattr(self.front_profile, "learning", False),
+             "front_profile_weights='learned' needs front_profile='learn'"),
             (self.front_profile is None or not (self.front_slope_ns_per_m or self.fit_front_slope
                                                 or self.front_thickness_ns),
              "front_profile is not combined with a cone (front_slope_ns_per_m, "
