@@ -74,7 +74,13 @@ VARIANTS = (
 PROFILE_VARIANTS = (("front profile learned", ("--front-profile", "learn")),
                     ("front profile learned, LDF core", ("--front-profile", "learn", "--core", "ldf")),
                     ("front profile learned, LDF core, tilt mode",
-                     ("--front-profile", "learn", "--core", "ldf", "--front-profile-mode", "tilt")))
+                     ("--front-profile", "learn", "--core", "ldf", "--front-profile-mode", "tilt")),
+                    ("front profile learned, LDF core, learned weights",
+                     ("--front-profile", "learn", "--core", "ldf", "--front-profile-weights",
+                      "learned")),
+                    ("front profile learned, LDF core, tilt mode, learned weights",
+                     ("--front-profile", "learn", "--core", "ldf", "--front-profile-mode", "tilt",
+                      "--front-profile-weights", "learned")))
 CONTROLS = (("plane front (control), default", ()),
             ("plane front (control), cone 0.05, fitted slope",
              ("--front-slope", "0.05", "--fit-front-slope")))

@@ -263,7 +263,7 @@ def test_a_node_moving_within_its_error_does_not_hold_up_convergence():
 
     from eascal.calib.profile import MIN_BAND_EVENTS, ProfileLearning
     from eascal.kernels.profile import (PROFILE_EVENTS, PROFILE_HITS, PROFILE_R2A, PROFILE_STATS,
-                                        PROFILE_SWR2)
+                                        PROFILE_SWR2, PROFILE_TILT)
     from eascal.reco.profile import FINE_SEC_EDGES
 
     def one_pass(rhs_nodes):
@@ -279,8 +279,10 @@ def test_a_node_moving_within_its_error_does_not_hold_up_convergence():
         n = MIN_BAND_EVENTS
         stats[0, [PROFILE_EVENTS, PROFILE_HITS, PROFILE_SWR2, PROFILE_R2A]] = \
             [n, 4 * n, n, n * 100.0 ** 2]
+        tilt = np.zeros((bands, k + 1, PROFILE_TILT))
         change, _ = learning.update(SimpleNamespace(profile_gram=gram, profile_rhs=rhs,
-                                                    profile_stats=stats), offsets_mode=False)
+                                                    profile_stats=stats, profile_tilt=tilt),
+                                    offsets_mode=False)
         return change, learning
 
     change, learning = one_pass([0.5, 0.5, 0.5, 5.0])      # steps 0.005 … 0.05 ns < 0.1 ns
@@ -296,8 +298,10 @@ def test_learned_weights_follow_the_spread_of_the_delays(grid):
     exponential of mean τ(ρ) = 1 ns (1 + ρ/30 m)), the learned variance of
     the delays rises with ρ and falls with the particle count: at the node
     near 50 m the k = 1 class's variance is ≥ τ² + σ_t² ≈ 8 ns² less a
-    third, that of k ≥ 10 below 2 ns² (≈ σ_t² + (τ/10)²); thousands of hits
-    each, so their estimates' errors are a few per cent."""
+    third, and every class of k ≥ 2 less than half of it (σ_t² + (τ/k)²,
+    plus the square of its mean's distance from P(ρ), which pools the
+    classes: about τ/2; a class without hits there takes the node's pooled
+    value); thousands of hits, so the estimates' errors are a few per cent."""
     from eascal.calib.profile import ProfileLearning, learning_selection
     from eascal.sources import as_source
 
@@ -314,8 +318,7 @@ def test_learned_weights_follow_the_spread_of_the_delays(grid):
     tau = 1.0 + learning.nodes[node] / 30.0
     variance = learning.variance
     assert variance[0, node] > (2 / 3) * (tau ** 2 + 1.0)
-    assert variance[-1, node] < 2.0
-    assert np.all(np.diff(variance[:, node]) < 0)
+    assert np.all(variance[1:, node] < variance[0, node] / 2)
     assert variance[0, node] > variance[0, 1]
 
 

@@ -195,18 +195,33 @@ def fit_event_selected(hits, detectors, selection, event, rejected, corr, want_c
     ``detectors.offsets``. Same arguments and result. With learned hit
     weights the event is then refitted with them (:func:`reweighted_hits`),
     its buffers indexed as before."""
-    fit = fit_event_decided(hits, detectors, selection, event, rejected, corr, want_chi2)
+    fit = _fit_with_own_weights(hits, detectors, selection, event, rejected, corr, want_chi2)
     if fit.status != OK or not weights_learned(selection):
         return fit
-    return fit_event_decided(reweighted_hits(hits, detectors, selection, event, fit), detectors,
-                             selection, 0, rejected, corr, want_chi2)
+    return _fit_with_own_weights(reweighted_hits(hits, detectors, selection, event, fit),
+                                 detectors, selection, 0, rejected, corr, want_chi2)
 
 
 @njit(cache=True, nogil=True)
 def reweighted_hits(hits, detectors, selection, event, fit):
     """The hits of event ``event`` alone (as event 0, views of its rows),
     their weights those of eascal.kernels.profile.learned_weights at the
-    axis and core of ``fit``."""
+    axis and core of ``fit``.
+
+    >>> from eascal.reco.selection import EventSelection
+    >>> sel = EventSelection().kernel_array()._replace(
+    ...     profile_nodes=np.array([0.0, 10.0]),
+    ...     profile_quad=np.r_[np.zeros(7), 1.0, 4.0, 1.0, 1.0])
+    >>> hits = EventHits(np.array([0, 1, 3]), np.array([0, 0, 1], np.int32), np.arange(3.0),
+    ...                  np.empty(0), np.ones(3), np.empty((0, 2)))
+    >>> detectors = Detectors(np.array([0.0, 10.0]), np.zeros(2), np.zeros(2), np.zeros(2),
+    ...                       np.ones(2, np.bool_))
+    >>> fit = EventFit(OK, 0.0, 0.0, 1.0, 0.0, 2, np.nan, 0, False, True, np.nan, 0.0, 0.0,
+    ...                np.nan, 0, -np.inf, np.inf, 0.0)
+    >>> one = reweighted_hits(hits, detectors, sel, 1, fit)
+    >>> one.event_offsets.tolist(), one.time_ns.tolist(), one.weight.tolist()
+    ([0, 2], [1.0, 2.0], [1.0, 0.25])
+    """
     start = hits.event_offsets[event]
     stop = hits.event_offsets[event + 1]
     weight = np.empty(stop - start)
@@ -221,7 +236,7 @@ def reweighted_hits(hits, detectors, selection, event, fit):
 
 
 @njit(cache=True, nogil=True)
-def fit_event_decided(hits, detectors, selection, event, rejected, corr, want_chi2):
+def _fit_with_own_weights(hits, detectors, selection, event, rejected, corr, want_chi2):
     """:func:`fit_event_selected` with the hits' own weights."""
     if selection.decision_offsets.size == 0:
         return fit_event_deciding(hits, detectors, selection, event, rejected, corr, want_chi2)

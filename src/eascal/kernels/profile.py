@@ -171,7 +171,8 @@ def hit_variance(selection, c, i, f):
 
     >>> from eascal.reco.selection import EventSelection
     >>> sel = EventSelection().kernel_array()._replace(
-    ...     profile_nodes=np.array([0.0, 10.0]), profile_quad=np.r_[np.zeros(7), 1.0, 4.0, 9.0, 16.0])
+    ...     profile_nodes=np.array([0.0, 10.0]),
+    ...     profile_quad=np.r_[np.zeros(7), 1.0, 4.0, 9.0, 16.0])
     >>> hit_variance(sel, 1, 0, 0.5)
     12.5
     """
@@ -195,7 +196,8 @@ def learned_weights(hits, detectors, start, stop, core, axis, selection, out):
     >>> from eascal.kernels.records import Detectors, EventHits
     >>> from eascal.reco.selection import EventSelection
     >>> sel = EventSelection().kernel_array()._replace(
-    ...     profile_nodes=np.array([0.0, 10.0]), profile_quad=np.r_[np.zeros(7), 1.0, 4.0, 1.0, 1.0])
+    ...     profile_nodes=np.array([0.0, 10.0]),
+    ...     profile_quad=np.r_[np.zeros(7), 1.0, 4.0, 1.0, 1.0])
     >>> hits = EventHits(np.array([0, 2]), np.array([0, 1], np.int32), np.zeros(2), np.empty(0),
     ...                  np.array([1.0, 1.0]), np.empty((0, 2)))
     >>> detectors = Detectors(np.array([0.0, 10.0]), np.zeros(2), np.zeros(2), np.zeros(2),
