@@ -221,11 +221,12 @@ def test_the_cli_learns_saves_and_refuses(tmp_path, grid):
     assert rec.returncode == 0, rec.stderr
 
 
-def test_the_stream_source_learns_the_same(tmp_path, grid, cone):
+@pytest.mark.parametrize("selection", [LEARN, LEARN_WEIGHTS], ids=["unit", "learned weights"])
+def test_the_stream_source_learns_the_same(tmp_path, grid, cone, selection):
     """(f) ParquetSource in chunks: the same profile and offsets as in memory."""
     path = tmp_path / "h.parquet"
     io.write_hits(cone.hits, grid, path)
-    config = CalibrationConfig(selection=LEARN)
+    config = CalibrationConfig(selection=selection)
     memory = quiet_calibrate(cone.hits, grid, config)
     streamed = quiet_calibrate(ParquetSource(path, grid, chunk_hits=100_000), grid, config)
     np.testing.assert_allclose(streamed.offsets_ns, memory.offsets_ns, rtol=0, atol=1e-9)
