@@ -53,7 +53,10 @@ class FrontProfile:
         change (:mod:`eascal.calib.profile`).
     quad_mode : tuple
         With ``learning``: (c_x, c_y, 1/S²) of the offsets' mode
-        q_j = |r_j − c|²/S² that those equations also carry.
+        q_j = |r_j − c|²/S² that those equations also carry, the box of the
+        direction–core sums' cores and, with learned hit weights, the
+        variance table of the weights (``Selection.profile_quad``:
+        eascal.kernels.profile.PROFILE_QUAD_SIZE).
 
     Examples
     --------
