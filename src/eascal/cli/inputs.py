@@ -38,12 +38,16 @@ def add_root_input_arguments(parser: argparse.ArgumentParser, what: str = "HITS"
     src.add_argument("--layout", choices=("flat", "jagged"),
                      help="flat: one entry per hit, scalar branches; jagged: one entry per "
                      "event, event_id a scalar and the other branches arrays of one value "
-                     "per hit (default flat)")
+                     "per hit, plain or the members of a split object collection "
+                     "(TClonesArray or std::vector<Hit>: Event/HitsE/HitsE.time) "
+                     "(default flat)")
     src.add_argument("--branch", type=field_branch, action="append", default=[],
                      metavar="FIELD=NAME",
                      help="read FIELD (event_id, detector_id, time_ns or charge) from branch "
-                     "NAME; repeatable (default: the branch named as the field; the charge "
-                     "from a branch 'charge' when there is one)")
+                     "NAME, a name or a path as uproot's (Event/HitsE/HitsE.id); "
+                     "event_id=@entry: the entry number of a jagged tree; repeatable "
+                     "(default: the branch named as the field; the charge from a branch "
+                     "'charge' when there is one)")
 
 
 def input_layout(path: Path, args):

@@ -1,4 +1,5 @@
-"""ROOT files: hits as a TTree, flat (one entry per hit) or jagged (one per event).
+"""ROOT files: hits as a TTree, flat (one entry per hit) or jagged (one per event,
+plain arrays or the members of split object collections: :mod:`eascal.io.root_objects`).
 
 :class:`RootLayout` says where the hits are in a file (the tree, its kind,
 its branches); :func:`root_branches` lists a tree's branches, to find out.
@@ -24,6 +25,7 @@ from eascal.hits import Hits
 from eascal.io import formats
 from eascal.io.formats import (HitsFormat, HitsWriter, event_of_rows, open_hits_writer,
                                register_format)
+from eascal.io.root_objects import ENTRY, find_branch, unsupported_branch
 from eascal.io.validate import RawBatch, check_hit_types, existing_file, first_line, int64_values
 
 __all__ = [
@@ -51,11 +53,18 @@ class RootLayout:
         an event contiguous (as the rows of a Parquet file). ``"jagged"``: one
         entry per event, ``event_id`` a scalar and the other branches
         variable-length arrays of one value per hit, of equal length within an
-        entry (entries without hits are skipped).
+        entry (entries without hits are skipped). The arrays may be the
+        members of a split object collection (a ``TClonesArray`` or
+        ``std::vector<Hit>`` of an event class: ``Event/HitsE/HitsE.time``);
+        the hits of an entry are counted from the arrays themselves, never
+        from a counter branch.
     event_id, detector_id, time_ns : str
-        Branch names of the three fields of a hit. Types as in Parquet:
+        Branch names of the three fields of a hit: a branch's name or its path
+        in uproot's syntax (``Event/HitsE/HitsE.id``). Types as in Parquet:
         integers of any width for the ids, float64 (``double``) for the
-        time; float32 is rejected.
+        time; float32 is rejected. ``event_id="@entry"``
+        (:data:`~eascal.io.root_objects.ENTRY`, jagged only, for reading):
+        the entry number is the event id.
     charge : str or None
         Branch of the charge (any integer or float type). None: the branch
         ``charge`` when the tree has one, as for a Parquet column; pass
@@ -76,6 +85,10 @@ class RootLayout:
     Traceback (most recent call last):
     ...
     eascal.errors.InputError: the ROOT layout gives branch 'id' to two fields
+    >>> RootLayout(event_id="@entry")
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: event_id '@entry' (the entry number) needs the jagged layout: an entry of a flat tree is a hit
     """
 
     tree: str = "hits"
@@ -97,6 +110,11 @@ class RootLayout:
         for name in branches:
             if branches.count(name) > 1:
                 raise InputError(f"the ROOT layout gives branch '{name}' to two fields")
+        if ENTRY in branches and self.event_id != ENTRY:
+            raise InputError(f"'{ENTRY}' (the entry number) can be the event_id only")
+        if self.event_id == ENTRY and self.kind != "jagged":
+            raise InputError(f"event_id '{ENTRY}' (the entry number) needs the jagged layout: "
+                             "an entry of a flat tree is a hit")
 
     def branches(self, *, charge: str | None = None) -> dict[str, str]:
         """{field: branch name} of the fields that have a branch; ``charge``
@@ -205,26 +223,32 @@ def root_branches(path, tree: str = "hits") -> list[str]:
         return list(t.keys())
 
 
-def _root_dtype(branch, path: Path, kind: str, *, per_hit_array: bool) -> np.dtype:
+def _root_dtype(branch, path: Path, kind: str, *, per_hit_array: bool,
+                column: str | None = None) -> np.dtype:
     """The stored numpy type of a branch, checking that it has the shape the
-    layout needs: one value per entry, or a variable-length array per entry."""
+    layout needs: one value per entry, or a variable-length array per entry.
+    ``column``: the branch as the layout names it (default its name)."""
+    column = branch.name if column is None else column
     uproot, _ = import_root()
+    why = unsupported_branch(branch, per_hit_array=per_hit_array, name=column)
+    if why is not None:
+        raise InputError(why, file=path, column=column)
     interpretation = branch.interpretation
     jagged = isinstance(interpretation, uproot.interpretation.jagged.AsJagged)
     inner = interpretation.content if jagged else interpretation
     if not isinstance(inner, uproot.interpretation.numerical.AsDtype) or inner.from_dtype.shape:
         raise InputError(f"has type {branch.typename}, expected plain numbers "
                          f"({'an array of one per hit' if per_hit_array else 'one per entry'})",
-                         file=path, column=branch.name)
+                         file=path, column=column)
     if jagged and not per_hit_array:
         need = ("a flat tree has one value per entry (is the tree jagged?)" if kind == "flat"
                 else "a jagged tree has one event_id per entry")
         raise InputError(f"is a variable-length array ({branch.typename}), but {need}",
-                         file=path, column=branch.name)
+                         file=path, column=column)
     if per_hit_array and not jagged:
         raise InputError(f"holds one value per entry ({branch.typename}), but a jagged tree "
                          "has an array of one value per hit (is the tree flat?)",
-                         file=path, column=branch.name)
+                         file=path, column=column)
     return np.dtype(inner.from_dtype).newbyteorder("=")
 
 
@@ -256,13 +280,21 @@ class RootHitsSource:
             default_charge = "charge" if "charge" in present else None
             self.names = layout.branches(charge=default_charge)
             self.has_charge = "charge" in self.names
-            dtypes = {}
+            dtypes, own = {}, {}
             for field, name in self.names.items():
-                if name not in present:
-                    raise InputError(f"missing branch in tree '{layout.tree}' (its branches: "
-                                     f"{', '.join(present) or 'none'})", file=path, column=name)
-                dtypes[field] = _root_dtype(tree[name], path, layout.kind,
-                                            per_hit_array=self.jagged and field != "event_id")
+                if name == ENTRY:  # the entry number, counted as int64
+                    dtypes[field] = np.dtype(np.int64)
+                    continue
+                branch = find_branch(tree, name, path=path, tree_name=layout.tree)
+                if branch.name in own:
+                    # uproot returns the arrays of a read keyed by the branch's own name.
+                    raise InputError(f"is the branch '{branch.name}', as is "
+                                     f"'{own[branch.name]}': eascal cannot read two branches "
+                                     "of one name", file=path, column=name)
+                own[branch.name] = name
+                dtypes[field] = _root_dtype(branch, path, layout.kind,
+                                            per_hit_array=self.jagged and field != "event_id",
+                                            column=name)
             check_hit_types(dtypes, {field: dtype.name for field, dtype in dtypes.items()},
                             self.names, path)
             if tree.num_entries == 0:
@@ -279,10 +311,15 @@ class RootHitsSource:
     def count(self, *, read: bool = False) -> int:
         if not self.jagged:
             return self.num_entries
-        _, ak = import_root()
+        uproot, ak = import_root()
         with _open_root_tree(self.path, self.layout.tree) as tree:
             branch = tree[self.names["time_ns"]]
             counter = branch.count_branch
+            if counter is not None and isinstance(counter.interpretation,
+                                                  uproot.interpretation.jagged.AsJagged):
+                # A member of a split collection: uproot names the collection's
+                # first member (itself an array) as its counter; count the hits.
+                counter = None
             total = 0
             what = counter if counter is not None else branch
             wanted = {id(what)}
@@ -298,14 +335,16 @@ class RootHitsSource:
         fields = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
         names = {field: self.names[field] for field in fields}
         with _open_root_tree(file, self.layout.tree) as tree:
-            wanted = {id(tree[name]) for name in names.values()}
+            branches = {name: tree[name] for name in names.values() if name != ENTRY}
+            wanted = {id(b) for b in branches.values()}
             only = lambda b: id(b) in wanted  # noqa: E731 - the exact branches, by identity
             if self.jagged:
                 step = max(1, tree.num_entries_for(batch_rows * _ROOT_JAGGED_BYTES_PER_HIT,
                                                    filter_branch=only))
                 steps = tree.iterate(filter_branch=only, step_size=step, library="ak",
                                      report=True)
-                yield from self._jagged_batches(file, names, _guarded_root(steps, file))
+                yield from self._jagged_batches(file, names,
+                                                _keyed(_guarded_root(steps, file), branches))
             else:
                 steps = tree.iterate(filter_branch=only, step_size=batch_rows, library="np",
                                      report=True)
@@ -326,6 +365,8 @@ class RootHitsSource:
         last_id, last_entry = None, None
         for arrays, report in steps:
             start = int(report.tree_entry_start)
+            if names["event_id"] == ENTRY:
+                arrays[ENTRY] = np.arange(start, int(report.tree_entry_stop), dtype=np.int64)
             counts = ak.to_numpy(ak.num(arrays[names["time_ns"]])).astype(np.int64)
             for field in ("detector_id", "charge"):
                 if field not in names:
@@ -371,6 +412,16 @@ class RootHitsSource:
         raise AssertionError("a ROOT source is one file")
 
 
+def _keyed(steps, branches: dict):
+    """The steps of ``tree.iterate`` with their arrays keyed by the branch
+    names of the layout, ``branches`` ({name: branch}): uproot keys them by a
+    branch's own name, which a nested branch does not share with its path
+    (``HitsE.time`` for ``Event/HitsE/HitsE.time``)."""
+    keys = {name: branch.name for name, branch in branches.items()}
+    for arrays, report in steps:
+        yield {name: arrays[key] for name, key in keys.items()}, report
+
+
 # ================================================================ writing
 def _counter_name(names) -> str:
     """Name of the counter branch of a jagged tree, distinct from ``names``."""
@@ -390,6 +441,9 @@ class RootHitsWriter(HitsWriter):
     format = "root"
 
     def __init__(self, temp, geometry, *, layout: RootLayout | None):
+        if layout is not None and ENTRY in layout.branches().values():
+            raise InputError(f"'{ENTRY}' (the entry number) names no branch to write: "
+                             "give the event_id branch a name")
         uproot, self._ak = import_root()
         super().__init__(temp, geometry)
         self._layout = RootLayout() if layout is None else layout
