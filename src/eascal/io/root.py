@@ -288,9 +288,9 @@ class RootHitsSource:
                 branch = find_branch(tree, name, path=path, tree_name=layout.tree)
                 if branch.name in own:
                     # uproot returns the arrays of a read keyed by the branch's own name.
-                    raise InputError(f"is the branch '{branch.name}', as is "
-                                     f"'{own[branch.name]}': eascal cannot read two branches "
-                                     "of one name", file=path, column=name)
+                    raise InputError(f"is the same branch as '{own[branch.name]}' (or one of "
+                                     f"the same name '{branch.name}'): give each field a "
+                                     "branch of its own name", file=path, column=name)
                 own[branch.name] = name
                 dtypes[field] = _root_dtype(branch, path, layout.kind,
                                             per_hit_array=self.jagged and field != "event_id",
