@@ -35,8 +35,8 @@ VECTOR = CAL % ("km2a_vector.root", "event")
 #: (command line, exit code, fragment of the one-line message)
 CASES = [
     (EVENTS + " " + KM2A, EXIT_BAD_INPUT,
-     "column 'Event/HitsE/HitsE.id': is a variable-length array (int32_t[]), but a flat tree "
-     "has one value per entry (is the tree jagged?)"),
+     ("column 'Event/HitsE/HitsE.id': is a variable-length array (int32_t[]), but a flat tree "
+      "has one value per entry (is the tree jagged?)")),
     (EVENTS + JAGGED + KM2A.replace("Event/HitsE/HitsE.id", "Event/HitsE"), EXIT_BAD_INPUT,
      "column 'Event/HitsE': is a split TClonesArray* (members HitsE.fUniqueID"),
     (VECTOR + JAGGED + KM2A.replace("Event/ev_n", "Event"), EXIT_BAD_INPUT,

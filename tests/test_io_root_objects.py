@@ -209,8 +209,10 @@ def run(capsys, command: str, **paths) -> str:
     return err
 
 
-def test_the_issue_command_line_reconstructs(tmp_path, capsys):
-    # The command of issue 13 ended in a traceback (a jagged counter summed).
+def test_bug_count_summed_a_jagged_count_branch(tmp_path, capsys):
+    # The bug: the command of issue 13 ended in a traceback and exit 1, as
+    # count() summed uproot's count branch of HitsE.time, HitsE.fUniqueID, an
+    # array per entry. It reconstructs the events of the Parquet hits.
     run(capsys, "reconstruct {data}/km2a_clones.root " + OPTIONS
         + " --geometry {geometry} --output {out}/root.parquet -q", out=tmp_path)
     run(capsys, "reconstruct {data}/km2a_hits.parquet --geometry {geometry} "
@@ -245,8 +247,8 @@ def test_out_of_core_and_dask_give_the_in_memory_offsets(tmp_path, capsys):
         pass
     found = {}
     for name, source in runs.items():
-        run(capsys, "calibrate " + source + " --geometry {geometry} -q --output {out}/%s.csv "
-            "--summary {out}/%s.json" % (name, name), out=tmp_path)
+        run(capsys, f"calibrate {source} --geometry {{geometry}} -q --output {{out}}/{name}.csv "
+            f"--summary {{out}}/{name}.json", out=tmp_path)
         found[name] = (np.genfromtxt(tmp_path / f"{name}.csv", delimiter=",", names=True,
                                      dtype=None, encoding="utf-8"),
                        json.loads((tmp_path / f"{name}.json").read_text()))
