@@ -132,8 +132,9 @@ def load_classes(work: Path) -> None:
     library would have them."""
     header = work / "km2a_event.h"
     header.write_text(CLASSES)
-    if ROOT.gROOT.ProcessLine(f'.L {header}+') != 0 and not hasattr(ROOT, "Event"):
-        raise SystemExit("ACLiC could not compile the classes")
+    ROOT.gROOT.ProcessLine(f".L {header}+")
+    if not all(hasattr(ROOT, name) for name in ("Hit", "Event", "VEvent", "NEvent", "FEvent")):
+        raise SystemExit("ACLiC could not compile the classes (ROOT needs a C++ compiler)")
 
 
 def simulate_extras(hits, seed=13):
@@ -146,7 +147,8 @@ def simulate_extras(hits, seed=13):
     return pe, status, rng
 
 
-def write_trees(events, work: Path) -> None:
+def write_trees(events) -> None:
+    """The three ROOT files, of the events: (ev_n, hits of HitsE, hits of HitsM)."""
 
     clones = ROOT.TFile(str(HERE / "km2a_clones.root"), "RECREATE")
     tree = ROOT.TTree("event", "KM2A-style events (TClonesArray of Hit)")
@@ -240,7 +242,7 @@ def main(source: Path) -> None:
     work = Path(ROOT.gSystem.TempDirectory()) / "eascal_km2a"
     work.mkdir(exist_ok=True)
     load_classes(work)
-    write_trees(events, work)
+    write_trees(events)
     pq.write_table(pa.table({"event_id": EV_N_BASE + event_id.astype(np.int64),
                              "detector_id": ids.astype(np.int32),
                              "time_ns": time.astype(np.float64),
