@@ -7,7 +7,8 @@ When to use what
 - :func:`read_hits`: the shower hits as one :class:`~eascal.hits.Hits`, from
   a Parquet file or a directory of ``*.parquet`` files, a ROOT file (``.root``,
   a flat or jagged tree described by a :class:`RootLayout`; needs
-  ``pip install 'eascal[root]'``) or a CSV file (``.csv``, for small files).
+  ``pip install 'eascal[root]'``), a CSV file (``.csv``, for small files) or
+  a HiSPARC ESD file (``.h5``, one station's events; ``pip install 'eascal[hisparc]'``).
 - :func:`iter_hits`: the same hits in chunks of whole events, for inputs
   larger than memory; :func:`read_hits` is their concatenation, with the
   same checks. :func:`count_hits` counts hits without reading them where the
@@ -42,6 +43,9 @@ One concern each; this package re-exports their public API.
   writer) and which format a path gets.
 - :mod:`~eascal.io.parquet`, :mod:`~eascal.io.root`, :mod:`~eascal.io.csvhits`:
   the hits formats (and the events file, in Parquet).
+- :mod:`~eascal.io.hisparc`: HiSPARC ESD files read (one station's events,
+  its layout from sapphire, offsets as sapphire's table);
+  :mod:`~eascal.io.hisparc_esd` writes files of that schema.
 - :mod:`~eascal.io.parquet_integrity`: page checksums, footers, row counts and
   decoded values of Parquet files checked.
 - :mod:`~eascal.io.run_id`: the run id of a simulation in its files.
@@ -61,6 +65,7 @@ from eascal.io.formats import HIT_FIELDS, HitsWriter, hits_file_format, open_hit
 from eascal.io.jsonfiles import json_ready, write_json
 from eascal.io.parquet import read_events, write_events, write_hits
 from eascal.io.root import ROOT_INSTALL, RootLayout, root_branches, write_hits_root
+from eascal.io.hisparc import HISPARC_INSTALL, HisparcInput  # registers the .h5 format
 
 __all__ = [
     "atomic_output", "atomic_outputs",
@@ -68,6 +73,7 @@ __all__ = [
     "read_hits", "write_hits",
     "iter_hits", "HitsStream", "count_hits", "hits_file_format", "HIT_FIELDS",
     "RootLayout", "root_branches", "write_hits_root", "ROOT_INSTALL",
+    "HisparcInput", "HISPARC_INSTALL",
     "write_hits_csv", "HITS_CSV_HEADER",
     "open_hits_writer", "HitsWriter", "DEFAULT_CHUNK_HITS",
     "read_events", "write_events",

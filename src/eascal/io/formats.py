@@ -236,7 +236,10 @@ class HitsFormat:
         the :class:`HitsSource` of a path, its schema checked.
     writer : type of HitsWriter
     takes_layout : bool
-        Whether the format is laid out by a :class:`~eascal.io.RootLayout`.
+        Whether the format takes a layout (a :class:`~eascal.io.RootLayout`,
+        the station of a HiSPARC file) to find its hits.
+    writable : bool
+        Whether ``eascal convert`` can write it (HiSPARC files are read only).
 
     Examples
     --------
@@ -249,6 +252,7 @@ class HitsFormat:
     source: Callable[..., HitsSource]
     writer: type[HitsWriter]
     takes_layout: bool = False
+    writable: bool = True
 
 
 _FORMATS: dict[str, HitsFormat] = {}
@@ -268,17 +272,17 @@ def hits_formats() -> dict[str, HitsFormat]:
     """The formats registered, by name.
 
     >>> sorted(hits_formats())
-    ['csv', 'parquet', 'root']
+    ['csv', 'hisparc', 'parquet', 'root']
     """
     return dict(_FORMATS)
 
 
 def hits_file_format(path) -> str:
-    """The format of a hits path: ``"parquet"``, ``"root"`` or ``"csv"``.
+    """The format of a hits path: ``"parquet"``, ``"root"``, ``"csv"`` or ``"hisparc"``.
 
     A directory, a ``.parquet`` file and any other suffix are Parquet (as
-    :func:`~eascal.io.read_hits` has always read them); ``.root`` is ROOT and
-    ``.csv`` is CSV, in any letter case.
+    :func:`~eascal.io.read_hits` has always read them); ``.root`` is ROOT,
+    ``.csv`` is CSV and ``.h5`` / ``.hdf5`` HiSPARC ESD, in any letter case.
 
     >>> hits_file_format("run1.ROOT"), hits_file_format("run1.csv"), hits_file_format("run1.pq")
     ('root', 'csv', 'parquet')
