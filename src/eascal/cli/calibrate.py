@@ -28,6 +28,7 @@ def add_parser(subparsers):
     from eascal.calib.config import CalibrationConfig
     from eascal.calib.windows import WindowConfig
     from eascal.cli.arguments import add_options, add_quiet_option
+    from eascal.cli.hisparc import GEOMETRY_HELP, add_hisparc_arguments
     from eascal.cli.inputs import add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
     from eascal.cli.sources import add_source_arguments
@@ -37,8 +38,8 @@ def add_parser(subparsers):
                               description="Calibrate the detector time offsets with the residual "
                               "and Characteristic Plane steps (docs/conventions.md §3).")
     p.add_argument("hits", type=Path, metavar="HITS",
-                   help="hits: a Parquet file or directory, a .root file or a .csv file")
-    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv")
+                   help="hits: a Parquet file or directory, a .root, .csv or HiSPARC .h5 file")
+    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv", help=GEOMETRY_HELP)
     p.add_argument("--output", required=True, type=Path, metavar="OFFSETS.csv")
     p.add_argument("--summary", type=Path, metavar="S.json", help="also write the summary JSON")
     add_options(p, CalibrationConfig, ("premodulation", "premodulation_shape", "solver",
@@ -54,7 +55,7 @@ def add_parser(subparsers):
                    help="events file with the int64 timestamp_ns of each event_id")
     g.add_argument("--window", metavar="1h|1d|30min|run",
                    help="also calibrate per time window (UTC-aligned) or per run between "
-                   "--split-at points; needs --events")
+                   "--split-at points; needs --events (a HiSPARC input has its own)")
     g.add_argument("--split-at", default="", metavar="T[,T…]",
                    help="hardware changes (ns since the epoch or ISO 8601 UTC): no window "
                    "straddles one")
@@ -67,6 +68,7 @@ def add_parser(subparsers):
     add_selection_options(p)
     add_profile_output(p)
     add_root_input_arguments(p)
+    add_hisparc_arguments(p, offsets=True)
     add_strict_argument(p)
     add_quiet_option(p)
     p.set_defaults(run=run)
@@ -113,6 +115,7 @@ def window_config(args):
     Traceback (most recent call last):
     eascal.errors.InputError: --window needs --events (the timestamps of the events)
     """
+    from eascal import io
     from eascal.calib.windows import WindowConfig, parse_time_ns, parse_window
     from eascal.cli.arguments import config_from_args
 
@@ -120,7 +123,7 @@ def window_config(args):
         if args.windows_output is not None or args.split_at:
             raise InputError("--windows-output and --split-at need --window")
         return None
-    if args.events is None:
+    if args.events is None and io.hits_file_format(args.hits) != "hisparc":
         raise InputError("--window needs --events (the timestamps of the events)")
     if args.windows_output is None and args.summary is None:
         raise InputError("--window needs --windows-output or --summary to write the windows to")
@@ -147,7 +150,7 @@ def run(args) -> int:
     Traceback (most recent call last):
     eascal.errors.InputError: o.csv: --output and --summary name the same file
     """
-    from eascal import io
+    from eascal.cli.hisparc import command_geometry, hisparc_event_times
     from eascal.cli.inputs import read_hits
     from eascal.cli.preflight import check_calibrate, check_truth
     from eascal.cli.sources import open_source, streamed
@@ -160,7 +163,7 @@ def run(args) -> int:
         raise InputError("--window and --events need the hits in memory: leave out "
                          "--out-of-core, --chunk-hits, --workers and --scheduler")
     check_calibrate(args)
-    geometry = io.read_geometry(args.geometry)
+    geometry = command_geometry(args, args.hits)
     check_truth(args.truth, geometry)
     if args.truth is not None:
         from eascal.calib.truth import check_truth_run
@@ -171,7 +174,13 @@ def run(args) -> int:
             verdict = _calibrate_from(args, config, geometry, source, None)
         return exit_code(verdict, args.strict)
     hits = read_hits(args, geometry)
+    hisparc_times = hisparc_event_times(args)
+    if hisparc_times is not None:
+        from eascal.calib.windows import attach_timestamps
+
+        hits = attach_timestamps(hits, *hisparc_times, file=args.hits)
     if args.events is not None:
+        from eascal import io
         from eascal.calib.windows import attach_timestamps
 
         events = io.read_events(args.events)
@@ -188,6 +197,7 @@ def _calibrate_from(args, config, geometry, hits, windows) -> dict:
     the verdict."""
     from eascal import io
     from eascal.calib import calibrate
+    from eascal.cli.hisparc import hisparc_paths, write_hisparc_outputs
     from eascal.cli.verdict import print_reasons, reported_by_verdict
     from eascal.cli.arguments import progress_mode
     from eascal.hits import Hits
@@ -229,6 +239,7 @@ def _calibrate_from(args, config, geometry, hits, windows) -> dict:
         paths.append(args.windows_output)
     if args.front_profile_output is not None:
         paths.append(args.front_profile_output)
+    paths += hisparc_paths(args)
     with io.atomic_outputs(paths) as temps:
         temps = dict(zip(paths, temps))
         io.write_offsets(temps[args.output], geometry.detector_id, result.offsets_ns,
@@ -248,6 +259,9 @@ def _calibrate_from(args, config, geometry, hits, windows) -> dict:
 
             Path(temps[args.front_profile_output]).write_text(
                 profile_csv_text(result.front_profile))
+        stamps = getattr(hits, "timestamp_ns", None) if in_memory else None
+        write_hisparc_outputs(temps, args, geometry, result, windowed,
+                              None if stamps is None else int(stamps.min() // 10**9))
     cp = result.characteristic_plane
     state = "converged" if result.converged else "NOT converged"
     print(f"calibrated {int(result.ok.sum())}/{geometry.n_detectors} detectors in "

@@ -1,5 +1,5 @@
 """``eascal convert``: a hits file from one format into another (Parquet,
-ROOT flat or jagged, CSV), streamed chunk by chunk by
+ROOT flat or jagged, CSV; HiSPARC ESD read only), streamed chunk by chunk by
 :func:`eascal.io.convert.convert`."""
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ examples:
   eascal convert daq.root hits.parquet --geometry geometry.csv --tree T --layout jagged \\
       --branch event_id=evt --branch detector_id=pmt --branch time_ns=t --branch charge=q
   eascal convert run1/ small.csv --geometry geometry.csv --no-charge
+  eascal convert esd.h5 hits.parquet --geometry hisparc --hisparc-station 501 \
+      --geometry-output station501.csv
 """
 
 
@@ -35,6 +37,7 @@ def add_parser(subparsers):
     1000
     """
     from eascal.cli.arguments import add_quiet_option
+    from eascal.cli.hisparc import GEOMETRY_HELP, add_hisparc_arguments
     from eascal.cli.inputs import add_root_input_arguments
     from eascal.cli.types import field_branch, positive_int
     from eascal.io import DEFAULT_CHUNK_HITS
@@ -43,13 +46,14 @@ def add_parser(subparsers):
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("src", type=Path, metavar="SRC",
                         help="hits to read: a Parquet file or a directory of *.parquet files, "
-                        "a .root file or a .csv file")
+                        "a .root, .csv or HiSPARC .h5 file")
     parser.add_argument("dst", type=Path, metavar="DST",
                         help="file to write; its suffix sets the format: .parquet (Parquet), "
                         ".root (ROOT) or .csv (CSV)")
     parser.add_argument("--geometry", required=True, type=Path, metavar="G.csv",
-                        help="geometry CSV: every detector id of SRC must be in it")
+                        help=GEOMETRY_HELP + "; every detector id of SRC must be in it")
     add_root_input_arguments(parser, "SRC")
+    add_hisparc_arguments(parser, "SRC")
     dst = parser.add_argument_group("ROOT output (DST is a .root file)")
     dst.add_argument("--out-tree", metavar="NAME",
                      help="TTree to write (default hits)")
@@ -88,6 +92,7 @@ def run(args) -> int:
     """
     from eascal import io
     from eascal.cli.arguments import progress_mode
+    from eascal.cli.hisparc import command_geometry, hisparc_paths, write_hisparc_outputs
     from eascal.cli.inputs import input_layout, layout_from_options
     from eascal.cli.preflight import check_convert
     from eascal.io.convert import convert
@@ -96,10 +101,13 @@ def run(args) -> int:
     dst_layout = layout_from_options(args.dst, args.out_tree, args.out_layout, args.out_branch,
                                      "--out-tree, --out-layout and --out-branch")
     check_convert(args)
-    geometry = io.read_geometry(args.geometry)
+    geometry = command_geometry(args, args.src)
     done = convert(args.src, args.dst, geometry, src_layout=src_layout, dst_layout=dst_layout,
                    chunk_hits=args.chunk_hits, use_charge=not args.no_charge,
                    progress=progress_mode(args))
+    # After the hits: a bad SRC leaves no geometry behind either.
+    with io.atomic_outputs(hisparc_paths(args)) as temps:
+        write_hisparc_outputs(dict(zip(hisparc_paths(args), temps)), args, geometry)
     charge = "with" if done.has_charge else "without"
     print(f"converted {done.n_events} events, {done.n_hits} hits ({charge} charge): "
           f"{done.source} ({done.source_format}) → {done.output} ({done.output_format})")

@@ -48,14 +48,18 @@ def add_root_input_arguments(parser: argparse.ArgumentParser, what: str = "HITS"
 
 def input_layout(path: Path, args):
     """The :class:`eascal.io.RootLayout` of the input options of
-    :func:`add_root_input_arguments`, None when they give none.
+    :func:`add_root_input_arguments`, None when they give none; for a
+    HiSPARC input, its station (:func:`eascal.cli.hisparc.hisparc_input`).
 
     >>> args = argparse.Namespace(tree="T", layout=None, branch=[])
     >>> input_layout(Path("hits.root"), args).tree
     'T'
     """
-    return layout_from_options(path, args.tree, args.layout, args.branch,
-                               "--tree, --layout and --branch")
+    from eascal.cli.hisparc import hisparc_input
+
+    layout = layout_from_options(path, args.tree, args.layout, args.branch,
+                                 "--tree, --layout and --branch")
+    return hisparc_input(path, args) if layout is None else layout
 
 
 def layout_from_options(path: Path, tree, kind, branches, options: str):

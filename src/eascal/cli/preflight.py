@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from eascal.cli.hisparc import geometry_input, hisparc_outputs
 from eascal.cli.paths import Input, Output, check_paths, existing_input
 from eascal.errors import InputError
 from eascal.runfolder import RUN_FILES, TRUTH_EVENTS_FILE, TRUTH_OFFSETS_FILE
@@ -78,7 +79,7 @@ def check_calibrate(args) -> None:
     """
     truth_inputs = ([] if args.truth is None else
                     [Input("--truth", f) for f in truth_files(args.truth)])
-    inputs = [Input("HITS", args.hits), Input("--geometry", args.geometry),
+    inputs = [Input("HITS", args.hits), geometry_input(args),
               Input("--events", args.events), _front_profile(args), *truth_inputs]
     check_paths(inputs, [
         Output("--output", args.output, "the offsets CSV", CSV),
@@ -86,7 +87,7 @@ def check_calibrate(args) -> None:
         Output("--report", args.report, "the HTML report", HTML),
         Output("--windows-output", args.windows_output, "the windows CSV", CSV),
         Output("--front-profile-output", args.front_profile_output, "the front profile CSV",
-               CSV)])
+               CSV), *hisparc_outputs(args)])
     if args.truth is not None:
         existing_input(Input("--truth", args.truth), "directory")
     _inputs_exist([(inputs[0], "any"), *((i, "file") for i in inputs[1:])])
@@ -140,12 +141,12 @@ def check_reconstruct(args) -> None:
     ...
     eascal.errors.InputError: o.csv: --output and --offsets name the same file (an input is never written)
     """
-    inputs = [Input("HITS", args.hits), Input("--geometry", args.geometry),
+    inputs = [Input("HITS", args.hits), geometry_input(args),
               Input("--offsets", args.offsets), _front_profile(args)]
     check_paths(inputs, [
         Output("--output", args.output, "the events Parquet file", PARQUET),
         Output("--front-profile-output", args.front_profile_output, "the front profile CSV",
-               CSV)])
+               CSV), *hisparc_outputs(args)])
     _inputs_exist([(inputs[0], "any"), *((i, "file") for i in inputs[1:])])
 
 
@@ -162,11 +163,12 @@ def check_convert(args) -> None:
     """
     from eascal.io.formats import DEFAULT_FORMAT, hits_formats
 
-    names = sorted(hits_formats(), key=lambda name: (name != DEFAULT_FORMAT, name))
+    names = sorted((name for name, fmt in hits_formats().items() if fmt.writable),
+                   key=lambda name: (name != DEFAULT_FORMAT, name))
     suffixes = tuple(s for name in names for s in hits_formats()[name].suffixes)
-    inputs = [Input("SRC", args.src), Input("--geometry", args.geometry)]
+    inputs = [Input("SRC", args.src), geometry_input(args)]
     check_paths(inputs, [Output("DST", args.dst, "hits in the format of its suffix",
-                                suffixes)])
+                                suffixes), *hisparc_outputs(args)])
     _inputs_exist([(inputs[0], "any"), (inputs[1], "file")])
 
 

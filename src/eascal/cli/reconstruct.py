@@ -24,14 +24,15 @@ def add_parser(subparsers):
     """
     from eascal.calib.config import CalibrationConfig
     from eascal.cli.arguments import add_options, add_quiet_option
+    from eascal.cli.hisparc import GEOMETRY_HELP, add_hisparc_arguments
     from eascal.cli.inputs import add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
 
     p = subparsers.add_parser("reconstruct", help=HELP,
                               description="Reconstruct the arrival direction of every event.")
     p.add_argument("hits", type=Path, metavar="HITS",
-                   help="hits: a Parquet file or directory, a .root file or a .csv file")
-    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv")
+                   help="hits: a Parquet file or directory, a .root, .csv or HiSPARC .h5 file")
+    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv", help=GEOMETRY_HELP)
     p.add_argument("--offsets", type=Path, metavar="O.csv",
                    help="offsets CSV to subtract (detectors without an offset are left out)")
     add_options(p, CalibrationConfig, ("weights",))
@@ -39,6 +40,7 @@ def add_parser(subparsers):
     add_selection_options(p)
     add_profile_output(p)
     add_root_input_arguments(p)
+    add_hisparc_arguments(p)
     add_quiet_option(p)
     p.set_defaults(run=run)
     return p
@@ -64,6 +66,7 @@ def run(args) -> int:
     import numpy as np
 
     from eascal import io
+    from eascal.cli.hisparc import command_geometry, hisparc_paths, write_hisparc_outputs
     from eascal.cli.inputs import read_hits
     from eascal.cli.preflight import check_reconstruct
     from eascal.cli.selection import selection_from_args
@@ -71,7 +74,7 @@ def run(args) -> int:
 
     selection = selection_from_args(args)
     check_reconstruct(args)
-    geometry = io.read_geometry(args.geometry)
+    geometry = command_geometry(args, args.hits)
     offsets = None if args.offsets is None else io.read_offsets(args.offsets, geometry)
     hits = read_hits(args, geometry)
     if selection.front_profile == "learn":
@@ -86,8 +89,9 @@ def run(args) -> int:
             columns[name] = getattr(fits, name)
     # The events and the profile together, all or none.
     paths = [args.output] + ([] if args.front_profile_output is None
-                             else [args.front_profile_output])
+                             else [args.front_profile_output]) + hisparc_paths(args)
     with io.atomic_outputs(paths) as temps:
+        write_hisparc_outputs(dict(zip(paths, temps)), args, geometry)
         io.write_events(temps[0], columns)
         if args.front_profile_output is not None:
             from eascal.reco.profile import write_profile_csv
