@@ -101,10 +101,13 @@ def esd_from_hits(hits, geometry):
         raise ValueError("a HiSPARC station has detectors 1-4")
     column = np.searchsorted(np.asarray(HISPARC_DETECTORS), ids[hits.detector_index])
     event = np.repeat(np.arange(hits.n_events), np.diff(hits.event_offsets))
-    first = np.minimum.reduceat(hits.time_ns, hits.event_offsets[:-1]) if hits.n_hits else []
+    first = np.zeros(hits.n_events)
+    filled = np.diff(hits.event_offsets) > 0  # reduceat needs no empty segment
+    if filled.any():
+        first[filled] = np.minimum.reduceat(hits.time_ns, hits.event_offsets[:-1][filled])
     t = np.full((hits.n_events, 4), NO_DATA)
     n = np.zeros((hits.n_events, 4))
-    t[event, column] = hits.time_ns - np.asarray(first)[event]
+    t[event, column] = hits.time_ns - first[event]
     if hits.charge is not None:
         n[event, column] = hits.charge
     return t, n
