@@ -140,6 +140,30 @@ def test_simulated_station_offsets_found_and_written_as_sapphires_table(station,
     bound = 4 * (sigma + sigma[1])
     assert np.all(np.abs(found - _relative(true, geometry)) <= bound), (found, true, bound)
     assert np.all(sigma < 0.5)
+    # HiSPARC's own daily method on the same file (sapphire.analysis.calibration:
+    # a Gaussian fit to the t_j - t_2 histogram) agrees within 4 of the two
+    # errors combined (its fit's error; ours of a difference, as above).
+    from sapphire.analysis.calibration import determine_detector_timing_offset
+
+    with tables.open_file(str(d / "s501.h5")) as h5:
+        events = h5.root.hisparc.cluster_amsterdam.station_501.events
+        t = np.array([events.col(f"t{i}") for i in (1, 2, 3, 4)], dtype=np.float64)
+    for j in (0, 2, 3):
+        both = (t[j] >= 0) & (t[1] >= 0)
+        theirs, their_sigma = determine_detector_timing_offset((t[j] - t[1])[both], 0.0)
+        assert abs(theirs - found[j]) <= 4 * np.hypot(their_sigma, sigma[j] + sigma[1])
+
+
+def test_simulated_station_out_of_core_is_the_in_memory_calibration(station, tmp_path):
+    """The streamed passes read the .h5 file chunk by chunk; the offsets are
+    those in memory to rounding (1e-9 ns, tests/test_documented_paths.py)."""
+    d, geometry, _ = station
+    for name, extra in (("mem", []), ("ooc", ["--out-of-core", "--chunk-hits", "20000"])):
+        assert main(["calibrate", str(d / "s501.h5"), "--geometry", str(d / "g.csv"),
+                     "--output", str(tmp_path / f"{name}.csv"), "-q", *extra]) == 0
+    mem, ooc = (np.genfromtxt(tmp_path / f"{n}.csv", delimiter=",", names=True, dtype=None)
+                for n in ("mem", "ooc"))
+    np.testing.assert_allclose(ooc["offset_ns"], mem["offset_ns"], rtol=0, atol=1e-9)
 
 
 def test_simulated_station_day_by_day_from_ext_timestamp(station, tmp_path):
