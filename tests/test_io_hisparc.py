@@ -157,7 +157,7 @@ def test_simulated_station_offsets_found_and_written_as_sapphires_table(station,
 def test_simulated_station_out_of_core_is_the_in_memory_calibration(station, tmp_path):
     """The streamed passes read the .h5 file chunk by chunk; the offsets are
     those in memory to rounding (1e-9 ns, tests/test_documented_paths.py)."""
-    d, geometry, _ = station
+    d = station[0]
     for name, extra in (("mem", []), ("ooc", ["--out-of-core", "--chunk-hits", "20000"])):
         assert main(["calibrate", str(d / "s501.h5"), "--geometry", str(d / "g.csv"),
                      "--output", str(tmp_path / f"{name}.csv"), "-q", *extra]) == 0
@@ -181,8 +181,23 @@ def test_simulated_station_day_by_day_from_ext_timestamp(station, tmp_path):
         assert np.all(np.abs(row - _relative(true, geometry)) <= bound), (row, true)
 
 
-def test_without_pytables_one_line_names_the_extra(monkeypatch):
-    monkeypatch.setitem(sys.modules, "tables", None)
+def test_reconstruct_real_station_with_its_layout(tmp_path):
+    src = SAPPHIRE_TESTS / "analysis/test_data/esd_coincidences.h5"
+    assert main(["reconstruct", str(src), "--hisparc-station", "502", "--geometry", "hisparc",
+                 "--output", str(tmp_path / "e.parquet"), "--geometry-output",
+                 str(tmp_path / "g.csv"), "-q"]) == 0
+    events = io.read_events(tmp_path / "e.parquet")
+    # Every event with a hit gets a row (an event without one is no event).
+    np.testing.assert_array_equal(events["event_id"],
+                                  np.unique(_expected_hits(src, REAL[3][2])[0]))
+    assert io.read_geometry(tmp_path / "g.csv").n_detectors == 4
+
+
+@pytest.mark.parametrize("module", ["tables", "sapphire"])
+def test_without_the_extra_one_line_names_it(monkeypatch, module):
+    from eascal.io.hisparc import import_sapphire
+
+    monkeypatch.setitem(sys.modules, module, None)
     with pytest.raises(InputError, match=r"pip install 'eascal\[hisparc\]'"):
-        import_tables()
+        import_tables() if module == "tables" else import_sapphire()
     assert HISPARC_INSTALL == "pip install 'eascal[hisparc]'"

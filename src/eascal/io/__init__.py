@@ -62,10 +62,10 @@ from eascal.io.csvfiles import (GEOMETRY_COLUMNS, OFFSETS_COLUMNS, read_geometry
                                 write_geometry, write_offsets)
 from eascal.io.csvhits import HITS_CSV_HEADER, write_hits_csv
 from eascal.io.formats import HIT_FIELDS, HitsWriter, hits_file_format, open_hits_writer
+from eascal.io.hisparc import HISPARC_INSTALL, HisparcInput  # registers the .h5 format
 from eascal.io.jsonfiles import json_ready, write_json
 from eascal.io.parquet import read_events, write_events, write_hits
 from eascal.io.root import ROOT_INSTALL, RootLayout, root_branches, write_hits_root
-from eascal.io.hisparc import HISPARC_INSTALL, HisparcInput  # registers the .h5 format
 
 __all__ = [
     "atomic_output", "atomic_outputs",

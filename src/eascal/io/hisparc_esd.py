@@ -9,8 +9,6 @@ eascal hits of a four-detector station into its ``t_i`` / ``n_i`` columns
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from eascal.io.hisparc import HISPARC_DETECTORS, import_tables
