@@ -28,7 +28,7 @@ def add_parser(subparsers):
     from eascal.calib.config import CalibrationConfig
     from eascal.calib.windows import WindowConfig
     from eascal.cli.arguments import add_options, add_quiet_option
-    from eascal.cli.inputs import add_root_input_arguments
+    from eascal.cli.inputs import add_hit_filter_arguments, add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
     from eascal.cli.sources import add_source_arguments
     from eascal.cli.verdict import add_strict_argument
@@ -67,6 +67,7 @@ def add_parser(subparsers):
     add_selection_options(p)
     add_profile_output(p)
     add_root_input_arguments(p)
+    add_hit_filter_arguments(p)
     add_strict_argument(p)
     add_quiet_option(p)
     p.set_defaults(run=run)
@@ -170,7 +171,8 @@ def run(args) -> int:
         with open_source(args, geometry, kind) as source:
             verdict = _calibrate_from(args, config, geometry, source, None)
         return exit_code(verdict, args.strict)
-    hits = read_hits(args, geometry)
+    tally = io.HitTally.empty(len(geometry))
+    hits = read_hits(args, geometry, tally)
     if args.events is not None:
         from eascal.calib.windows import attach_timestamps
 
@@ -179,17 +181,18 @@ def run(args) -> int:
             raise InputError("missing column 'timestamp_ns'", file=args.events)
         hits = attach_timestamps(hits, events["event_id"], events["timestamp_ns"],
                                  file=args.events)
-    verdict = _calibrate_from(args, config, geometry, hits, windows)
+    verdict = _calibrate_from(args, config, geometry, hits, windows, tally)
     return exit_code(verdict, args.strict)
 
 
-def _calibrate_from(args, config, geometry, hits, windows) -> dict:
+def _calibrate_from(args, config, geometry, hits, windows, tally=None) -> dict:
     """Calibrate ``hits`` (Hits, or a pass source) and write the outputs;
-    the verdict."""
+    the verdict. ``tally``: what the hit filter dropped (a pass source keeps its own)."""
     from eascal import io
     from eascal.calib import calibrate
     from eascal.cli.verdict import print_reasons, reported_by_verdict
     from eascal.cli.arguments import progress_mode
+    from eascal.cli.inputs import hit_filter_of
     from eascal.hits import Hits
 
     in_memory = isinstance(hits, Hits)
@@ -218,6 +221,10 @@ def _calibrate_from(args, config, geometry, hits, windows) -> dict:
         summary["windows"] = {**windowed.summary(), "verdicts": window_verdicts(windowed)}
     if args.truth is not None:
         summary["truth"] = _truth(args.truth, geometry, hits, result)
+    hit_filter = hit_filter_of(args)
+    if hit_filter.active:
+        tally = hits.tally if tally is None else tally  # a pass source: of its last read
+        summary["hit_filter"] = tally.summary(hit_filter, geometry.detector_id)
     summary["eascal_version"] = __version__
     summary["wall_time_s"] = elapsed
     paths = [args.output]
@@ -255,6 +262,8 @@ def _calibrate_from(args, config, geometry, hits, windows) -> dict:
           f"φ0 = {cp['phi0_rad']:.3f} rad; floor {result.floor_ns:.3g} ns → {args.output}; "
           f"verdict {summary['verdict']['status']}")
     print_reasons(summary["verdict"])
+    if hit_filter.active:
+        print(tally.line())
     if windowed is not None:
         _print_windows(windowed, windows)
     return summary["verdict"]

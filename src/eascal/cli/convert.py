@@ -35,7 +35,7 @@ def add_parser(subparsers):
     1000
     """
     from eascal.cli.arguments import add_quiet_option
-    from eascal.cli.inputs import add_root_input_arguments
+    from eascal.cli.inputs import add_hit_filter_arguments, add_root_input_arguments
     from eascal.cli.types import field_branch, positive_int
     from eascal.io import DEFAULT_CHUNK_HITS
 
@@ -50,6 +50,7 @@ def add_parser(subparsers):
     parser.add_argument("--geometry", required=True, type=Path, metavar="G.csv",
                         help="geometry CSV: every detector id of SRC must be in it")
     add_root_input_arguments(parser, "SRC")
+    add_hit_filter_arguments(parser)
     dst = parser.add_argument_group("ROOT output (DST is a .root file)")
     dst.add_argument("--out-tree", metavar="NAME",
                      help="TTree to write (default hits)")
@@ -88,7 +89,7 @@ def run(args) -> int:
     """
     from eascal import io
     from eascal.cli.arguments import progress_mode
-    from eascal.cli.inputs import input_layout, layout_from_options
+    from eascal.cli.inputs import hit_filter_of, input_layout, layout_from_options
     from eascal.cli.preflight import check_convert
     from eascal.io.convert import convert
 
@@ -99,8 +100,10 @@ def run(args) -> int:
     geometry = io.read_geometry(args.geometry)
     done = convert(args.src, args.dst, geometry, src_layout=src_layout, dst_layout=dst_layout,
                    chunk_hits=args.chunk_hits, use_charge=not args.no_charge,
-                   progress=progress_mode(args))
+                   progress=progress_mode(args), hit_filter=hit_filter_of(args))
     charge = "with" if done.has_charge else "without"
     print(f"converted {done.n_events} events, {done.n_hits} hits ({charge} charge): "
           f"{done.source} ({done.source_format}) → {done.output} ({done.output_format})")
+    if done.tally is not None:
+        print(done.tally.line())
     return EXIT_OK

@@ -4,6 +4,9 @@ checks of the charges that the options need.
 - :func:`add_root_input_arguments`, :func:`input_layout`: ``--tree``,
   ``--layout``, ``--branch`` of every command that reads hits;
   :func:`layout_from_options` also serves ``convert``'s output options.
+- :func:`add_hit_filter_arguments`, :func:`hit_filter_of`: ``--duplicates``,
+  ``--min-charge``, ``--hit-cut`` of every command that reads hits (the
+  :class:`eascal.io.HitFilter` applied while reading).
 - :func:`read_hits`: the hits of ``HITS`` in memory, with the charges the
   fit options need checked.
 - :func:`charge_flags`, :func:`check_source_charge`: the same checks for a
@@ -18,7 +21,8 @@ from pathlib import Path
 from eascal.errors import InputError
 
 __all__ = ["add_root_input_arguments", "input_layout", "layout_from_options", "uses_charge",
-           "charge_flags", "read_hits", "check_source_charge"]
+           "charge_flags", "read_hits", "check_source_charge", "add_hit_filter_arguments",
+           "hit_cut", "hit_filter_of"]
 
 
 def add_root_input_arguments(parser: argparse.ArgumentParser, what: str = "HITS") -> None:
@@ -44,6 +48,62 @@ def add_root_input_arguments(parser: argparse.ArgumentParser, what: str = "HITS"
                      help="read FIELD (event_id, detector_id, time_ns or charge) from branch "
                      "NAME; repeatable (default: the branch named as the field; the charge "
                      "from a branch 'charge' when there is one)")
+
+
+def hit_cut(text: str):
+    """The value type of ``--hit-cut``: COLUMN OP NUMBER (:func:`eascal.io.parse_hit_cut`).
+
+    >>> hit_cut("quality==1")
+    HitCut(column='quality', op='==', value=1.0)
+    >>> hit_cut("status>=three")
+    Traceback (most recent call last):
+    argparse.ArgumentTypeError: 'status>=three' is not COLUMN OP NUMBER (OP one of == != < <= > >=, e.g. status>=3)
+    """
+    from eascal.io.hitfilter import parse_hit_cut
+
+    try:
+        return parse_hit_cut(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def add_hit_filter_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of the hit filter (:class:`eascal.io.HitFilter`), shared by
+    every command that reads hits.
+
+    >>> p = argparse.ArgumentParser()
+    >>> add_hit_filter_arguments(p)
+    >>> hit_filter_of(p.parse_args(["--duplicates", "first", "--min-charge", "1e-3"]))
+    HitFilter(duplicates='first', min_charge=0.001, cut=None)
+    """
+    from eascal.cli.types import non_negative_float
+    from eascal.io.hitfilter import DUPLICATE_MODES
+
+    g = parser.add_argument_group("hit filter, applied while reading, before any fit "
+                                  "(docs/conventions.md §5)")
+    g.add_argument("--min-charge", type=non_negative_float, metavar="Q",
+                   help="drop hits with a charge below Q (needs a charge column)")
+    g.add_argument("--hit-cut", type=hit_cut, metavar="EXPR",
+                   help="keep only the hits that pass COLUMN OP NUMBER on one more column or "
+                   "branch (OP one of == != < <= > >=), e.g. 'status>=3', 'quality==1'")
+    g.add_argument("--duplicates", choices=DUPLICATE_MODES, default=DUPLICATE_MODES[0],
+                   help="a detector hit more than once in one event (after the cuts): error "
+                   "(default), keep the first (earliest) pulse, or the largest (largest "
+                   "charge; ties: the earliest)")
+
+
+def hit_filter_of(args):
+    """The :class:`eascal.io.HitFilter` of the options of
+    :func:`add_hit_filter_arguments` (the default filter when a command has none).
+
+    >>> hit_filter_of(argparse.Namespace()).active
+    False
+    """
+    from eascal.io.hitfilter import HitFilter
+
+    return HitFilter(duplicates=getattr(args, "duplicates", "error"),
+                     min_charge=getattr(args, "min_charge", None),
+                     cut=getattr(args, "hit_cut", None))
 
 
 def input_layout(path: Path, args):
@@ -118,8 +178,9 @@ def charge_flags(args) -> list[str]:
             if given]
 
 
-def read_hits(args, geometry):
-    """The hits of ``args.hits`` (Parquet, ROOT or CSV) with the input options.
+def read_hits(args, geometry, tally=None):
+    """The hits of ``args.hits`` (Parquet, ROOT or CSV) with the input options
+    (the hit filter's counts added to ``tally``, an :class:`eascal.io.HitTally`).
 
     Raises
     ------
@@ -147,26 +208,40 @@ def read_hits(args, geometry):
 
     from eascal.cli.arguments import progress_mode
 
+    hit_filter = hit_filter_of(args)
     hits = io.read_hits(args.hits, geometry, use_charge=uses_charge(args),
-                        layout=input_layout(args.hits, args), progress=progress_mode(args))
+                        layout=input_layout(args.hits, args), progress=progress_mode(args),
+                        hit_filter=hit_filter, tally=tally)
+    where = _hit_row if not hit_filter.active else _hit_after_filter
     for flag in charge_flags(args):
         if hits.charge is None:
             raise InputError(f"{flag} needs a 'charge' column (the particle counts)",
                              file=args.hits)
         bad = np.flatnonzero(~(hits.charge >= 0))
         if bad.size:
-            raise InputError(f"charge {hits.charge[bad[0]]} is not a particle count ({flag} "
-                             "needs charges >= 0)", file=args.hits, column="charge",
-                             row=int(bad[0]))
+            row, note = where(int(bad[0]))
+            raise InputError(f"charge {hits.charge[bad[0]]}{note} is not a particle count "
+                             f"({flag} needs charges >= 0)", file=args.hits, column="charge",
+                             row=row)
     if args.weights == "charge":
         if hits.charge is None:
             raise InputError("--weights charge needs a 'charge' column", file=args.hits)
         bad = np.flatnonzero(~(hits.charge > 0))
         if bad.size:
-            raise InputError(f"charge {hits.charge[bad[0]]} cannot weight a fit (--weights "
-                             "charge needs charges > 0)", file=args.hits, column="charge",
-                             row=int(bad[0]))
+            row, note = where(int(bad[0]))
+            raise InputError(f"charge {hits.charge[bad[0]]}{note} cannot weight a fit "
+                             "(--weights charge needs charges > 0)", file=args.hits,
+                             column="charge", row=row)
     return hits
+
+
+def _hit_row(i: int):
+    return i, ""
+
+
+def _hit_after_filter(i: int):
+    # The hits the filter dropped shift the rows: name the hit kept instead.
+    return None, f" (hit {i} after the hit filter)"
 
 
 def check_source_charge(args, has_charge: bool) -> None:

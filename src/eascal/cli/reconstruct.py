@@ -24,7 +24,7 @@ def add_parser(subparsers):
     """
     from eascal.calib.config import CalibrationConfig
     from eascal.cli.arguments import add_options, add_quiet_option
-    from eascal.cli.inputs import add_root_input_arguments
+    from eascal.cli.inputs import add_hit_filter_arguments, add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
 
     p = subparsers.add_parser("reconstruct", help=HELP,
@@ -39,6 +39,7 @@ def add_parser(subparsers):
     add_selection_options(p)
     add_profile_output(p)
     add_root_input_arguments(p)
+    add_hit_filter_arguments(p)
     add_quiet_option(p)
     p.set_defaults(run=run)
     return p
@@ -64,7 +65,7 @@ def run(args) -> int:
     import numpy as np
 
     from eascal import io
-    from eascal.cli.inputs import read_hits
+    from eascal.cli.inputs import hit_filter_of, read_hits
     from eascal.cli.preflight import check_reconstruct
     from eascal.cli.selection import selection_from_args
     from eascal.reco.reconstruction import STATUS_NAMES, reconstruct
@@ -73,7 +74,8 @@ def run(args) -> int:
     check_reconstruct(args)
     geometry = io.read_geometry(args.geometry)
     offsets = None if args.offsets is None else io.read_offsets(args.offsets, geometry)
-    hits = read_hits(args, geometry)
+    tally = io.HitTally.empty(len(geometry))
+    hits = read_hits(args, geometry, tally)
     if selection.front_profile == "learn":
         selection = _learned(args, geometry, hits, offsets, selection)
     fits = reconstruct(hits, geometry, offsets, weights=args.weights, selection=selection)
@@ -95,6 +97,8 @@ def run(args) -> int:
             write_profile_csv(selection.front_profile, temps[1])
     counts = ", ".join(f"{v} {k}" for k, v in fits.status_counts().items() if v)
     print(f"reconstructed {hits.n_events} events ({counts}) → {args.output}")
+    if hit_filter_of(args).active:
+        print(tally.line())
     return EXIT_OK
 
 

@@ -7,7 +7,7 @@ import contextlib
 import sys
 
 from eascal import interrupts
-from eascal.cli.inputs import check_source_charge, input_layout, uses_charge
+from eascal.cli.inputs import check_source_charge, hit_filter_of, input_layout, uses_charge
 from eascal.errors import InputError
 
 __all__ = ["add_source_arguments", "streamed", "open_source", "silence_distributed_logs"]
@@ -113,7 +113,7 @@ def open_source(args, geometry, kind):
     layout = input_layout(args.hits, args)
     if kind == "out_of_core":
         source = ParquetSource(args.hits, geometry, chunk_hits=chunk, use_charge=use_charge,
-                               layout=layout)
+                               layout=layout, hit_filter=hit_filter_of(args))
         source.description = {"kind": "out_of_core", "chunk_hits": chunk}
         check_source_charge(args, source.has_charge)
         yield source
@@ -136,7 +136,8 @@ def open_source(args, geometry, kind):
             where = args.scheduler
         source = DaskSource(args.hits, geometry, client=client, chunk_hits=chunk,
                             partition_hits=args.partition_hits, use_charge=use_charge,
-                            persist=not args.no_persist, layout=layout)
+                            persist=not args.no_persist, layout=layout,
+                            hit_filter=hit_filter_of(args))
         stack.callback(source.release)
         stack.push(_quiet_on_interrupt(client if args.workers is not None else None))
         source.description = {"kind": "dask", "cluster": where, "chunk_hits": chunk,

@@ -11,7 +11,9 @@ When to use what
 - :func:`iter_hits`: the same hits in chunks of whole events, for inputs
   larger than memory; :func:`read_hits` is their concatenation, with the
   same checks. :func:`count_hits` counts hits without reading them where the
-  format allows.
+  format allows. A :class:`HitFilter` (``hit_filter=``) cuts hits and
+  resolves repeated detectors while reading, :class:`HitTally` counts what
+  it dropped.
 - :func:`write_hits` (Parquet), :func:`write_hits_root`, :func:`write_hits_csv`:
   write one :class:`~eascal.hits.Hits`; :func:`open_hits_writer`: write chunk
   by chunk, in the format of the file's suffix (:func:`hits_file_format`).
@@ -47,6 +49,7 @@ One concern each; this package re-exports their public API.
 - :mod:`~eascal.io.run_id`: the run id of a simulation in its files.
 - :mod:`~eascal.io.csvfiles`: the geometry and offsets CSV files.
 - :mod:`~eascal.io.chunks`: hits read in chunks of whole events.
+- :mod:`~eascal.io.hitfilter`: the hit cuts and repeats resolved at read time.
 - :mod:`~eascal.io.jsonfiles`: the JSON summaries.
 """
 
@@ -57,6 +60,7 @@ from eascal.io.chunks import DEFAULT_CHUNK_HITS, HitsStream, count_hits, iter_hi
 from eascal.io.csvfiles import (GEOMETRY_COLUMNS, OFFSETS_COLUMNS, read_geometry, read_offsets,
                                 write_geometry, write_offsets)
 from eascal.io.csvhits import HITS_CSV_HEADER, write_hits_csv
+from eascal.io.hitfilter import HitFilter, HitTally, parse_hit_cut
 from eascal.io.formats import HIT_FIELDS, HitsWriter, hits_file_format, open_hits_writer
 from eascal.io.jsonfiles import json_ready, write_json
 from eascal.io.parquet import read_events, write_events, write_hits
@@ -67,6 +71,7 @@ __all__ = [
     "read_geometry", "write_geometry", "GEOMETRY_COLUMNS",
     "read_hits", "write_hits",
     "iter_hits", "HitsStream", "count_hits", "hits_file_format", "HIT_FIELDS",
+    "HitFilter", "HitTally", "parse_hit_cut",
     "RootLayout", "root_branches", "write_hits_root", "ROOT_INSTALL",
     "write_hits_csv", "HITS_CSV_HEADER",
     "open_hits_writer", "HitsWriter", "DEFAULT_CHUNK_HITS",

@@ -36,7 +36,9 @@ from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits, first_repeated_run
 from eascal.io import formats
 from eascal.io.formats import hits_source
-from eascal.io.validate import DetectorLookup, EventIdSet, Segment, also, checked_segment
+from eascal.io.hitfilter import HitFilter, HitTally, filter_event_hits
+from eascal.io.validate import (DetectorLookup, EventIdSet, Segment, checked_segment,
+                                duplicate_hit_message)
 from eascal.progress import LINE_EVERY_S, progress_bar
 
 if TYPE_CHECKING:
@@ -57,6 +59,8 @@ __all__ = [
 DEFAULT_CHUNK_HITS = 4_000_000
 #: Chunk size :func:`read_hits` streams with: its extra memory over the result.
 _READ_CHUNK_HITS = 1 << 20
+#: The filter of the data contract: nothing dropped, a repeated detector an error.
+DEFAULT_FILTER = HitFilter()
 
 
 class _Pending:
@@ -122,8 +126,12 @@ class _Chunker:
     allows, across the files of a directory too.
     """
 
-    def __init__(self, source, n_detectors: int, chunk_hits: int):
+    def __init__(self, source, n_detectors: int, chunk_hits: int,
+                 hit_filter: HitFilter = DEFAULT_FILTER, emit_charge: bool = True):
         self.source = source
+        self.hit_filter = hit_filter
+        self.tally = HitTally.empty(n_detectors)
+        self.emit_charge = emit_charge  # False: the charge was read for the filter only
         self.names = source.names
         self.jagged = source.jagged
         self.n_detectors = n_detectors
@@ -154,6 +162,9 @@ class _Chunker:
         if self.buffer:
             yield self._emit()
         if self.emitted == 0:
+            if self.hit_filter.active:
+                raise InputError(f"no hits left after the hit filter ({self.tally.line()})",
+                                 file=self.source.path)
             raise InputError("no hits", file=self.source.path)
 
     def _cut(self, pending: _Pending, eof: bool) -> Iterator[Hits]:
@@ -232,23 +243,46 @@ class _Chunker:
 
         offsets = np.append(starts, n).astype(np.int64)
         detector_index = np.concatenate([s.detector_index for s in parts])
-        dup = first_duplicate_hit(offsets, detector_index, self.n_detectors)
-        if dup >= 0:
-            eid = int(run_ids[np.searchsorted(starts, dup, side="right") - 1])
-            row, hit = self._where(segments, int(dup))
-            raise InputError(f"detector hit twice in event_id {eid}"
-                             f"{also('duplicate (event_id, detector_id)', hit)}",
-                             file=path, column=self.names["detector_id"], row=row)
-
-        self.current.add(run_ids)
+        time_ns = np.concatenate([s.time_ns for s in parts])
         charge = (None if parts[0].charge is None
                   else np.concatenate([s.charge for s in parts]))
-        hits = Hits(offsets, detector_index, np.concatenate([s.time_ns for s in parts]),
-                    run_ids, charge)
-        self.buffer.append(hits)
-        self.buffered += hits.n_hits
+        # The event structure above is the file's; the filter acts on whole events.
+        kept = None
+        if self.hit_filter.active:
+            extra = None if parts[0].extra is None else np.concatenate([s.extra for s in parts])
+            keep, tally = filter_event_hits(self.hit_filter, offsets, detector_index, time_ns,
+                                            charge, extra, self.n_detectors)
+            self.tally.add(tally)
+            if not keep.all():
+                kept = np.flatnonzero(keep)
+        if kept is not None:
+            hits_left = np.bincount(np.searchsorted(starts, kept, side="right") - 1,
+                                    minlength=starts.size)
+            offsets = np.concatenate(([0], np.cumsum(hits_left))).astype(np.int64)
+            detector_index, time_ns = detector_index[kept], time_ns[kept]
+            charge = None if charge is None else charge[kept]
+        dup = first_duplicate_hit(offsets, detector_index, self.n_detectors)
+        if dup >= 0:
+            i = int(dup if kept is None else kept[dup])
+            eid = int(run_ids[np.searchsorted(starts, i, side="right") - 1])
+            row, hit = self._where(segments, i)
+            raise InputError(duplicate_hit_message(eid, hit), file=path,
+                             column=self.names["detector_id"], row=row)
+
+        self.current.add(run_ids)  # every id of the file, also of events the filter emptied
         self.first_piece = False
         self.last_id_in_file = int(run_ids[-1])
+        event_id = run_ids
+        if kept is not None:
+            nonempty = hits_left > 0  # events left without hits are dropped
+            event_id = run_ids[nonempty]
+            offsets = np.append(offsets[:-1][nonempty], offsets[-1]).astype(np.int64)
+            if event_id.size == 0:
+                return
+        hits = Hits(offsets, detector_index, time_ns, event_id,
+                    charge if self.emit_charge else None)
+        self.buffer.append(hits)
+        self.buffered += hits.n_hits
 
     def _repeat_across_files(self, eid: int, row: int, split: bool) -> InputError:
         column = self.names["event_id"]
@@ -280,15 +314,18 @@ def concatenate_hits(parts: list[Hits]) -> Hits:
                 np.concatenate([p.event_id for p in parts]), charge)
 
 
-def _stream_hits(source, geometry: ArrayGeometry, chunk_hits: int, with_charge: bool):
+def _stream_hits(source, geometry: ArrayGeometry, chunker: _Chunker, with_charge: bool):
     """The checked chunks of a source, file after file."""
     lookup = DetectorLookup(geometry)
-    chunker = _Chunker(source, len(geometry), chunk_hits)
-    batch_rows = max(1, min(chunk_hits, formats.BATCH_ROWS))
+    batch_rows = max(1, min(chunker.chunk_hits, formats.BATCH_ROWS))
+    extra = chunker.hit_filter.extra_column
+    # Only with a cut: a source that knows no `extra` reads as before.
+    more = {} if extra is None else {"extra": extra}
+    names = source.names if extra is None else {**source.names, "extra": extra}
     for file in source.files:
-        raws = source.batches(file, with_charge, batch_rows)
+        raws = source.batches(file, with_charge, batch_rows, **more)
         try:
-            segments = (checked_segment(file, raw, lookup, source.names, source.jagged)
+            segments = (checked_segment(file, raw, lookup, names, source.jagged)
                         for raw in raws)
             yield from chunker.read_file(file, segments)
         finally:
@@ -316,6 +353,11 @@ class HitsStream(Iterator[Hits]):
     source : eascal.io.formats.HitsSource
         The format's reader: its ``files`` and, where a hit is a row,
         ``rows_per_file``.
+    hit_filter : eascal.io.hitfilter.HitFilter
+        What is dropped while reading.
+    tally : eascal.io.hitfilter.HitTally
+        What the filter dropped in the chunks read so far (all, once the
+        stream is exhausted).
 
     Examples
     --------
@@ -331,14 +373,23 @@ class HitsStream(Iterator[Hits]):
     parquet False [array([7, 8]), array([9])]
     """
 
-    def __init__(self, source, geometry: ArrayGeometry, chunk_hits: int, use_charge: bool):
+    def __init__(self, source, geometry: ArrayGeometry, chunk_hits: int, use_charge: bool,
+                 hit_filter: HitFilter | None = None):
         self.source = source
         self.path = source.path
         self.format = source.format
+        self.hit_filter = DEFAULT_FILTER if hit_filter is None else hit_filter
         self.has_charge = source.with_charge(use_charge)
+        read_charge = self.has_charge
+        if self.hit_filter.needs_charge:
+            read_charge = source.with_charge(True)
+            self.hit_filter.check_charge(read_charge, self.path)
         self.columns = {k: v for k, v in source.names.items()
                         if k != "charge" or self.has_charge}
-        self._chunks = _stream_hits(source, geometry, chunk_hits, self.has_charge)
+        chunker = _Chunker(source, len(geometry), chunk_hits, self.hit_filter,
+                           emit_charge=self.has_charge)
+        self.tally = chunker.tally
+        self._chunks = _stream_hits(source, geometry, chunker, read_charge)
 
     def __iter__(self) -> "HitsStream":
         return self
@@ -357,7 +408,8 @@ class HitsStream(Iterator[Hits]):
 
 
 def iter_hits(path, geometry: ArrayGeometry, *, chunk_hits: int = DEFAULT_CHUNK_HITS,
-              use_charge: bool = True, layout: RootLayout | None = None) -> HitsStream:
+              use_charge: bool = True, layout: RootLayout | None = None,
+              hit_filter: HitFilter | None = None) -> HitsStream:
     """Read shower hits chunk by chunk, each chunk whole events.
 
     The format follows the path (:func:`~eascal.io.hits_file_format`): a Parquet file
@@ -390,6 +442,12 @@ def iter_hits(path, geometry: ArrayGeometry, *, chunk_hits: int = DEFAULT_CHUNK_
     layout : RootLayout, optional
         Tree, layout and branch names of a ROOT file; default
         ``RootLayout()`` (a flat tree ``hits``). Only for ``.root`` files.
+    hit_filter : eascal.io.hitfilter.HitFilter, optional
+        Hit cuts and the handling of repeated detectors, applied to whole
+        events after the checks (default: none, a repeat is an error); the
+        stream's ``tally`` counts what it drops. The charge is read for it
+        when it needs one, also with ``use_charge`` False (the chunks then
+        carry none).
 
     Returns
     -------
@@ -417,7 +475,8 @@ def iter_hits(path, geometry: ArrayGeometry, *, chunk_hits: int = DEFAULT_CHUNK_
     """
     if chunk_hits < 1:
         raise ValueError("chunk_hits must be at least 1")
-    return HitsStream(hits_source(path, layout), geometry, int(chunk_hits), use_charge)
+    return HitsStream(hits_source(path, layout), geometry, int(chunk_hits), use_charge,
+                      hit_filter)
 
 
 def count_hits(path, *, layout: RootLayout | None = None) -> int:
@@ -450,7 +509,8 @@ def count_hits(path, *, layout: RootLayout | None = None) -> int:
 
 
 def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
-              layout: RootLayout | None = None, progress: bool | str | None = False) -> Hits:
+              layout: RootLayout | None = None, progress: bool | str | None = False,
+              hit_filter: HitFilter | None = None, tally: HitTally | None = None) -> Hits:
     """Read shower hits from a Parquet, ROOT or CSV file, or a directory of Parquet files.
 
     Columns (docs/conventions.md §5): ``event_id`` (any integer type), ``detector_id``
@@ -483,6 +543,10 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
     progress : bool, None or "auto", optional
         Report the hits read (:func:`eascal.progress.progress_bar`, its
         total from the Parquet footers or the ROOT metadata); default none.
+    hit_filter : eascal.io.hitfilter.HitFilter, optional
+        As in :func:`iter_hits`.
+    tally : eascal.io.hitfilter.HitTally, optional
+        Receives the counts of what ``hit_filter`` dropped.
 
     Returns
     -------
@@ -526,10 +590,23 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
     ...     read_hits(path, geometry)
     Traceback (most recent call last):
     ...
-    eascal.errors.InputError: ...h.csv, column 'detector_id', row 2: detector hit twice in event_id 7 (duplicate (event_id, detector_id))
+    eascal.errors.InputError: ...h.csv, column 'detector_id', row 2: detector hit twice in event_id 7 (duplicate (event_id, detector_id)); give --duplicates first|largest to keep one
+    >>> with tempfile.TemporaryDirectory() as d:  # the earliest pulse of each detector
+    ...     path = Path(d) / "h.csv"
+    ...     _ = path.write_text("event_id,detector_id,time_ns\\n7,10,0.5\\n7,11,1.5\\n7,10,0.2\\n")
+    ...     read_hits(path, geometry, hit_filter=HitFilter(duplicates="first")).time_ns
+    array([1.5, 0.2])
     """
     stream = iter_hits(path, geometry, chunk_hits=_READ_CHUNK_HITS, use_charge=use_charge,
-                       layout=layout)
+                       layout=layout, hit_filter=hit_filter)
+    hits = _gathered(stream, progress)
+    if tally is not None:
+        tally.add(stream.tally)
+    return hits
+
+
+def _gathered(stream: HitsStream, progress) -> Hits:
+    """The chunks of ``stream`` as one Hits."""
     with stream:
         # Where counting costs a read (CSV files, which are small): gather the chunks.
         total = stream.source.count()
@@ -562,6 +639,10 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
             chunk = next(stream, None)
         bar.close()
     if filled != total:
-        raise InputError("the file changed while being read", file=stream.path)
+        if not stream.hit_filter.active:  # a filter drops hits: fewer than the file has
+            raise InputError("the file changed while being read", file=stream.path)
+        detector_index, time_ns = detector_index[:filled], time_ns[:filled]
+        charge = None if charge is None else charge[:filled]
+        total = filled
     offsets = np.concatenate(starts + [np.array([total], dtype=np.int64)])
     return Hits(offsets, detector_index, time_ns, np.concatenate(event_ids), charge)

@@ -44,6 +44,8 @@ class Conversion:
     n_events, n_hits, n_chunks : int
     has_charge : bool
         Whether the output has a charge.
+    tally : eascal.io.HitTally or None
+        What the hit filter dropped (None without one).
 
     Examples
     --------
@@ -67,6 +69,7 @@ class Conversion:
     n_hits: int
     n_chunks: int
     has_charge: bool
+    tally: io.HitTally | None = None
 
 
 def _source_run_id(src: Path) -> str | None:
@@ -81,7 +84,8 @@ def _source_run_id(src: Path) -> str | None:
 def convert(src, dst, geometry: ArrayGeometry, *, src_layout: io.RootLayout | None = None,
             dst_layout: io.RootLayout | None = None,
             chunk_hits: int = io.DEFAULT_CHUNK_HITS, use_charge: bool = True,
-            progress: bool | str | None = False) -> Conversion:
+            progress: bool | str | None = False,
+            hit_filter: io.HitFilter | None = None) -> Conversion:
     """Stream the hits of ``src`` into ``dst``, in the format of its suffix.
 
     Parameters
@@ -105,6 +109,8 @@ def convert(src, dst, geometry: ArrayGeometry, *, src_layout: io.RootLayout | No
     progress : bool, None or "auto", optional
         Report the hits converted (:func:`eascal.progress.progress_bar`);
         default none.
+    hit_filter : eascal.io.HitFilter, optional
+        Hit cuts and repeats resolved while reading (:func:`eascal.io.iter_hits`).
 
     Returns
     -------
@@ -135,7 +141,7 @@ def convert(src, dst, geometry: ArrayGeometry, *, src_layout: io.RootLayout | No
         raise InputError("a ROOT layout was given for the output but it is not a .root file",
                          file=dst)
     stream = io.iter_hits(src, geometry, chunk_hits=chunk_hits, use_charge=use_charge,
-                          layout=src_layout)
+                          layout=src_layout, hit_filter=hit_filter)
     with stream:
         if dst_layout is not None and dst_layout.charge is not None and not stream.has_charge:
             why = "is read without its charge (use_charge=False)" if not use_charge \
@@ -153,4 +159,5 @@ def convert(src, dst, geometry: ArrayGeometry, *, src_layout: io.RootLayout | No
                 bar.update(chunk.n_hits)
         bar.close()
     return Conversion(src, dst, stream.format, out_format, writer.n_events, writer.n_hits,
-                      n_chunks, stream.has_charge)
+                      n_chunks, stream.has_charge,
+                      stream.tally if stream.hit_filter.active else None)

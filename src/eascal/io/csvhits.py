@@ -65,25 +65,30 @@ class CsvHitsSource:
         with CsvReader(self.path, HIT_FIELDS[:3], HITS_CSV_HEADER) as reader:
             return sum(1 for _ in reader.rows())
 
-    def batches(self, file: Path, with_charge: bool, batch_rows: int):
+    def batches(self, file: Path, with_charge: bool, batch_rows: int, extra: str | None = None):
         names = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
         batch_rows = min(batch_rows, _CSV_BATCH_ROWS)
         with CsvReader(file, HIT_FIELDS[:3], HITS_CSV_HEADER) as reader:
             columns = reader.columns
+            if extra is not None:  # the column of a hit cut, read in addition
+                if extra not in columns:
+                    raise InputError(f"missing column (header is '{','.join(reader.header)}')",
+                                     file=file, column=extra)
+                names.append(extra)
             rows, cells, any_rows = [], [], False
             for row, record in reader.rows():
                 rows.append(row)
                 cells.append(record)
                 if len(rows) == batch_rows:
-                    yield self._parse(file, names, columns, rows, cells)
+                    yield self._parse(file, names, columns, rows, cells, extra)
                     rows, cells, any_rows = [], [], True
             if rows:
-                yield self._parse(file, names, columns, rows, cells)
+                yield self._parse(file, names, columns, rows, cells, extra)
             elif not any_rows:
                 raise InputError("no data rows after the header", file=file)
 
     @staticmethod
-    def _parse(file, names, columns, rows, cells) -> RawBatch:
+    def _parse(file, names, columns, rows, cells, extra=None) -> RawBatch:
         values = {}
         for name in names:
             texts = [record[columns[name]] for record in cells]
@@ -94,7 +99,8 @@ class CsvHitsSource:
         contiguous = rows[-1] - rows[0] + 1 == len(rows)
         return RawBatch(values["event_id"], values["detector_id"], values["time_ns"],
                         values.get("charge"), rows[0],
-                        None if contiguous else np.array(rows, dtype=np.int64))
+                        None if contiguous else np.array(rows, dtype=np.int64),
+                        None if extra is None else values[extra])
 
     def locate(self, event_id: int):  # pragma: no cover - one file: repeats are in-file
         raise AssertionError("a CSV source is one file")

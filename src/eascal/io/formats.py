@@ -94,8 +94,15 @@ class HitsSource(Protocol):
     def count(self, *, read: bool = False) -> int | None:
         """Hits of the input; None when it takes reading the data and not ``read``."""
 
-    def batches(self, file: Path, with_charge: bool, batch_rows: int) -> Iterator[RawBatch]:
-        """The rows of ``file`` in batches of at most ``batch_rows``."""
+    def batches(self, file: Path, with_charge: bool, batch_rows: int,
+                extra: str | None = None) -> Iterator[RawBatch]:
+        """The rows of ``file`` in batches of at most ``batch_rows``.
+
+        ``extra``: one more column (or branch) to read as float64, into
+        :attr:`RawBatch.extra` (a hit cut, :mod:`eascal.io.hitfilter`); a
+        missing or non-numeric one is an InputError naming it. Only passed
+        when a cut is asked for, so a source may leave it out until then.
+        """
 
     def locate(self, event_id: int) -> tuple[Path, int]:
         """File and row where ``event_id`` first is (for a message)."""

@@ -34,8 +34,8 @@ from eascal.io.formats import (HIT_FIELDS, ROW_GROUP_ROWS, HitsFormat, HitsWrite
 from eascal.io.parquet_integrity import (READ_OPTIONS, WRITE_OPTIONS, DecodedCheck,
                                          check_footer, read_failure)
 from eascal.runfolder import HITS_FILE, is_run_folder
-from eascal.io.validate import (INT64_MAX, RawBatch, check_hit_types, existing_file,
-                                first_line, int64_values)
+from eascal.io.validate import (INT64_MAX, RawBatch, check_cut_type, check_hit_types,
+                                existing_file, first_line, int64_values)
 
 __all__ = [
     "open_parquet", "check_hits_schema", "hits_directory_files",
@@ -382,9 +382,15 @@ class ParquetHitsSource:
             start += batch.num_rows
             yield batch
 
-    def batches(self, file: Path, with_charge: bool, batch_rows: int):
+    def batches(self, file: Path, with_charge: bool, batch_rows: int, extra: str | None = None):
         names = ["detector_id", "event_id", "time_ns"] + (["charge"] if with_charge else [])
         with open_parquet(file, streaming=True) as pf:
+            if extra is not None:  # the column of a hit cut, read in addition
+                fields = _schema_fields(pf, file, [extra])
+                kind = fields[extra].type
+                check_cut_type(np.dtype(bool) if pa.types.is_boolean(kind) else _numpy_type(kind),
+                               _type_name(kind), extra, file)
+                names.append(extra)
             start = 0
             for batch in self.record_batches(pf, file, names, batch_rows):
                 values = {}
@@ -394,7 +400,7 @@ class ParquetHitsSource:
                         row = start + int(np.flatnonzero(
                             array.is_null().to_numpy(zero_copy_only=False))[0])
                         raise InputError("missing value (null)", file=file, column=name, row=row)
-                    if name == "charge" and array.type != pa.float64():
+                    if name in ("charge", extra) and array.type != pa.float64():
                         # An integer charge beyond 2^53 may round, which is harmless.
                         array = array.cast(pa.float64(), safe=False)
                     values[name] = array.to_numpy(zero_copy_only=False)
@@ -402,7 +408,8 @@ class ParquetHitsSource:
                         values[name] = int64_values(values[name], file=file, column=name,
                                                     first_row=start)
                 yield RawBatch(values["event_id"], values["detector_id"], values["time_ns"],
-                               values.get("charge"), start)
+                               values.get("charge"), start,
+                               extra=None if extra is None else values[extra])
                 start += batch.num_rows
 
     def locate(self, event_id: int) -> tuple[Path, int]:

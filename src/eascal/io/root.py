@@ -24,7 +24,8 @@ from eascal.hits import Hits
 from eascal.io import formats
 from eascal.io.formats import (HitsFormat, HitsWriter, event_of_rows, open_hits_writer,
                                register_format)
-from eascal.io.validate import RawBatch, check_hit_types, existing_file, first_line, int64_values
+from eascal.io.validate import (RawBatch, check_cut_type, check_hit_types, existing_file,
+                                first_line, int64_values)
 
 __all__ = [
     "ROOT_INSTALL", "RootLayout", "import_root", "root_branches", "RootHitsSource",
@@ -294,10 +295,12 @@ class RootHitsSource:
                              else np.sum(ak.to_numpy(ak.num(values))))
             return total
 
-    def batches(self, file: Path, with_charge: bool, batch_rows: int):
+    def batches(self, file: Path, with_charge: bool, batch_rows: int, extra: str | None = None):
         fields = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
         names = {field: self.names[field] for field in fields}
         with _open_root_tree(file, self.layout.tree) as tree:
+            if extra is not None:  # the branch of a hit cut, read in addition
+                names["extra"] = self._extra_branch(tree, extra, file)
             wanted = {id(tree[name]) for name in names.values()}
             only = lambda b: id(b) in wanted  # noqa: E731 - the exact branches, by identity
             if self.jagged:
@@ -319,7 +322,8 @@ class RootHitsSource:
                         arrays[names["time_ns"]],
                         (arrays[names["charge"]].astype(np.float64, copy=False)
                          if with_charge else None),
-                        start)
+                        start, extra=(None if extra is None
+                                      else arrays[extra].astype(np.float64, copy=False)))
 
     def _jagged_batches(self, file: Path, names: dict[str, str], steps):
         _, ak = import_root()
@@ -327,7 +331,7 @@ class RootHitsSource:
         for arrays, report in steps:
             start = int(report.tree_entry_start)
             counts = ak.to_numpy(ak.num(arrays[names["time_ns"]])).astype(np.int64)
-            for field in ("detector_id", "charge"):
+            for field in ("detector_id", "charge", "extra"):
                 if field not in names:
                     continue
                 other = ak.to_numpy(ak.num(arrays[names[field]]))
@@ -365,7 +369,18 @@ class RootHitsSource:
                              first_row=start, rows=rows),
                 values["time_ns"].astype(np.float64, copy=False),
                 values["charge"].astype(np.float64, copy=False) if "charge" in values else None,
-                start, rows)
+                start, rows,
+                values["extra"].astype(np.float64, copy=False) if "extra" in values else None)
+
+    def _extra_branch(self, tree, name: str, file: Path) -> str:
+        """``name``, checked as the branch of a hit cut: present, numbers, one per hit."""
+        present = tree.keys()
+        if name not in present:
+            raise InputError(f"missing branch in tree '{self.layout.tree}' (its branches: "
+                             f"{', '.join(present) or 'none'})", file=file, column=name)
+        dtype = _root_dtype(tree[name], file, self.layout.kind, per_hit_array=self.jagged)
+        check_cut_type(dtype, dtype.name, name, file)
+        return name
 
     def locate(self, event_id: int):  # pragma: no cover - one file: repeats are in-file
         raise AssertionError("a ROOT source is one file")

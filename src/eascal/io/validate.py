@@ -24,7 +24,7 @@ from eascal.geometry import ArrayGeometry
 __all__ = [
     "INT64_MAX", "existing_file", "first_line", "int64_values", "first_rows_by_id",
     "check_hit_types", "RawBatch", "Segment", "also", "DetectorLookup", "checked_segment",
-    "EventIdSet",
+    "EventIdSet", "DUPLICATE_HINT", "duplicate_hit_message", "check_cut_type",
 ]
 
 INT64_MAX = np.iinfo(np.int64).max
@@ -159,6 +159,20 @@ def check_hit_types(dtypes: dict[str, np.dtype | None], type_names: dict[str, st
                          file=path, column=columns["charge"])
 
 
+def check_cut_type(dtype: np.dtype | None, type_name: str, column: str, path: Path) -> None:
+    """The column of a hit cut (:mod:`eascal.io.hitfilter`) must hold numbers.
+
+    >>> check_cut_type(np.dtype(np.uint8), "uint8", "status", Path("h.parquet"))
+    >>> check_cut_type(None, "string", "status", Path("h.parquet"))
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: h.parquet, column 'status': is string, expected numbers for --hit-cut
+    """
+    if dtype is None or dtype.kind not in "biuf":
+        raise InputError(f"is {type_name}, expected numbers for --hit-cut", file=path,
+                         column=column)
+
+
 # ================================================================= batches
 @dataclass(eq=False)
 class RawBatch:
@@ -178,6 +192,8 @@ class RawBatch:
     charge: np.ndarray | None  # float64, per hit
     first_row: int
     rows: np.ndarray | None = None
+    #: float64 per hit: the column a hit cut reads in addition (eascal.io.hitfilter), or None.
+    extra: np.ndarray | None = None
 
 
 @dataclass(eq=False)
@@ -195,6 +211,7 @@ class Segment:
     charge: np.ndarray | None
     first_row: int
     rows: np.ndarray | None
+    extra: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -203,7 +220,8 @@ class Segment:
     def slice(self, a: int, b: int) -> "Segment":
         return Segment(self.event_id[a:b], self.detector_index[a:b], self.time_ns[a:b],
                        None if self.charge is None else self.charge[a:b],
-                       self.first_row + a, None if self.rows is None else self.rows[a:b])
+                       self.first_row + a, None if self.rows is None else self.rows[a:b],
+                       None if self.extra is None else self.extra[a:b])
 
     def where(self, i: int, jagged: bool) -> tuple[int, str]:
         """File row of hit ``i`` and, for a jagged tree, ``"hit k of the entry"``
@@ -253,7 +271,8 @@ def checked_segment(path: Path, raw: RawBatch, lookup: DetectorLookup,
     ...
     eascal.errors.InputError: h.parquet, column 'time_ns', row 1: time is nan (event_id 7)
     """
-    segment = Segment(raw.event_id, None, raw.time_ns, raw.charge, raw.first_row, raw.rows)
+    segment = Segment(raw.event_id, None, raw.time_ns, raw.charge, raw.first_row, raw.rows,
+                      raw.extra)
     index, bad = lookup.index(raw.detector_id)
     if bad >= 0:
         row, hit = segment.where(bad, jagged)
@@ -263,6 +282,8 @@ def checked_segment(path: Path, raw: RawBatch, lookup: DetectorLookup,
     columns = [("time_ns", "time", raw.time_ns)]
     if raw.charge is not None:
         columns.append(("charge", "charge", raw.charge))
+    if raw.extra is not None:  # the column of a hit cut: a nan would pass no comparison
+        columns.append(("extra", "value", raw.extra))
     for field, label, values in columns:
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
@@ -272,6 +293,21 @@ def checked_segment(path: Path, raw: RawBatch, lookup: DetectorLookup,
             raise InputError(f"{label} is {values[i]}{context}", file=path, column=names[field],
                              row=row)
     return segment
+
+
+# =============================================================== repeats
+#: How the message of a repeated detector ends: the way out (eascal.io.hitfilter).
+DUPLICATE_HINT = "give --duplicates first|largest to keep one"
+
+
+def duplicate_hit_message(event_id: int, hit: str = "") -> str:
+    """The message of a detector hit twice in one event (``hit``: where in a jagged entry).
+
+    >>> duplicate_hit_message(7)
+    'detector hit twice in event_id 7 (duplicate (event_id, detector_id)); give --duplicates first|largest to keep one'
+    """
+    return (f"detector hit twice in event_id {event_id}"
+            f"{also('duplicate (event_id, detector_id)', hit)}; {DUPLICATE_HINT}")
 
 
 # ======================================================= event-id registry

@@ -220,16 +220,22 @@ def plan_partitions(path, *, partition_hits: int | None = None) -> list[Partitio
 
 
 def _partition_stream(partition: Partition, geometry, chunk_hits: int, use_charge: bool,
-                      layout=None):
+                      layout=None, hit_filter=None):
     """The io stream of a partition's chunks, where its rows are, its first row."""
     file = Path(partition.file)
+    # Hits a filter dropped leave no row of the file to name: the hit of the stream then.
+    filtered = hit_filter is not None and hit_filter.active
     if partition.rows is None:
         stream = io.iter_hits(file, geometry, chunk_hits=chunk_hits, use_charge=use_charge,
-                              layout=layout)
-        return stream, HitRows(file, stream.source.files, stream.source.rows_per_file), 0
+                              layout=layout, hit_filter=hit_filter)
+        rows = (HitRows(file) if filtered
+                else HitRows(file, stream.source.files, stream.source.rows_per_file))
+        return stream, rows, 0
     source = _RowRangeParquet(file, partition.rows)
-    return (io.HitsStream(source, geometry, int(chunk_hits), use_charge),
-            HitRows(file, [file], [source.file_rows]), partition.first_row)
+    stream = io.HitsStream(source, geometry, int(chunk_hits), use_charge, hit_filter)
+    if filtered:
+        return stream, HitRows(file), 0
+    return stream, HitRows(file, [file], [source.file_rows]), partition.first_row
 
 
 class _RowRangeParquet(ParquetHitsSource):
@@ -265,10 +271,10 @@ class _RowRangeParquet(ParquetHitsSource):
             if pos >= b:
                 return
 
-    def batches(self, file, with_charge, batch_rows):
+    def batches(self, file, with_charge, batch_rows, extra=None):
         offset = self.rows[0]
         try:
-            for raw in super().batches(file, with_charge, batch_rows):
+            for raw in super().batches(file, with_charge, batch_rows, extra):
                 raw.first_row += offset
                 yield raw
         except InputError as err:
@@ -322,33 +328,44 @@ class _Loaded:
     partition: Partition
     chunks: list
     rows: HitRows
+    tally: object = None  # the HitTally of the hit filter
 
 
-def _chunks_of(data, geometry, chunk_hits, use_charge, layout):
-    """(first row, chunk) pairs of a loaded partition, or read from its file."""
+def _chunks_of(data, geometry, chunk_hits, use_charge, layout, hit_filter=None, tally=None):
+    """(first row, chunk) pairs of a loaded partition, or read from its file;
+    what the hit filter dropped is added to ``tally`` (when given) at the end."""
     if isinstance(data, _Loaded):
         yield from data.chunks
+        if tally is not None and data.tally is not None:
+            tally.add(data.tally)
         return
-    stream, _, first = _partition_stream(data, geometry, chunk_hits, use_charge, layout)
+    stream, _, first = _partition_stream(data, geometry, chunk_hits, use_charge, layout,
+                                         hit_filter)
     with stream:
         for chunk in stream:
             yield first, chunk
             first += chunk.n_hits
+    if tally is not None:
+        tally.add(stream.tally)
 
 
-def _rows_of(data, geometry, chunk_hits, use_charge, layout):
+def _rows_of(data, geometry, chunk_hits, use_charge, layout, hit_filter=None):
     if isinstance(data, _Loaded):
         return data.rows
-    stream, rows, _ = _partition_stream(data, geometry, chunk_hits, use_charge, layout)
+    stream, rows, _ = _partition_stream(data, geometry, chunk_hits, use_charge, layout,
+                                        hit_filter)
     stream.close()
     return rows
 
 
 @_guarded
-def _load_task(partition, geometry, chunk_hits, use_charge, layout):
-    return _Loaded(partition, list(_chunks_of(partition, geometry, chunk_hits, use_charge,
-                                              layout)),
-                   _rows_of(partition, geometry, chunk_hits, use_charge, layout))
+def _load_task(partition, geometry, chunk_hits, use_charge, layout, hit_filter=None):
+    tally = io.HitTally.empty(len(geometry))
+    chunks = list(_chunks_of(partition, geometry, chunk_hits, use_charge, layout, hit_filter,
+                             tally))
+    return _Loaded(partition, chunks,
+                   _rows_of(partition, geometry, chunk_hits, use_charge, layout, hit_filter),
+                   tally)
 
 
 def _event_runs(event_ids: list) -> np.ndarray:
@@ -363,11 +380,13 @@ def _event_runs(event_ids: list) -> np.ndarray:
 
 
 @_guarded
-def _map_task(data, geometry, chunk_hits, use_charge, layout, kind, args, extra, with_ids):
+def _map_task(data, geometry, chunk_hits, use_charge, layout, kind, args, extra, with_ids,
+              hit_filter=None):
     """One partition's statistics of a pass ('pass'), of the solver's
     operator ('operator') or normal matrix ('normal'); with ``with_ids``,
-    also its event id runs (for the check across partitions)."""
-    rows = _rows_of(data, geometry, chunk_hits, use_charge, layout)
+    also its event id runs (for the check across partitions); and what the
+    hit filter dropped in it."""
+    rows = _rows_of(data, geometry, chunk_hits, use_charge, layout, hit_filter)
     if kind == "pass":
         def fn(c, w):
             return pass_of_chunk(c, geometry, args, w, extra)
@@ -379,23 +398,25 @@ def _map_task(data, geometry, chunk_hits, use_charge, layout, kind, args, extra,
         def fn(c, w):
             return function(c, geometry, args.offsets, args.used, w, args.selection, extra)
     results, ids, n_events, n_hits = [], [], 0, 0
-    for first, chunk in _chunks_of(data, geometry, chunk_hits, use_charge, layout):
+    tally = io.HitTally.empty(len(geometry))
+    for first, chunk in _chunks_of(data, geometry, chunk_hits, use_charge, layout, hit_filter,
+                                   tally):
         results.append(fn(chunk, chunk_weights(chunk, args, rows, first)))
         if with_ids:
             ids.append(chunk.event_id)
         n_events += chunk.n_events
         n_hits += chunk.n_hits
     total = reduce_in_order(results) if results else None
-    return total, (_event_runs(ids) if with_ids else None), n_events, n_hits
+    return total, (_event_runs(ids) if with_ids else None), n_events, n_hits, tally
 
 
 @_guarded
-def _directions_task(data, geometry, chunk_hits, use_charge, layout, passes):
+def _directions_task(data, geometry, chunk_hits, use_charge, layout, passes, hit_filter=None):
     from eascal.reco.passes import calibration_pass
 
-    rows = _rows_of(data, geometry, chunk_hits, use_charge, layout)
+    rows = _rows_of(data, geometry, chunk_hits, use_charge, layout, hit_filter)
     out = []
-    for first, chunk in _chunks_of(data, geometry, chunk_hits, use_charge, layout):
+    for first, chunk in _chunks_of(data, geometry, chunk_hits, use_charge, layout, hit_filter):
         fits = []
         for args in passes:
             w = chunk_weights(chunk, args, rows, first)
@@ -474,7 +495,8 @@ class DaskSource:
 
     def __init__(self, path_or_partitions, geometry, *, client=None,
                  chunk_hits: int = DEFAULT_CHUNK_HITS, partition_hits: int | None = None,
-                 use_charge: bool = True, persist: bool = True, layout=None):
+                 use_charge: bool = True, persist: bool = True, layout=None,
+                 hit_filter=None):
         distributed = import_distributed()
         if int(chunk_hits) < 1:
             raise InputError(f"chunk_hits must be at least 1, not {chunk_hits}")
@@ -495,12 +517,13 @@ class DaskSource:
         self.use_charge = bool(use_charge)
         self.persist = bool(persist)
         self.layout = layout
+        self.hit_filter = hit_filter
         # The schemas, on the client: every file's columns and whether all
         # have a charge (the files of a directory must agree, as in io).
         charges = {}
         for file in dict.fromkeys(p.file for p in self.partitions):
             stream = io.iter_hits(file, geometry, chunk_hits=1, use_charge=use_charge,
-                                  layout=layout)
+                                  layout=layout, hit_filter=hit_filter)
             charges[file] = stream.has_charge
             stream.close()
         self.has_charge = all(charges.values())
@@ -514,6 +537,7 @@ class DaskSource:
         self._data = None
         self._ids_checked = False
         self.n_events = self.n_hits = None
+        self.tally = None  # what the hit filter dropped, once a pass went through the data
         self.first_pass = self.last_pass = None
 
     def _auto_partition_hits(self, chunk_hits: int) -> int | None:
@@ -533,7 +557,8 @@ class DaskSource:
     # ------------------------------------------------------------ data
     def _options(self) -> dict:
         return {"geometry": self.geometry, "chunk_hits": self.chunk_hits,
-                "use_charge": self.use_charge, "layout": self.layout}
+                "use_charge": self.use_charge, "layout": self.layout,
+                "hit_filter": self.hit_filter}
 
     def _items(self):
         """What the tasks take: the futures of the loaded partitions, or the partitions."""
@@ -574,6 +599,9 @@ class DaskSource:
             self._ids_checked = True
         self.n_events = sum(r[2] for r in results)
         self.n_hits = sum(r[3] for r in results)
+        self.tally = io.HitTally.empty(len(self.geometry))
+        for r in results:
+            self.tally.add(r[4])
         return reduce_in_order(r[0] for r in results if r[0] is not None)
 
     def _check_ids(self, runs: list) -> None:

@@ -260,6 +260,8 @@ class ParquetSource:
         and by the conical-front fit's core).
     layout : eascal.io.RootLayout, optional
         Tree and branches of a ROOT file.
+    hit_filter : eascal.io.HitFilter, optional
+        Hit cuts and repeats resolved while reading (:func:`eascal.io.iter_hits`).
     prefetch : int, optional
         Chunks read ahead in a thread while the current one is fitted
         (default 0: read and fit in turn. On 2 cores numba already uses both and
@@ -269,6 +271,8 @@ class ParquetSource:
     ----------
     n_events, n_hits : int or None
         Of the dataset, once a pass went through it (None before).
+    tally : eascal.io.HitTally or None
+        What the hit filter dropped, once a pass went through the dataset.
     first_pass, last_pass : PassArguments or None
         The arguments of the first and of the latest pass, to repeat them
         (:meth:`directions`).
@@ -300,7 +304,7 @@ class ParquetSource:
     """
 
     def __init__(self, path, geometry, *, chunk_hits: int = DEFAULT_CHUNK_HITS,
-                 use_charge: bool = True, layout=None, prefetch: int = 0):
+                 use_charge: bool = True, layout=None, prefetch: int = 0, hit_filter=None):
         if int(chunk_hits) < 1:
             raise InputError(f"chunk_hits must be at least 1, not {chunk_hits}")
         self.path = Path(path)
@@ -308,16 +312,20 @@ class ParquetSource:
         self.chunk_hits = int(chunk_hits)
         self.use_charge = bool(use_charge)
         self.layout = layout
+        self.hit_filter = hit_filter
         self.prefetch = int(prefetch)
         stream = self._stream()  # the schema is checked here
         try:
             self.has_charge = stream.has_charge
             self.format = stream.format
-            self._rows = HitRows(self.path, stream.source.files, stream.source.rows_per_file)
+            # Hits a filter dropped leave no file row to name: the hit of the stream then.
+            self._rows = (HitRows(self.path) if stream.hit_filter.active else
+                          HitRows(self.path, stream.source.files, stream.source.rows_per_file))
         finally:
             stream.close()
         self._detector_id = geometry.detector_id.copy()
         self.n_events = self.n_hits = None
+        self.tally = None
         self.first_pass = self.last_pass = None
 
     def __repr__(self) -> str:
@@ -325,7 +333,8 @@ class ParquetSource:
 
     def _stream(self):
         return iter_hits(self.path, self.geometry, chunk_hits=self.chunk_hits,
-                         use_charge=self.use_charge, layout=self.layout)
+                         use_charge=self.use_charge, layout=self.layout,
+                         hit_filter=self.hit_filter)
 
     def chunks(self):
         """(first hit, chunk) of one read of the dataset, in order."""
@@ -335,6 +344,7 @@ class ParquetSource:
                 for chunk in stream:
                     yield first, chunk
                     first += chunk.n_hits
+            self.tally = stream.tally  # of a whole read: every pass drops the same
         return prefetched(located(), self.prefetch)
 
     def check(self, geometry, config) -> None:
