@@ -28,6 +28,7 @@ PARTS = (
     ("test_faults_integrity", "Corrupt files and a wrong truth", "FAULTS"),
     ("test_faults_signals", "Signals at any instant", "SIGNAL_CASES"),
     ("test_faults_verdict", "Science that fails: the verdict and --strict", "CASES"),
+    ("test_faults_hitcuts", "The hit filter: --duplicates, --min-charge, --hit-cut", "CASES"),
 )
 
 #: Faults that no command line can cause, made in the test by replacing a
