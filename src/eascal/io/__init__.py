@@ -60,8 +60,8 @@ from eascal.io.chunks import DEFAULT_CHUNK_HITS, HitsStream, count_hits, iter_hi
 from eascal.io.csvfiles import (GEOMETRY_COLUMNS, OFFSETS_COLUMNS, read_geometry, read_offsets,
                                 write_geometry, write_offsets)
 from eascal.io.csvhits import HITS_CSV_HEADER, write_hits_csv
-from eascal.io.hitfilter import HitFilter, HitTally, parse_hit_cut
 from eascal.io.formats import HIT_FIELDS, HitsWriter, hits_file_format, open_hits_writer
+from eascal.io.hitfilter import HitFilter, HitTally, parse_hit_cut
 from eascal.io.jsonfiles import json_ready, write_json
 from eascal.io.parquet import read_events, write_events, write_hits
 from eascal.io.root import ROOT_INSTALL, RootLayout, root_branches, write_hits_root

@@ -29,7 +29,8 @@ from __future__ import annotations
 
 import operator
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -189,8 +190,8 @@ class HitTally:
     cut_hit_cut: np.ndarray
     repeats_dropped: np.ndarray
     events_dropped: int = 0
-    columns: tuple = field(default=("cut_charge", "cut_hit_cut", "repeats_dropped"),
-                           repr=False)
+    #: The per-detector counts, in the order of the summary.
+    columns: ClassVar[tuple[str, ...]] = ("cut_charge", "cut_hit_cut", "repeats_dropped")
 
     @classmethod
     def empty(cls, n_detectors: int) -> "HitTally":
