@@ -351,3 +351,16 @@ def test_without_options_nothing_changes(geometry, tmp_path):
     read = io.chunks.concatenate_hits(list(stream))
     np.testing.assert_array_equal(read.time_ns, hits.time_ns)
     assert not stream.hit_filter.active and stream.tally.totals()["repeats_dropped"] == 0
+
+
+def test_without_options_no_summary_section_and_no_line(geometry, geometry_csv, tmp_path,
+                                                        capsys):
+    import json
+
+    hits = simulate(geometry, SimulationConfig(n_events=300, jitter_ns=1.0, seed=3)).hits
+    io.write_hits(hits, geometry, tmp_path / "h.parquet")
+    summary = tmp_path / "s.json"
+    assert _cli("calibrate", tmp_path / "h.parquet", "--geometry", geometry_csv, "--output",
+                tmp_path / "o.csv", "--summary", summary) == 0
+    assert "hit_filter" not in json.loads(summary.read_text())
+    assert "hit filter" not in capsys.readouterr().out
