@@ -31,14 +31,10 @@ from __future__ import annotations
 # (eascal.cli.entry); argparse, importlib and warnings are imported on use.
 import os
 import sys
-from typing import TYPE_CHECKING
 
 from eascal import __version__, interrupts
 from eascal.cli.exit_codes import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_OK, exit_code_of_signal
 from eascal.errors import InputError
-
-if TYPE_CHECKING:
-    import argparse
 
 __all__ = ["main", "build_parser", "interrupted", "crash_report", "COMMANDS", "EXIT_OK", "EXIT_FAILURE",
            "EXIT_BAD_INPUT"]
@@ -63,7 +59,7 @@ def _parser_class():
     return _PARSER_CLASS[0]
 
 
-def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:  # noqa: F821 - lazy
     """The parser of ``eascal``.
 
     Parameters
