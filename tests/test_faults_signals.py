@@ -271,3 +271,25 @@ def test_keyboardinterrupt_exits_130_not_1(tmp_path):
 
     assert interrupted("eascal calibrate", KeyboardInterrupt()) == EXIT_SIGINT
     assert interrupted("eascal calibrate", interrupts.Interrupted(signal.SIGTERM)) == EXIT_SIGTERM
+
+
+def test_a_signal_inside_a_finalizer_prints_nothing_and_still_ends_the_run():
+    # Regression: a SIGINT that came while a finalizer ran (llvmlite's
+    # objects' __del__, while numba compiles) printed Python's "Exception
+    # ignored in … Traceback" before the run's one line.
+    code = "\n".join([
+        "import os, signal, sys",
+        "from eascal import interrupts",
+        "interrupts.install()",
+        "class Slow:",
+        "    def __del__(self):",
+        "        os.kill(os.getpid(), signal.SIGINT)",
+        "        for _ in range(10**6): pass",
+        "Slow()",
+        "try:",
+        "    interrupts.check()",
+        "except interrupts.Interrupted as err:",
+        "    sys.exit(f'ended by {err.name}')",
+    ])
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.stderr == "ended by SIGINT\n", done.stderr

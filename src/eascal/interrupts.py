@@ -27,13 +27,14 @@ Outside the command (a library user, the tests) nothing is installed, and
 :func:`held` and :func:`check` do nothing that a plain ``KeyboardInterrupt``
 would not.
 
-This module imports only the interpreter's built-in ``_signal``: it comes
+This module imports only the interpreter's built-ins ``_signal`` and ``sys``: it comes
 before the handlers, and ``signal`` would first import ``enum``.
 """
 
 from __future__ import annotations
 
 import _signal
+import sys
 
 __all__ = ["SIGINT", "SIGTERM", "SIGNALS", "Interrupted", "install", "ignore", "held", "check",
            "received", "begin_run", "record_written", "written"]
@@ -107,7 +108,31 @@ def install() -> None:
         for signum in SIGNALS:
             _signal.signal(signum, _handler)
     except ValueError:  # not the main thread: Python keeps the handlers it has
-        pass
+        return
+    if getattr(sys.unraisablehook, "__wrapped__", None) is None:
+        sys.unraisablehook = _quiet_unraisable(sys.unraisablehook)
+
+
+def _quiet_unraisable(previous):
+    """The hook of exceptions Python cannot raise (in ``__del__``, e.g. of
+    llvmlite's objects while numba compiles), silent for :class:`Interrupted`:
+    the signal is recorded, and :func:`check` ends the run with it at the next
+    pass, chunk or commit; Python would print its traceback.
+
+    >>> import types
+    >>> seen = []
+    >>> hook = _quiet_unraisable(lambda u: seen.append(type(u.exc_value).__name__))
+    >>> hook(types.SimpleNamespace(exc_value=Interrupted(SIGINT)))
+    >>> hook(types.SimpleNamespace(exc_value=ValueError()))
+    >>> seen
+    ['ValueError']
+    """
+    def hook(unraisable):
+        if not isinstance(unraisable.exc_value, Interrupted):
+            previous(unraisable)
+
+    hook.__wrapped__ = previous
+    return hook
 
 
 def ignore() -> None:
