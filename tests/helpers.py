@@ -30,3 +30,28 @@ def assert_hits_equal(a: Hits, b: Hits):
     assert (a.charge is None) == (b.charge is None)
     if a.charge is not None:
         assert a.charge.tobytes() == b.charge.tobytes()
+
+
+def assert_refused(capsys, command: str, code: int, fragment: str, out, inputs, **places):
+    """Run one row of the fault matrix (tests/fault_matrix.py): ``command``,
+    its {placeholders} filled from ``places`` and ``out`` (an empty folder),
+    exits with ``code`` and prints one line holding ``fragment``, no
+    traceback; nothing is written into ``out`` and every file under the
+    folder ``inputs`` is unchanged (name, size and modification time)."""
+    import shlex
+    from pathlib import Path
+
+    from eascal.cli import main
+
+    def state():
+        return {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in Path(inputs).rglob("*")}
+
+    capsys.readouterr()
+    before = state()
+    assert main(shlex.split(command.format(out=out, **places))) == code
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err
+    assert len(err.splitlines()) == 1, err
+    assert fragment in err, err
+    assert list(Path(out).iterdir()) == []          # nothing written
+    assert state() == before                        # nothing the user gave is touched

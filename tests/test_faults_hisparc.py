@@ -7,13 +7,13 @@ join the fault matrix (tests/fault_matrix.py, docs/faults.md).
 
 from __future__ import annotations
 
-import shlex
 
 import numpy as np
 import pytest
 import tables
 
-from eascal.cli import main
+from helpers import assert_refused
+
 from eascal.cli.exit_codes import EXIT_BAD_INPUT
 from eascal.io.hisparc_esd import write_esd
 
@@ -77,12 +77,4 @@ def files(tmp_path_factory):
 
 @pytest.mark.parametrize("command, code, fragment", CASES)
 def test_bad_hisparc_input(files, tmp_path, capsys, command, code, fragment):
-    capsys.readouterr()
-    before = sorted(p.name for p in files["bad"].iterdir())
-    assert main(shlex.split(command.format(out=tmp_path, **files))) == code
-    err = capsys.readouterr().err.strip()
-    assert "Traceback" not in err
-    assert len(err.splitlines()) == 1, err
-    assert fragment in err, err
-    assert list(tmp_path.iterdir()) == []                       # nothing written
-    assert sorted(p.name for p in files["bad"].iterdir()) == before  # nothing of ours touched
+    assert_refused(capsys, command, code, fragment, tmp_path, files["bad"], **files)

@@ -11,12 +11,13 @@ output folder), the exit code and a fragment of the one line on stderr.
 Every case checks that nothing is written and no traceback is printed.
 """
 
-import shlex
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+
+from helpers import assert_refused
 
 from eascal.cli import main
 from eascal.cli.exit_codes import EXIT_BAD_INPUT
@@ -96,12 +97,4 @@ def files(tmp_path_factory):
 
 @pytest.mark.parametrize("command, code, fragment", CASES)
 def test_bad_input(files, tmp_path, capsys, command, code, fragment):
-    capsys.readouterr()
-    before = sorted(p.name for p in files["bad"].iterdir())
-    assert main(shlex.split(command.format(out=tmp_path, **files))) == code
-    err = capsys.readouterr().err.strip()
-    assert "Traceback" not in err
-    assert len(err.splitlines()) == 1, err
-    assert fragment in err, err
-    assert list(tmp_path.iterdir()) == []                       # nothing written
-    assert sorted(p.name for p in files["bad"].iterdir()) == before  # nothing of ours touched
+    assert_refused(capsys, command, code, fragment, tmp_path, files["bad"], **files)

@@ -10,15 +10,15 @@ checks that nothing is written, that the fixtures are untouched and that no
 traceback reaches the user.
 """
 
-import shlex
 from pathlib import Path
 
 import pytest
 
+from helpers import assert_refused
+
 pytest.importorskip("uproot")
 pytest.importorskip("awkward")
 
-from eascal.cli import main  # noqa: E402 - after the skip
 from eascal.cli.exit_codes import EXIT_BAD_INPUT  # noqa: E402
 
 ROOT_DATA = Path(__file__).resolve().parent / "data" / "root"
@@ -77,12 +77,4 @@ CASES = [
 
 @pytest.mark.parametrize("command, code, fragment", CASES)
 def test_bad_input(tmp_path, capsys, command, code, fragment):
-    capsys.readouterr()
-    before = {p.name: p.stat().st_mtime_ns for p in ROOT_DATA.rglob("*")}
-    assert main(shlex.split(command.format(out=tmp_path, root=ROOT_DATA))) == code
-    err = capsys.readouterr().err.strip()
-    assert "Traceback" not in err
-    assert len(err.splitlines()) == 1, err
-    assert fragment in err, err
-    assert list(tmp_path.iterdir()) == []                                         # nothing written
-    assert {p.name: p.stat().st_mtime_ns for p in ROOT_DATA.rglob("*")} == before  # fixtures kept
+    assert_refused(capsys, command, code, fragment, tmp_path, ROOT_DATA, root=ROOT_DATA)
