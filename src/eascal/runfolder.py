@@ -14,7 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 __all__ = ["HITS_FILE", "GEOMETRY_FILE", "TRUTH_OFFSETS_FILE", "TRUTH_EVENTS_FILE", "RUN_FILES",
-           "is_run_folder"]
+           "TRUTH_OFFSET_CHANGES_FILE", "OPTIONAL_RUN_FILES", "is_run_folder"]
 
 HITS_FILE = "hits.parquet"
 GEOMETRY_FILE = "geometry.csv"
@@ -22,6 +22,10 @@ TRUTH_OFFSETS_FILE = "truth_offsets.csv"
 TRUTH_EVENTS_FILE = "truth_events.parquet"
 #: The files of a simulated run, in the order ``eascal simulate`` writes them.
 RUN_FILES = (HITS_FILE, GEOMETRY_FILE, TRUTH_OFFSETS_FILE, TRUTH_EVENTS_FILE)
+#: The jumps and drifts of the offsets (``simulate --offset-jump/--offset-drift``).
+TRUTH_OFFSET_CHANGES_FILE = "truth_offset_changes.csv"
+#: Files a run holds only when its options ask for them.
+OPTIONAL_RUN_FILES = (TRUTH_OFFSET_CHANGES_FILE,)
 
 
 def is_run_folder(directory) -> bool:

@@ -22,10 +22,12 @@ from pathlib import Path
 from eascal.cli.hisparc import geometry_input, hisparc_outputs
 from eascal.cli.paths import Input, Output, check_paths, existing_input
 from eascal.errors import InputError
-from eascal.runfolder import RUN_FILES, TRUTH_EVENTS_FILE, TRUTH_OFFSETS_FILE
+from eascal.runfolder import (OPTIONAL_RUN_FILES, RUN_FILES, TRUTH_EVENTS_FILE,
+                              TRUTH_OFFSETS_FILE)
 
 __all__ = ["check_calibrate", "check_truth", "truth_files", "check_reconstruct",
-           "check_convert", "check_report", "check_plan", "check_simulate", "check_run_folder"]
+           "check_convert", "check_report", "check_plan", "check_simulate", "check_simulate_options",
+           "check_run_folder"]
 
 CSV, JSON, HTML, PARQUET = (".csv",), (".json",), (".html",), (".parquet",)
 
@@ -142,7 +144,8 @@ def check_reconstruct(args) -> None:
     eascal.errors.InputError: o.csv: --output and --offsets name the same file (an input is never written)
     """
     inputs = [Input("HITS", args.hits), geometry_input(args),
-              Input("--offsets", args.offsets), _front_profile(args)]
+              Input("--offsets", args.offsets), _front_profile(args),
+              Input("--events", getattr(args, "events", None))]
     check_paths(inputs, [
         Output("--output", args.output, "the events Parquet file", PARQUET),
         Output("--front-profile-output", args.front_profile_output, "the front profile CSV",
@@ -221,6 +224,26 @@ def check_simulate(args) -> None:
     check_run_folder(args.output, args.overwrite)
 
 
+def check_simulate_options(args) -> None:
+    """The options of ``eascal simulate`` that exclude each other: ``--array``
+    and ``--grid``/``--geometry``, ``--rate`` and ``--duration``.
+
+    >>> import argparse
+    >>> check_simulate_options(argparse.Namespace(array="km2a", grid="5x5:40", geometry=None,
+    ...                                           duration=None))
+    Traceback (most recent call last):
+    eascal.errors.InputError: --array and --grid exclude each other: the preset is the array
+    """
+    if getattr(args, "array", None) is not None:
+        for flag, value in (("--grid", args.grid), ("--geometry", args.geometry)):
+            if value is not None:
+                raise InputError(f"--array and {flag} exclude each other: the preset is the "
+                                 "array")
+    if getattr(args, "duration", None) is not None and hasattr(args, "rate"):
+        raise InputError("--rate and --duration exclude each other: the duration sets the "
+                         "rate to --events/S")
+
+
 def check_run_folder(directory: Path, overwrite: bool) -> None:
     """Refuse to simulate into a folder that holds anything, unless
     ``overwrite`` and it holds only the files of a run (:data:`RUN_FILES`),
@@ -257,7 +280,8 @@ def check_run_folder(directory: Path, overwrite: bool) -> None:
         raise InputError(f"the output folder is not empty ({len(entries)} entries): give "
                          "--overwrite to replace the run in it, or another folder",
                          file=directory)
-    foreign = [p.name for p in entries if p.name not in RUN_FILES or not p.is_file()]
+    foreign = [p.name for p in entries
+               if p.name not in RUN_FILES + OPTIONAL_RUN_FILES or not p.is_file()]
     if foreign:
         more, them = (f" and {len(foreign) - 1} more", "them") if len(foreign) > 1 else ("", "it")
         raise InputError(f"--overwrite replaces only the files of a run ({', '.join(RUN_FILES)}), "

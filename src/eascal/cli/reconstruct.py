@@ -37,6 +37,11 @@ def add_parser(subparsers):
                    help="offsets CSV to subtract (detectors without an offset are left out)")
     add_options(p, CalibrationConfig, ("weights",))
     p.add_argument("--output", required=True, type=Path, metavar="EVENTS.parquet")
+    p.add_argument("--events", type=Path, metavar="E.parquet",
+                   help="events file with the int64 timestamp_ns of each event_id (e.g. "
+                   "truth_events.parquet): carried into the output, so that it can be the "
+                   "--events of 'calibrate --window' (default: none; a HiSPARC input "
+                   "brings its own)")
     add_selection_options(p)
     add_profile_output(p)
     add_root_input_arguments(p)
@@ -81,8 +86,11 @@ def run(args) -> int:
     hits = read_hits(args, geometry, tally)
     if selection.front_profile == "learn":
         selection = _learned(args, geometry, hits, offsets, selection)
+    hits = _with_timestamps(args, hits)
     fits = reconstruct(hits, geometry, offsets, weights=args.weights, selection=selection)
-    columns = {"event_id": hits.event_id, "theta": fits.theta, "phi": fits.phi, "l": fits.l,
+    columns = {"event_id": hits.event_id,
+               **({} if hits.timestamp_ns is None else {"timestamp_ns": hits.timestamp_ns}),
+               "theta": fits.theta, "phi": fits.phi, "l": fits.l,
                "m": fits.m, "n": fits.n, "t0_ns": fits.t0_ns, "chi2": fits.chi2,
                "n_hits": fits.n_hits, "n_rejected": fits.n_rejected,
                "status": np.asarray(STATUS_NAMES)[fits.status]}
@@ -104,6 +112,26 @@ def run(args) -> int:
     if hit_filter_of(args).active:
         print(tally.line())
     return EXIT_OK
+
+
+def _with_timestamps(args, hits):
+    """``hits`` with the timestamps of ``--events`` (matched by event id) or
+    of a HiSPARC input, as in ``eascal calibrate``; as they are otherwise."""
+    from eascal import io
+    from eascal.calib.windows import attach_timestamps
+    from eascal.cli.hisparc import hisparc_event_times
+    from eascal.errors import InputError
+
+    hisparc_times = hisparc_event_times(args)
+    if hisparc_times is not None:
+        return attach_timestamps(hits, *hisparc_times, file=args.hits)
+    if args.events is None:
+        return hits
+
+    events = io.read_events(args.events)
+    if "timestamp_ns" not in events:
+        raise InputError("missing column 'timestamp_ns'", file=args.events)
+    return attach_timestamps(hits, events["event_id"], events["timestamp_ns"], file=args.events)
 
 
 def _learned(args, geometry, hits, offsets, selection):

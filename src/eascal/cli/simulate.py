@@ -4,13 +4,21 @@ CORSIKA showers with ``--corsika FILE …``) written as the four files of a run.
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
 from eascal.cli.exit_codes import EXIT_OK
 from eascal.errors import InputError
 
-__all__ = ["HELP", "add_parser", "corsika_showers", "run", "simulation_config"]
+__all__ = ["HELP", "ARRAYS", "SITES", "add_parser", "corsika_showers", "offset_changes", "run",
+           "simulation_config", "site_efficiency", "simulation_geometry"]
+
+#: ``--array`` name → the preset of eascal.arrays.PRESETS it builds.
+ARRAYS = {"argo": "argo-ybj", "km2a": "km2a", "hawc": "hawc", "grapes3": "grapes3"}
+
+#: ``--site`` name → the site of eascal.physics.magnetic_field.
+SITES = ("yangbajing", "haizishan")
 
 HELP = "simulate showers (the paper's fast geometrical simulation)"
 
@@ -26,6 +34,7 @@ def add_parser(subparsers):
     (((1, 0.05, 0.3),), 1.0, None)
     """
     from eascal.cli.arguments import add_options, add_quiet_option
+    from eascal.cli.types import non_negative_float, positive_float
     from eascal.runfolder import RUN_FILES
     from eascal.sim.scenarios import DEMO_JITTER_NS, PAPER_GRID
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
@@ -41,23 +50,46 @@ def add_parser(subparsers):
     where = p.add_mutually_exclusive_group()
     n, side = PAPER_GRID
     grid = f"{n}x{n}:{side:g}"
-    where.add_argument("--grid", default=grid, metavar="NXxNY:SIDE",
-                       help=f"square grid of units on a SIDE × SIDE m² area (default {grid})")
+    # No argparse default: the preflight tells a given --grid from --array.
+    where.add_argument("--grid", metavar="NXxNY:SIDE",
+                       help=f"square grid of units on a SIDE × SIDE m² area (default {grid} "
+                       "when neither --geometry nor --array is given)")
     where.add_argument("--geometry", type=Path, metavar="G.csv", help="geometry CSV")
+    p.add_argument("--array", choices=tuple(ARRAYS),
+                   help="a preset array of eascal.arrays (ARGO-YBJ pads, KM2A, HAWC, GRAPES-3), "
+                   "instead of --grid or --geometry (default: none)")
     # The command adds the demo's typical 1 ns resolution where the API adds none.
     add_options(p, SimulationConfig, ("n_events", "offset_spread_ns", "offset_distribution",
                                       "jitter_ns", "hit_probability", "harmonics",
                                       "zenith_index", "theta_max_deg", "seed"),
                 defaults={"jitter_ns": DEMO_JITTER_NS})
+    p.add_argument("--site", metavar="yangbajing|haizishan|LAT,LON,ALT_M[@DATE]",
+                   help="pre-modulate the azimuths by the geomagnetic detection efficiency "
+                   "at this site (IGRF field on DATE, default the date of --start; "
+                   "docs/geomagnetic.md; needs 'eascal[geomagnetic]') (default: none)")
+    t = p.add_argument_group("time: event timestamps and offsets that change")
+    add_options(t, SimulationConfig, ("event_rate_hz", "start_time_ns"), given_only=True)
+    t.add_argument("--duration", type=positive_float, metavar="S",
+                   help="spread the events over S seconds from --start: the rate is "
+                   "--events/S (instead of --rate) (default: none)")
+    t.add_argument("--offset-jump", action="append", default=[], metavar="T:DETECTORS:NS",
+                   help="at time T (ns or ISO 8601) the offsets of DETECTORS (ids, ranges "
+                   "like 3-7, comma-separated, or all) jump by NS; repeatable (default: none)")
+    t.add_argument("--offset-drift", type=non_negative_float, default=0.0,
+                   metavar="NS_PER_DAY",
+                   help="the offsets drift from --start with per-detector slopes, Gaussian "
+                   "of this RMS, ns per day, seeded by --seed (default: 0)")
     g = p.add_argument_group("realistic showers (all off by default: a plane front hits "
                              "detectors with --hit-probability, as in the paper)")
     g.add_argument("--realistic", action="store_true",
                    help="cores spread over the array, NKG lateral density, curved and thick "
                    "front, trigger (simulation.ShowerRealism with its defaults, changed by "
                    "the options below)")
-    add_options(g, ShowerRealism, ("front", "front_slope_ns_per_m", "noise_rate_hz",
-                                   "noise_window_ns", "core_margin_m", "size_min",
-                                   "trigger_hits"), given_only=True)
+    add_options(g, ShowerRealism, ("front", "front_slope_ns_per_m",
+                                   "front_curvature_ns_per_m2", "thickness_ns", "noise_rate_hz",
+                                   "noise_window_ns", "core_margin_m", "size_min", "size_max",
+                                   "size_index", "moliere_radius_m", "age", "trigger_hits"),
+                given_only=True)
     _add_corsika_options(p)
     add_quiet_option(p)
     p.set_defaults(run=run)
@@ -70,26 +102,132 @@ def simulation_config(args):
     Raises
     ------
     InputError
-        For a realistic-shower option without ``--realistic``, or values the
-        configurations refuse.
+        For a realistic-shower option without ``--realistic``, options that
+        exclude each other, or values the configurations refuse.
 
     Examples
     --------
     >>> import argparse
     >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
     >>> config = simulation_config(p.parse_args(["--output", "run", "--events", "500",
-    ...                                          "--realistic", "--front", "plane"]))
-    >>> config.n_events, config.realism.front
-    (500, 'plane')
+    ...                                          "--realistic", "--front", "plane",
+    ...                                          "--front-thickness", "2:40", "--duration", "5"]))
+    >>> config.n_events, config.realism.front, config.realism.thickness_ns, config.event_rate_hz
+    (500, 'plane', 2.0, 100.0)
     """
-    from eascal.cli.arguments import config_from_args, option_values
+    from eascal.cli.arguments import option_values
+    from eascal.cli.preflight import check_simulate_options
+    from eascal.sim.corsika_showers import CorsikaShowers
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
 
+    check_simulate_options(args)
     given = option_values(ShowerRealism, args)
     if not args.realistic and given and getattr(args, "corsika", None) is None:
         raise InputError("the realistic-shower options need --realistic")
+    if args.realistic:
+        # --detector-area is one option for the model and the CORSIKA showers.
+        given.update({k: v for k, v in option_values(CorsikaShowers, args).items()
+                      if k == "detector_area_m2"})
     realism = ShowerRealism(**given) if args.realistic else None
-    return config_from_args(SimulationConfig, args, realism=realism)
+    values = option_values(SimulationConfig, args)
+    if args.duration is not None:
+        values["event_rate_hz"] = values["n_events"] / args.duration
+    start = values.get("start_time_ns", SimulationConfig().start_time_ns)
+    return SimulationConfig(**values, realism=realism, efficiency=site_efficiency(args, start))
+
+
+def site_efficiency(args, start_time_ns: int):
+    """The geomagnetic efficiency of ``--site`` (None without it), the IGRF
+    field on its date, or on the UTC date of ``start_time_ns``.
+
+    Raises
+    ------
+    InputError
+        For a site that is neither a name of :data:`SITES` nor
+        ``LAT,LON,ALT_M[@DATE]``.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> start = 1_767_225_600_000_000_000
+    >>> model = site_efficiency(argparse.Namespace(site="yangbajing"), start)
+    >>> round(math.degrees(model.inclination), 1)
+    47.8
+    >>> site_efficiency(argparse.Namespace(site="30,90"), start)
+    Traceback (most recent call last):
+    eascal.errors.InputError: --site '30,90': not yangbajing, haizishan or LAT,LON,ALT_M[@DATE]
+    """
+    import datetime as dt
+
+    from eascal.physics import magnetic_field
+    from eascal.physics.efficiency import GeomagneticEfficiency
+
+    text = getattr(args, "site", None)
+    if text is None:
+        return None
+    place, _, date = text.partition("@")
+    if not date:
+        date = dt.datetime.fromtimestamp(start_time_ns // 10**9, dt.timezone.utc).date()
+    if place.strip().lower() in SITES:
+        site = getattr(magnetic_field, place.strip().upper())
+        return GeomagneticEfficiency.at_site(site, date)
+    try:
+        lat, lon, alt = (float(v) for v in place.split(","))
+    except ValueError:
+        raise InputError(f"--site '{text}': not {', '.join(SITES)} or LAT,LON,ALT_M[@DATE]") from None
+    if not (math.isfinite(alt) and -90 <= lat <= 90 and -180 <= lon <= 360):
+        raise InputError(f"--site '{text}': latitude in [-90, 90], longitude in [-180, 360] "
+                         "degrees and a finite altitude in metres")
+    return GeomagneticEfficiency.from_igrf(lat, lon, alt, date)
+
+
+def simulation_geometry(args):
+    """The geometry of ``--array``, ``--geometry`` or ``--grid`` (the paper's
+    grid when none is given).
+
+    >>> import argparse
+    >>> simulation_geometry(argparse.Namespace(array="hawc", geometry=None, grid=None)).n_detectors
+    300
+    """
+    from eascal import io
+    from eascal.arrays import preset
+    from eascal.geometry import ArrayGeometry
+    from eascal.sim.scenarios import PAPER_GRID
+
+    if args.array is not None:
+        return preset(ARRAYS[args.array])
+    if args.geometry is not None:
+        return io.read_geometry(args.geometry)
+    n, side = PAPER_GRID
+    return ArrayGeometry.from_grid_spec(args.grid or f"{n}x{n}:{side:g}")
+
+
+def offset_changes(args, geometry):
+    """The OffsetChanges of ``--offset-jump`` and ``--offset-drift``, checked
+    against ``geometry``.
+
+    Raises
+    ------
+    InputError
+        For a jump that is not ``T:DETECTORS:NS`` or names a detector the
+        geometry lacks.
+
+    Examples
+    --------
+    >>> import argparse
+    >>> from eascal.geometry import ArrayGeometry
+    >>> args = argparse.Namespace(offset_jump=["1767229200000000000:0-1:2"], offset_drift=0.5)
+    >>> ch = offset_changes(args, ArrayGeometry.square_grid(2, side=10.0))
+    >>> ch.jumps[0].detectors, ch.drift_ns_per_day
+    ((0, 1), 0.5)
+    """
+    from eascal.calib.windows import parse_time_ns
+    from eascal.sim.offset_changes import OffsetChanges, parse_offset_jump
+
+    jumps = tuple(parse_offset_jump(text, parse_time_ns) for text in args.offset_jump)
+    changes = OffsetChanges(jumps, args.offset_drift)
+    changes.jump_masks(geometry.detector_id)  # an unknown detector: before any work
+    return changes
 
 
 def run(args) -> int:
@@ -112,18 +250,18 @@ def run(args) -> int:
     from eascal import io
     from eascal.cli.arguments import progress_mode
     from eascal.cli.preflight import check_run_folder, check_simulate
-    from eascal.geometry import ArrayGeometry
     from eascal.io.run_id import run_id_metadata, stamp_csv
     from eascal.progress import progress_note
-    from eascal.runfolder import RUN_FILES
+    from eascal.runfolder import RUN_FILES, TRUTH_OFFSET_CHANGES_FILE
+    from eascal.sim.offset_changes import apply_offset_changes, write_offset_changes
     from eascal.sim.run_id import run_id
     from eascal.sim.simulation import simulate
 
     config = simulation_config(args)
     corsika = corsika_showers(args)
     check_simulate(args)
-    geometry = (io.read_geometry(args.geometry) if args.geometry is not None
-                else ArrayGeometry.from_grid_spec(args.grid))
+    geometry = simulation_geometry(args)
+    changes = offset_changes(args, geometry)
     out = args.output
     t = time.perf_counter()
     progress_note(f"simulating: {config.n_events:,} events on {geometry.n_detectors} detectors",
@@ -134,15 +272,18 @@ def run(args) -> int:
         from eascal.sim.corsika_showers import simulate_corsika
 
         sim = simulate_corsika(geometry, config, corsika)
+    sim = apply_offset_changes(sim, changes)
     check_run_folder(out, args.overwrite)  # again: the folder may have changed meanwhile
-    run = run_id(geometry, config, corsika)
+    run = run_id(geometry, config, corsika, changes)
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise InputError(f"cannot create the directory: {err.strerror}", file=out) from None
+    changes_path = out / TRUTH_OFFSET_CHANGES_FILE
+    paths = [out / n for n in RUN_FILES] + ([changes_path] if changes.active else [])
     try:
-        with io.atomic_outputs([out / n for n in RUN_FILES]) as (hits_p, geo_p, off_p, ev_p):
+        with io.atomic_outputs(paths) as (hits_p, geo_p, off_p, ev_p, *changes_p):
             io.write_hits(sim.hits, geometry, hits_p, metadata=run_id_metadata(run))
             io.write_geometry(geometry, geo_p)
             n = geometry.n_detectors
@@ -150,10 +291,15 @@ def run(args) -> int:
                              [0.0] * n, sim.hits.detector_hit_counts(n), ["ok"] * n)
             stamp_csv(off_p, run)
             io.write_events(ev_p, sim.truth_events(), metadata=run_id_metadata(run))
+            if changes_p:
+                write_offset_changes(changes_p[0], changes, geometry.detector_id, config.seed)
+                stamp_csv(changes_p[0], run)
     except BaseException:
         if created:
             _remove_empty_dir(out)
         raise
+    if not changes.active and changes_path.exists():
+        changes_path.unlink()  # an overwritten run's changes are not this run's truth
     print(f"simulated {sim.hits.n_events} events, {sim.hits.n_hits} hits on "
           f"{geometry.n_detectors} detectors in {time.perf_counter() - t:.1f} s → {out}/ "
           f"(run id {run})")
@@ -204,6 +350,8 @@ def corsika_showers(args):
     given = option_values(CorsikaShowers, args)
     files = getattr(args, "corsika", None)
     if files is None:
+        if args.realistic:
+            given.pop("detector_area_m2", None)  # the model showers' detector area
         if given:
             raise InputError("the CORSIKA options need --corsika")
         return None

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 
 __all__ = ["positive_int", "positive_float", "non_negative_float", "at_least_one", "harmonic", "premodulation",
-           "zenith_range", "front_thickness", "health_sigma", "field_branch"]
+           "zenith_range", "front_thickness", "health_sigma", "field_branch", "time_ns"]
 
 
 def positive_int(text: str) -> int:
@@ -195,3 +195,22 @@ def field_branch(text: str) -> tuple[str, str]:
         raise argparse.ArgumentTypeError(
             f"'{field}' is not a field of a hit ({', '.join(HIT_FIELDS)})")
     return field, name
+
+
+def time_ns(text: str) -> int:
+    """An absolute time, int ns since the Unix epoch, from an integer or ISO
+    8601 (:func:`eascal.calib.windows.parse_time_ns`, the one parser).
+
+    >>> time_ns("2026-01-01T00:00:01Z")
+    1767225601000000000
+    >>> time_ns("yesterday")
+    Traceback (most recent call last):
+    argparse.ArgumentTypeError: time 'yesterday' is neither integer ns nor ISO 8601
+    """
+    from eascal.calib.windows import parse_time_ns
+    from eascal.errors import InputError
+
+    try:
+        return parse_time_ns(text)
+    except InputError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None

@@ -110,7 +110,7 @@ class CorsikaShowers:
     files: tuple = ()
     detector_area_m2: float = field(default=1.0, metadata=option(
         "--detector-area", "area of each detector, m² (its footprint in the shower plane: a "
-        "disc of area A cosθ)", type="positive_float", metavar="M2"))
+        "disc of area A cosθ; with --realistic, the A of the NKG particle count)", type="positive_float", metavar="M2"))
     particles: str = field(default="charged", metadata=option(
         "--corsika-particles", "the ground particles that make hits and charges: charged "
         "(e±, μ±, hadrons) or all (photons too)", choices=PARTICLE_CHOICES))

@@ -36,18 +36,22 @@ def _plain(value):
     return value
 
 
-def run_id(geometry, config, corsika=None) -> str:
-    """The id of the simulation of ``config`` on ``geometry`` (with ``corsika`` showers).
+def run_id(geometry, config, corsika=None, offset_changes=None) -> str:
+    """The id of the simulation of ``config`` on ``geometry`` (with ``corsika``
+    showers and ``offset_changes``).
 
     The first :data:`RUN_ID_HEX_DIGITS` hex digits of the SHA-256 of the
     canonical JSON (sorted keys, floats in full precision) of the
-    configuration, the CORSIKA options and the detector ids and positions.
+    configuration, the CORSIKA options, the offset changes (only when they
+    change anything, so that the ids of runs without them stay as they were)
+    and the detector ids and positions.
 
     Parameters
     ----------
     geometry : ArrayGeometry
     config : SimulationConfig
     corsika : CorsikaShowers, optional
+    offset_changes : OffsetChanges, optional
 
     Returns
     -------
@@ -64,9 +68,15 @@ def run_id(geometry, config, corsika=None) -> str:
     False
     >>> len(a)
     16
+    >>> from eascal.sim.offset_changes import OffsetChanges
+    >>> a == run_id(g, SimulationConfig(seed=1), None, OffsetChanges()), a == run_id(
+    ...     g, SimulationConfig(seed=1), None, OffsetChanges(drift_ns_per_day=1.0))
+    (True, False)
     """
-    canonical = json.dumps({"config": _plain(config), "corsika": _plain(corsika),
-                            "geometry": {name: _plain(getattr(geometry, name))
-                                         for name in ("detector_id", "x", "y", "z")}},
-                           sort_keys=True, separators=(",", ":"), allow_nan=True)
+    content = {"config": _plain(config), "corsika": _plain(corsika),
+               "geometry": {name: _plain(getattr(geometry, name))
+                            for name in ("detector_id", "x", "y", "z")}}
+    if offset_changes is not None and offset_changes.active:
+        content["offset_changes"] = offset_changes.to_dict()
+    canonical = json.dumps(content, sort_keys=True, separators=(",", ":"), allow_nan=True)
     return hashlib.sha256(canonical.encode("utf-8")).hexdigest()[:RUN_ID_HEX_DIGITS]

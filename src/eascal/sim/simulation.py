@@ -153,21 +153,34 @@ class ShowerRealism:
     core_margin_m: float = field(default=100.0, metadata=option(
         "--core-margin", "cores uniform over the array's bounding box grown by this, m",
         type="non_negative_float", metavar="M"))
-    moliere_radius_m: float = NKG_MOLIERE_RADIUS_M
-    age: float = NKG_AGE
+    moliere_radius_m: float = field(default=NKG_MOLIERE_RADIUS_M, metadata=option(
+        "--moliere-radius", "Molière radius of the NKG lateral density, m",
+        type="positive_float", metavar="M"))
+    age: float = field(default=NKG_AGE, metadata=option(
+        "--age", "shower age s of the NKG lateral density", type="positive_float", metavar="S"))
     size_min: float = field(default=1e4, metadata=option(
         "--size-min", "smallest shower size of the N_e^-{size_index:g} spectrum", type=float,
         metavar="NE"))
-    size_max: float | None = None
-    size_index: float = 2.5
+    size_max: float | None = field(default=None, metadata=option(
+        "--size-max", "largest shower size", type="positive_float", metavar="NE",
+        default_text="no upper limit"))
+    size_index: float = field(default=2.5, metadata=option(
+        "--size-index", "index γ > 1 of the size spectrum dN/dN_e ∝ N_e^-γ", type=float,
+        metavar="GAMMA"))
     detector_area_m2: float = 1.0
     front: str = field(default="cone", metadata=option(
         "--front", "front shape", choices=("plane", "cone", "parabola")))
     front_slope_ns_per_m: float = field(default=0.05, metadata=option(
         "--front-slope", "delay of the cone per metre from the axis, ns/m",
         type="non_negative_float", metavar="NS/M"))
-    front_curvature_ns_per_m2: float = 5e-4
-    thickness_ns: float = 1.0
+    front_curvature_ns_per_m2: float = field(default=5e-4, metadata=option(
+        "--front-curvature", "delay of the parabola per m² from the axis, ns/m²",
+        type="non_negative_float", metavar="NS/M2"))
+    thickness_ns: float = field(default=1.0, metadata=option(
+        "--front-thickness", "front thickness TAU0 (1 + rho/R)^B ns at the distance rho from "
+        "the axis (R default {thickness_radius_m:g} m, B default {thickness_index:g}); the "
+        "first of k particles lags by it over k on average", type="front_thickness",
+        metavar="TAU0[:R[:B]]", fills=("thickness_radius_m", "thickness_index")))
     thickness_radius_m: float = THICKNESS_RADIUS_M
     thickness_index: float = THICKNESS_INDEX
     noise_rate_hz: float = field(default=0.0, metadata=option(
@@ -327,8 +340,12 @@ class SimulationConfig:
     hit_probability: float = field(default=1.0, metadata=option(
         "--hit-probability", "probability that a detector is hit in an event", type=float,
         metavar="P"))
-    event_rate_hz: float = 4000.0
-    start_time_ns: int = DEFAULT_START_NS
+    event_rate_hz: float = field(default=4000.0, metadata=option(
+        "--rate", "mean event rate of the Poisson timestamps, Hz", type="positive_float",
+        metavar="HZ"))
+    start_time_ns: int = field(default=DEFAULT_START_NS, metadata=option(
+        "--start", "start of the run: ns since the Unix epoch or ISO 8601 (UTC unless it "
+        "says otherwise)", type="time_ns", metavar="T", default_text="2026-01-01T00:00:00Z"))
     t0_span_ns: float = 100.0
     seed: int = field(default=1, metadata=option(
         "--seed", "seed of the random streams: the result depends on it alone", type=int))

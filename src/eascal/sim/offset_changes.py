@@ -1,0 +1,245 @@
+"""Detector offsets that change in time: jumps and drifts of a simulated run.
+
+Real offsets drift (temperature, ageing) and jump (a cable or a board
+swapped); :class:`OffsetChanges` puts both into a simulation so that the
+windows and the jump detection of ``eascal calibrate --window`` can be tried
+on data whose truth is known. The offset of detector j at time t is
+
+    Δ_j(t) = Δ_j(t_s) + s_j (t − t_s)/1 d + Σ_k a_k [t ≥ T_k, j ∈ D_k],
+
+t_s the start of the run (``SimulationConfig.start_time_ns``), Δ_j(t_s) the
+offsets the simulation draws (``truth_offsets.csv``), s_j the drift slopes and
+(T_k, D_k, a_k) the jumps. The slopes are per detector: Gaussian with RMS
+``drift_ns_per_day``, from a stream of their own (seed, 0xD21F7), since a slope
+common to all detectors is invisible to a calibration that fixes only
+differences of offsets. :func:`apply_offset_changes` adds Δ_j(t) − Δ_j(t_s) to
+the time of every hit, t the timestamp of its event: the hits carry the offset
+as it was when the shower came.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from eascal.errors import InputError
+
+__all__ = ["NS_PER_DAY", "CHANGE_COLUMNS", "OffsetJump", "OffsetChanges", "parse_offset_jump",
+           "offset_change_ns", "apply_offset_changes", "write_offset_changes"]
+
+#: Nanoseconds in a day: the unit of time of the drift slopes.
+NS_PER_DAY = 86_400 * 10**9
+
+#: Columns of ``truth_offset_changes.csv``, one row per jump and detector and
+#: one per drifting detector (docs/conventions.md §5).
+CHANGE_COLUMNS = ("kind", "detector_id", "time_ns", "delta_ns", "drift_ns_per_day")
+
+
+@dataclass(frozen=True)
+class OffsetJump:
+    """The offsets of ``detectors`` (ids; None: all) change by ``delta_ns``
+    at ``time_ns`` (int ns since the Unix epoch) and stay changed.
+
+    >>> OffsetJump(10, (1, 2), 2.0).detectors
+    (1, 2)
+    """
+
+    time_ns: int
+    detectors: tuple | None
+    delta_ns: float
+
+    def __post_init__(self):
+        if self.detectors is not None:
+            object.__setattr__(self, "detectors", tuple(int(d) for d in self.detectors))
+        if not np.isfinite(self.delta_ns):
+            raise InputError(f"offset jump {self.delta_ns}: the size must be finite")
+
+
+@dataclass(frozen=True)
+class OffsetChanges:
+    """Jumps and drifts of the offsets in time (see the module).
+
+    Parameters
+    ----------
+    jumps : tuple of OffsetJump
+    drift_ns_per_day : float
+        RMS of the per-detector drift slopes, ns per day (0: no drift).
+
+    >>> OffsetChanges().active, OffsetChanges(drift_ns_per_day=1.0).active
+    (False, True)
+    """
+
+    jumps: tuple = ()
+    drift_ns_per_day: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "jumps", tuple(self.jumps))
+        if not (np.isfinite(self.drift_ns_per_day) and self.drift_ns_per_day >= 0):
+            raise InputError("the offset drift must be a finite number >= 0 (ns per day)")
+
+    @property
+    def active(self) -> bool:
+        """Whether the offsets change at all."""
+        return bool(self.jumps) or self.drift_ns_per_day > 0
+
+    def slopes(self, n_detectors: int, seed: int) -> np.ndarray:
+        """The drift slope s_j of every detector, ns per day (seeded).
+
+        >>> s = OffsetChanges(drift_ns_per_day=2.0).slopes(20_000, seed=1)
+        >>> round(float(s.std()), 1), OffsetChanges().slopes(2, seed=1).tolist()
+        (2.0, [0.0, 0.0])
+        """
+        if self.drift_ns_per_day == 0:
+            return np.zeros(n_detectors)
+        return np.random.default_rng([seed, 0xD21F7]).normal(0.0, self.drift_ns_per_day,
+                                                             n_detectors)
+
+    def jump_masks(self, detector_id) -> list[np.ndarray]:
+        """Per jump, which detectors (by index) it moves.
+
+        Raises
+        ------
+        InputError
+            For a jump naming a detector the geometry lacks.
+
+        >>> OffsetChanges((OffsetJump(0, (5,), 1.0),)).jump_masks(np.array([4, 5]))[0].tolist()
+        [False, True]
+        """
+        ids = np.asarray(detector_id)
+        masks = []
+        for jump in self.jumps:
+            if jump.detectors is None:
+                masks.append(np.ones(ids.size, dtype=bool))
+                continue
+            unknown = sorted(set(jump.detectors) - set(ids.tolist()))
+            if unknown:
+                raise InputError(f"--offset-jump: detector {unknown[0]} is not in the geometry")
+            masks.append(np.isin(ids, jump.detectors))
+        return masks
+
+    def to_dict(self) -> dict:
+        """The changes as plain values, for the run id."""
+        return {"jumps": [dataclasses.asdict(j) for j in self.jumps],
+                "drift_ns_per_day": float(self.drift_ns_per_day)}
+
+
+def parse_offset_jump(text: str, parse_time) -> OffsetJump:
+    """``T:DETECTORS:NS`` of ``--offset-jump``: a time (``parse_time`` turns
+    it into int ns), a comma list of detector ids and ranges ``3-7`` or
+    ``all``, and the size in ns. The time may hold colons (ISO 8601): the
+    last two fields are split off from the right.
+
+    >>> from eascal.calib.windows import parse_time_ns
+    >>> parse_offset_jump("2026-01-01T01:30:00Z:0,3-5:2.5", parse_time_ns)
+    OffsetJump(time_ns=1767231000000000000, detectors=(0, 3, 4, 5), delta_ns=2.5)
+    >>> parse_offset_jump("10:all:-1", parse_time_ns).detectors is None
+    True
+    >>> parse_offset_jump("10:4-2:1", parse_time_ns)
+    Traceback (most recent call last):
+    eascal.errors.InputError: --offset-jump '10:4-2:1': not T:DETECTORS:NS (DETECTORS ids, ranges like 3-7, or all)
+    """
+    bad = InputError(f"--offset-jump '{text}': not T:DETECTORS:NS (DETECTORS ids, ranges "
+                     "like 3-7, or all)")
+    parts = text.rsplit(":", 2)
+    if len(parts) != 3:
+        raise bad
+    when, which, size = parts
+    try:
+        delta = float(size)
+    except ValueError:
+        raise bad from None
+    if not np.isfinite(delta):
+        raise bad
+    if which.strip() == "all":
+        detectors = None
+    else:
+        detectors = []
+        for item in which.split(","):
+            match = re.fullmatch(r"\s*(-?\d+)\s*(?:-\s*(-?\d+)\s*)?", item)
+            if match is None:
+                raise bad
+            lo = int(match.group(1))
+            hi = lo if match.group(2) is None else int(match.group(2))
+            if hi < lo:
+                raise bad
+            detectors.extend(range(lo, hi + 1))
+    try:
+        time_ns = parse_time(when)
+    except InputError:
+        raise bad from None
+    return OffsetJump(time_ns, None if detectors is None else tuple(detectors), delta)
+
+
+def offset_change_ns(changes: OffsetChanges, masks, slopes, start_ns: int, detector_index,
+                     time_ns) -> np.ndarray:
+    """Δ_j(t) − Δ_j(t_s) for detector indices j at times t (both per element),
+    ``masks`` from :meth:`OffsetChanges.jump_masks`, ``slopes`` from
+    :meth:`OffsetChanges.slopes`.
+
+    >>> ch = OffsetChanges((OffsetJump(100, (1,), 2.0),))
+    >>> masks = ch.jump_masks(np.array([0, 1]))
+    >>> offset_change_ns(ch, masks, np.zeros(2), 0, np.array([0, 1, 1]),
+    ...                  np.array([150, 50, 150])).tolist()
+    [0.0, 0.0, 2.0]
+    """
+    j = np.asarray(detector_index)
+    t = np.asarray(time_ns, dtype=np.int64)
+    # The int64 difference first: a float64 of ns since the epoch loses ~100 ns.
+    change = slopes[j] * ((t - np.int64(start_ns)).astype(np.float64) / NS_PER_DAY)
+    for jump, mask in zip(changes.jumps, masks):
+        change += np.where(mask[j] & (t >= jump.time_ns), jump.delta_ns, 0.0)
+    return change
+
+
+def apply_offset_changes(sim, changes: OffsetChanges):
+    """``sim`` (a :class:`~eascal.sim.simulation.Simulation`) with the hit
+    times moved by the offset changes at their events' timestamps; ``sim``
+    itself when nothing changes. ``true_offsets_ns`` stays the offsets at
+    the start.
+
+    >>> from eascal.geometry import ArrayGeometry
+    >>> from eascal.sim.simulation import SimulationConfig, simulate
+    >>> sim = simulate(ArrayGeometry.square_grid(2, side=10.0), SimulationConfig(n_events=4))
+    >>> t = int(sim.hits.timestamp_ns[2])
+    >>> moved = apply_offset_changes(sim, OffsetChanges((OffsetJump(t, (3,), 5.0),)))
+    >>> (moved.hits.time_ns - sim.hits.time_ns).reshape(4, 4)[:, 3].tolist()
+    [0.0, 0.0, 5.0, 5.0]
+    """
+    if not changes.active:
+        return sim
+    hits, g = sim.hits, sim.geometry
+    masks = changes.jump_masks(g.detector_id)
+    slopes = changes.slopes(g.n_detectors, sim.config.seed)
+    j = hits.detector_index
+    t = np.repeat(hits.timestamp_ns, np.diff(hits.event_offsets))
+    shift = offset_change_ns(changes, masks, slopes, sim.config.start_time_ns, j, t)
+    moved = dataclasses.replace(hits, time_ns=hits.time_ns + shift)
+    return dataclasses.replace(sim, hits=moved)
+
+
+def write_offset_changes(path, changes: OffsetChanges, detector_id, seed: int) -> None:
+    """Write ``truth_offset_changes.csv``: a ``jump`` row per jump and
+    detector it moves (time_ns, delta_ns) and a ``drift`` row per detector
+    (drift_ns_per_day from the start of the run), :data:`CHANGE_COLUMNS`.
+
+    >>> import tempfile, pathlib
+    >>> ch = OffsetChanges((OffsetJump(7, (2,), 1.5),))
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     write_offset_changes(pathlib.Path(d) / "c.csv", ch, np.array([1, 2]), seed=1)
+    ...     print((pathlib.Path(d) / "c.csv").read_text().splitlines()[1])
+    jump,2,7,1.5,
+    """
+    ids = np.asarray(detector_id)
+    with open(path, "w", newline="") as f:
+        out = csv.writer(f, lineterminator="\n")
+        out.writerow(CHANGE_COLUMNS)
+        for jump, mask in zip(changes.jumps, changes.jump_masks(ids)):
+            for d in ids[mask]:
+                out.writerow(["jump", int(d), int(jump.time_ns), repr(float(jump.delta_ns)), ""])
+        if changes.drift_ns_per_day > 0:
+            for d, s in zip(ids, changes.slopes(ids.size, seed)):
+                out.writerow(["drift", int(d), "", "", repr(float(s))])
