@@ -31,6 +31,7 @@ PARTS = (
     ("test_faults_rootobj", "ROOT object trees: layouts eascal cannot read", "CASES"),
     ("test_faults_hisparc", "HiSPARC ESD files: stations, tables, layouts", "CASES"),
     ("test_faults_hitcuts", "The hit filter: --duplicates, --min-charge, --hit-cut", "CASES"),
+    ("test_faults_simulate", "simulate: arrays, sites, event times, offset changes", "CASES"),
 )
 
 #: Faults that no command line can cause, made in the test by replacing a
