@@ -107,7 +107,8 @@ def _declared_types():
 BAD_TEXT = {"positive_int": "0", "positive_float": "-1", "non_negative_float": "-0.5",
             "at_least_one": "0.9",
             "harmonic": "1:0.05", "premodulation": "0.1", "zenith_range": "60",
-            "front_thickness": "1:x", "health_sigma": "0", "field_branch": "energy=e"}
+            "front_thickness": "1:x", "health_sigma": "0", "field_branch": "energy=e",
+            "time_ns": "yesterday"}
 
 
 def test_every_value_type_has_bad_text_here():
@@ -134,7 +135,7 @@ def test_flags_and_fields_say_the_same():
     # The flag is the field's name without its unit suffix; the exceptions
     # are options that fill several fields, n_events (--events) and the
     # simulator's noise_window_ns (--readout-window).
-    units = ("_ns_per_m", "_ns", "_m", "_deg", "_hz")
+    units = ("_ns_per_m2", "_ns_per_m", "_ns", "_m", "_deg", "_hz")
     for config in (CalibrationConfig, EventSelection, WindowConfig, SimulationConfig,
                    ShowerRealism):
         for name, opt in declared_options(config).items():
@@ -144,6 +145,11 @@ def test_flags_and_fields_say_the_same():
                 # The simulator's readout window: --noise-window is the
                 # fits' noise window (EventSelection.noise_window_ns).
                 assert opt.flag == "--readout-window"
+                continue
+            if config is SimulationConfig and name in ("event_rate_hz", "start_time_ns"):
+                # simulate's --rate and --start (issue 14): a run has one rate
+                # and one start, so the short flags are unambiguous.
+                assert opt.flag == {"event_rate_hz": "--rate", "start_time_ns": "--start"}[name]
                 continue
             stem = next((name[: -len(u)] for u in units if name.endswith(u)), name)
             stem = stem[:-1] if opt.repeat else stem
