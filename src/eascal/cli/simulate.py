@@ -70,8 +70,9 @@ def add_parser(subparsers):
     t = p.add_argument_group("time: event timestamps and offsets that change")
     add_options(t, SimulationConfig, ("event_rate_hz", "start_time_ns"), given_only=True)
     t.add_argument("--duration", type=positive_float, metavar="S",
-                   help="spread the events over S seconds from --start: the rate is "
-                   "--events/S (instead of --rate) (default: none)")
+                   help="spread the events over about S seconds from --start: the rate is "
+                   "--events/S (instead of --rate): the N Poisson times end at S ± S/√N "
+                   "(default: none)")
     t.add_argument("--offset-jump", action="append", default=[], metavar="T:DETECTORS:NS",
                    help="at time T (ns or ISO 8601) the offsets of DETECTORS (ids, ranges "
                    "like 3-7, comma-separated, or all) jump by NS; repeatable (default: none)")

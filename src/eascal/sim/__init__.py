@@ -12,6 +12,8 @@
   particles (real fronts) on an array.
 - :mod:`eascal.sim.trigger`: the multiplicity trigger both realistic
   simulators share (which attempts become events).
+- :mod:`eascal.sim.offset_changes`: offsets that jump and drift in time,
+  put into the hits at their events' timestamps.
 - :mod:`eascal.sim.run_id`: the id of a simulation, stamped into its files.
 """
 

@@ -345,7 +345,7 @@ class SimulationConfig:
         metavar="HZ"))
     start_time_ns: int = field(default=DEFAULT_START_NS, metadata=option(
         "--start", "start of the run: ns since the Unix epoch or ISO 8601 (UTC unless it "
-        "says otherwise)", type="time_ns", metavar="T", default_text="2026-01-01T00:00:00Z"))
+        "says otherwise)", type="time_ns", metavar="T"))
     t0_span_ns: float = 100.0
     seed: int = field(default=1, metadata=option(
         "--seed", "seed of the random streams: the result depends on it alone", type=int))
