@@ -143,3 +143,21 @@ def test_offset_drift_is_the_drift_of_the_window_offsets(tmp_path):
     err = np.hypot(sig[2, 1:], sig[0, 1:])
     assert np.all(np.abs(seen - expected) < 5 * err)            # the drift, per detector
     assert np.sum((seen / err) ** 2) > 10 * seen.size           # and it is not nothing
+
+
+def test_overwrite_removes_the_old_runs_offset_changes(tmp_path):
+    out = str(tmp_path / "run")
+    small = ["simulate", "--output", out, "--grid", "3x3:20", "--events", "50", "--quiet"]
+    assert main(small + ["--offset-drift", "1"]) == 0
+    assert (tmp_path / "run" / "truth_offset_changes.csv").exists()
+    assert main(small + ["--overwrite"]) == 0
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == [
+        "geometry.csv", "hits.parquet", "truth_events.parquet", "truth_offsets.csv"]
+
+
+def test_array_preset_and_site(tmp_path):
+    pytest.importorskip("ppigrf")
+    out = tmp_path / "run"
+    assert main(["simulate", "--output", str(out), "--array", "hawc", "--site", "haizishan",
+                 "--events", "50", "--quiet"]) == 0
+    assert len((out / "geometry.csv").read_text().splitlines()) == 1 + 300
