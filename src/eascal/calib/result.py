@@ -359,3 +359,15 @@ def _event_arrays(first, last) -> dict:
         return {}
     return {"l_before": first.l, "m_before": first.m, "ok_before": first.ok,
             "l_after": last.l.copy(), "m_after": last.m.copy(), "ok_after": last.ok}
+
+
+def time_span_ns(timestamp_ns) -> list[int] | None:
+    """The first and last event timestamp (int64 ns) of a run, for the
+    summary's ``inputs.time_span_ns``; None without timestamps.
+
+    >>> time_span_ns(np.array([30, 10, 20], dtype=np.int64)), time_span_ns(None)
+    ([10, 30], None)
+    """
+    if timestamp_ns is None or len(timestamp_ns) == 0:
+        return None
+    return [int(np.min(timestamp_ns)), int(np.max(timestamp_ns))]

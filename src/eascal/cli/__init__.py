@@ -4,7 +4,8 @@ Subcommands, one module each, with ``HELP``, ``add_parser(subparsers)`` and
 ``run(args) -> int``: :mod:`~eascal.cli.simulate`,
 :mod:`~eascal.cli.reconstruct`, :mod:`~eascal.cli.calibrate`,
 :mod:`~eascal.cli.convert`, :mod:`~eascal.cli.plan`,
-:mod:`~eascal.cli.report`, :mod:`~eascal.cli.paper`, :mod:`~eascal.cli.demo`.
+:mod:`~eascal.cli.report`, :mod:`~eascal.cli.history`, :mod:`~eascal.cli.paper`,
+:mod:`~eascal.cli.demo`.
 What they share: :mod:`~eascal.cli.types` (the value types of the options),
 :mod:`~eascal.cli.arguments` (the options of the configurations, built from
 their declarations in :mod:`eascal.options`), :mod:`~eascal.cli.inputs`
@@ -40,7 +41,8 @@ __all__ = ["main", "build_parser", "interrupted", "crash_report", "COMMANDS", "E
            "EXIT_BAD_INPUT"]
 
 #: The subcommands, in the order of ``eascal --help``; each the module of its name.
-COMMANDS = ("simulate", "reconstruct", "calibrate", "convert", "plan", "report", "paper", "demo")
+COMMANDS = ("simulate", "reconstruct", "calibrate", "convert", "plan", "report", "history",
+            "paper", "demo")
 
 
 _PARSER_CLASS = []

@@ -199,6 +199,7 @@ def _calibrate_from(args, config, geometry, hits, windows, tally=None) -> dict:
     the verdict. ``tally``: what the hit filter dropped (a pass source keeps its own)."""
     from eascal import io
     from eascal.calib import calibrate
+    from eascal.calib.result import time_span_ns
     from eascal.cli.hisparc import hisparc_paths, write_hisparc_outputs
     from eascal.cli.verdict import print_reasons, reported_by_verdict
     from eascal.cli.arguments import progress_mode
@@ -224,6 +225,7 @@ def _calibrate_from(args, config, geometry, hits, windows, tally=None) -> dict:
                          "events": None if args.events is None else str(args.events),
                          "n_events": hits.n_events, "n_hits": hits.n_hits,
                          "n_detectors": geometry.n_detectors,
+                         "time_span_ns": time_span_ns(getattr(hits, "timestamp_ns", None)),
                          "source": ({"kind": "memory"} if in_memory else hits.description)}
     if windowed is not None:
         from eascal.calib.verdict import window_verdicts
