@@ -31,6 +31,7 @@ PARTS = (
     ("test_faults_rootobj", "ROOT object trees: layouts eascal cannot read", "CASES"),
     ("test_faults_hisparc", "HiSPARC ESD files: stations, tables, layouts", "CASES"),
     ("test_faults_hitcuts", "The hit filter: --duplicates, --min-charge, --hit-cut", "CASES"),
+    ("test_faults_history", "Runs that cannot be combined: eascal history", "CASES"),
 )
 
 #: Faults that no command line can cause, made in the test by replacing a
