@@ -247,6 +247,8 @@ def combine_runs(runs, *, jump_sigma: float = 5.0, split_at_ns=(),
     reference_detector : int, optional
         Gauge every run on this detector (offset 0) instead of the mean
         change over the common detectors; it must be calibrated in every run.
+        A run calibrated on another gauge adds the reference's error to every
+        offset's (in quadrature).
 
     Raises
     ------
@@ -290,6 +292,12 @@ def combine_runs(runs, *, jump_sigma: float = 5.0, split_at_ns=(),
                 raise InputError(f"reference detector {reference_detector} is not calibrated "
                                  "in this run", file=run.source)
         offsets = offsets - offsets[:, col:col + 1]
+        for k, run in enumerate(runs):
+            if run.reference_detector != reference_detector:
+                # Re-gauged here, not calibrated so: the reference's own error
+                # enters every offset (its correlations neglected: conservative
+                # for the CP term, a plane shared by neighbours).
+                sigma[k] = np.hypot(sigma[k], sigma[k, col])
         sigma[:, col] = 0.0  # by definition: never a jump
     for k in range(1, len(runs)):
         both = np.isfinite(offsets[k - 1]) & np.isfinite(offsets[k])
