@@ -75,6 +75,9 @@ def _heat_map(history) -> str:
     ids = history.detector_id.tolist()
     for jump in history.jumps:
         ax.plot(jump["run"] - 0.5, ids.index(jump["detector_id"]), marker=">", ms=6, color="k")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # runs are whole numbers
     ax.set_xlabel("run (in time order)")
     ax.set_ylabel("detector (sorted by id)")
     ax.set_title("offset deviations, detector × run")
