@@ -293,3 +293,26 @@ def test_a_signal_inside_a_finalizer_prints_nothing_and_still_ends_the_run():
     ])
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.stderr == "ended by SIGINT\n", done.stderr
+
+
+def test_a_file_left_open_by_a_cut_import_is_not_a_users_warning(capsys, monkeypatch):
+    # Regression: a SIGINT that cut pandas' import short left a .pyc open,
+    # and the command printed Python's ResourceWarning beside its one line.
+    import argparse
+
+    from eascal import cli
+
+    def run(args):
+        import warnings
+
+        warnings.warn("unclosed file <_io.BufferedReader name='x.pyc'>", ResourceWarning)
+        warnings.warn("a warning for the user")
+        return 0
+
+    class Parser:
+        def parse_args(self, argv):
+            return argparse.Namespace(command="demo", run=run)
+
+    monkeypatch.setattr(cli, "build_parser", lambda command=None: Parser())
+    assert cli.main(["demo"]) == 0
+    assert capsys.readouterr().err == "eascal: warning: a warning for the user\n"

@@ -129,6 +129,9 @@ def main(argv=None, *, progress_lines: bool = False) -> int:
 
         with warnings.catch_warnings():
             warnings.simplefilter("always")
+            # Python's own note of a file left open (e.g. by an import a signal
+            # cut short) is for developers, as Python's default has it.
+            warnings.simplefilter("ignore", ResourceWarning)
             warnings.showwarning = _show_warning
             code = args.run(args)
         # A signal whose exception a library swallowed still ends the run.
