@@ -11,8 +11,9 @@ Packages, in the order of the data flow (each imports only those above it):
 
 - :mod:`eascal.kernels`: the numba kernels (import nothing from the package).
 - :mod:`eascal.frame`, :mod:`eascal.geometry`, :mod:`eascal.arrays`,
-  :mod:`eascal.hits`, :mod:`eascal.errors`, :mod:`eascal.runfolder`: the frame,
-  the array, the hits, the files of a simulated run.
+  :mod:`eascal.hits`, :mod:`eascal.errors`, :mod:`eascal.runfolder`,
+  :mod:`eascal.textformat`: the frame, the array, the hits, the files of a
+  simulated run, numbers in text.
 - :mod:`eascal.physics`: harmonics, zenith laws, the floor, geomagnetism.
 - :mod:`eascal.io`: the files of the data contract.
 - :mod:`eascal.reco`: the fit of each shower and the sums of a pass.

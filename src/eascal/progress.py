@@ -23,6 +23,8 @@ from __future__ import annotations
 import sys
 import time
 
+from eascal.textformat import count
+
 __all__ = ["AUTO", "LINE_EVERY_S", "ProgressLines", "progress_bar", "progress_note"]
 
 #: ``enabled`` of the commands: a bar on a terminal, lines elsewhere.
@@ -32,7 +34,7 @@ LINE_EVERY_S = 5.0
 
 
 def _format_count(value) -> str:
-    return f"{value:,}" if isinstance(value, int) else f"{value:.3g}"
+    return count(value) if isinstance(value, int) else f"{value:.3g}"
 
 
 class ProgressLines:

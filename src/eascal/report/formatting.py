@@ -19,6 +19,8 @@ import html
 import math
 from datetime import datetime, timezone
 
+from eascal.textformat import count
+
 __all__ = ["MINUS", "NA", "escape", "fixed", "is_finite", "mpl_text", "number", "probability",
            "probability_text", "time_unit", "utc_text", "with_error"]
 
@@ -85,7 +87,7 @@ def number(value, digits: int = 4) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, int):
-        return f"{value:,}".replace("-", MINUS)
+        return count(value).replace("-", MINUS)
     if not isinstance(value, float):
         return escape(value)
     if not math.isfinite(value):
