@@ -1,6 +1,8 @@
 """``eascal plan``: the statistical floor a calibration will reach and the
-showers a target precision needs, predicted without simulating
-(:mod:`eascal.physics.floor`), printed as a table."""
+showers a target precision needs, printed as a table: in closed form for
+plane fronts (:mod:`eascal.physics.floor`), from the terms measured in a
+quick simulation where no closed form applies
+(:mod:`eascal.studies.plan_simulation`)."""
 
 from __future__ import annotations
 
@@ -10,15 +12,24 @@ import numpy as np
 
 from eascal.calib.config import CalibrationConfig
 from eascal.cli.exit_codes import EXIT_OK
-from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
 from eascal.physics.floor import FloorPrediction, plan_summary
 from eascal.physics.zenith import ZenithLaw
 from eascal.sim.scenarios import DEMO_JITTER_NS
+from eascal.textformat import count
 
-__all__ = ["HELP", "add_parser", "run", "plan_table", "format_plan"]
+__all__ = ["HELP", "REALISM_FIELDS", "add_parser", "quick_simulation_needed", "run",
+           "plan_table", "format_plan"]
 
 HELP = "events needed to reach a target precision"
+
+
+#: The realistic-shower options of ``plan``: those of ``simulate --realistic``
+#: that shape the showers (the CORSIKA ones aside), declared once in
+#: :class:`eascal.sim.simulation.ShowerRealism`.
+REALISM_FIELDS = ("front", "front_slope_ns_per_m", "front_curvature_ns_per_m2", "thickness_ns",
+                  "noise_rate_hz", "noise_window_ns", "core_margin_m", "size_min", "size_max",
+                  "size_index", "moliere_radius_m", "age", "trigger_hits")
 
 
 def add_parser(subparsers):
@@ -27,31 +38,81 @@ def add_parser(subparsers):
     >>> import argparse
     >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
     >>> args = p.parse_args(["--grid", "10x10:40", "--target", "0.02"])
-    >>> args.target, args.zenith_index, args.jitter
-    (0.02, 6.0, 1.0)
+    >>> args.target, args.zenith_index, args.jitter, args.quick_events, args.realistic
+    (0.02, 6.0, 1.0, None, False)
+    >>> p.parse_args(["--array", "km2a", "--target", "0.1", "--realistic",
+    ...               "--noise-rate", "1000"]).noise_rate
+    1000.0
     """
     from eascal.cli.arguments import add_options
-    from eascal.sim.simulation import SimulationConfig
+    from eascal.cli.simulate import ARRAYS
+    from eascal.reco.selection import EventSelection
+    from eascal.sim.simulation import ShowerRealism, SimulationConfig
+    from eascal.studies.plan_simulation import DEFAULT_QUICK_EVENTS
 
     p = subparsers.add_parser("plan", help=HELP,
                               description="Predict the statistical floor of a calibration "
                               "(docs/conventions.md §4) and the number of showers needed to "
-                              "reach a target RMS precision, without simulating anything.")
+                              "reach a target RMS precision: in closed form for plane fronts, "
+                              "from a quick simulation where no closed form applies "
+                              "(--realistic, --site, --noise-window).")
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--grid", metavar="NXxNY:SIDE",
-                       help="square grid of units on a SIDE × SIDE m² area, e.g. 10x10:40")
-    where.add_argument("--geometry", metavar="G.csv", help="geometry CSV")
+                       help="square grid of units on a SIDE × SIDE m² area, e.g. 10x10:40 "
+                       "(one of --grid, --geometry, --array is required)")
+    where.add_argument("--geometry", metavar="G.csv",
+                       help="geometry CSV (one of --grid, --geometry, --array is required)")
+    where.add_argument("--array", choices=tuple(ARRAYS),
+                       help="a preset array of eascal.arrays (ARGO-YBJ pads, KM2A, HAWC, "
+                       "GRAPES-3), as simulate --array builds it (one of --grid, --geometry, "
+                       "--array is required)")
     p.add_argument("--target", required=True, type=float, metavar="NS",
-                   help="target floor (RMS over detectors of σ), ns")
+                   help="target floor (RMS over detectors of σ), ns (required)")
     add_options(p, SimulationConfig, ("zenith_index", "theta_max_deg", "jitter_ns",
-                                      "hit_probability"),
+                                      "hit_probability", "seed"),
                 defaults={"jitter_ns": DEMO_JITTER_NS})
+    p.add_argument("--site", metavar="yangbajing|haizishan|LAT,LON,ALT_M[@DATE]",
+                   help="pre-modulate the azimuths by the geomagnetic detection efficiency "
+                   "at this site, as simulate --site (docs/geomagnetic.md; needs "
+                   "'eascal[geomagnetic]'); planned by a quick simulation (default: none)")
     p.add_argument("--premodulation", default="none", metavar="none|auto",
                    help="without (none) or with (auto) the pre-modulation step "
                    "(default: none)")
-    p.add_argument("--json", metavar="PATH", help="also write the plan as JSON")
-    p.set_defaults(run=run)
+    add_options(p.add_argument_group("the calibration planned"), EventSelection,
+                ("noise_window_ns",))
+    q = p.add_argument_group("the quick simulation (where no closed form applies)")
+    q.add_argument("--quick-events", type=int, metavar="N",
+                   help="showers of the quick simulation; given, it replaces the closed form "
+                   f"also for plane fronts (default: {count(DEFAULT_QUICK_EVENTS)}, used only where "
+                   "no closed form applies)")
+    g = p.add_argument_group("realistic showers, as simulate --realistic (all off by default: "
+                             "a plane front hits detectors with --hit-probability)")
+    g.add_argument("--realistic", action="store_true",
+                   help="cores spread over the array, NKG lateral density, curved and thick "
+                   "front, trigger (simulation.ShowerRealism with its defaults, changed by "
+                   "the options below); planned by a quick simulation (default: off, plane "
+                   "fronts)")
+    add_options(g, ShowerRealism, REALISM_FIELDS, given_only=True)
+    p.add_argument("--json", metavar="PATH",
+                   help="also write the plan, its path and inputs, as JSON (default: none)")
+    # simulate's options that plan lacks: simulation_config reads them.
+    p.set_defaults(run=run, duration=None)
     return p
+
+
+def quick_simulation_needed(args) -> bool:
+    """Whether the plan of ``args`` needs the quick simulation: realistic
+    showers, a site's pre-modulation, a noise window, or ``--quick-events``
+    given.
+
+    >>> import argparse
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> [quick_simulation_needed(p.parse_args(["--grid", "3x3:20", "--target", "1", *extra]))
+    ...  for extra in ([], ["--realistic"], ["--quick-events", "100"])]
+    [False, True, True]
+    """
+    return (args.realistic or args.site is not None or args.noise_window is not None
+            or args.quick_events is not None)
 
 
 def run(args) -> int:
@@ -73,42 +134,49 @@ def run(args) -> int:
     """
     from eascal import io
     from eascal.cli.preflight import check_plan
+    from eascal.cli.simulate import simulation_config, simulation_geometry
+    from eascal.reco.selection import EventSelection
+    from eascal.studies.plan_simulation import DEFAULT_QUICK_EVENTS, measure_floor_terms
 
-    if args.premodulation not in ("none", "auto"):
-        raise InputError(f"--premodulation must be none or auto, not '{args.premodulation}'")
-    checks = [
-        (math.isfinite(args.target) and args.target > 0, f"--target must be > 0 ns, not {args.target}"),
-        (math.isfinite(args.zenith_index) and args.zenith_index > -1,
-         f"--zenith-index must be > -1, not {args.zenith_index}"),
-        (math.isfinite(args.theta_max) and 0 < args.theta_max <= 90,
-         f"--theta-max must be in (0, 90] degrees, not {args.theta_max}"),
-        (math.isfinite(args.jitter) and args.jitter >= 0, f"--jitter must be >= 0 ns, not {args.jitter}"),
-        (math.isfinite(args.hit_probability) and 0 < args.hit_probability <= 1,
-         f"--hit-probability must be in (0, 1], not {args.hit_probability}"),
-    ]
-    for ok, message in checks:
-        if not ok:
-            raise InputError(message)
     check_plan(args)
-    geometry = (io.read_geometry(args.geometry) if args.geometry is not None
-                else ArrayGeometry.from_grid_spec(args.grid))
+    sim_config = simulation_config(args)      # the realistic options, --site: before any work
+    geometry = simulation_geometry(args)
     law = ZenithLaw(p=args.zenith_index, theta_max=math.radians(args.theta_max))
     config = CalibrationConfig()
+    path = {"kind": "closed form"}
+    measured = None
+    if quick_simulation_needed(args):
+        n_quick = DEFAULT_QUICK_EVENTS if args.quick_events is None else args.quick_events
+        selection = EventSelection(noise_window_ns=args.noise_window)
+        measured, seconds = measure_floor_terms(geometry, sim_config, n_showers=n_quick,
+                                                selection=selection,
+                                                premodulation=args.premodulation)
+        path = {"kind": "quick simulation", "quick_events": n_quick, "seed": sim_config.seed,
+                "seconds": seconds, "measured": measured.to_dict()}
     plan = plan_summary(geometry, args.target, min_hits=config.min_hits, zenith_law=law,
                         jitter_ns=args.jitter, hit_probability=args.hit_probability,
-                        premodulation=args.premodulation)
-    text = format_plan(plan, config.min_events)
+                        premodulation=args.premodulation, measured=measured)
+    text = format_plan(plan, config.min_events, path=path)
     if args.json is not None:
         data = dict(plan)
         data["prediction"] = plan["prediction"].to_dict()
-        data["inputs"] = {"grid": args.grid, "geometry": args.geometry}
+        data["path"] = path
+        data["inputs"] = {"grid": args.grid, "geometry": args.geometry, "array": args.array,
+                          "simulation": _simulation_inputs(sim_config) if measured else None,
+                          "noise_window_ns": args.noise_window}
         io.write_json(args.json, data)
     print(text)
     return EXIT_OK
 
 
-def _format_events(n: int) -> str:
-    return f"{n:,}".replace(",", " ")
+def _simulation_inputs(config) -> dict:
+    """The showers of the quick simulation, plain (its ``n_events`` is the
+    quick events')."""
+    return {"jitter_ns": config.jitter_ns, "hit_probability": config.hit_probability,
+            "zenith_index": config.zenith_index, "theta_max_deg": config.theta_max_deg,
+            "seed": config.seed,
+            "realism": None if config.realism is None else config.realism.to_dict(),
+            "site": None if config.efficiency is None else repr(config.efficiency)}
 
 
 def plan_table(geometry: ArrayGeometry, target_ns, *, other_targets=None,
@@ -121,7 +189,7 @@ def plan_table(geometry: ArrayGeometry, target_ns, *, other_targets=None,
 
     >>> from eascal import ArrayGeometry
     >>> text = plan_table(ArrayGeometry.square_grid(10, side=40.0), 0.02)
-    >>> "→  818 419 showers" in text     # the paper's array: 0.0181 ns at 10⁶ (Sec. 3.1)
+    >>> "→  818,419 showers" in text     # the paper's array: 0.0181 ns at 10⁶ (Sec. 3.1)
     True
     """
     plan = plan_summary(geometry, target_ns, min_hits=config.min_hits,
@@ -131,34 +199,39 @@ def plan_table(geometry: ArrayGeometry, target_ns, *, other_targets=None,
     return format_plan(plan, config.min_events)
 
 
-def format_plan(plan: dict, min_events: int) -> str:
+def format_plan(plan: dict, min_events: int, path: dict | None = None) -> str:
     """The table of a :func:`~eascal.physics.floor.plan_summary`, warning below
-    ``min_events`` fitted events (see :func:`plan_table` for an example).
+    ``min_events`` fitted events (see :func:`plan_table` for an example);
+    ``path`` says how it was predicted (``run``'s: the closed form when None).
 
     Examples
     --------
     >>> from eascal import ArrayGeometry
     >>> plan = plan_summary(ArrayGeometry.square_grid(3, side=20.0), 0.1, min_hits=10)
     >>> text = format_plan(plan, min_events=10_000)
-    >>> "→  7 415 showers" in text, "warning: only ~7415 fitted events" in text
+    >>> "→  7,415 showers" in text, "warning: only ~7,415 fitted events" in text
     (True, True)
+    >>> "predicted in closed form" in text
+    True
     """
     pr: FloorPrediction = plan["prediction"]
+    path = path or {"kind": "closed form"}
     law = pr.zenith_law
     prob = pr.hit_probability[pr.calibrated]
     p_text = (f"{prob[0]:g}" if np.all(prob == prob[0])
               else f"{prob.min():g}-{prob.max():g} (mean {prob.mean():.3g})")
     imax = int(np.nanargmax(pr.sigma_ns))
     lines = [
-        f"eascal plan: {int(pr.calibrated.sum())} detectors, zenith pdf ∝ cos^{law.p:g}θ sinθ "
+        f"eascal plan: {count(pr.calibrated.sum())} detectors, zenith pdf ∝ cos^{law.p:g}θ sinθ "
         f"on [0°, {math.degrees(law.theta_max):g}°], jitter {pr.jitter_ns:g} ns, "
         f"hit probability {p_text} ({pr.hits_per_event:.3g} hits per fitted event), "
         f"premodulation {pr.premodulation}",
+        _path_line(path),
         "",
-        f"target floor {plan['target_ns']:.4g} ns  →  {_format_events(plan['events_needed'])} "
+        f"target floor {plan['target_ns']:.4g} ns  →  {count(plan['events_needed'])} "
         f"showers  (floor = {plan['floor_per_sqrt_event_ns']:.4g} ns/√N)",
         "",
-        f"  at N = {_format_events(pr.n_events)}:",
+        f"  at N = {count(pr.n_events)}:",
         f"    {'floor (RMS over detectors)':<34}{pr.total_ns:10.4g} ns",
         f"    {'CP term':<34}{pr.cp_ns:10.4g} ns   σ_a = {math.sqrt(pr.cp_covariance[0, 0]):.3g}, "
         f"σ_b = {math.sqrt(pr.cp_covariance[1, 1]):.3g}",
@@ -166,19 +239,24 @@ def format_plan(plan: dict, min_events: int) -> str:
         f"    {'largest σ (detector ' + str(int(pr.geometry.detector_id[imax])) + ')':<34}"
         f"{pr.sigma_ns[imax]:10.4g} ns",
     ]
+    if path["kind"] != "closed form":
+        lines.append(f"    {'time RMS of a hit (measured)':<34}"
+                     f"{path['measured']['time_rms_ns']:10.4g} ns")
     if pr.k is not None:
         lines.append(f"    {'pre-modulation k':<34}{pr.k:10.4g}      (CP term × "
                      f"{pr.coordinate_sd[0] / math.sqrt(0.5 * law.mean_sin2):.3g} vs none)")
     if pr.fitted_fraction < 0.999:
-        lines.append(f"    {'events with ≥ 3 hits':<34}{100 * pr.fitted_fraction:10.4g} %")
+        label = "events with ≥ 3 hits" if path["kind"] == "closed form" else "events fitted"
+        lines.append(f"    {label:<34}{100 * pr.fitted_fraction:10.4g} %")
     lines += ["", f"  {'target (ns)':>12}  {'showers':>15}"]
     rows = sorted([(plan["target_ns"], plan["events_needed"])]
                   + [(o["target_ns"], o["events_needed"]) for o in plan["other_targets"]])
     for t, n in rows:
-        lines.append(f"  {t:12.4g}  {_format_events(n):>15}")
+        lines.append(f"  {t:12.4g}  {count(n):>15}")
     fitted = pr.n_events * pr.fitted_fraction
     if fitted < min_events:
-        lines += ["", f"  warning: only ~{fitted:.0f} fitted events at this N: the CP rests on a "
+        lines += ["", f"  warning: only ~{count(round(fitted))} fitted events at this N: the CP "
+                  "rests on a "
                   f"mean over events, and calibrate refuses fewer than {min_events}"]
     low = plan["detectors_below_min_hits"]
     if low:
@@ -186,4 +264,20 @@ def format_plan(plan: dict, min_events: int) -> str:
                   f"hits at this N (first: {low[0]}); calibrate's --min-hits would drop them"]
     lines += ["", "  The floor is E[RMS²]^½ of one calibration's error, not a bound: when the CP "
               "term dominates, RMS/floor ~ √(χ²₂/2), above 1.27 in 20 % of runs."]
+    if path["kind"] != "closed form":
+        lines += ["  It holds no bias of the front model: a plane fit of curved or thick fronts "
+                  "adds one (docs/realism.md)."]
     return "\n".join(lines)
+
+
+def _path_line(path: dict) -> str:
+    """How the plan was predicted, and how long the quick simulation took.
+
+    >>> _path_line({"kind": "quick simulation", "quick_events": 20000, "seed": 1,
+    ...             "seconds": 12.34})
+    'predicted from a quick simulation of 20,000 showers, seed 1 (12.3 s)'
+    """
+    if path["kind"] == "closed form":
+        return "predicted in closed form (plane fronts, hit probabilities independent of the shower)"
+    return (f"predicted from a quick simulation of {count(path['quick_events'])} showers, "
+            f"seed {path['seed']} ({path['seconds']:.1f} s)")

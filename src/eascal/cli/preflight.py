@@ -190,14 +190,46 @@ def check_report(args) -> None:
 
 
 def check_plan(args) -> None:
-    """The paths of ``eascal plan``.
+    """The options and paths of ``eascal plan``, before any work (the quick
+    simulation can take a minute).
 
+    Raises
+    ------
+    InputError
+        The first fault (exit 2).
+
+    Examples
+    --------
     >>> import argparse
-    >>> check_plan(argparse.Namespace(geometry=None, json="plan.txt"))
+    >>> from eascal.cli.plan import add_parser
+    >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
+    >>> check_plan(p.parse_args(["--grid", "3x3:20", "--target", "1", "--json", "plan.txt"]))
     Traceback (most recent call last):
     ...
     eascal.errors.InputError: plan.txt: --json writes the plan JSON: its name must end in .json
+    >>> check_plan(p.parse_args(["--array", "hawc", "--target", "1", "--quick-events", "0"]))
+    Traceback (most recent call last):
+    eascal.errors.InputError: --quick-events must be a whole number >= 1, not 0
     """
+    import math
+
+    if args.premodulation not in ("none", "auto"):
+        raise InputError(f"--premodulation must be none or auto, not '{args.premodulation}'")
+    checks = [
+        (math.isfinite(args.target) and args.target > 0, f"--target must be > 0 ns, not {args.target}"),
+        (math.isfinite(args.zenith_index) and args.zenith_index > -1,
+         f"--zenith-index must be > -1, not {args.zenith_index}"),
+        (math.isfinite(args.theta_max) and 0 < args.theta_max <= 90,
+         f"--theta-max must be in (0, 90] degrees, not {args.theta_max}"),
+        (math.isfinite(args.jitter) and args.jitter >= 0, f"--jitter must be >= 0 ns, not {args.jitter}"),
+        (math.isfinite(args.hit_probability) and 0 < args.hit_probability <= 1,
+         f"--hit-probability must be in (0, 1], not {args.hit_probability}"),
+        (args.quick_events is None or args.quick_events >= 1,
+         f"--quick-events must be a whole number >= 1, not {args.quick_events}"),
+    ]
+    for ok, message in checks:
+        if not ok:
+            raise InputError(message)
     geometry = Input("--geometry", None if args.geometry is None else Path(args.geometry))
     check_paths([geometry], [Output("--json", None if args.json is None else Path(args.json),
                                     "the plan JSON", JSON)])

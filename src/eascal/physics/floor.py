@@ -143,16 +143,14 @@ import numpy as np
 from eascal.errors import InputError
 from eascal.frame import C_M_PER_NS
 from eascal.geometry import ArrayGeometry
+from eascal.physics.residual_term import (LEVERAGE_PRIOR_HITS, calibrated_residual_variance,
+                                          mean_leverage, measured_residual_inputs,
+                                          residual_term_variance)
 from eascal.physics.zenith import ZenithLaw
 
-__all__ = ["FloorPrediction", "expected_floor", "events_needed", "plan_summary",
-           "residual_term_variance", "calibrated_residual_variance", "mean_leverage"]
-
-#: Pseudo-hits at the pooled leverage in each detector's sampled leverage
-#: ratio (:func:`calibrated_residual_variance`): about the ratio of the
-#: spread of one hit's leverage to the spread of λ_j between detectors, so
-#: it weighs only where a detector has a handful of sampled hits.
-LEVERAGE_PRIOR_HITS = 2.0
+__all__ = ["FloorPrediction", "MeasuredTerms", "expected_floor", "events_needed", "plan_summary",
+           "residual_term_variance", "calibrated_residual_variance", "measured_residual_inputs",
+           "mean_leverage"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -242,162 +240,81 @@ class FloorPrediction:
         }
 
 
-# ------------------------------------------------------ the residual term
-def residual_term_variance(time_variance, hits, hits2, leverage, hit_fraction, x, y,
-                           ref=None) -> np.ndarray:
-    """σ²_res,j, the variance of the non-planar part of each offset: the one
-    formula of the residual term, for ``calibrate`` and for the planner.
+@dataclass(frozen=True, eq=False)
+class MeasuredTerms:
+    """What the floor's formulas need, measured on a sample of showers where
+    no closed form holds (realistic showers, noise, hit probabilities that
+    depend on the core distance): :func:`plan_summary` and
+    :func:`expected_floor` then take these in place of the closed-form terms
+    (``eascal plan``'s quick simulation, :mod:`eascal.studies.plan_simulation`).
 
-    Parameters
+    The per-detector arrays are over the detectors of ``used`` (in order);
+    the sums are those of one calibration pass over the sample at the true
+    offsets (:func:`measured_residual_inputs`).
+
+    Attributes
     ----------
-    time_variance : array_like
-        s_j², the variance of one time of detector j, ns².
-    hits, hits2 : array_like
-        n_j = Σ w and Σ w² over j's hits in fitted events (both the hit
-        count for unit weights; expected values for the planner).
-    leverage : array_like
-        λ_j = Σ w h / Σ w, the mean leverage h of j's hits in their events'
-        fits (the diagonal of the fit's weighted hat matrix).
-    hit_fraction : array_like
-        P_j, the fraction of the fitted events in which j is hit.
-    x, y : array_like
-        Positions, m.
-    ref : int, optional
-        Index (into these arrays) of the reference detector of the gauge:
-        the variance of Δ_j − Δ_ref is returned. None: the mean gauge.
-
-    Returns
-    -------
-    ndarray
-        σ²_res,j, ns², one per detector given.
-
-    Notes
-    -----
-    The converged residual step (He et al. 2007, Eq. 3) is the least-squares
-    solution of all events at once, A Δ = b (:mod:`eascal.solver`, docs/method.md
-    §8), and for a common time variance s² the covariance of the non-planar part
-    of Δ is s² A⁺. A is dense; its diagonal is exact and cheap, A_jj = n_j − κ_j
-    with κ_j = λ_j n_j (unit weights). For hit patterns independent between
-    detectors, to first order in the leverages,
-
-        E[A] = N (Ď − Ď X (Xᵀ Ď X)⁻¹ Xᵀ Ď),   N Ď_j = D_j = n_j − (1 − P_j) κ_j,
-
-    X = [1, x, y]: the right diagonal, and the null space exactly {1, x, y}.
-    Its pseudo-inverse on the complement of {1, x, y} is exactly
-    Q⊥ Ď⁻¹ Q⊥ / N, Q⊥ = I − H and H the projector onto {1, x, y} over the
-    detectors given (Ď⁻¹ is a generalised inverse; the Penrose conditions
-    hold with Q⊥ X = 0). Hence (docs/method.md §6)
-
-        σ²_res,j = [Q⊥ diag(c) Q⊥]_jj = c_j (1 − 2 H_jj) + Σ_k H_jk² c_k,
-        c_k = s_k² / D_k.
-
-    With every unit hit (P = 1, D = n) it is s²(1 − H_jj)/n, exact; where the
-    showers light small patches (P_j → 0) c_j → s²/A_jj. The part of D_j
-    beyond A_jj, P_j κ_j, is the coupling of the detectors through the event
-    fits that a per-detector std(r)/√n misses (docs/method.md §6, "Known limits"
-    (a)). For a weighted fit the variance of a weighted mean of n_eff =
-    (Σw)²/Σw² times enters, c_k = s_k² (Σw²/Σw)/D_k; for detectors of different
-    s_k the formula is first order. ``sum(H_jk² c_k)`` is qᵀ(Σ c_k q_k q_kᵀ)q
-    with q an orthonormal basis of {1, x, y}: O(n) for any array.
+    n_showers : int
+        Showers in the sample (triggered ones; fitted or not).
+    n_fitted : int
+        Those the pass fitted.
+    used : ndarray of bool
+        Detectors with hits in fitted events.
+    time_variance, hits, hits2, leverage, hit_fraction : ndarray
+        s_j² (ns²: jitter, front thickness and curvature, noise together),
+        Σw, Σw², λ_j and P_j of :func:`residual_term_variance`.
+    cp_covariance : ndarray (2, 2)
+        Covariance of the CP (a, b) over the sample (with pre-modulation: of
+        its fixed point).
+    k : float or None
+        The measured pre-modulation response (mean of k_l, k_m), or None.
+    source : str
+        How the sample was made, for the output.
 
     Examples
     --------
-    Four corners of a square, 100 unit hits each, every event hitting all:
-    s²(1 − H_jj)/n with H_jj = 3/4.
+    Four corners of a square, every unit hit in 100 showers, s² = 1 ns²:
+    the residual term s²(1 − 3/4)/N at N = 100 is 0.05 ns.
 
-    >>> residual_term_variance([1.0] * 4, [100] * 4, [100] * 4, [0.75] * 4, [1.0] * 4,
-    ...                        [0, 1, 0, 1], [0, 0, 1, 1]).tolist()
-    [0.0025, 0.0025, 0.0025, 0.0025]
-    """
-    s2, n, n2, lam, p = (np.asarray(v, dtype=float)
-                         for v in (time_variance, hits, hits2, leverage, hit_fraction))
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    c = s2 * n2 / (n * n * (1.0 - (1.0 - p) * lam))
-    q, _ = np.linalg.qr(np.column_stack((np.ones(x.size), x - x.mean(), y - y.mean())))
-    hq = q @ (q.T @ (c[:, None] * q))            # row j: Σ_k c_k H_jk q_k
-    variance = c * (1.0 - 2.0 * np.einsum("ij,ij->i", q, q)) + np.einsum("ij,ij->i", hq, q)
-    if ref is None:
-        return variance
-    # Δ_j − Δ_ref: C_jj − 2 C_jr + C_rr, C_jr = c_j δ_jr − (c_j + c_r) H_jr + Σ_k H_jk c_k H_kr.
-    h_r = q @ q[ref]
-    cross = -(c + c[ref]) * h_r + hq @ q[ref]
-    cross[ref] += c[ref]
-    relative = np.maximum(variance - 2.0 * cross + variance[ref], 0.0)
-    relative[ref] = 0.0          # exactly, not to the rounding
-    return relative
-
-
-def calibrated_residual_variance(stats, geometry: ArrayGeometry, used, ref=None) -> np.ndarray:
-    """The residual term σ²_res,j that ``calibrate`` reports (solver 'iterate'),
-    from the sums of its last pass (:class:`eascal.calibration.PassStatistics`).
-
-    :func:`residual_term_variance` with, per calibrated detector,
-    s_j² = Σ w (r − r̄)² / (Σ w (1 − λ_j)) (the leverage removed:
-    E[Σ w r²] = s² A_jj), λ_j from the pass's leverage sample and P_j its
-    hits over the fitted events. λ_j is the sample's ratio Σ w h / Σ w with
-    LEVERAGE_PRIOR_HITS pseudo-hits at the pooled ratio of all detectors: a
-    detector with few sampled hits then gets neither no leverage nor, from a
-    few 3-hit events (h = 1, r = 0), a leverage of 1 and an infinite s_j².
-    ``ref``: index of the reference detector in the geometry, or None (mean
-    gauge). NaN for the detectors not ``used``.
-
-    Examples
-    --------
-    The four corners of :func:`residual_term_variance`'s example, as pass
-    sums with s² = 1 and λ = 3/4; the fifth detector is not used:
-
-    >>> from types import SimpleNamespace
     >>> from eascal.geometry import ArrayGeometry
-    >>> g = ArrayGeometry([1, 2, 3, 4, 5], [0, 1, 0, 1, 5], [0, 0, 1, 1, 5])
-    >>> full = np.full(5, 100.0)
-    >>> stats = SimpleNamespace(sum_w=full, sum_w2=full, count=full, sum_wr=0 * full,
-    ...                         sum_wr2=25 + 0 * full, lever_w=full, lever_wh=75 + 0 * full,
-    ...                         moments=SimpleNamespace(n_ok=100))
-    >>> calibrated_residual_variance(stats, g, [True] * 4 + [False]).round(6).tolist()
-    [0.0025, 0.0025, 0.0025, 0.0025, nan]
+    >>> m = MeasuredTerms(100, 100, np.ones(4, bool), np.ones(4), np.full(4, 100.0),
+    ...                   np.full(4, 100.0), np.full(4, 0.75), np.ones(4), np.eye(2) * 1e-9,
+    ...                   None, "a test")
+    >>> p = expected_floor(ArrayGeometry.square_grid(2, side=20.0), 100, measured=m)
+    >>> round(p.residual_ns, 4), p.hits_per_event, p.fitted_fraction
+    (0.05, 4.0, 1.0)
     """
-    idx = np.flatnonzero(used)
-    n, n2, count = stats.sum_w[idx], stats.sum_w2[idx], stats.count[idx]
-    # Σ w (r − r̄)²: the offsets' own last change, r̄, is not noise.
-    rss = np.maximum(stats.sum_wr2[idx] - stats.sum_wr[idx] ** 2 / n, 0.0)
-    lam = mean_leverage(stats, idx)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        # λ = 1 only if every event has 3 hits: nothing is then measured.
-        s2 = np.where(lam < 1.0, rss / (n * (1.0 - lam)), 0.0)
-    r = None if ref is None else int(np.searchsorted(idx, ref))
-    out = np.full(geometry.n_detectors, np.nan)
-    out[idx] = residual_term_variance(s2, n, n2, lam, count / stats.moments.n_ok,
-                                      geometry.x[idx], geometry.y[idx], r)
-    return out
 
+    n_showers: int
+    n_fitted: int
+    used: np.ndarray
+    time_variance: np.ndarray
+    hits: np.ndarray
+    hits2: np.ndarray
+    leverage: np.ndarray
+    hit_fraction: np.ndarray
+    cp_covariance: np.ndarray
+    k: float | None
+    source: str
 
-def mean_leverage(stats, idx) -> np.ndarray:
-    """λ_j = Σ w h / Σ w of the detectors ``idx`` from the leverage sample of
-    a pass (:class:`eascal.reco.passes.PassStatistics`), with
-    LEVERAGE_PRIOR_HITS pseudo-hits at the pooled ratio of all of them (see
-    :func:`calibrated_residual_variance`; also the expected residual
-    variance σ²(1 − λ_j) of the health check, :mod:`eascal.calib.health`).
-    A pass without a leverage sample (``lever_w`` None) gives every
-    detector the pooled value.
+    def to_dict(self) -> dict:
+        """The inputs as plain numbers, for the JSON of ``eascal plan``.
 
-    >>> from types import SimpleNamespace
-    >>> full = np.full(2, 100.0)
-    >>> stats = SimpleNamespace(sum_w=full, count=full, lever_w=np.array([10.0, 0.0]),
-    ...                         lever_wh=np.array([5.0, 0.0]), moments=SimpleNamespace(n_ok=50))
-    >>> mean_leverage(stats, np.arange(2)).round(4).tolist()    # the second: the pooled 0.5
-    [0.5, 0.5]
-    """
-    n, count = stats.sum_w[idx], stats.count[idx]
-    if stats.lever_w is None:    # a pass without the sample (the 'cg' solver's fused pass)
-        sampled_w = sampled_wh = np.zeros(idx.size)
-    else:
-        sampled_w, sampled_wh = stats.lever_w[idx], stats.lever_wh[idx]
-    if sampled_w.sum() > 0:
-        pooled = sampled_wh.sum() / sampled_w.sum()
-    else:   # no event sampled: the mean leverage of unit weights, 3 per event
-        pooled = 3.0 * stats.moments.n_ok / count.sum()
-    prior_w = LEVERAGE_PRIOR_HITS * n / count          # in units of j's mean weight
-    return (sampled_wh + prior_w * pooled) / (sampled_w + prior_w)
+        >>> m = MeasuredTerms(10, 8, np.ones(3, bool), np.full(3, 2.0), np.full(3, 8.0),
+        ...                   np.full(3, 8.0), np.full(3, 0.9), np.ones(3), np.eye(2), None, "x")
+        >>> d = m.to_dict(); d["time_rms_ns"], d["fitted_fraction"], d["hits_per_fitted_event"]
+        (1.4142135623730951, 0.8, 3.0)
+        """
+        n = self.hits
+        return {"source": self.source, "n_showers": int(self.n_showers),
+                "n_fitted": int(self.n_fitted),
+                "fitted_fraction": self.n_fitted / self.n_showers,
+                "hits_per_fitted_event": float(n.sum() / self.n_fitted),
+                "time_rms_ns": float(np.sqrt(np.sum(n * self.time_variance) / n.sum())),
+                "k": self.k,
+                "per_detector": {"time_variance_ns2": self.time_variance,
+                                 "hits_per_shower": n / self.n_showers,
+                                 "leverage": self.leverage, "hit_fraction": self.hit_fraction}}
 
 
 # ------------------------------------------------------------- internals
@@ -583,6 +500,48 @@ def _unit(geometry, zenith_law, jitter_ns, hit_probability, premodulation) -> _U
                  premodulation=premodulation, geometry=geometry)
 
 
+def _measured_unit(geometry, measured: MeasuredTerms, zenith_law, jitter_ns,
+                   premodulation) -> _Unit:
+    """The _Unit of terms measured on a sample (:class:`MeasuredTerms`): the
+    same CP and residual formulas as the closed form, with measured inputs."""
+    if not isinstance(measured, MeasuredTerms):
+        raise InputError("measured must be a MeasuredTerms")
+    nd, n_q = geometry.n_detectors, float(measured.n_showers)
+    used = np.asarray(measured.used, dtype=bool)
+    if used.shape != (nd,) or used.sum() < 3 or measured.n_fitted < 1:
+        raise InputError("the sample has fewer than 3 detectors with hits in fitted events")
+    x, y = geometry.x[used], geometry.y[used]
+    cov = np.asarray(measured.cp_covariance, dtype=float) * n_q     # × N: per shower
+    cx, cy = x - x.mean(), y - y.mean()
+    var_cp = (cov[0, 0] * cx * cx + 2 * cov[0, 1] * cx * cy + cov[1, 1] * cy * cy) / C_M_PER_NS ** 2
+    # The sums of the sample per shower: the residual term of one shower.
+    var_res = residual_term_variance(measured.time_variance, measured.hits / n_q,
+                                     measured.hits2 / n_q, measured.leverage,
+                                     measured.hit_fraction, x, y)
+    full = {}
+    for name, values in (("var_cp", var_cp), ("var_res", var_res),
+                         ("hits", measured.hits / n_q)):
+        out = np.full(nd, np.nan if name != "hits" else 0.0)
+        out[used] = values
+        full[name] = out
+    fitted = measured.n_fitted / n_q
+    return _Unit(var_cp=full["var_cp"], var_res=full["var_res"], hits=full["hits"], used=used,
+                 cov=cov, coordinate_var=cov * fitted, fit_cov=np.full((2, 2), np.nan),
+                 k=measured.k, fitted=fitted,
+                 hits_per_event=float(measured.hits.sum() / measured.n_fitted),
+                 law=zenith_law, jitter_ns=float(jitter_ns), prob=full["hits"],
+                 premodulation=premodulation, geometry=geometry)
+
+
+def _unit_of(geometry, zenith_law, jitter_ns, hit_probability, premodulation,
+             measured) -> _Unit:
+    """The closed form's _Unit, or that of the ``measured`` terms."""
+    if measured is None:
+        return _unit(geometry, zenith_law, jitter_ns, hit_probability, premodulation)
+    _check_options(geometry, zenith_law, jitter_ns, 1.0, premodulation)
+    return _measured_unit(geometry, measured, zenith_law, jitter_ns, premodulation)
+
+
 def _check_events(n_events) -> int:
     try:
         n = float(n_events)
@@ -620,7 +579,7 @@ def _events_for(unit: _Unit, target: float) -> int:
 # ------------------------------------------------------------------- API
 def expected_floor(geometry: ArrayGeometry, n_events, *, zenith_law: ZenithLaw = ZenithLaw(),
                    jitter_ns: float = 1.0, hit_probability=1.0,
-                   premodulation: str = "none") -> FloorPrediction:
+                   premodulation: str = "none", measured=None) -> FloorPrediction:
     """The statistical floor that ``calibrate`` reports at ``n_events`` showers.
 
     Parameters
@@ -637,6 +596,10 @@ def expected_floor(geometry: ArrayGeometry, n_events, *, zenith_law: ZenithLaw =
         detector (0: never hit, not calibrated).
     premodulation : {'none', 'auto'}
         Without or with the pre-modulation step of Sec. 3.2.
+    measured : MeasuredTerms, optional
+        Terms measured on a sample of showers, in place of the closed form
+        (``hit_probability`` is then not used; the law and the jitter are
+        only reported).
 
     Returns
     -------
@@ -666,7 +629,8 @@ def expected_floor(geometry: ArrayGeometry, n_events, *, zenith_law: ZenithLaw =
     0.2621
     """
     n = _check_events(n_events)
-    return _unit(geometry, zenith_law, jitter_ns, hit_probability, premodulation).at(n)
+    return _unit_of(geometry, zenith_law, jitter_ns, hit_probability, premodulation,
+                    measured).at(n)
 
 
 def events_needed(geometry: ArrayGeometry, target_ns, *, zenith_law: ZenithLaw = ZenithLaw(),
@@ -693,12 +657,14 @@ def events_needed(geometry: ArrayGeometry, target_ns, *, zenith_law: ZenithLaw =
 
 def plan_summary(geometry: ArrayGeometry, target_ns, *, min_hits: int, other_targets=None,
                  zenith_law: ZenithLaw = ZenithLaw(), jitter_ns: float = 1.0,
-                 hit_probability=1.0, premodulation: str = "none") -> dict:
+                 hit_probability=1.0, premodulation: str = "none", measured=None) -> dict:
     """The plan as a dict: events needed, the prediction there, other targets,
     and the detectors expected to have fewer than ``min_hits`` hits there
     (those a calibration with that ``min_hits`` would drop).
 
-    ``other_targets`` (ns) default to ½, 2 and 5 times the target.
+    ``other_targets`` (ns) default to ½, 2 and 5 times the target;
+    ``measured`` (:class:`MeasuredTerms`) replaces the closed form as in
+    :func:`expected_floor`.
 
     Examples
     --------
@@ -710,7 +676,7 @@ def plan_summary(geometry: ArrayGeometry, target_ns, *, min_hits: int, other_tar
     []
     """
     target = _check_target(target_ns)
-    unit = _unit(geometry, zenith_law, jitter_ns, hit_probability, premodulation)
+    unit = _unit_of(geometry, zenith_law, jitter_ns, hit_probability, premodulation, measured)
     n = _events_for(unit, target)
     prediction = unit.at(n)
     others = ([0.5 * target, 2.0 * target, 5.0 * target] if other_targets is None
