@@ -45,6 +45,7 @@ from eascal.physics import floor
 from eascal.calib import calibrate, CalibrationConfig
 from eascal.cli import plan
 from eascal.cli.plan import plan_table
+from eascal.textformat import count
 from eascal.physics.floor import events_needed, expected_floor
 from eascal.sim.simulation import SimulationConfig, simulate
 from eascal.physics.zenith import ZenithLaw
@@ -209,11 +210,11 @@ def test_bad_counts_targets_and_geometries(paper_geometry):
 def test_plan_table(paper_geometry):
     text = plan_table(paper_geometry, 0.02, premodulation="auto")
     n = events_needed(paper_geometry, 0.02, premodulation="auto")
-    assert f"{n:,}".replace(",", " ") in text
+    assert count(n) in text
     assert "CP term" in text and "residual term" in text and "k" in text
     for other in (0.01, 0.04, 0.1):
         m = events_needed(paper_geometry, other, premodulation="auto")
-        assert f"{m:,}".replace(",", " ") in text
+        assert count(m) in text
     sparse = plan_table(paper_geometry, 0.5, hit_probability=0.03)
     assert "fewer than 100 hits" in sparse and "≥ 3 hits" in sparse
     assert "fitted events" in plan_table(paper_geometry, 5.0)          # N = 14
@@ -229,12 +230,13 @@ def test_cli_run_prints_and_writes_json(tmp_path, capsys, paper_geometry):
     plan.run(_parse(["--grid", "10x10:40", "--target", "0.05", "--hit-probability", "0.5",
                       "--premodulation", "auto", "--json", str(out)]))
     n = events_needed(paper_geometry, 0.05, hit_probability=0.5, premodulation="auto")
-    assert f"{n:,}".replace(",", " ") in capsys.readouterr().out
+    assert count(n) in capsys.readouterr().out
     data = json.loads(out.read_text())
     assert data["events_needed"] == n
     assert data["prediction"]["floor_ns"] <= 0.05
     assert data["prediction"]["inputs"]["premodulation"] == "auto"
     assert len(data["prediction"]["detectors"]["sigma_ns"]) == 100
+    assert data["path"] == {"kind": "closed form"}
 
     geo = tmp_path / "g.csv"
     geo.write_text("detector_id,x,y\n1,0,0\n2,30,0\n3,0,30\n4,30,30\n")
@@ -242,7 +244,7 @@ def test_cli_run_prints_and_writes_json(tmp_path, capsys, paper_geometry):
                       "--theta-max", "60", "--jitter", "2"]))
     want = events_needed(ArrayGeometry([1, 2, 3, 4], [0, 30, 0, 30], [0, 0, 30, 30]), 0.2,
                          zenith_law=ZenithLaw(4.0, math.radians(60)), jitter_ns=2.0)
-    assert f"{want:,}".replace(",", " ") in capsys.readouterr().out
+    assert count(want) in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("argv", [
@@ -263,6 +265,30 @@ def test_cli_bad_options_are_input_errors(tmp_path, argv, capsys):
     assert main(["plan", *argv, "--json", str(out)]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_quick_simulation_agrees_with_the_closed_form_on_plane_fronts(capsys):
+    """Where the closed form holds (plane fronts, P = 0.5 on 5 × 5 units), the
+    terms measured on 10,000 simulated showers give its floor: the CP term
+    rests on the sample variance of l (relative error ~0.4/√N = 0.4 %), the
+    residual term on ~10⁵ hits; 3 % is ≫ 4σ of both, and well below the
+    factor the realistic showers of tests/test_plan_floor.py make."""
+    from eascal.sim.simulation import SimulationConfig
+    from eascal.studies.plan_simulation import measure_floor_terms
+
+    g = ArrayGeometry.square_grid(5, side=40.0)
+    terms, seconds = measure_floor_terms(
+        g, SimulationConfig(jitter_ns=1.0, hit_probability=0.5, seed=3), n_showers=10_000)
+    quick = expected_floor(g, 50_000, measured=terms)
+    closed = expected_floor(g, 50_000, hit_probability=0.5)
+    assert abs(quick.total_ns / closed.total_ns - 1) < 0.03, (quick.total_ns, closed.total_ns)
+    assert abs(quick.residual_ns / closed.residual_ns - 1) < 0.05
+    assert abs(quick.hits_per_event / closed.hits_per_event - 1) < 0.02
+    assert seconds > 0
+    # and the CLI says which path it took
+    plan.run(_parse(["--grid", "5x5:40", "--target", "0.1", "--hit-probability", "0.5",
+                     "--quick-events", "2000"]))
+    assert "predicted from a quick simulation of 2,000 showers, seed 1 (" in capsys.readouterr().out
 
 
 def test_cli_registered_command(tmp_path, capsys):
