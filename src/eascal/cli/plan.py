@@ -44,7 +44,7 @@ def add_parser(subparsers):
     ...               "--noise-rate", "1000"]).noise_rate
     1000.0
     """
-    from eascal.cli.arguments import add_options
+    from eascal.cli.arguments import add_options, add_quiet_option
     from eascal.cli.simulate import ARRAYS
     from eascal.reco.selection import EventSelection
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
@@ -95,6 +95,7 @@ def add_parser(subparsers):
     add_options(g, ShowerRealism, REALISM_FIELDS, given_only=True)
     p.add_argument("--json", metavar="PATH",
                    help="also write the plan, its path and inputs, as JSON (default: none)")
+    add_quiet_option(p)
     # simulate's options that plan lacks: simulation_config reads them.
     p.set_defaults(run=run, duration=None)
     return p
@@ -133,8 +134,10 @@ def run(args) -> int:
     eascal.errors.InputError: --target must be > 0 ns, not -1.0
     """
     from eascal import io
+    from eascal.cli.arguments import progress_mode
     from eascal.cli.preflight import check_plan
     from eascal.cli.simulate import simulation_config, simulation_geometry
+    from eascal.progress import progress_note
     from eascal.reco.selection import EventSelection
     from eascal.studies.plan_simulation import DEFAULT_QUICK_EVENTS, measure_floor_terms
 
@@ -148,11 +151,21 @@ def run(args) -> int:
     if quick_simulation_needed(args):
         n_quick = DEFAULT_QUICK_EVENTS if args.quick_events is None else args.quick_events
         selection = EventSelection(noise_window_ns=args.noise_window)
+        progress_note(f"plan: simulating {count(n_quick)} showers on "
+                      f"{count(geometry.n_detectors)} detectors for the floor",
+                      progress_mode(args))
         measured, seconds = measure_floor_terms(geometry, sim_config, n_showers=n_quick,
                                                 selection=selection,
                                                 premodulation=args.premodulation)
         path = {"kind": "quick simulation", "quick_events": n_quick, "seed": sim_config.seed,
                 "seconds": seconds, "measured": measured.to_dict()}
+        if measured.k is not None and abs(measured.k / law.premodulation_k - 1) > 0.5:
+            path["note"] = (f"the measured pre-modulation response k = {measured.k:.3g} is far "
+                            f"from the zenith law's {law.premodulation_k:.3g}: the fits are too "
+                            "noisy for the pre-modulation step (a narrower --noise-window?)")
+        if args.site is not None and args.premodulation == "none":
+            path["note"] = ("--site pre-modulates the azimuths: without --premodulation auto "
+                            "the CP comes out biased by ½ g1 ⟨sinθ⟩ (Eq. 9), which no floor holds")
     plan = plan_summary(geometry, args.target, min_hits=config.min_hits, zenith_law=law,
                         jitter_ns=args.jitter, hit_probability=args.hit_probability,
                         premodulation=args.premodulation, measured=measured)
@@ -267,6 +280,8 @@ def format_plan(plan: dict, min_events: int, path: dict | None = None) -> str:
     if path["kind"] != "closed form":
         lines += ["  It holds no bias of the front model: a plane fit of curved or thick fronts "
                   "adds one (docs/realism.md)."]
+    if "note" in path:
+        lines += ["", f"  warning: {path['note']}"]
     return "\n".join(lines)
 
 

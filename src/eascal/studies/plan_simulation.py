@@ -91,6 +91,8 @@ def measure_floor_terms(geometry: ArrayGeometry, config, *, n_showers: int = DEF
     if not (isinstance(n_showers, (int, np.integer)) and n_showers >= 1):
         raise InputError(f"the quick simulation needs a whole number >= 1 of showers, "
                          f"not {n_showers!r}")
+    if premodulation not in ("none", "auto"):
+        raise InputError(f"premodulation must be 'none' or 'auto', not {premodulation!r}")
     started = time.perf_counter()
     nd = geometry.n_detectors
     zero = np.zeros(nd)
