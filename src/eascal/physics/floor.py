@@ -18,6 +18,11 @@ line and prints it as a table.
 - :func:`events_needed`: the smallest N whose floor is ≤ a target.
 - :func:`plan_summary`: both, with the detectors a calibration's ``min_hits``
   would drop.
+- :class:`MeasuredTerms`: where no closed form applies (realistic showers,
+  noise, a geomagnetic pre-modulation), the inputs of the same formulas
+  measured on a quick simulation (:mod:`eascal.studies.plan_simulation`),
+  which each of the three functions takes as ``measured=`` in place of the
+  closed form.
 
 The formulas (docs/conventions.md §4, docs/method.md §6)
 ------------------------------------------------
@@ -148,9 +153,10 @@ from eascal.physics.residual_term import (LEVERAGE_PRIOR_HITS, calibrated_residu
                                           residual_term_variance)
 from eascal.physics.zenith import ZenithLaw
 
+# The residual term's names stay importable from here, where they were first.
 __all__ = ["FloorPrediction", "MeasuredTerms", "expected_floor", "events_needed", "plan_summary",
-           "residual_term_variance", "calibrated_residual_variance", "measured_residual_inputs",
-           "mean_leverage"]
+           "LEVERAGE_PRIOR_HITS", "residual_term_variance", "calibrated_residual_variance",
+           "measured_residual_inputs", "mean_leverage"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -635,12 +641,12 @@ def expected_floor(geometry: ArrayGeometry, n_events, *, zenith_law: ZenithLaw =
 
 def events_needed(geometry: ArrayGeometry, target_ns, *, zenith_law: ZenithLaw = ZenithLaw(),
                   jitter_ns: float = 1.0, hit_probability=1.0,
-                  premodulation: str = "none") -> int:
+                  premodulation: str = "none", measured=None) -> int:
     """The smallest number of showers whose expected floor is ≤ ``target_ns``.
 
     floor(N)² = floor(1)²/N exactly (every term is a variance of a mean), so
     N = ⌈floor(1)²/target²⌉, checked against its neighbours for rounding.
-    Options as in :func:`expected_floor`.
+    Options (``measured`` too) as in :func:`expected_floor`.
 
     Examples
     --------
@@ -651,8 +657,8 @@ def events_needed(geometry: ArrayGeometry, target_ns, *, zenith_law: ZenithLaw =
     (7415, True)
     """
     target = _check_target(target_ns)
-    return _events_for(_unit(geometry, zenith_law, jitter_ns, hit_probability, premodulation),
-                       target)
+    return _events_for(_unit_of(geometry, zenith_law, jitter_ns, hit_probability, premodulation,
+                                measured), target)
 
 
 def plan_summary(geometry: ArrayGeometry, target_ns, *, min_hits: int, other_targets=None,
