@@ -2,10 +2,11 @@
 
 - :func:`offset_differences`: true − found offsets, both with zero mean over
   the calibrated detectors (the gauge is unobservable), and their RMS.
-- :func:`truth_section`: the ``truth`` section of the summary JSON: that RMS
-  and the space angles between the true and the reconstructed directions of
-  the first and the last pass; :func:`truth_section_of_chunks` the same for
-  a calibration whose passes streamed the data (:mod:`eascal.sources`).
+- :func:`truth_section`: the ``truth`` section of the summary JSON: that RMS,
+  the true offsets in the gauge of the found ones, the true CP (Eq. 4) and the
+  space angles between the true and the reconstructed directions of the first
+  and the last pass; :func:`truth_section_of_chunks` the same for a
+  calibration whose passes streamed the data (:mod:`eascal.sources`).
 - :func:`check_truth_run`: that a truth directory of ``eascal simulate``
   belongs to the hits it is compared with (the same run id), before any work.
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from eascal.calib.cp import plane_angles
 from eascal.errors import InputError
 from eascal.frame import space_angle
 from eascal.runfolder import TRUTH_EVENTS_FILE, TRUTH_OFFSETS_FILE
@@ -103,6 +105,45 @@ def offset_differences(true_offsets_ns, found_offsets_ns, ok):
     return diff, float(np.sqrt(np.mean(diff ** 2)))
 
 
+def gauged_truth(true_offsets_ns, found_offsets_ns, ok) -> np.ndarray:
+    """The true offsets shifted by the common constant that makes true − found
+    zero-mean over the detectors in ``ok``: the truth in the gauge of the
+    offsets found, so that found − true is the error of each detector.
+
+    >>> gauged_truth([1.0, 2.0, 3.0], [0.0, 1.0, 2.5], [True, True, True]).round(3).tolist()
+    [0.167, 1.167, 2.167]
+    """
+    ok = np.asarray(ok, dtype=bool)
+    true = np.asarray(true_offsets_ns, dtype=float)
+    return true - np.mean(true[ok] - np.asarray(found_offsets_ns, dtype=float)[ok])
+
+
+class _PlaneSums:
+    """Sums of l' − l and m' − m over the first pass's fitted events: the
+    true CP, a = ⟨l' − l⟩, b = ⟨m' − m⟩ (Eq. 4), kept as sums so that chunks add."""
+
+    def __init__(self):
+        self.n, self.sums = 0, np.zeros(4)
+
+    def add(self, dl, dm) -> None:
+        self.n += dl.size
+        self.sums += (dl.sum(), dm.sum(), (dl * dl).sum(), (dm * dm).sum())
+
+    def plane(self) -> dict:
+        if self.n == 0:
+            nan = float("nan")
+            return {"a": nan, "b": nan, "sigma_a": nan, "sigma_b": nan, "theta0_rad": nan,
+                    "phi0_rad": nan, "n_events": 0}
+        a, b = self.sums[:2] / self.n
+        # σ of the mean from the spread of l' − l over the events (jitter and
+        # hit patterns); 0 when every event has the same shift.
+        var = np.maximum(self.sums[2:] / self.n - np.array([a, b]) ** 2, 0.0) / self.n
+        theta0, phi0 = plane_angles(float(a), float(b))
+        return {"a": float(a), "b": float(b), "sigma_a": float(np.sqrt(var[0])),
+                "sigma_b": float(np.sqrt(var[1])), "theta0_rad": theta0, "phi0_rad": phi0,
+                "n_events": int(self.n)}
+
+
 def _unit_n(l, m):
     return np.sqrt(np.maximum(1.0 - l * l - m * m, 0.0))
 
@@ -125,6 +166,10 @@ class _TrueDirections:
                              column="event_id")
         return self.order[pos]
 
+    def shifts(self, idx, l, m, ok) -> tuple[np.ndarray, np.ndarray]:
+        """l' − l and m' − m of the events ``ok`` (the tilt the offsets give them)."""
+        return l[ok] - self.lmn[0][idx[ok]], m[ok] - self.lmn[1][idx[ok]]
+
     def angles(self, idx, l, m, ok) -> np.ndarray:
         """Space angles (deg) of the events ``ok`` to their true directions."""
         tl, tm, tn = (v[idx[ok]] for v in self.lmn)
@@ -132,7 +177,7 @@ class _TrueDirections:
         return np.degrees(space_angle(l, m, _unit_n(l, m), tl, tm, tn))
 
 
-def _section(result, true_offsets_ns, angles: dict, bins: int) -> dict:
+def _section(result, true_offsets_ns, angles: dict, plane: _PlaneSums, bins: int) -> dict:
     every = np.concatenate(list(angles.values()))
     # No fitted event (a two-detector station): empty histograms, NaN medians.
     top = float(np.quantile(every, 0.995)) if every.size else 1.0
@@ -143,6 +188,8 @@ def _section(result, true_offsets_ns, angles: dict, bins: int) -> dict:
 
     _, rms = offset_differences(true_offsets_ns, result.offsets_ns, result.ok)
     return {"rms_true_minus_found_ns": rms,
+            "true_offsets_ns": gauged_truth(true_offsets_ns, result.offsets_ns, result.ok),
+            "characteristic_plane": plane.plane(),
             "space_angle_deg": {"edges": edges,
                                 "before": np.histogram(angles["before"], edges)[0],
                                 "after": np.histogram(angles["after"], edges)[0],
@@ -152,8 +199,10 @@ def _section(result, true_offsets_ns, angles: dict, bins: int) -> dict:
 
 def truth_section(result, event_id, true_offsets_ns, true_event_id, true_l, true_m,
                   true_n, *, bins: int = 100, file=None) -> dict:
-    """The ``truth`` section of a summary: RMS(true − found) and the space
-    angles (deg) before and after calibration, histogrammed.
+    """The ``truth`` section of a summary: RMS(true − found), the true
+    offsets in the gauge of the found ones (:func:`gauged_truth`), the true CP
+    ⟨l' − l⟩, ⟨m' − m⟩ of the first pass (Eq. 4) and the space angles (deg)
+    before and after calibration, histogrammed.
 
     ``event_id`` are the ids of the calibrated events in their order; the true
     directions are looked up by ``true_event_id``. The result must hold the
@@ -170,6 +219,10 @@ def truth_section(result, event_id, true_offsets_ns, true_event_id, true_l, true
     (2.13, 1.49)
     >>> round(section["rms_true_minus_found_ns"], 3)
     0.232
+    >>> cp = section["characteristic_plane"]        # the found CP estimates it within σ_a
+    >>> r = calibrate(sim.hits, geometry)
+    >>> abs(r.characteristic_plane["a"] - cp["a"]) < 4 * r.characteristic_plane["sigma_a"]
+    True
     """
     if result.l_before is None:
         raise ValueError("the result has no per-event directions (streamed passes): "
@@ -178,7 +231,9 @@ def truth_section(result, event_id, true_offsets_ns, true_event_id, true_l, true
     idx = truth.index(event_id)
     angles = {"before": truth.angles(idx, result.l_before, result.m_before, result.ok_before),
               "after": truth.angles(idx, result.l_after, result.m_after, result.ok_after)}
-    return _section(result, true_offsets_ns, angles, bins)
+    plane = _PlaneSums()
+    plane.add(*truth.shifts(idx, result.l_before, result.m_before, result.ok_before))
+    return _section(result, true_offsets_ns, angles, plane, bins)
 
 
 def truth_section_of_chunks(result, chunks, true_offsets_ns, true_event_id, true_l, true_m,
@@ -207,14 +262,20 @@ def truth_section_of_chunks(result, chunks, true_offsets_ns, true_event_id, true
     >>> in_memory = truth_section(r, sim.hits.event_id, *truth)["space_angle_deg"]
     >>> all(np.array_equal(streamed[k], in_memory[k]) for k in in_memory)
     True
+    >>> sums = [truth_section_of_chunks(r, chunks, *truth), truth_section(r, sim.hits.event_id, *truth)]
+    >>> np.allclose(*[[s["characteristic_plane"][k] for k in ("a", "b")] for s in sums], rtol=1e-12)
+    True
     """
     from eascal.reco.reconstruction import STATUS_OK
 
     truth = _TrueDirections(true_event_id, true_l, true_m, true_n, file)
     parts = {"before": [], "after": []}
+    plane = _PlaneSums()
     for event_id, fits in chunks:
         idx = truth.index(event_id)
         for name, (status, l, m) in zip(("before", "after"), fits):
             parts[name].append(truth.angles(idx, l, m, status == STATUS_OK))
+        status, l, m = fits[0]
+        plane.add(*truth.shifts(idx, l, m, status == STATUS_OK))
     angles = {name: np.concatenate(p) if p else np.zeros(0) for name, p in parts.items()}
-    return _section(result, true_offsets_ns, angles, bins)
+    return _section(result, true_offsets_ns, angles, plane, bins)
