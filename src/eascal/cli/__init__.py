@@ -72,9 +72,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:  # noqa
 
     Examples
     --------
-    >>> args = build_parser("report").parse_args(["report", "s.json"])
+    >>> args = build_parser("report").parse_args(["report", "s.json", "--output", "r.html"])
     >>> args.command, str(args.output)
-    ('report', 'report.html')
+    ('report', 'r.html')
     >>> build_parser().parse_args(["plan"])
     Traceback (most recent call last):
     eascal.errors.InputError: the following arguments are required: --target (see 'eascal plan --help')

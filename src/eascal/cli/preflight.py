@@ -20,7 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from eascal.cli.hisparc import geometry_input, hisparc_outputs
-from eascal.cli.paths import Input, Output, check_paths, existing_input
+from eascal.cli.paths import Input, Output, check_paths, existing_input, writable_directory
 from eascal.errors import InputError
 from eascal.runfolder import (OPTIONAL_RUN_FILES, RUN_FILES, TRUTH_EVENTS_FILE,
                               TRUTH_OFFSETS_FILE)
@@ -176,17 +176,32 @@ def check_convert(args) -> None:
 
 
 def check_report(args) -> None:
-    """The paths of ``eascal report``.
+    """The paths of ``eascal report``: the summary exists, the HTML is not it,
+    and ``--figures`` (when given) is a folder that exists or can be made.
 
-    >>> import argparse
-    >>> check_report(argparse.Namespace(summary=Path("s.json"), output=Path("s.json")))
+    >>> import argparse, tempfile
+    >>> check_report(argparse.Namespace(summary=Path("s.json"), output=Path("s.json"), figures=None))
     Traceback (most recent call last):
     ...
     eascal.errors.InputError: s.json: --output and SUMMARY.json name the same file (an input is never written)
+    >>> with tempfile.NamedTemporaryFile(suffix=".json") as f:
+    ...     check_report(argparse.Namespace(summary=Path(f.name), output=Path("r.html"),
+    ...                                     figures=Path(f.name)))
+    Traceback (most recent call last):
+    ...
+    eascal.errors.InputError: ...json: --figures names a file: it must be a folder (made if missing) for the PNG and PDF of each figure
     """
     summary = Input("SUMMARY.json", args.summary)
     check_paths([summary], [Output("--output", args.output, "the HTML report", HTML)])
     existing_input(summary)
+    figures = getattr(args, "figures", None)
+    if figures is not None:
+        # Only NAME.png and NAME.pdf are written there: a folder that holds
+        # the summary or other files is fine.
+        if figures.exists() and not figures.is_dir():
+            raise InputError("--figures names a file: it must be a folder (made if missing) for "
+                             "the PNG and PDF of each figure", file=figures)
+        writable_directory(figures)
 
 
 def check_plan(args) -> None:

@@ -16,15 +16,20 @@ def add_parser(subparsers):
 
     >>> import argparse
     >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
-    >>> str(p.parse_args(["s.json"]).output)
-    'report.html'
+    >>> args = p.parse_args(["s.json", "--output", "r.html"])
+    >>> str(args.output), args.figures
+    ('r.html', None)
     """
     p = subparsers.add_parser("report", help=HELP,
                               description="Write one self-contained HTML report (figures "
                               "embedded) of the summary that 'eascal calibrate --summary' wrote.")
-    p.add_argument("summary", type=Path, metavar="SUMMARY.json")
-    p.add_argument("--output", type=Path, default=Path("report.html"), metavar="R.html",
-                   help="the HTML file to write (default report.html)")
+    p.add_argument("summary", type=Path, metavar="SUMMARY.json",
+                   help="the summary JSON of 'eascal calibrate --summary' (required)")
+    p.add_argument("--output", type=Path, required=True, metavar="R.html",
+                   help="the HTML file to write, replaced atomically (required)")
+    p.add_argument("--figures", type=Path, default=None, metavar="DIR",
+                   help="also write every figure of the page as DIR/NAME.png and DIR/NAME.pdf "
+                   "(for slides; DIR is made if missing; default: none)")
     p.set_defaults(run=run)
     return p
 
@@ -50,6 +55,9 @@ def run(args) -> int:
     from eascal.report import load_summary, write_report
 
     check_report(args)
-    write_report(load_summary(args.summary), args.output)
-    print(f"report → {args.output}")
+    summary = load_summary(args.summary)
+    if args.figures is not None:
+        args.figures.mkdir(parents=True, exist_ok=True)
+    write_report(summary, args.output, figures=args.figures)
+    print(f"report → {args.output}" + (f"; figures → {args.figures}/" if args.figures else ""))
     return EXIT_OK

@@ -5,73 +5,29 @@
 - :func:`azimuth_figure`: the azimuth histograms before and after, with the
   harmonic model of Eq. 8 (:func:`eascal.physics.harmonics.harmonic_pdf`).
 - :func:`space_angle_figure`: the direction error against the simulated truth.
-- :func:`windows_figure`: the offsets per time window, the jumps in colour.
+- :func:`windows_figure`: the offsets per time window as deviations from the
+  all-data offsets (:mod:`eascal.report.window_figures`).
+- The figures against the truth: :mod:`eascal.report.truth_figures`.
 
 Draw them inside :func:`report_style` (the Agg backend and the page's
 matplotlib style); matplotlib is imported only then. Each figure is closed
-once it is encoded.
+once it is encoded (:func:`eascal.report.figure_output.figure_html`, which also
+writes it for ``--figures``).
 """
 
 from __future__ import annotations
 
-import base64
-import io
-
 import numpy as np
 
 from eascal.physics.harmonics import harmonic_pdf
-from eascal.report.formatting import escape, is_finite, mpl_text, probability_text, time_unit, utc_text
+from eascal.report.figure_output import REPORT_RC, figure_html, report_style
+from eascal.report.formatting import is_finite, probability_text
 from eascal.report.plotting import figure
 from eascal.report.schema import Detectors, float_array
+from eascal.report.window_figures import windows_figure
 
 __all__ = ["REPORT_RC", "azimuth_figure", "offset_errorbars", "offset_maps", "report_style",
            "space_angle_figure", "windows_figure"]
-
-#: matplotlib settings of the report's figures (:func:`report_style`).
-REPORT_RC = {"font.size": 10, "axes.titlesize": 11, "axes.labelsize": 10, "legend.fontsize": 8.5,
-             "axes.spines.top": False, "axes.spines.right": False, "axes.grid": True,
-             "grid.alpha": 0.3, "grid.linewidth": 0.6, "figure.facecolor": "white",
-             "savefig.facecolor": "white"}
-
-_N_HIGHLIGHT = 10  # detectors with the largest jumps drawn in colour
-_DPI = 110
-
-
-def report_style():
-    """The context to draw the report's figures in: Agg backend, :data:`REPORT_RC`.
-
-    Examples
-    --------
-    >>> import matplotlib
-    >>> with report_style():
-    ...     matplotlib.rcParams["axes.titlesize"]
-    11.0
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    return matplotlib.rc_context(REPORT_RC)
-
-
-def _png(fig) -> tuple[str, int, int]:
-    """The figure as base64 PNG and its pixel size; closes it."""
-    import matplotlib.pyplot as plt
-
-    buffer = io.BytesIO()
-    try:
-        fig.savefig(buffer, format="png", dpi=_DPI)
-    finally:
-        plt.close(fig)
-    data = buffer.getvalue()
-    width, height = (int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big"))
-    return base64.b64encode(data).decode("ascii"), width, height
-
-
-def _figure_html(fig, alt: str, caption: str) -> str:
-    data, width, height = _png(fig)
-    return (f'<figure><img src="data:image/png;base64,{data}" width="{width}" height="{height}" '
-            f'alt="{escape(alt)}"><figcaption>{caption}</figcaption></figure>')
-
 
 def _marker_size(n: int) -> float:
     """Marker area (pt²) that keeps the detectors of a regular array of ``n``
@@ -125,7 +81,7 @@ def offset_maps(det: Detectors) -> str:
     >>> det = Detectors({"detectors": {"detector_id": [1, 2, 3], "x": [0, 10, 0],
     ...                                "y": [0, 0, 10], "offset_ns": [-1.0, 0.5, None]}})
     >>> page = offset_maps(det)
-    >>> page.startswith('<figure><img src="data:image/png;base64,'), "Grey crosses: 1" in page
+    >>> page.startswith('<figure id="figure-offsets_map"><img src="data:image/png;base64,'), "Grey crosses: 1" in page
     (True, True)
     """
     fig, (ax1, ax2) = figure(2, width=5.6, height=4.6)
@@ -139,46 +95,91 @@ def offset_maps(det: Detectors) -> str:
                "detector's time residuals in the last pass.")
     if n_bad:
         caption += f" Grey crosses: {n_bad} detector(s) excluded or not calibrated."
-    return _figure_html(fig, "map of the detector offsets and residual RMS", caption)
+    return figure_html(fig, "offsets_map", "map of the detector offsets and residual RMS", caption)
 
 
-def offset_errorbars(det: Detectors) -> str:
-    """The offset of each detector with its statistical error, by detector id.
+def offset_errorbars(det: Detectors, floor_ns=None) -> str:
+    """The offset of each detector with its statistical error, by detector id,
+    over a panel where the errors are visible: with the truth, found − true
+    with the error bars and the ±floor band; without it, the errors σ
+    themselves beside the floor.
 
     Parameters
     ----------
     det : Detectors
+    floor_ns : float, optional
+        The statistical floor (the summary's ``statistical_floor_ns`` total).
 
     Returns
     -------
     str
-        An HTML ``<figure>``.
+        An HTML ``<figure>`` (file name ``offsets_with_errors``).
 
     Examples
     --------
     >>> det = Detectors({"detectors": {"detector_id": [1, 2], "x": [0, 10], "y": [0, 0],
     ...                                "offset_ns": [-0.5, 0.5], "sigma_ns": [0.1, 0.1]}})
-    >>> offset_errorbars(det).count("<img ")
-    1
+    >>> html = offset_errorbars(det, 0.1)
+    >>> html.count("<img "), "Lower panel: the error σ" in html
+    (1, True)
     """
-    fig, (ax,) = figure(1, width=11.2, height=3.8)
+    fig, axes = _stacked(2, width=11.2, heights=(3.4, 2.6))
+    ax = axes[0]
     good = ~det.excluded & np.isfinite(det.offset)
     x = det.position
-    ax.errorbar(x[good], det.offset[good], yerr=np.where(np.isfinite(det.sigma[good]), det.sigma[good], 0),
-                fmt="o", ms=3.2, lw=0.9, capsize=1.5, color="C0", label="offset ± σ (statistical)")
+    sigma = np.where(np.isfinite(det.sigma), det.sigma, 0.0)
+    many = good.sum() > 1000  # thousands of error bars: rasterised in the PDF
+    ax.errorbar(x[good], det.offset[good], yerr=sigma[good], fmt="o", ms=3.2 if not many else 1.5,
+                lw=0.9, capsize=1.5 if not many else 0, color="C0", label="offset ± σ (statistical)",
+                rasterized=many)
     ax.axhline(0.0, color="0.4", lw=0.8)
     bad = det.excluded
     if bad.any():
         ax.plot(x[bad], np.zeros(int(bad.sum())), "x", color="0.55", ms=6, mew=1.5,
                 label="excluded or not calibrated")
-    ax.set_xlabel(det.position_label)
     ax.set_ylabel("offset Δ (ns)")
     ax.set_title("offset of each detector with its statistical error")
     ax.legend(loc="best")
-    caption = ("The offsets with their total statistical errors σ (CP, residual and, with "
-               "pre-modulation 'auto', the pre-modulation terms added in quadrature). The "
-               "common shift is unobservable: the gauge fixes the mean (or a reference detector) to 0.")
-    return _figure_html(fig, "offsets with error bars per detector", caption)
+    ax = axes[1]
+    caption = ("Upper panel: the offsets with their total statistical errors σ (CP, residual and, "
+               "with pre-modulation 'auto', the pre-modulation terms added in quadrature). The "
+               "common shift is unobservable: the gauge fixes the mean (or a reference detector) "
+               "to 0. ")
+    if det.true is not None:
+        ok = good & np.isfinite(det.true)
+        ax.errorbar(x[ok], det.offset[ok] - det.true[ok], yerr=sigma[ok], fmt="o",
+                    ms=3.0 if not many else 1.5, lw=0.9, capsize=1.5 if not many else 0, color="C0",
+                    label="found − true ± σ", rasterized=many)
+        ax.set_ylabel("found − true (ns)")
+        caption += ("Lower panel: the error of each offset, found − true (the truth in the gauge "
+                    "of the offsets found), with the same error bars")
+    else:
+        ax.plot(x[good], det.sigma[good], "o", ms=3.0 if not many else 1.5, color="C0",
+                label="σ of each offset", rasterized=many)
+        ax.set_ylim(bottom=0.0)
+        ax.set_ylabel("σ (ns)")
+        caption += "Lower panel: the error σ of each offset, the error bars above at their own scale"
+    if is_finite(floor_ns) and floor_ns > 0:
+        if det.true is not None:
+            ax.axhspan(-floor_ns, floor_ns, color="C3", alpha=0.12, lw=0,
+                       label=f"± floor {floor_ns:.3g} ns")
+        else:
+            ax.axhline(floor_ns, color="C3", ls="--", lw=1.0, label=f"floor {floor_ns:.3g} ns")
+        caption += "; red: the statistical floor (the RMS of σ over the calibrated detectors)"
+    ax.axhline(0.0, color="0.4", lw=0.8)
+    ax.set_xlabel(det.position_label)
+    ax.legend(loc="upper right")
+    return figure_html(fig, "offsets_with_errors", "offsets with error bars per detector",
+                       caption + ".")
+
+
+def _stacked(nrows: int, width: float, heights):
+    """A figure with ``nrows`` axes one above the other, sharing x."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(nrows, 1, figsize=(width, sum(heights)), sharex=True, squeeze=False,
+                             constrained_layout=True, gridspec_kw={"height_ratios": heights})
+    return fig, list(axes[:, 0])
 
 
 def front_profile_figure(profile: dict) -> str:
@@ -219,7 +220,8 @@ def front_profile_figure(profile: dict) -> str:
                "axis, learned with the offsets (or applied), per zenith band, with its "
                "statistical errors; P(0) = 0 (a constant delay is t0's), linear between the "
                "nodes and constant beyond the last.")
-    return _figure_html(fig, "front profile: delay against distance from the axis", caption)
+    return figure_html(fig, "front_profile", "front profile: delay against distance from the axis",
+                       caption)
 
 
 def _harmonic_label(harmonics) -> str:
@@ -308,7 +310,8 @@ def azimuth_figure(summary: dict) -> str:
                "f(φ) = 1/2π [1 + Σ g<sub>n</sub> cos(nφ + φ<sub>n</sub>)] (Eq. 8) with the "
                "unbinned amplitudes and phases of the summary; P<sub>Rayleigh</sub> is the chance "
                "that an isotropic sample shows an amplitude ≥ g<sub>1</sub>.")
-    return _figure_html(fig, "azimuth distributions before and after calibration", caption)
+    return figure_html(fig, "azimuth_before_after", "azimuth distributions before and after calibration",
+                       caption)
 
 
 def space_angle_figure(truth: dict) -> str:
@@ -348,81 +351,5 @@ def space_angle_figure(truth: dict) -> str:
     ax.legend(loc="upper right")
     caption = ("Histograms of the angle between the true and the reconstructed arrival direction, "
                "with the uncalibrated times and with the offsets found (means from the bin centres).")
-    return _figure_html(fig, "space-angle histograms before and after calibration", caption)
-
-
-def _jump_ranking(windows: dict) -> list:
-    """Detector ids of the jumps, the most significant first (|Δ| where no significance)."""
-    best: dict = {}
-    for jump in windows.get("jumps") or []:
-        score = jump.get("significance")
-        score = abs(score) if is_finite(score) else abs(jump["delta_ns"]) if is_finite(jump["delta_ns"]) else 0.0
-        key = jump["detector_id"]
-        best[key] = max(best.get(key, 0.0), score)
-    return sorted(best, key=lambda k: -best[k])
-
-
-def windows_figure(windows: dict, det: Detectors) -> str:
-    """The offset of every detector in each time window; the detectors with
-    the most significant jumps in colour, with their errors.
-
-    Parameters
-    ----------
-    windows : dict
-        The ``windows`` section of a checked summary.
-    det : Detectors
-        The detectors of the same summary (the columns of ``offsets_ns``).
-
-    Returns
-    -------
-    str
-        An HTML ``<figure>``.
-
-    Examples
-    --------
-    >>> det = Detectors({"detectors": {"detector_id": [1, 2], "x": [0, 10], "y": [0, 0],
-    ...                                "offset_ns": [-0.5, 0.5]}})
-    >>> windows = {"start_ns": [0, 3_600_000_000_000], "offsets_ns": [[-0.5, 0.5], [-1.5, 1.5]],
-    ...            "jumps": [{"detector_id": 2, "window": 1, "delta_ns": 1.0}]}
-    >>> "the 1 detector(s) with the most significant jumps" in windows_figure(windows, det)
-    True
-    """
-    start = float_array(windows["start_ns"], "start_ns")
-    stop = float_array(windows["stop_ns"], "stop_ns") if "stop_ns" in windows else start
-    mid = 0.5 * (start + stop)
-    t0 = float(np.nanmin(start))
-    unit, scale = time_unit(float(np.nanmax(stop) - t0))
-    t = (mid - t0) / scale
-    offsets = np.array([float_array(r, "offsets_ns") for r in windows["offsets_ns"]]).reshape(len(start), det.n)
-    sigma = (np.array([float_array(r, "sigma_ns") for r in windows["sigma_ns"]]).reshape(len(start), det.n)
-             if windows.get("sigma_ns") is not None else None)
-    ranking = [i for i in _jump_ranking(windows) if i in det.ids][:_N_HIGHLIGHT]
-    highlighted = [det.ids.index(i) for i in ranking]
-    fig, (ax,) = figure(1, width=11.2, height=4.8)
-    for j in range(det.n):
-        if j not in highlighted:
-            ax.plot(t, offsets[:, j], color="0.6", lw=0.7, alpha=0.55, marker="." if len(t) < 30 else None,
-                    ms=2, zorder=1)
-    jumps_by_det: dict = {}
-    for jump in windows.get("jumps") or []:
-        jumps_by_det.setdefault(jump["detector_id"], []).append(jump["window"])
-    for rank, j in enumerate(highlighted):
-        colour = f"C{rank % 10}"
-        yerr = None if sigma is None else np.nan_to_num(sigma[:, j])
-        ax.errorbar(t, offsets[:, j], yerr=yerr, color=colour, lw=1.5, marker="o", ms=3, capsize=1.5,
-                    label=f"detector {mpl_text(det.ids[j])}", zorder=3)
-        for k in jumps_by_det.get(det.ids[j], []):
-            if isinstance(k, int) and 0 <= k < len(t):
-                ax.plot(t[k], offsets[k, j], marker="v", ms=9, color=colour, mec="k", mew=0.6, zorder=4)
-    ax.set_xlabel(f"time since the start of the first window ({unit})")
-    ax.set_ylabel("offset Δ (ns)")
-    ax.set_title("offsets per time window")
-    if highlighted:
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), title="largest jumps", frameon=False)
-    first = utc_text(t0)
-    caption = (f"The offset of every detector in each of the {len(start)} time windows (at the window "
-               "centres), grey; " + (f"the {len(highlighted)} detector(s) with the most significant jumps "
-                                     "in colour, with their errors, ▼ at the window where the jump was found."
-                                     if highlighted else "no jumps were found.")
-               + (f" The first window starts at {escape(first)}." if first else ""))
-    return _figure_html(fig, "offsets versus time per detector", caption)
+    return figure_html(fig, "truth_space_angle", "space-angle histograms before and after calibration",
+                       caption)

@@ -14,10 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from eascal import __version__
-from eascal.report.figures import _figure_html, report_style
+from eascal.report.figure_output import figure_html, report_style
 from eascal.report.formatting import escape, time_unit
 from eascal.report.html import _CSP, _records_table, _section, _style_sheet
-from eascal.report.plotting import figure
+from eascal.report.plotting import deviation_heat_map, figure
 
 __all__ = ["render_history_page", "write_history_page"]
 
@@ -58,33 +58,24 @@ def _lines_figure(history) -> str:
                "(grey); " + (f"the {len(shown)} detector(s) with the most significant jumps in "
                              "colour, with their 1 σ errors." if shown else "no jump was found.")
                + (" Dashed: the split points (hardware changes)." if history.split_at_ns else ""))
-    return _figure_html(fig, "offset deviations against time", caption)
+    return figure_html(fig, "history_offsets", "offset deviations against time", caption)
 
 
 def _heat_map(history) -> str:
     dev = history.deviations_ns()
-    finite = dev[np.isfinite(dev)]
-    scale = float(np.percentile(np.abs(finite), 99)) if finite.size else 1.0
-    n_runs, n_det = dev.shape
+    n_det = dev.shape[1]
     fig, (ax,) = figure(1, width=11.2, height=min(2.5 + 0.04 * n_det, 9.0))
-    image = ax.imshow(dev.T, aspect="auto", interpolation="nearest", cmap="RdBu_r",
-                      vmin=-scale or -1.0, vmax=scale or 1.0, origin="lower",
-                      extent=(-0.5, n_runs - 0.5, -0.5, n_det - 0.5))
-    ax.grid(False)
-    fig.colorbar(image, ax=ax, label="offset − its mean (ns)")
     ids = history.detector_id.tolist()
-    for jump in history.jumps:
-        ax.plot(jump["run"] - 0.5, ids.index(jump["detector_id"]), marker=">", ms=6, color="k")
-    from matplotlib.ticker import MaxNLocator
-
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # runs are whole numbers
-    ax.set_xlabel("run (in time order)")
-    ax.set_ylabel("detector (sorted by id)")
+    scale = deviation_heat_map(fig, ax, dev, [(j["run"], ids.index(j["detector_id"]))
+                                              for j in history.jumps],
+                               column_label="run (in time order)",
+                               unit_label="offset − its mean (ns)")
     ax.set_title("offset deviations, detector × run")
     caption = ("The offset of every detector (rows, by id) in every run (columns) minus its mean "
                f"over the runs, clipped at ±{scale:.3g} ns (the 99th percentile); ▶ marks a jump "
                "between a run and the one before; white: no offset.")
-    return _figure_html(fig, "detector by run heat map of the offset deviations", caption)
+    return figure_html(fig, "history_heatmap", "detector by run heat map of the offset deviations",
+                       caption)
 
 
 def _runs_table(history) -> str:

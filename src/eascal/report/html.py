@@ -21,10 +21,14 @@ from pathlib import Path
 from eascal import __version__
 from eascal.frame import cp_angle_errors
 from eascal.io import json_ready
+from eascal.report.figure_output import figure_files, report_style
 from eascal.report.figures import (azimuth_figure, front_profile_figure, offset_errorbars,
-                                   offset_maps, report_style, space_angle_figure, windows_figure)
+                                   offset_maps, space_angle_figure)
+from eascal.report.truth_figures import difference_histograms, found_vs_true_figure, plane_figure
+from eascal.report.window_figures import windows_figure
 from eascal.report.formatting import (escape, fixed, is_finite, number, probability, time_unit,
                                       utc_text, with_error)
+from eascal.report.labels import check_title, label_html, value_html
 from eascal.report.schema import Detectors, check_summary, failed_windows
 
 __all__ = ["render_report", "write_report"]
@@ -39,9 +43,13 @@ def _style_sheet() -> str:
 
 
 # ------------------------------------------------------------- tables
-def _value_html(value) -> str:
-    """Any JSON value as HTML: nested objects as tables, lists of objects as
-    tables with one row each, other lists joined."""
+def _value_html(value, key=None) -> str:
+    """Any JSON value as HTML: in the format of its key (:mod:`eascal.report.labels`)
+    where that applies, nested objects as tables, lists of objects as tables
+    with one row each, other lists joined."""
+    formatted = value_html(key, value)
+    if formatted is not None:
+        return formatted
     if isinstance(value, dict):
         return _kv_table(value, nested=True) if value else '<span class="na">(empty)</span>'
     if isinstance(value, list):
@@ -58,7 +66,7 @@ def _value_html(value) -> str:
 
 
 def _kv_table(mapping: dict, nested: bool = False) -> str:
-    rows = "".join(f"<tr><th scope=\"row\">{escape(k)}</th><td>{_value_html(v)}</td></tr>"
+    rows = "".join(f"<tr><th scope=\"row\">{label_html(k)}</th><td>{_value_html(v, k)}</td></tr>"
                    for k, v in mapping.items())
     return f'<table class="kv{" nested" if nested else ""}"><tbody>{rows}</tbody></table>'
 
@@ -69,8 +77,8 @@ def _records_table(records: list) -> str:
         for key in record:
             if key not in columns:
                 columns.append(key)
-    head = "".join(f"<th scope=\"col\">{escape(c)}</th>" for c in columns)
-    body = "".join("<tr>" + "".join(f"<td>{_value_html(r.get(c))}</td>" for c in columns) + "</tr>"
+    head = "".join(f"<th scope=\"col\">{label_html(c)}</th>" for c in columns)
+    body = "".join("<tr>" + "".join(f"<td>{_value_html(r.get(c), c)}</td>" for c in columns) + "</tr>"
                    for r in records)
     return f'<table class="grid"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
 
@@ -93,14 +101,15 @@ _VERDICT_TEXT = {"ok": ("verdict-ok", "Verdict: ok — no check says the result 
 
 
 def _verdict_banner(summary: dict) -> str:
-    """The verdict banner at the top of the report: the status and one line
-    per reason (check, value against its threshold, message); none for a
-    summary written before the verdict existed.
+    """The verdict banner at the top of the report: the status and, per
+    reason, what it means in plain words, the check's own sentence, and the
+    value against its threshold; none for a summary written before the
+    verdict existed.
 
     >>> html = _verdict_banner({"verdict": {"status": "warning", "reasons": [
     ...     {"check": "not_converged", "level": "warning", "value": 0.3, "threshold": 1e-3,
     ...      "message": "no convergence in 50 passes"}]}})
-    >>> 'class="verdict verdict-warning"' in html, "no convergence in 50 passes" in html
+    >>> 'class="verdict verdict-warning"' in html, "The iteration did not converge" in html
     (True, True)
     >>> _verdict_banner({})
     ''
@@ -111,11 +120,22 @@ def _verdict_banner(summary: dict) -> str:
     css, headline = _VERDICT_TEXT[verdict["status"]]
     items = "".join(
         f'<li><span class="{"bad" if r["level"] == "failed" else "warn"}">{escape(r["level"])}'
-        f'</span> <code>{escape(r["check"])}</code>: {escape(r["message"])} '
-        f'<span class="na">(value {number(r["value"])}, threshold {number(r["threshold"])})'
-        "</span></li>" for r in verdict["reasons"])
+        f'</span> <strong>{check_title(r["check"])}</strong>: {escape(r["message"])} '
+        f'<span class="na">(measured {number(r["value"])} against the threshold '
+        f'{number(r["threshold"])}; check <code>{escape(r["check"])}</code>)</span></li>'
+        for r in verdict["reasons"])
+    checked = ("<p>Checked: " + "; ".join(t.lower() if i else t for i, t in
+                                          enumerate(_CHECKS_DONE)) + ".</p>")
     return (f'<section id="verdict" class="verdict {css}"><h2>{escape(headline)}</h2>'
-            + (f"<ul>{items}</ul>" if items else "") + "</section>")
+            + (f"<ul>{items}</ul>" if items else checked) + "</section>")
+
+
+#: What the checks of eascal.calib.verdict look at, for a verdict without reasons.
+_CHECKS_DONE = ("Convergence of the offsets and the pre-modulation",
+                "Offsets no longer moving beyond their errors",
+                "Time residuals as wide as the time resolution",
+                "No pattern of the offsets with the distance to the array's centre",
+                "Enough detectors calibrated")
 
 
 def _cp_errors(cp: dict) -> tuple[float, float]:
@@ -205,8 +225,15 @@ def _headline(summary: dict, det: Detectors) -> str:
     return _section("headline", "Summary", f'<div class="cards">{"".join(cards)}</div>')
 
 
-def _offsets_section(det: Detectors) -> str:
-    return _section("offsets", "Offsets", offset_maps(det) + offset_errorbars(det))
+def _floor_total(summary: dict):
+    """The statistical floor (ns): the total of ``statistical_floor_ns``."""
+    floor = summary["statistical_floor_ns"]
+    return floor.get("total") if isinstance(floor, dict) else floor
+
+
+def _offsets_section(summary: dict, det: Detectors) -> str:
+    return _section("offsets", "Offsets",
+                    offset_maps(det) + offset_errorbars(det, _floor_total(summary)))
 
 
 def _azimuth_section(summary: dict) -> str:
@@ -222,13 +249,50 @@ def _profile_section(summary: dict) -> str:
     return _section("profile", "Front profile", front_profile_figure(profile))
 
 
-def _truth_section(summary: dict) -> str:
+def _truth_section(summary: dict, det: Detectors) -> str:
     truth = summary.get("truth")
     if truth is None:
         return ""
-    rest = {k: v for k, v in truth.items() if k != "space_angle_deg"}
+    rest = {k: v for k, v in truth.items()
+            if k not in ("space_angle_deg", "true_offsets_ns", "characteristic_plane")}
+    body = ""
+    if det.true is not None:
+        body += found_vs_true_figure(det) + difference_histograms(det, _floor_total(summary))
+    if truth.get("characteristic_plane") is not None:
+        found, true = summary["characteristic_plane"], truth["characteristic_plane"]
+        body += "<h3>The Characteristic Plane, found and true</h3>" + _plane_table(found, true)
+        body += plane_figure(found, true)
+    space = truth["space_angle_deg"]
+    rest.update({k: space[k] for k in ("median_before", "median_after") if k in space})
     return _section("truth", "Against the simulated truth",
-                    space_angle_figure(truth) + (_kv_table(rest) if rest else ""))
+                    body + space_angle_figure(truth) + (_kv_table(rest) if rest else ""))
+
+
+def _plane_table(found: dict, true: dict) -> str:
+    """The found and the true CP side by side: a, b, θ0, φ0 with errors, and
+    found − true in units of the found σ (its error against the true CP)."""
+    s_found, s_true = _cp_errors(found), _cp_errors(true)
+    rows = []
+    for label, key, sigma_key, scale, unit, i in (
+            ("a", "a", "sigma_a", 1.0, "", None), ("b", "b", "sigma_b", 1.0, "", None),
+            ("θ<sub>0</sub>", "theta0_rad", None, 180 / math.pi, "°", 0),
+            ("φ<sub>0</sub>", "phi0_rad", None, 180 / math.pi, "°", 1)):
+        def value(cp, errors):
+            sigma = cp.get(sigma_key) if sigma_key else errors[i]
+            return cp.get(key), sigma
+
+        (vf, sf), (vt, st) = value(found, s_found), value(true, s_true)
+        diff = vf - vt if is_finite(vf) and is_finite(vt) else None
+        if diff is not None and key == "phi0_rad":
+            diff = (diff + math.pi) % (2 * math.pi) - math.pi  # azimuths: the short way round
+        pull = diff / sf if diff is not None and is_finite(sf) and sf > 0 else None
+        scaled = [None if v is None or not is_finite(v) else v * scale for v in (vf, sf, vt, st, diff)]
+        rows.append(f"<tr><th scope=\"row\">{label}{f' ({unit})' if unit else ''}</th>"
+                    f"<td>{with_error(scaled[0], scaled[1])}</td><td>{with_error(scaled[2], scaled[3])}</td>"
+                    f"<td>{number(scaled[4], 3)}</td><td>{number(pull, 3)}</td></tr>")
+    return ('<table class="grid num"><thead><tr><th></th><th>found</th><th>true</th>'
+            '<th>found − true</th><th>(found − true)/σ<sub>found</sub></th></tr></thead>'
+            f'<tbody>{"".join(rows)}</tbody></table>')
 
 
 def _windows_section(summary: dict, det: Detectors) -> str:
@@ -382,7 +446,7 @@ _NAV = {"verdict": "Verdict", "headline": "Summary", "offsets": "Offsets", "azim
         "configuration": "Configuration", "health": "Health", "selection": "Selection"}
 
 
-def render_report(summary: dict, *, generated_at: datetime | None = None) -> str:
+def render_report(summary: dict, *, generated_at: datetime | None = None, figures=None) -> str:
     """The calibration report of a summary, as one self-contained HTML page.
 
     Parameters
@@ -394,6 +458,9 @@ def render_report(summary: dict, *, generated_at: datetime | None = None) -> str
         present.
     generated_at : datetime, optional
         The time printed as "generated" (default: now, UTC).
+    figures : str or os.PathLike, optional
+        An existing folder: every figure of the page is also written there as
+        ``NAME.png`` and ``NAME.pdf``, each file atomically (default: none).
 
     Returns
     -------
@@ -425,14 +492,14 @@ def render_report(summary: dict, *, generated_at: datetime | None = None) -> str
     check_summary(summary)
     generated = (generated_at or datetime.now(timezone.utc)).astimezone(timezone.utc)
     det = Detectors(summary)
-    with report_style():
+    with report_style(), figure_files(figures):
         sections = [
             _verdict_banner(summary),
             _headline(summary, det),
-            _offsets_section(det),
+            _offsets_section(summary, det),
             _azimuth_section(summary),
             _profile_section(summary),
-            _truth_section(summary),
+            _truth_section(summary, det),
             _windows_section(summary, det),
             _harmonics_section(summary),
             _detector_table(summary, det),
@@ -468,7 +535,8 @@ def render_report(summary: dict, *, generated_at: datetime | None = None) -> str
         "</body>\n</html>\n")
 
 
-def write_report(summary: dict, path, *, generated_at: datetime | None = None) -> None:
+def write_report(summary: dict, path, *, generated_at: datetime | None = None,
+                 figures=None) -> None:
     """Render the report of ``summary`` and write it to ``path``, atomically.
 
     Parameters
@@ -480,6 +548,8 @@ def write_report(summary: dict, path, *, generated_at: datetime | None = None) -
         (:func:`eascal.io.atomic_output`): if rendering fails, an existing
         file is left as it was.
     generated_at : datetime, optional
+    figures : str or os.PathLike, optional
+        As for :func:`render_report`.
 
     Raises
     ------
@@ -505,4 +575,5 @@ def write_report(summary: dict, path, *, generated_at: datetime | None = None) -
     from eascal.io import atomic_output
 
     with atomic_output(path) as temp:
-        temp.write_text(render_report(summary, generated_at=generated_at), encoding="utf-8")
+        temp.write_text(render_report(summary, generated_at=generated_at, figures=figures),
+                        encoding="utf-8")

@@ -114,3 +114,53 @@ def fit_text(fit, names=None) -> str:
         lines.append(f"g{n} = {g:.4f} ± {sg:.4f}   φ{n} = {p:+.3f} ± {sp:.3f} rad")
     lines.append(f"χ²/ndof = {fit.chi2:.1f}/{fit.ndof}")
     return "\n".join(lines)
+
+
+def deviation_heat_map(fig, ax, deviations, jumps=(), *, column_label: str, unit_label: str):
+    """A detector × column heat map of offset deviations (ns), symmetric about 0.
+
+    Parameters
+    ----------
+    fig, ax
+        The figure and its axes.
+    deviations : ndarray, shape (n_columns, n_detectors)
+        NaN where a detector has no offset (drawn white).
+    jumps : iterable of (column, row)
+        Marked ▶ at the left edge of the column: a jump from the one before.
+    column_label : str
+        The x axis (runs, windows).
+    unit_label : str
+        The colour bar.
+
+    Returns
+    -------
+    float
+        The clip of the colour scale, ns: the 99th percentile of the absolute deviations.
+
+    Examples
+    --------
+    >>> fig, (ax,) = figure()
+    >>> dev = np.array([[0.1, -0.2, 0.0], [0.0, 0.3, np.nan]])
+    >>> round(deviation_heat_map(fig, ax, dev, [(1, 1)], column_label="run",
+    ...                          unit_label="ns"), 3)
+    0.296
+    >>> import matplotlib.pyplot as plt; plt.close(fig)
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    finite = deviations[np.isfinite(deviations)]
+    scale = float(np.percentile(np.abs(finite), 99)) if finite.size else 1.0
+    n_columns, n_det = deviations.shape
+    # Rows are detectors: nearest keeps each shown row a real detector's colour
+    # (no averaging of a jump away), and the jumps are marked on top.
+    image = ax.imshow(deviations.T, aspect="auto", interpolation="nearest", cmap="RdBu_r",
+                      vmin=-scale or -1.0, vmax=scale or 1.0, origin="lower",
+                      extent=(-0.5, n_columns - 0.5, -0.5, n_det - 0.5))
+    ax.grid(False)
+    fig.colorbar(image, ax=ax, label=unit_label, extend="both")
+    for column, row in jumps:
+        ax.plot(column - 0.5, row, marker=">", ms=6, color="k")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # columns are whole numbers
+    ax.set_xlabel(column_label)
+    ax.set_ylabel("detector (sorted by id)")
+    return scale

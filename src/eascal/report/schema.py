@@ -134,6 +134,15 @@ def _check(summary) -> None:
             if len(counts) != edges.size - 1:
                 raise _Bad(f"'truth.space_angle_deg.{key}' needs {edges.size - 1} counts")
             float_array(counts, f"truth.space_angle_deg.{key}")
+        true_offsets = truth.get("true_offsets_ns")
+        if true_offsets is not None:
+            if not isinstance(true_offsets, list) or len(true_offsets) != n:
+                raise _Bad(f"'truth.true_offsets_ns' must be a list of {n} values, one per detector")
+            float_array(true_offsets, "truth.true_offsets_ns")
+        plane = truth.get("characteristic_plane")
+        if plane is not None:
+            for key in _CP_KEYS:
+                _require(plane, key, "truth.characteristic_plane")
     windows = summary.get("windows")
     if windows is not None:
         _check_windows(windows, n)
@@ -330,6 +339,9 @@ class Detectors:
     x, y, offset, sigma, rms : ndarray
         Position (m), offset and its σ (ns), residual RMS (ns); NaN where
         the summary has none.
+    true : ndarray or None
+        The simulated true offsets in the gauge of the found ones (ns,
+        ``truth.true_offsets_ns``); None without them.
     status : list of str
     excluded : ndarray of bool
         Not calibrated (status other than ``ok``, or no offset) or listed in
@@ -356,6 +368,8 @@ class Detectors:
         self.offset = float_array(d["offset_ns"], "offset_ns")
         self.sigma = float_array(d.get("sigma_ns", nan), "sigma_ns")
         self.rms = float_array(d.get("residual_rms_ns", nan), "residual_rms_ns")
+        true = (summary.get("truth") or {}).get("true_offsets_ns")
+        self.true = None if true is None else float_array(true, "truth.true_offsets_ns")
         self.status = [str(s) for s in d.get("status", ["ok"] * self.n)]
         excluded = {e.get("detector_id") for e in ((summary.get("health") or {}).get("excluded") or [])
                     if isinstance(e, dict)}
