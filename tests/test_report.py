@@ -87,8 +87,16 @@ def truth_section(sim, result):
         hist[key] = np.histogram(angle, bins=edges)[0]
     d = result.offsets_ns - sim.true_offsets_ns
     d -= np.nanmean(d)
+    # The truth in the found gauge, and the true CP: the mean tilt of the
+    # first pass's directions from the true ones (Eq. 4).
+    ok = result.ok_before
+    plane = {"a": float(np.mean(result.l_before[ok] - sim.l[ok])),
+             "b": float(np.mean(result.m_before[ok] - sim.m[ok]))}
+    plane.update(theta0_rad=math.asin(math.hypot(plane["a"], plane["b"])),
+                 phi0_rad=math.atan2(plane["b"], plane["a"]) % (2 * math.pi))
     return {"space_angle_deg": {"edges": edges, **hist},
-            "rms_true_minus_found_ns": float(np.sqrt(np.nanmean(d ** 2)))}
+            "rms_true_minus_found_ns": float(np.sqrt(np.nanmean(d ** 2))),
+            "true_offsets_ns": result.offsets_ns - d, "characteristic_plane": plane}
 
 
 def windows_section(result, n_windows=8, jumps=((17, 5, 2.0), (42, 3, -1.5), (5, 6, 0.8))):
@@ -259,13 +267,158 @@ def test_optional_sections_present(full_summary):
     page = render_report(full_summary)
     assert sections(page) == {"verdict", "headline", "offsets", "azimuth", "truth", "windows",
                               "harmonics", "detectors", "configuration", "health", "selection"}
-    assert page.count("<img ") == 5
+    # maps, offsets with errors, azimuth; found vs true, found − true and pulls,
+    # the CP, space angles; the windows' heat map and lines
+    assert page.count("<img ") == 9
     for anchor in sections(page):
         assert f'href="#{anchor}"' in page
     assert 'id="inputs"' in page
-    assert "dead PMT" in page and "max_zenith_deg" in page and "chi2" in page
+    assert "dead PMT" in page and "largest zenith angle θ (°)" in page and "chi2" in page
     assert "RMS(true − found)" in page
     assert "2023-11-14 22:13:20 UTC" in page  # start_ns[0] = 1.7e18 ns
+
+
+def test_verdict_is_the_first_section_with_its_reasons_in_plain_words(summary):
+    summary["verdict"] = {"status": "warning", "reasons": [
+        {"check": "radial_pattern", "level": "warning", "value": 0.4, "threshold": 0.25,
+         "message": "the offsets follow the distance to the array's centre"}]}
+    page = render_report(summary)
+    assert page.split("<main>")[1].lstrip().startswith('<section id="verdict"')
+    banner = page.split('<section id="verdict"')[1].split("</section>")[0]
+    assert "<strong>The offsets follow the distance to the array's centre</strong>" in banner
+    assert "measured 0.4 against the threshold 0.25" in banner
+    summary["verdict"] = {"status": "ok", "reasons": []}
+    assert "Checked: Convergence of the offsets" in render_report(summary)
+
+
+def test_truth_section_shows_found_against_true_and_both_planes(full_summary):
+    page = render_report(full_summary)
+    truth = page.split('<section id="truth"')[1].split("</section>")[0]
+    for name in ("offsets_found_vs_true", "offsets_found_minus_true_histogram",
+                 "characteristic_plane_true_vs_found", "truth_space_angle"):
+        assert f'id="figure-{name}"' in truth
+    # The CP table: the pull of a is (a_found − a_true)/σ_a, computed here from
+    # the summary's numbers.
+    found, true = full_summary["characteristic_plane"], full_summary["truth"]["characteristic_plane"]
+    row = truth.split("<h3>The Characteristic Plane, found and true</h3>")[1].split("<tr>")[2]
+    pull = (found["a"] - true["a"]) / found["sigma_a"]
+    assert formatting.number(pull, 3) in row
+    # Found − true of the offsets panel: its RMS is the summary's (the same gauge).
+    assert 'id="figure-offsets_with_errors"' in page
+    found_minus_true = (np.array(full_summary["detectors"]["offset_ns"])
+                        - np.array(full_summary["truth"]["true_offsets_ns"]))
+    assert math.isclose(float(np.sqrt(np.mean(found_minus_true ** 2))),
+                        full_summary["truth"]["rms_true_minus_found_ns"], rel_tol=1e-9)
+
+
+def test_tables_have_labels_and_units_and_show_unknown_keys_raw(summary):
+    summary["config"]["an_option_of_a_newer_eascal"] = 12345
+    page = render_report(summary)
+    settings = page.split('<section id="configuration"')[1].split("</section>")[0]
+    assert "convergence tolerance (ns)" in settings and "tolerance_ns" not in settings
+    assert "an_option_of_a_newer_eascal" in settings and "12,345" in settings
+    assert "time resolution σ<sub>t</sub> (ns)" in settings
+    # φ1 of the pre-modulation in degrees, with its radians
+    phi1 = summary["premodulation"]["phi1_rad"]
+    assert f"{math.degrees(phi1):.2f}°".replace("-", formatting.MINUS) in settings
+
+
+def test_window_deviations_are_offsets_minus_all_data_regauged(full_summary):
+    from eascal.report.schema import Detectors
+    from eascal.report.window_figures import window_deviations
+
+    det = Detectors(full_summary)
+    windows = full_summary["windows"]
+    dev = window_deviations(windows, det)
+    # Detector 99, excluded by health, has no all-data offset to compare with.
+    all_data = np.where(det.excluded, np.nan, full_summary["detectors"]["offset_ns"])
+    assert det.excluded.sum() == 1
+    expected = np.array(windows["offsets_ns"]) - all_data
+    expected -= np.nanmean(expected, axis=1, keepdims=True)
+    assert np.allclose(dev, expected, atol=1e-12, equal_nan=True)
+    # The step of 2 ns put into detector 17 at window 5 (windows_section): the
+    # mean deviation after minus before is 2 ns within the windows' noise, whose
+    # σ per window is √8 σ_all ≈ 0.3–0.6 ns here; 4 and 4 windows: 5 σ.
+    j = full_summary["detectors"]["detector_id"].index(17)
+    sigma = np.array(windows["sigma_ns"])[:, j]
+    step = dev[5:, j].mean() - dev[:5, j].mean()
+    assert abs(step - 2.0) < 5 * math.sqrt(np.mean(sigma[5:] ** 2) / 3 + np.mean(sigma[:5] ** 2) / 5)
+
+
+def test_figures_folder_gets_a_png_and_a_pdf_of_every_figure(full_summary, tmp_path):
+    folder = tmp_path / "figures"
+    folder.mkdir()
+    write_report(full_summary, tmp_path / "r.html", figures=folder)
+    page = (tmp_path / "r.html").read_text()
+    names = [chunk.split('"')[0] for chunk in page.split('<figure id="figure-')[1:]]
+    assert len(names) == page.count("<img ") == 9 and len(set(names)) == 9
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        f"{n}.{ext}" for n in names for ext in ("png", "pdf"))   # no temporary file left
+    for name in names:
+        assert (folder / f"{name}.png").read_bytes().startswith(PNG_SIGNATURE)
+        assert (folder / f"{name}.pdf").read_bytes().startswith(b"%PDF")
+
+
+def test_report_without_output_is_refused_like_every_command(summary_path, tmp_path, capsys,
+                                                              monkeypatch):
+    """Regression: 'eascal report S.json' wrote ./report.html; every other
+    command names its outputs, so report now needs --output too."""
+    from eascal.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["report", str(summary_path)]) == 2
+    assert "--output" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def km2a_summary(summary, n_windows=6, jumps=((100, 2, 1.5), (2600, 4, -2.0), (5000, 5, 1.0))):
+    """The fixture's summary put on 5,216 detectors of arrays.km2a_like, with
+    windows of offsets σ = 0.2 ns of noise and steps (detector, window, ns)."""
+    from eascal.arrays import km2a_like
+
+    geometry = km2a_like()
+    n = geometry.n_detectors
+    rng = np.random.default_rng(8)
+    offsets = rng.normal(0.0, 3.0, n)
+    summary["detectors"] = {"detector_id": geometry.detector_id.tolist(), "x": geometry.x.tolist(),
+                            "y": geometry.y.tolist(), "offset_ns": offsets.tolist(),
+                            "sigma_ns": [0.06] * n, "status": ["ok"] * n}
+    per_window = offsets + rng.normal(0.0, 0.2, (n_windows, n))
+    listed = []
+    for det, k, delta in jumps:
+        per_window[k:, det] += delta
+        listed.append({"detector_id": det, "window": k, "delta_ns": delta,
+                       "significance": abs(delta) / (0.2 * math.sqrt(2))})
+    start = 1_700_000_000_000_000_000 + np.arange(n_windows, dtype=np.int64) * 3_600_000_000_000
+    summary["windows"] = {"start_ns": start.tolist(), "stop_ns": (start + 3_600_000_000_000).tolist(),
+                          "n_events": [10_000] * n_windows, "offsets_ns": per_window.tolist(),
+                          "sigma_ns": np.full((n_windows, n), 0.2).tolist(), "jumps": listed}
+    summary.pop("health", None)
+    return summary
+
+
+@pytest.mark.slow
+def test_windows_heat_map_at_5216_detectors_fits_the_page(summary, tmp_path):
+    """KM2A's 5,216 detectors: the heat map is no wider than the page's other
+    full-width figures (11.2 in at 110 dpi; the style sheet scales them to the
+    page) and no taller than a screen, and the page keeps a size that mails
+    (< 8 MB); the render time is printed, not asserted."""
+    summary = km2a_summary(summary)
+    started = time.perf_counter()
+    write_report(summary, tmp_path / "r.html")
+    elapsed = time.perf_counter() - started
+    page = (tmp_path / "r.html").read_text()
+    size = len(page.encode())
+    print(f"5,216 detectors: page {size / 1e6:.2f} MB in {elapsed:.1f} s")
+    assert size < 8e6
+    figures = {chunk.split('"')[0]: chunk for chunk in page.split('<figure id="figure-')[1:]}
+    heat = figures["windows_deviation_heatmap"]
+    width, height = (int(heat.split(f'{k}="')[1].split('"')[0]) for k in ("width", "height"))
+    assert width <= 1232 and height <= 1000
+    assert "▶ marks the 3 jump(s)" in heat
+    lines = figures["windows_largest_jumps"]
+    assert "the 3 detector(s) with the most significant jumps" in lines
+    assert parse(page).errors == []
 
 
 def test_jumps_are_listed_most_significant_first(full_summary):
@@ -745,7 +898,7 @@ def test_chromium_screenshot_is_not_blank(chromium, report_file, tmp_path):
 def test_chromium_decodes_every_image_without_console_errors(chromium, report_file, tmp_path):
     images, errors, urls, n_sections = inspect_in_chromium(chromium, tmp_path, report_file)
     widths = [int(a["width"]) for t, a in parse(report_file.read_text()).tags if t == "img"]
-    assert len(images) == len(widths) == 5
+    assert len(images) == len(widths) == 9
     assert all(i["ok"] for i in images), images
     assert [i["w"] for i in images] == widths and all(i["h"] > 0 for i in images)
     assert errors == []
@@ -764,6 +917,6 @@ def test_chromium_check_sees_broken_and_external_images(chromium, report_file, t
     broken.write_text(report_file.read_text().replace(
         "</main>", '<img src="data:image/png;base64,AAAA" alt="x"><img src="beside.png" alt="y"></main>'))
     images, errors, urls, _ = inspect_in_chromium(chromium, tmp_path, broken)
-    assert [i["ok"] for i in images] == [True] * 5 + [False, False]
-    assert [i["w"] for i in images[5:]] == [0, 0]
+    assert [i["ok"] for i in images] == [True] * 9 + [False, False]
+    assert [i["w"] for i in images[9:]] == [0, 0]
     assert any("Content Security Policy" in e and "beside.png" in e for e in errors), errors
