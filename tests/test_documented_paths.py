@@ -94,7 +94,7 @@ def test_truth_and_report_with_workers_agree_with_in_memory(sim_dir, tmp_path, c
     for html in (ha, hb):
         assert html.startswith("<!DOCTYPE html>") and html.rstrip().endswith("</html>")
     assert _section(hb, "truth") == _section(ha, "truth")
-    assert "rms_true_minus_found_ns" in _section(hb, "truth")
+    assert "RMS(true − found) (ns)" in _section(hb, "truth")  # labelled, with its unit
 
 
 @pytest.mark.parametrize("kind", ["flat", "jagged"])

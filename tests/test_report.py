@@ -394,6 +394,12 @@ def km2a_summary(summary, n_windows=6, jumps=((100, 2, 1.5), (2600, 4, -2.0), (5
                           "n_events": [10_000] * n_windows, "offsets_ns": per_window.tolist(),
                           "sigma_ns": np.full((n_windows, n), 0.2).tolist(), "jumps": listed}
     summary.pop("health", None)
+    true = offsets - rng.normal(0.0, 0.06, n)
+    summary["truth"] = {"rms_true_minus_found_ns": float(np.std(true - offsets)),
+                        "true_offsets_ns": (true - np.mean(true - offsets)).tolist(),
+                        "characteristic_plane": dict(summary["characteristic_plane"]),
+                        "space_angle_deg": {"edges": [0.0, 0.5, 1.0], "before": [10, 90],
+                                            "after": [95, 5]}}
     return summary
 
 

@@ -109,7 +109,7 @@ LABELS = {
     "source": ("source", "", None),
     "kind": ("kind", "", None),
     # truth
-    "rms_true_minus_found_ns": ("RMS(found − true)", "ns", None),
+    "rms_true_minus_found_ns": ("RMS(true − found)", "ns", None),
     "median_before": ("median space angle, before", "°", None),
     "median_after": ("median space angle, after", "°", None),
     # windows

@@ -116,8 +116,9 @@ def fit_text(fit, names=None) -> str:
     return "\n".join(lines)
 
 
-def deviation_heat_map(fig, ax, deviations, jumps=(), *, column_label: str, unit_label: str):
-    """A detector × column heat map of offset deviations (ns), symmetric about 0.
+def deviation_heat_map(fig, ax, deviations, jumps=(), *, column_label: str, unit_label: str,
+                       scale=None):
+    """A detector × column heat map of offset deviations, symmetric about 0.
 
     Parameters
     ----------
@@ -131,11 +132,14 @@ def deviation_heat_map(fig, ax, deviations, jumps=(), *, column_label: str, unit
         The x axis (runs, windows).
     unit_label : str
         The colour bar.
+    scale : float, optional
+        The clip of the colour scale (default: the 99th percentile of the
+        absolute deviations).
 
     Returns
     -------
     float
-        The clip of the colour scale, ns: the 99th percentile of the absolute deviations.
+        The clip of the colour scale.
 
     Examples
     --------
@@ -148,8 +152,9 @@ def deviation_heat_map(fig, ax, deviations, jumps=(), *, column_label: str, unit
     """
     from matplotlib.ticker import MaxNLocator
 
-    finite = deviations[np.isfinite(deviations)]
-    scale = float(np.percentile(np.abs(finite), 99)) if finite.size else 1.0
+    if scale is None:
+        finite = deviations[np.isfinite(deviations)]
+        scale = float(np.percentile(np.abs(finite), 99)) if finite.size else 1.0
     n_columns, n_det = deviations.shape
     # Rows are detectors: nearest keeps each shown row a real detector's colour
     # (no averaging of a jump away), and the jumps are marked on top.

@@ -3,7 +3,8 @@
 - :func:`window_deviations`: each window's offset minus the all-data offset
   of the same detector, re-gauged to zero mean in each window.
 - :func:`windows_heat_map`: those deviations as a detector × window heat map
-  with the jumps marked, readable at thousands of detectors.
+  with the jumps marked, readable at thousands of detectors (rows of
+  :func:`largest_of_groups` beyond :data:`MAX_ROWS`).
 - :func:`windows_lines`: the deviations with their errors against time for
   the few detectors with the largest jumps.
 - :func:`windows_figure`: both, as the page shows them.
@@ -22,10 +23,13 @@ from eascal.report.formatting import escape, is_finite, mpl_text, time_unit, utc
 from eascal.report.plotting import deviation_heat_map, figure
 from eascal.report.schema import Detectors, float_array
 
-__all__ = ["N_LINES", "window_deviations", "windows_figure", "windows_heat_map", "windows_lines"]
+__all__ = ["MAX_ROWS", "N_LINES", "largest_of_groups", "window_deviations", "windows_figure", "windows_heat_map", "windows_lines"]
 
 #: Detectors drawn as lines against time: the largest jumps first.
 N_LINES = 6
+
+#: Rows of the heat map at most: about the pixel rows the page gives it.
+MAX_ROWS = 600
 
 
 def _matrix(windows: dict, key: str, n: int) -> np.ndarray:
@@ -74,10 +78,31 @@ def _order(det: Detectors) -> np.ndarray:
     return np.argsort(det.position, kind="stable")
 
 
-def _jump_cells(windows: dict, det: Detectors, order: np.ndarray) -> list:
-    row_of = {det.ids[j]: r for r, j in enumerate(order)}
+def _jump_cells(windows: dict, det: Detectors, order: np.ndarray, group: int) -> list:
+    row_of = {det.ids[j]: r // group for r, j in enumerate(order)}
     return [(j["window"], row_of[j["detector_id"]]) for j in windows.get("jumps") or []
             if j["detector_id"] in row_of and isinstance(j["window"], int)]
+
+
+def largest_of_groups(deviations: np.ndarray, group: int) -> np.ndarray:
+    """Of each ``group`` consecutive detectors (columns), the deviation of
+    largest magnitude, with its sign; NaN where all of them are NaN.
+
+    More detectors than pixel rows would otherwise be drawn by picking one
+    row in ``group``, and a jump could fall between the rows picked.
+
+    >>> dev = np.array([[0.1, -0.5, 0.2, np.nan, np.nan]])
+    >>> largest_of_groups(dev, 2).tolist()
+    [[-0.5, 0.2, nan]]
+    """
+    n_windows, n = deviations.shape
+    groups = -(-n // group)
+    padded = np.full((n_windows, groups * group), np.nan)
+    padded[:, :n] = deviations
+    padded = padded.reshape(n_windows, groups, group)
+    magnitude = np.where(np.isfinite(padded), np.abs(padded), -1.0)
+    pick = np.argmax(magnitude, axis=2)
+    return np.take_along_axis(padded, pick[..., None], axis=2)[..., 0]
 
 
 def windows_heat_map(windows: dict, det: Detectors) -> str:
@@ -98,27 +123,41 @@ def windows_heat_map(windows: dict, det: Detectors) -> str:
     True
     """
     order = _order(det)
-    dev = window_deviations(windows, det)[:, order]
+    group = -(-det.n // MAX_ROWS)
+    dev = window_deviations(windows, det)
+    in_sigma = windows.get("sigma_ns") is not None
+    if in_sigma:
+        # In σ the noise of every detector looks alike (|z| ≲ 3) whatever its
+        # hits, and a jump beyond the threshold saturates the colour.
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dev = dev / _matrix(windows, "sigma_ns", det.n)
+        dev[~np.isfinite(dev)] = np.nan
+    dev = largest_of_groups(dev[:, order], group)
     fig, (ax,) = figure(1, width=11.2, height=min(2.5 + 0.04 * det.n, 9.0))
-    cells = _jump_cells(windows, det, order)
-    scale = deviation_heat_map(fig, ax, dev, cells, column_label="window (in time order)",
-                               unit_label="window − all-data offset (ns)")
+    cells = _jump_cells(windows, det, order, group)
+    threshold = windows.get("jump_sigma")
+    scale = max(float(threshold), 5.0) if in_sigma and is_finite(threshold) else 5.0 if in_sigma else None
+    scale = deviation_heat_map(
+        fig, ax, dev, cells, column_label="window (in time order)", scale=scale,
+        unit_label="(window − all-data offset) / σ" if in_sigma else "window − all-data offset (ns)")
     ids = [det.ids[j] for j in order]
     from matplotlib.ticker import FuncFormatter, MaxNLocator
 
     ax.yaxis.set_major_locator(MaxNLocator(nbins=8, integer=True))
     ax.yaxis.set_major_formatter(FuncFormatter(
-        lambda v, _: mpl_text(ids[int(round(v))]) if 0 <= round(v) < len(ids) else ""))
+        lambda v, _: mpl_text(ids[int(round(v)) * group]) if 0 <= round(v) * group < len(ids) else ""))
     ax.set_ylabel("detector id" if det.position_label == "detector id" else "detector")
     ax.set_title("offsets per time window, as deviations from the all-data offsets")
+    clip = (f"in units of the window's σ, clipped at ±{scale:.3g} σ" if in_sigma else
+            f"in ns, clipped at ±{scale:.3g} ns (the 99th percentile of |deviation|)")
     caption = (f"Each detector's offset in each of the {dev.shape[0]} windows (columns) minus its "
-               f"offset from all the data, rows sorted by detector id; the colour scale is clipped "
-               f"at ±{scale:.3g} ns (the 99th percentile of |deviation|); white: no offset. "
+               f"offset from all the data, rows sorted by detector id, {clip}; white: no offset. "
                f"▶ marks the {len(cells)} jump(s) found, at the start of the window after the jump. "
                "The deviations of each window are re-gauged to zero mean.")
-    if det.n > 500:
-        caption += (f" At {det.n:,} detectors several share a pixel row of the page; the PNG and "
-                    "PDF of --figures have more rows.")
+    if group > 1:
+        caption += (f" With {det.n:,} detectors each row is a group of {group} consecutive ones "
+                    "and shows the deviation of largest magnitude among them, so that no jump "
+                    "falls between the rows drawn.")
     return figure_html(fig, "windows_deviation_heatmap",
                        "detector by window heat map of the offset deviations", caption)
 
