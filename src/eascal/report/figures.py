@@ -24,6 +24,7 @@ from eascal.report.figure_output import REPORT_RC, figure_html, report_style
 from eascal.report.formatting import is_finite, probability_text
 from eascal.report.plotting import figure
 from eascal.report.schema import Detectors, float_array
+from eascal.textformat import count
 from eascal.report.window_figures import windows_figure
 
 __all__ = ["REPORT_RC", "azimuth_figure", "offset_errorbars", "offset_maps", "report_style",
@@ -284,7 +285,7 @@ def azimuth_figure(summary: dict) -> str:
         total = float(np.nansum(counts))
         norm = 2 * np.pi / (max(total, 1.0) * width)
         ax.errorbar(np.degrees(centres), counts * norm, yerr=np.sqrt(np.maximum(counts, 1)) * norm,
-                    fmt=".", ms=3.5, lw=0.8, color="k", label=f"data, N = {total:,.0f}")
+                    fmt=".", ms=3.5, lw=0.8, color="k", label=f"data, N = {count(total)}")
         ax.plot(np.degrees(grid), _model(grid, summary[hkey]), color="C3", lw=1.6,
                 label=_harmonic_label(summary[hkey]))
         if key == "after" and summary.get("harmonics_after_cp_step"):

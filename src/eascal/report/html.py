@@ -58,7 +58,7 @@ def _value_html(value, key=None) -> str:
         if not value:
             return '<span class="na">(none)</span>'
         shown = ", ".join(_value_html(v) for v in value[:20])
-        more = f" … ({len(value):,} values)" if len(value) > 20 else ""
+        more = f" … ({number(len(value))} values)" if len(value) > 20 else ""
         return shown + more
     if isinstance(value, str):
         return escape(value)

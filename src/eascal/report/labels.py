@@ -13,8 +13,11 @@ Formats
 - an int: that many significant digits.
 - ``"rad"``: an angle in radians, shown in degrees with the radians beside.
 - ``"utc"``: int64 ns since the epoch, as UTC text (a list: each element).
-- ``"span"``: a duration in ns, in the largest unit it covers twice
+- ``"span"``: a duration in ns, in the largest unit it covers once
   (:func:`eascal.report.formatting.time_unit`).
+
+A null of a key in :data:`WHEN_NONE` is shown as what it means there ("off",
+"zero mean").
 
 The verdict's checks (:mod:`eascal.calib.verdict`) have their plain names in
 :data:`CHECK_TITLES`.
@@ -26,7 +29,7 @@ import math
 
 from eascal.report.formatting import escape, fixed, is_finite, number, time_unit, utc_text
 
-__all__ = ["CHECK_TITLES", "LABELS", "check_title", "label_html", "value_html"]
+__all__ = ["CHECK_TITLES", "LABELS", "WHEN_NONE", "check_title", "label_html", "value_html"]
 
 #: key → (label, unit, format); the label is HTML.
 LABELS = {
@@ -37,7 +40,7 @@ LABELS = {
     "max_passes": ("largest number of passes", "", None),
     "min_hits": ("fewest hits for an offset", "", None),
     "min_events": ("fewest fitted events", "", None),
-    "reference_detector": ("reference detector (gauge; — : zero mean)", "", None),
+    "reference_detector": ("reference detector of the gauge", "", None),
     "max_premodulation_steps": ("largest number of pre-modulation updates", "", None),
     "weights": ("hit weights", "", None),
     "health_sigma": ("evidence to exclude a detector", "σ", None),
@@ -47,15 +50,15 @@ LABELS = {
     "solver": ("solver", "", None),
     "selection": ("event selection", "", None),
     # event selection (SelectionConfig) and its counts
-    "reject_sigma": ("hit rejection beyond (— : off)", "σ", None),
+    "reject_sigma": ("hit rejection beyond", "σ", None),
     "reject_iterations": ("hit-rejection iterations", "", None),
     "min_event_hits": ("fewest hits per event", "", None),
-    "max_chi2_ndf": ("largest χ²/ndf (— : no cut)", "", None),
+    "max_chi2_ndf": ("largest χ²/ndf", "", None),
     "time_resolution_ns": ("time resolution σ<sub>t</sub>", "ns", None),
     "zenith_min_deg": ("smallest zenith angle θ", "°", None),
     "zenith_max_deg": ("largest zenith angle θ", "°", None),
     "max_zenith_deg": ("largest zenith angle θ", "°", None),
-    "front_slope_ns_per_m": ("front slope (cone; — : plane)", "ns/m", None),
+    "front_slope_ns_per_m": ("front slope (cone)", "ns/m", None),
     "core": ("shower core", "", None),
     "front_iterations": ("front iterations", "", None),
     "fit_front_slope": ("front slope fitted", "", None),
@@ -64,10 +67,10 @@ LABELS = {
     "ldf_detector_area_m2": ("detector area", "m²", None),
     "ldf_iterations": ("core-fit iterations", "", None),
     "ldf_min_radius_m": ("smallest core distance in the LDF", "m", None),
-    "front_thickness_ns": ("front thickness τ<sub>0</sub> (— : none)", "ns", None),
+    "front_thickness_ns": ("front thickness τ<sub>0</sub>", "ns", None),
     "front_thickness_radius_m": ("front thickness radius R", "m", None),
     "front_thickness_index": ("front thickness index b", "", None),
-    "noise_window_ns": ("noise window (— : off)", "ns", None),
+    "noise_window_ns": ("noise window", "ns", None),
     "front_profile": ("front profile", "", None),
     "front_profile_mode": ("front profile mode", "", None),
     "front_profile_weights": ("front profile weights", "", None),
@@ -119,6 +122,19 @@ LABELS = {
     "verdicts": ("verdict of each window", "", None),
 }
 
+#: What a null (None) of a key means, shown instead of a dash.
+WHEN_NONE = {
+    "reject_sigma": "off",
+    "max_chi2_ndf": "no cut",
+    "front_thickness_ns": "none",
+    "noise_window_ns": "off",
+    "reference_detector": "none: the offsets have zero mean",
+    "front_slope_ns_per_m": "none (plane front)",
+    "decisions_frozen_at_pass": "never",
+    "weights": "none (equal)",
+    "front_profile": "none",
+}
+
 #: The verdict's checks (eascal.calib.verdict.CHECKS) in plain words.
 CHECK_TITLES = {
     "not_converged": "The iteration did not converge",
@@ -164,11 +180,15 @@ def value_html(key, value) -> str | None:
     '90.00°\\u2009(1.571\\u2009rad)'
     >>> value_html("length_ns", 3_600_000_000_000), value_html("my_key", 3)
     ('1\\u2009h', None)
+    >>> value_html("reject_sigma", None)
+    '<span class="na">off</span>'
     >>> value_html("time_span_ns", [1_700_000_000_000_000_000, 1_700_000_360_000_000_000])
     '2023-11-14 22:13:20 UTC … 2023-11-14 22:19:20 UTC'
     """
     if key not in LABELS:
         return None
+    if value is None and key in WHEN_NONE:
+        return f'<span class="na">{WHEN_NONE[key]}</span>'
     _, _, form = LABELS[key]
     if form == "rad" and is_finite(value):
         return _degrees(value)

@@ -23,6 +23,7 @@ import numpy as np
 from eascal.report.figure_output import figure_html
 from eascal.report.plotting import figure
 from eascal.report.schema import Detectors
+from eascal.textformat import count
 
 __all__ = ["difference_histograms", "found_vs_true_figure", "plane_figure"]
 
@@ -66,7 +67,7 @@ def found_vs_true_figure(det: Detectors) -> str:
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_title("offsets found against the true offsets")
     ax.legend(loc="upper left")
-    caption = (f"The offset found for each of the {int(good.sum()):,} calibrated detectors against its "
+    caption = (f"The offset found for each of the {count(good.sum())} calibrated detectors against its "
                "simulated true offset, with its 1 σ error; on the red line found = true. The "
                "errors are too small to see at this scale: the deviations from the line are in "
                "the offsets figure and the histograms below.")

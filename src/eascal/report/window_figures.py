@@ -22,6 +22,7 @@ from eascal.report.figure_output import figure_html
 from eascal.report.formatting import escape, is_finite, mpl_text, time_unit, utc_text
 from eascal.report.plotting import deviation_heat_map, figure
 from eascal.report.schema import Detectors, float_array
+from eascal.textformat import count
 
 __all__ = ["MAX_ROWS", "N_LINES", "largest_of_groups", "window_deviations", "windows_figure", "windows_heat_map", "windows_lines"]
 
@@ -155,7 +156,7 @@ def windows_heat_map(windows: dict, det: Detectors) -> str:
                f"▶ marks the {len(cells)} jump(s) found, at the start of the window after the jump. "
                "The deviations of each window are re-gauged to zero mean.")
     if group > 1:
-        caption += (f" With {det.n:,} detectors each row is a group of {group} consecutive ones "
+        caption += (f" With {count(det.n)} detectors each row is a group of {group} consecutive ones "
                     "and shows the deviation of largest magnitude among them, so that no jump "
                     "falls between the rows drawn.")
     return figure_html(fig, "windows_deviation_heatmap",
