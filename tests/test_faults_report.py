@@ -25,6 +25,7 @@ CASES = [
     (GOOD + " --figures {good}/a_file", EXIT_BAD_INPUT, "--figures names a file"),
     (GOOD + " --figures {good}/a_file/figures", EXIT_BAD_INPUT, "is not a directory"),
     (GOOD + " --figures", EXIT_BAD_INPUT, "--figures: expected one argument"),
+    (GOOD + " --figures {out}/r.html", EXIT_BAD_INPUT, "--figures and --output name the same path"),
     ("report {good}/s.json --output {out}/r.png", EXIT_BAD_INPUT, "its name must end in .html"),
     (R % "{good}" + " --figures {out}/f", EXIT_BAD_INPUT, "is a directory, expected a file"),
     (R % "{bad}/no_detectors.json" + " --figures {out}/f", EXIT_BAD_INPUT,

@@ -20,7 +20,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from eascal.cli.hisparc import geometry_input, hisparc_outputs
-from eascal.cli.paths import Input, Output, check_paths, existing_input, writable_directory
+from eascal.cli.paths import (Input, Output, check_paths, existing_input, resolved,
+                               writable_directory)
 from eascal.errors import InputError
 from eascal.runfolder import (OPTIONAL_RUN_FILES, RUN_FILES, TRUTH_EVENTS_FILE,
                               TRUTH_OFFSETS_FILE)
@@ -201,6 +202,8 @@ def check_report(args) -> None:
         if figures.exists() and not figures.is_dir():
             raise InputError("--figures names a file: it must be a folder (made if missing) for "
                              "the PNG and PDF of each figure", file=figures)
+        if resolved(figures) == resolved(args.output):
+            raise InputError("--figures and --output name the same path", file=figures)
         writable_directory(figures)
 
 
