@@ -190,10 +190,10 @@ def _headline(summary: dict, det: Detectors) -> str:
     pm = summary["premodulation"] or {}
     pm_rows = [("L", with_error(pm.get("L"), pm.get("sigma_L"))),
                ("M", with_error(pm.get("M"), pm.get("sigma_M")))]
-    for key, label, unit in (("g1", "g<sub>1</sub>", ""), ("phi1_rad", "φ<sub>1</sub>", "rad"),
-                             ("k", "k (Eq. 10)", ""), ("steps", "steps", "")):
-        if key in pm:
-            pm_rows.append((label, number(pm[key]) + (f"\u2009{unit}" if unit else "")))
+    for key, label in (("g1", "g<sub>1</sub>"), ("phi1_rad", "φ<sub>1</sub>"),
+                       ("k", "k (Eq. 10)"), ("steps", "steps")):
+        if key in pm:  # φ1 in degrees with its radians (labels.value_html)
+            pm_rows.append((label, value_html(key, pm[key]) or number(pm[key])))
     cards.append(_card("Pre-modulation", escape(pm.get("mode", "—")), pm_rows))
 
     ev = summary["event_counts"]
