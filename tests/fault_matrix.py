@@ -34,6 +34,7 @@ PARTS = (
     ("test_faults_simulate", "simulate: arrays, sites, event times, offset changes", "CASES"),
     ("test_faults_history", "Runs that cannot be combined: eascal history", "CASES"),
     ("test_faults_plan", "plan: arrays, realistic showers, the quick simulation", "CASES"),
+    ("test_faults_report", "Summaries the report cannot draw: eascal report", "CASES"),
 )
 
 #: Faults that no command line can cause, made in the test by replacing a
