@@ -74,7 +74,8 @@ def test_every_declared_option_is_in_the_help_with_its_default(command, monkeypa
                 value = (value, *(defaults[f] for f in opt.fills))
             shown = opt.default_text or show_default(value)
             help_text = opt.help.format_map(defaults)
-            assert f"{help_text} (default: {shown})" in text, (command, name)
+            # A command may add a note after the default ("; ~860 MB").
+            assert f"{help_text} (default: {shown}" in text, (command, name)
 
 
 def test_every_field_of_a_configuration_with_a_flag_declares_it():

@@ -17,7 +17,12 @@ import dataclasses
 from eascal.options import Option, declared_options
 
 __all__ = ["add_options", "option_values", "config_from_args", "field_defaults", "show_default",
-           "add_quiet_option", "progress_mode"]
+           "add_quiet_option", "progress_mode", "REQUIRED", "NOT_WRITTEN"]
+
+#: How the help of a required option ends.
+REQUIRED = "(required)"
+#: How the help of an output that is written only when asked for ends.
+NOT_WRITTEN = "(default: not written)"
 
 
 def field_defaults(config_class) -> dict:
@@ -32,17 +37,29 @@ def field_defaults(config_class) -> dict:
 
 
 def show_default(value) -> str:
-    """How a default reads in the help: numbers with ``g``, a tuple as
+    """How a default reads in the help: floats with ``g``, integers with
+    thousands separators (:func:`eascal.textformat.count`), a tuple as
     ``A:B``.
 
     >>> show_default(1e-3), show_default(1_000_000), show_default((0.0, 90.0))
-    ('0.001', '1000000', '0:90')
+    ('0.001', '1,000,000', '0:90')
     """
+    from eascal.textformat import count
+
     if isinstance(value, tuple):
         return ":".join(show_default(v) for v in value)
     if isinstance(value, float):
         return f"{value:g}"
+    if isinstance(value, int) and not isinstance(value, bool):
+        return count(value)
     return str(value)
+
+
+def _time_default(t_ns: int) -> str:
+    """A time default as the user writes it: ISO 8601 UTC, not raw ns."""
+    from eascal.calib.windows import format_time_ns
+
+    return format_time_ns(t_ns)
 
 
 def _value_type(opt: Option):
@@ -64,7 +81,7 @@ def _command_default(name: str, opt: Option, defaults: dict):
     return own
 
 
-def _help(opt: Option, default, defaults: dict) -> str:
+def _help(opt: Option, default, defaults: dict, note: str | None = None) -> str:
     text = opt.help.format_map(defaults)
     if isinstance(default, bool):
         return text.replace("%", "%%")  # a flag: given or not
@@ -72,12 +89,14 @@ def _help(opt: Option, default, defaults: dict) -> str:
     if shown is None:
         if default is None or (isinstance(default, tuple) and not opt.fills):
             raise ValueError(f"{opt.flag}: a default of {default!r} needs a default_text")
-        shown = show_default(default)
+        shown = _time_default(default) if opt.type == "time_ns" else show_default(default)
+    if note:
+        shown = f"{shown}; {note}"
     # argparse %-formats the help: a literal % must be doubled.
     return f"{text} (default: {shown})".replace("%", "%%")
 
 
-def add_options(parser, config_class, fields=None, *, defaults=None,
+def add_options(parser, config_class, fields=None, *, defaults=None, notes=None,
                 given_only: bool = False) -> None:
     """Add the declared options of ``config_class`` to ``parser``.
 
@@ -92,6 +111,9 @@ def add_options(parser, config_class, fields=None, *, defaults=None,
     defaults : dict, optional
         Field name → this command's default where it is not the field's
         (shown in the help as such).
+    notes : dict, optional
+        Field name → what this command adds to the default in the help, e.g.
+        how large the output it makes is: "(default: X; note)".
     given_only : bool, optional
         Store only the options given (argparse ``SUPPRESS``): the parsed
         namespace then lacks the others, and :func:`option_values` leaves
@@ -113,7 +135,7 @@ def add_options(parser, config_class, fields=None, *, defaults=None,
     for name in declared if fields is None else fields:
         opt = declared[name]
         default = _command_default(name, opt, values)
-        kwargs = {"dest": opt.dest, "help": _help(opt, default, values)}
+        kwargs = {"dest": opt.dest, "help": _help(opt, default, values, (notes or {}).get(name))}
         if isinstance(default, bool):
             if default:
                 raise ValueError(f"{opt.flag}: a flag sets True; its field must default to False")

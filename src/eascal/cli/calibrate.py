@@ -27,7 +27,7 @@ def add_parser(subparsers):
     """
     from eascal.calib.config import CalibrationConfig
     from eascal.calib.windows import WindowConfig
-    from eascal.cli.arguments import add_options, add_quiet_option
+    from eascal.cli.arguments import NOT_WRITTEN, REQUIRED, add_options, add_quiet_option
     from eascal.cli.hisparc import GEOMETRY_HELP, add_hisparc_arguments
     from eascal.cli.inputs import add_hit_filter_arguments, add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
@@ -39,29 +39,37 @@ def add_parser(subparsers):
                               "and Characteristic Plane steps (docs/conventions.md §3).")
     p.add_argument("hits", type=Path, metavar="HITS",
                    help="hits: a Parquet file or directory, a .root, .csv or HiSPARC .h5 file")
-    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv", help=GEOMETRY_HELP)
-    p.add_argument("--output", required=True, type=Path, metavar="OFFSETS.csv")
-    p.add_argument("--summary", type=Path, metavar="S.json", help="also write the summary JSON")
+    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv",
+                   help=f"{GEOMETRY_HELP} {REQUIRED}")
+    p.add_argument("--output", required=True, type=Path, metavar="OFFSETS.csv",
+                   help=f"the offsets CSV to write, one row per detector {REQUIRED}")
+    p.add_argument("--summary", type=Path, metavar="S.json",
+                   help=f"also write the summary JSON {NOT_WRITTEN}")
     add_options(p, CalibrationConfig, ("premodulation", "premodulation_shape", "solver",
                                        "tolerance_ns", "max_passes", "min_hits", "min_events",
                                        "reference_detector", "weights"))
     p.add_argument("--report", type=Path, metavar="R.html",
-                   help="also write the calibration report (one self-contained HTML file)")
+                   help=f"also write the calibration report (one self-contained HTML file) "
+                   f"{NOT_WRITTEN}")
     p.add_argument("--truth", type=Path, metavar="DIR",
                    help="simulation truth (truth_offsets.csv, truth_events.parquet of "
-                   "'eascal simulate') to compare with, in the summary and the report")
+                   "'eascal simulate') to compare with, in the summary and the report "
+                   "(default: none)")
     g = p.add_argument_group("time windows and drift")
     g.add_argument("--events", type=Path, metavar="EVENTS.parquet",
-                   help="events file with the int64 timestamp_ns of each event_id")
+                   help="events file with the int64 timestamp_ns of each event_id (default: "
+                   "none; a HiSPARC input brings its own)")
     g.add_argument("--window", metavar="1h|1d|30min|run",
                    help="also calibrate per time window (UTC-aligned) or per run between "
-                   "--split-at points; needs --events (a HiSPARC input has its own)")
+                   "--split-at points; needs --events (a HiSPARC input has its own) "
+                   "(default: none, one calibration of all the data)")
     g.add_argument("--split-at", default="", metavar="T[,T…]",
                    help="hardware changes (ns since the epoch or ISO 8601 UTC): no window "
-                   "straddles one")
+                   "straddles one (default: none)")
     add_options(g, WindowConfig, ("jump_sigma",))
     g.add_argument("--windows-output", type=Path, metavar="W.csv",
-                   help="offsets against time, one row per window and detector")
+                   help="also write the offsets against time, one row per window and "
+                   f"detector {NOT_WRITTEN}")
     add_options(p, CalibrationConfig, ("health_sigma", "rate_factor", "width_factor",
                                        "max_premodulation_steps"))
     add_source_arguments(p)

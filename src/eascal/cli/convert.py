@@ -24,7 +24,7 @@ examples:
   eascal convert daq.root hits.parquet --geometry geometry.csv --tree T --layout jagged \\
       --branch event_id=evt --branch detector_id=pmt --branch time_ns=t --branch charge=q
   eascal convert run1/ small.csv --geometry geometry.csv --no-charge
-  eascal convert esd.h5 hits.parquet --geometry hisparc --hisparc-station 501 \
+  eascal convert esd.h5 hits.parquet --geometry hisparc --hisparc-station 501 \\
       --geometry-output station501.csv
 """
 
@@ -36,11 +36,13 @@ def add_parser(subparsers):
     >>> p.parse_args(["a.root", "b.parquet", "--geometry", "g.csv", "--chunk-hits", "1e3"]).chunk_hits
     1000
     """
-    from eascal.cli.arguments import add_quiet_option
+    from eascal.cli.arguments import REQUIRED, add_quiet_option, show_default
     from eascal.cli.hisparc import GEOMETRY_HELP, add_hisparc_arguments
     from eascal.cli.inputs import add_hit_filter_arguments, add_root_input_arguments
     from eascal.cli.types import field_branch, positive_int
+    from eascal.cli.arguments import field_defaults
     from eascal.io import DEFAULT_CHUNK_HITS
+    from eascal.io.root import RootLayout
 
     parser = subparsers.add_parser("convert", help=HELP, description=DESCRIPTION, epilog=EPILOG,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -51,16 +53,17 @@ def add_parser(subparsers):
                         help="file to write; its suffix sets the format: .parquet (Parquet), "
                         ".root (ROOT) or .csv (CSV)")
     parser.add_argument("--geometry", required=True, type=Path, metavar="G.csv",
-                        help=GEOMETRY_HELP + "; every detector id of SRC must be in it")
+                        help=f"{GEOMETRY_HELP}; every detector id of SRC must be in it {REQUIRED}")
     add_root_input_arguments(parser, "SRC")
     add_hisparc_arguments(parser, "SRC")
     add_hit_filter_arguments(parser)
     dst = parser.add_argument_group("ROOT output (DST is a .root file)")
+    layout = field_defaults(RootLayout)
     dst.add_argument("--out-tree", metavar="NAME",
-                     help="TTree to write (default hits)")
+                     help=f"TTree to write (default: {layout['tree']})")
     dst.add_argument("--out-layout", choices=("flat", "jagged"),
                      help="layout to write, as --layout; a jagged tree sizes its arrays with "
-                     "one counter branch n_hits (default flat)")
+                     f"one counter branch n_hits (default: {layout['kind']})")
     dst.add_argument("--out-branch", type=field_branch, action="append", default=[],
                      metavar="FIELD=NAME",
                      help="write FIELD to branch NAME; repeatable (default: the field's name)")
@@ -70,7 +73,7 @@ def add_parser(subparsers):
     parser.add_argument("--chunk-hits", type=positive_int, default=DEFAULT_CHUNK_HITS,
                         metavar="N",
                         help="hits read, checked and written at a time; memory grows with it "
-                        f"(~30 bytes a hit; default {DEFAULT_CHUNK_HITS})")
+                        f"(~30 bytes a hit) (default: {show_default(DEFAULT_CHUNK_HITS)})")
     add_quiet_option(parser)
     parser.set_defaults(run=run)
     return parser

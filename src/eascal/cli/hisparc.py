@@ -41,6 +41,7 @@ def add_hisparc_arguments(parser: argparse.ArgumentParser, what: str = "HITS", *
     >>> p.parse_args(["--hisparc-station", "501"]).hisparc_station
     501
     """
+    from eascal.cli.arguments import NOT_WRITTEN
     from eascal.cli.types import positive_int
 
     g = parser.add_argument_group(f"HiSPARC input ({what} is a .h5 ESD file)")
@@ -48,15 +49,16 @@ def add_hisparc_arguments(parser: argparse.ArgumentParser, what: str = "HITS", *
                    help="station to read (its group station_N); needed when the file holds "
                    "several. Detectors 1-4 are eascal's detector ids 1-4; a hit is each "
                    "t_i >= 0, its charge n_i. Give --geometry hisparc for the station's "
-                   "layout at the data's date from sapphire's offline data")
+                   "layout at the data's date from sapphire's offline data (default: the "
+                   "file's one station)")
     g.add_argument("--geometry-output", type=Path, metavar="G.csv",
                    help="also write the geometry used (with --geometry hisparc: the "
-                   "station's detectors, East-North-Up metres from its GPS antenna)")
+                   f"station's detectors, East-North-Up metres from its GPS antenna) {NOT_WRITTEN}")
     if offsets:
         g.add_argument("--hisparc-offsets-output", type=Path, metavar="O.tsv",
                        help="also write the offsets as sapphire's detector-offset table "
                        "(timestamp offset1..offset4, ns relative to detector 2), one row per "
-                       "calibration, or per window with --window")
+                       f"calibration, or per window with --window {NOT_WRITTEN}")
 
 
 def _is_hisparc(path) -> bool:

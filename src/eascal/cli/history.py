@@ -32,7 +32,7 @@ def add_parser(subparsers):
     """
     from eascal.calib.config import CalibrationConfig
     from eascal.calib.windows import WindowConfig
-    from eascal.cli.arguments import add_options
+    from eascal.cli.arguments import NOT_WRITTEN, REQUIRED, add_options
 
     p = subparsers.add_parser("history", help=HELP,
                               description="Combine the calibrations of many runs into offsets "
@@ -45,12 +45,11 @@ def add_parser(subparsers):
                    "--events there) or an offsets CSV of 'eascal calibrate --output' "
                    "(then --times); at least 2")
     p.add_argument("--output", required=True, type=Path, metavar="H.csv",
-                   help="the history CSV to write: one row per run and detector (required)")
+                   help=f"the history CSV to write: one row per run and detector {REQUIRED}")
     p.add_argument("--jumps", type=Path, metavar="J.csv",
-                   help="also write the jumps, one row each (default: not written)")
+                   help=f"also write the jumps, one row each {NOT_WRITTEN}")
     p.add_argument("--report", type=Path, metavar="H.html",
-                   help="also write the history page, one self-contained HTML file "
-                   "(default: not written)")
+                   help=f"also write the history page, one self-contained HTML file {NOT_WRITTEN}")
     p.add_argument("--times", default="", metavar="T[,T…]",
                    help="the start of each RUN in the order given (ns since the epoch or "
                    "ISO 8601 UTC); needed for offsets CSVs and summaries without a time span "

@@ -34,17 +34,20 @@ def add_root_input_arguments(parser: argparse.ArgumentParser, what: str = "HITS"
     >>> p.parse_args(["--branch", "time_ns=t"]).branch
     [('time_ns', 't')]
     """
+    from eascal.cli.arguments import field_defaults
     from eascal.cli.types import field_branch
+    from eascal.io.root import RootLayout
 
+    layout = field_defaults(RootLayout)
     src = parser.add_argument_group(f"ROOT input ({what} is a .root file)")
     src.add_argument("--tree", metavar="NAME",
-                     help="TTree to read (default hits)")
+                     help=f"TTree to read (default: {layout['tree']})")
     src.add_argument("--layout", choices=("flat", "jagged"),
                      help="flat: one entry per hit, scalar branches; jagged: one entry per "
                      "event, event_id a scalar and the other branches arrays of one value "
                      "per hit, plain or the members of a split object collection "
                      "(TClonesArray or std::vector<Hit>: Event/HitsE/HitsE.time) "
-                     "(default flat)")
+                     f"(default: {layout['kind']})")
     src.add_argument("--branch", type=field_branch, action="append", default=[],
                      metavar="FIELD=NAME",
                      help="read FIELD (event_id, detector_id, time_ns or charge) from branch "
@@ -86,14 +89,16 @@ def add_hit_filter_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("hit filter, applied while reading, before any fit "
                                   "(docs/conventions.md §5)")
     g.add_argument("--min-charge", type=non_negative_float, metavar="Q",
-                   help="drop hits with a charge below Q (needs a charge column)")
+                   help="drop hits with a charge below Q (needs a charge column) "
+                   "(default: keep all)")
     g.add_argument("--hit-cut", type=hit_cut, metavar="EXPR",
                    help="keep only the hits that pass COLUMN OP NUMBER on one more column or "
-                   "branch (OP one of == != < <= > >=), e.g. 'status>=3', 'quality==1'")
+                   "branch (OP one of == != < <= > >=), e.g. 'status>=3', 'quality==1' "
+                   "(default: no cut)")
     g.add_argument("--duplicates", choices=DUPLICATE_MODES, default=DUPLICATE_MODES[0],
-                   help="a detector hit more than once in one event (after the cuts): error "
-                   "(default), keep the first (earliest) pulse, or the largest (largest "
-                   "charge; ties: the earliest)")
+                   help="a detector hit more than once in one event (after the cuts): error, "
+                   "keep the first (earliest) pulse, or the largest (largest charge; ties: "
+                   "the earliest) (default: %(default)s)")
 
 
 def hit_filter_of(args):
@@ -158,8 +163,9 @@ def layout_from_options(path: Path, tree, kind, branches, options: str):
             raise InputError(f"two branches given for {field}: '{fields[field]}' and '{name}'",
                              file=path)
         fields[field] = name
-    return io.RootLayout(tree="hits" if tree is None else tree,
-                         kind="flat" if kind is None else kind, **fields)
+    # None: the option not given, so the layout's own default.
+    chosen = {k: v for k, v in (("tree", tree), ("kind", kind)) if v is not None}
+    return io.RootLayout(**chosen, **fields)
 
 
 def uses_charge(args) -> bool:

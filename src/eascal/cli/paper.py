@@ -23,7 +23,7 @@ def add_parser(subparsers):
     >>> args.events, args.seed
     (1000000, 1)
     """
-    from eascal.cli.arguments import add_options, add_quiet_option
+    from eascal.cli.arguments import REQUIRED, add_options, add_quiet_option
     from eascal.sim.scenarios import DEMO_SEED, PAPER_EVENTS
     from eascal.sim.simulation import SimulationConfig
 
@@ -32,7 +32,8 @@ def add_parser(subparsers):
                               "PDF and write numbers.md / numbers.json: each number of the paper "
                               "beside the reproduced one, its statistical tolerance, and agree "
                               "or disagree.")
-    p.add_argument("--output", required=True, type=Path, metavar="DIR")
+    p.add_argument("--output", required=True, type=Path, metavar="DIR",
+                   help=f"the folder to write the figures and numbers into {REQUIRED}")
     add_options(p, SimulationConfig, ("n_events", "seed"),
                 defaults={"n_events": PAPER_EVENTS, "seed": DEMO_SEED})
     add_quiet_option(p)

@@ -23,7 +23,7 @@ def add_parser(subparsers):
     ('charge', 3)
     """
     from eascal.calib.config import CalibrationConfig
-    from eascal.cli.arguments import add_options, add_quiet_option
+    from eascal.cli.arguments import REQUIRED, add_options, add_quiet_option
     from eascal.cli.hisparc import GEOMETRY_HELP, add_hisparc_arguments
     from eascal.cli.inputs import add_hit_filter_arguments, add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
@@ -32,11 +32,14 @@ def add_parser(subparsers):
                               description="Reconstruct the arrival direction of every event.")
     p.add_argument("hits", type=Path, metavar="HITS",
                    help="hits: a Parquet file or directory, a .root, .csv or HiSPARC .h5 file")
-    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv", help=GEOMETRY_HELP)
+    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv",
+                   help=f"{GEOMETRY_HELP} {REQUIRED}")
     p.add_argument("--offsets", type=Path, metavar="O.csv",
-                   help="offsets CSV to subtract (detectors without an offset are left out)")
+                   help="offsets CSV to subtract (detectors without an offset are left out) "
+                   "(default: none, the times as read)")
     add_options(p, CalibrationConfig, ("weights",))
-    p.add_argument("--output", required=True, type=Path, metavar="EVENTS.parquet")
+    p.add_argument("--output", required=True, type=Path, metavar="EVENTS.parquet",
+                   help=f"the events Parquet file to write, one row per event {REQUIRED}")
     p.add_argument("--events", type=Path, metavar="E.parquet",
                    help="events file with the int64 timestamp_ns of each event_id (e.g. "
                    "truth_events.parquet): carried into the output, so that it can be the "

@@ -74,6 +74,8 @@ def add_profile_output(parser) -> None:
     """
     from pathlib import Path
 
+    from eascal.cli.arguments import NOT_WRITTEN
+
     parser.add_argument("--front-profile-output", type=Path, metavar="P.csv",
-                        help="write the front profile of --front-profile (learned, with its "
-                        "errors) as a CSV that --front-profile P.csv applies")
+                        help="also write the front profile of --front-profile (learned, with "
+                        f"its errors) as a CSV that --front-profile P.csv applies {NOT_WRITTEN}")

@@ -22,6 +22,11 @@ SITES = ("yangbajing", "haizishan")
 
 HELP = "simulate showers (the paper's fast geometrical simulation)"
 
+#: Bytes of hits.parquet per hit, for the size that ``--events`` gives in the
+#: help: measured, the default run (10⁶ showers on the 10 × 10 grid, 10⁸ hits)
+#: writes ~860 MB (issue 14).
+_HITS_FILE_BYTES_PER_HIT = 8.6
+
 
 def add_parser(subparsers):
     """Add ``simulate`` to the subcommands; its parser.
@@ -33,8 +38,9 @@ def add_parser(subparsers):
     >>> config.harmonics, config.jitter_ns, config.realism
     (((1, 0.05, 0.3),), 1.0, None)
     """
-    from eascal.cli.arguments import add_options, add_quiet_option
+    from eascal.cli.arguments import REQUIRED, add_options, add_quiet_option, field_defaults
     from eascal.cli.types import non_negative_float, positive_float
+    from eascal.textformat import count
     from eascal.runfolder import RUN_FILES
     from eascal.sim.scenarios import DEMO_JITTER_NS, PAPER_GRID
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
@@ -43,7 +49,8 @@ def add_parser(subparsers):
                               description="Simulate plane-front showers on an array and write "
                               + ", ".join(f"DIR/{n}" for n in RUN_FILES[:-1])
                               + f" and DIR/{RUN_FILES[-1]}.")
-    p.add_argument("--output", required=True, type=Path, metavar="DIR")
+    p.add_argument("--output", required=True, type=Path, metavar="DIR",
+                   help=f"the run folder to write {REQUIRED}")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the run in DIR, a folder that holds only the files of a run "
                    "(default: DIR must be new or empty)")
@@ -52,17 +59,22 @@ def add_parser(subparsers):
     grid = f"{n}x{n}:{side:g}"
     # No argparse default: the preflight tells a given --grid from --array.
     where.add_argument("--grid", metavar="NXxNY:SIDE",
-                       help=f"square grid of units on a SIDE × SIDE m² area (default {grid} "
+                       help=f"square grid of units on a SIDE × SIDE m² area (default: {grid} "
                        "when neither --geometry nor --array is given)")
-    where.add_argument("--geometry", type=Path, metavar="G.csv", help="geometry CSV")
+    where.add_argument("--geometry", type=Path, metavar="G.csv",
+                       help="geometry CSV (default: the --grid)")
     p.add_argument("--array", choices=tuple(ARRAYS),
                    help="a preset array of eascal.arrays (ARGO-YBJ pads, KM2A, HAWC, GRAPES-3), "
                    "instead of --grid or --geometry (default: none)")
     # The command adds the demo's typical 1 ns resolution where the API adds none.
+    n_events = field_defaults(SimulationConfig)["n_events"]
+    hits = n_events * n * n
+    size = (f"{count(hits)} hits on the default grid, "
+            f"~{hits * _HITS_FILE_BYTES_PER_HIT / 1e6:,.0f} MB")
     add_options(p, SimulationConfig, ("n_events", "offset_spread_ns", "offset_distribution",
                                       "jitter_ns", "hit_probability", "harmonics",
                                       "zenith_index", "theta_max_deg", "seed"),
-                defaults={"jitter_ns": DEMO_JITTER_NS})
+                defaults={"jitter_ns": DEMO_JITTER_NS}, notes={"n_events": size})
     p.add_argument("--site", metavar="yangbajing|haizishan|LAT,LON,ALT_M[@DATE]",
                    help="pre-modulate the azimuths by the geomagnetic detection efficiency "
                    "at this site (IGRF field on DATE, default the date of --start; "
@@ -79,9 +91,9 @@ def add_parser(subparsers):
     t.add_argument("--offset-drift", type=non_negative_float, default=0.0,
                    metavar="NS_PER_DAY",
                    help="the offsets drift from --start with per-detector slopes, Gaussian "
-                   "of this RMS, ns per day, seeded by --seed (default: 0)")
-    g = p.add_argument_group("realistic showers (all off by default: a plane front hits "
-                             "detectors with --hit-probability, as in the paper)")
+                   "of this RMS, ns per day, seeded by --seed (default: %(default)g)")
+    g = p.add_argument_group("realistic showers", "All off by default: a plane front hits "
+                             "detectors with --hit-probability, as in the paper.")
     g.add_argument("--realistic", action="store_true",
                    help="cores spread over the array, NKG lateral density, curved and thick "
                    "front, trigger (simulation.ShowerRealism with its defaults, changed by "
@@ -312,12 +324,12 @@ def _add_corsika_options(p) -> None:
     from eascal.cli.arguments import add_options
     from eascal.sim.corsika_showers import CorsikaShowers
 
-    g = p.add_argument_group("CORSIKA showers (real fronts: the hits of the ground particles "
-                             "of CORSIKA showers, rotated, tilted to the zenith law, cores "
-                             "over the array; --core-margin and --trigger-hits apply too)")
+    g = p.add_argument_group("CORSIKA showers", "Real fronts: the hits of the ground "
+                             "particles of CORSIKA showers, rotated, tilted to the zenith law, "
+                             "cores over the array; --core-margin and --trigger-hits apply too.")
     g.add_argument("--corsika", nargs="+", type=Path, metavar="FILE",
                    help="CORSIKA particle files (DATnnnnnn, thinned or not); needs corsikaio: "
-                   "pip install 'eascal[corsika]'")
+                   "pip install 'eascal[corsika]' (default: none, the model showers)")
     add_options(g, CorsikaShowers, ("detector_area_m2", "particles"), given_only=True)
 
 

@@ -24,6 +24,7 @@ def add_source_arguments(parser) -> None:
     """
     from eascal.cli.types import positive_int
     from eascal.sources import DEFAULT_CHUNK_HITS
+    from eascal.textformat import count
 
     g = parser.add_argument_group("data larger than memory (default: read all hits into memory)")
     g.add_argument("--out-of-core", action="store_true",
@@ -31,17 +32,18 @@ def add_source_arguments(parser) -> None:
                    "bounded by the chunk, not the data (--window, --events need the hits in "
                    "memory)")
     g.add_argument("--chunk-hits", type=positive_int, metavar="N",
-                   help="hits per chunk of --out-of-core, --workers, --scheduler (default "
-                   f"{DEFAULT_CHUNK_HITS}: ~0.35 GB, see eascal.sources); alone, it implies "
-                   "--out-of-core")
+                   help="hits per chunk of --out-of-core, --workers, --scheduler; alone, it "
+                   f"implies --out-of-core (default: {count(DEFAULT_CHUNK_HITS)}, ~0.35 GB, "
+                   "see eascal.sources)")
     where = g.add_mutually_exclusive_group()
     where.add_argument("--workers", type=positive_int, metavar="N",
                        help="run the passes on a local Dask cluster of N processes (loopback; "
-                       "needs eascal[dask]); one task per partition, kept in the workers' memory")
+                       "needs eascal[dask]); one task per partition, kept in the workers' memory "
+                       "(default: none, the passes run in this process)")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="run the passes on the Dask cluster at ADDRESS (e.g. "
                        "tcp://host:8786); its workers must read HITS at the same path (give "
-                       "an absolute one) and have eascal installed")
+                       "an absolute one) and have eascal installed (default: none)")
     g.add_argument("--partition-hits", type=positive_int, metavar="N",
                    help="with --workers/--scheduler: cut the Parquet files into partitions of "
                    "about N hits, whole events (default: one partition per file of a "

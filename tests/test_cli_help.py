@@ -1,0 +1,132 @@
+"""The help of every command: each option explained, with its default.
+
+The rules (issue 14 item 6), checked on every option of every subcommand's
+parser:
+
+- every argument has a help text; a flag's says what it turns on;
+- an option that takes a value says ``(default: X)`` or ``(required)``; a
+  required option says ``(required)``; a numeric default shown is the
+  parser's own (generated from its one declaration, never re-typed);
+- outputs: the primary output of a command (what the command is run for:
+  the run folder of ``simulate``, the events of ``reconstruct``, the offsets
+  of ``calibrate``, DST of ``convert``, the history CSV of ``history``, the
+  figure folder of ``paper``) is required; every other output is optional,
+  its help starts with "also write" and says ``(default: not written)``.
+  ``demo`` prints only;
+- every line of a help, at a 100-column terminal, is at most 100 columns
+  (argparse wraps the option texts; the raw descriptions are written so).
+
+``plan`` and ``report`` get these rules in their own branches: they are
+skipped through :data:`_DONE_ELSEWHERE`, emptied when those merge.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from eascal.cli import COMMANDS, build_parser
+from eascal.cli.arguments import show_default
+
+_DONE_ELSEWHERE = ("plan", "report")
+
+#: Command → the dest of its primary output (None: it writes no file).
+PRIMARY_OUTPUT = {"simulate": "output", "reconstruct": "output", "calibrate": "output",
+                  "convert": "dst", "history": "output", "paper": "output", "demo": None}
+
+CHECKED = [c for c in COMMANDS if c not in _DONE_ELSEWHERE]
+
+
+def _subparser(command: str) -> argparse.ArgumentParser:
+    parser = build_parser(command)
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices[command]
+
+
+def _arguments(command: str):
+    return [a for a in _subparser(command)._actions
+            if not isinstance(a, (argparse._HelpAction, argparse._VersionAction))]
+
+
+def _name(action) -> str:
+    return "/".join(action.option_strings) or action.dest
+
+
+def _is_output(action) -> bool:
+    return action.dest in ("output", "summary", "report", "jumps", "dst") or \
+        action.dest.endswith("_output")
+
+
+def test_every_command_is_checked_or_done_elsewhere():
+    assert set(CHECKED) | set(_DONE_ELSEWHERE) == set(COMMANDS)
+    assert set(PRIMARY_OUTPUT) == set(CHECKED)
+
+
+@pytest.mark.parametrize("command", CHECKED)
+def test_every_argument_has_a_help(command):
+    missing = [_name(a) for a in _arguments(command) if not (a.help or "").strip()]
+    assert not missing, f"{command}: no help for {missing}"
+
+
+@pytest.mark.parametrize("command", CHECKED)
+def test_every_value_option_states_its_default_or_required(command):
+    faults = []
+    for a in _arguments(command):
+        if not a.option_strings or a.nargs == 0:
+            continue  # positionals are required by their place; flags take no value
+        text = " ".join((a.help or "").split())
+        if a.required:
+            if "(required)" not in text:
+                faults.append(f"{_name(a)}: required but its help does not say '(required)'")
+        elif "(default: " not in text:
+            faults.append(f"{_name(a)}: no '(default: X)'")
+        default = a.default
+        if isinstance(default, (int, float)) and not isinstance(default, bool) \
+                and "%(default)" not in a.help:
+            if f"(default: {show_default(default)}" not in text:
+                faults.append(f"{_name(a)}: the help does not show the default "
+                              f"{show_default(default)}")
+    assert not faults, f"{command}: " + "; ".join(faults)
+
+
+@pytest.mark.parametrize("command", CHECKED)
+def test_outputs_primary_required_others_optional(command):
+    faults = []
+    for a in _arguments(command):
+        if not _is_output(a):
+            continue
+        if a.dest == PRIMARY_OUTPUT[command]:
+            if a.option_strings and not a.required:
+                faults.append(f"{_name(a)}: the primary output is optional")
+            continue
+        text = " ".join((a.help or "").split())
+        if a.required or not text.startswith("also write") \
+                or "(default: not written)" not in text:
+            faults.append(f"{_name(a)}: a further output must be optional, 'also write …', "
+                          "'(default: not written)'")
+    if PRIMARY_OUTPUT[command] is not None:
+        assert PRIMARY_OUTPUT[command] in {a.dest for a in _arguments(command)}
+    assert not faults, f"{command}: " + "; ".join(faults)
+
+
+@pytest.mark.parametrize("command", CHECKED)
+def test_help_fits_100_columns(command, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "100")
+    wide = [line for line in _subparser(command).format_help().splitlines() if len(line) > 100]
+    assert not wide, f"{command}: {len(wide)} help lines wider than 100 columns: {wide[0]!r}"
+
+
+def test_start_default_reads_as_iso_time_regression_raw_ns_default():
+    """``simulate --start`` showed its default as 1767225600000000000."""
+    start = next(a for a in _arguments("simulate") if a.dest == "start")
+    text = " ".join(start.help.split())
+    assert "(default: 2026-01-01T00:00:00Z)" in text
+    assert "1767225600000000000" not in text
+
+
+def test_counts_in_help_have_thousands_separators_regression_plain_1000000():
+    """``--events`` showed ``(default: 1000000)``, unlike the counts elsewhere."""
+    for command in ("simulate", "paper", "demo"):
+        events = next(a for a in _arguments(command) if a.dest == "events")
+        assert "(default: 1,000,000" in " ".join(events.help.split()), command
