@@ -11,7 +11,7 @@ from eascal.calib.config import CalibrationConfig
 from eascal.calib.windows import WindowConfig
 from eascal.cli import build_parser, main
 from eascal.cli import types as cli_types
-from eascal.cli.arguments import field_defaults, show_default
+from eascal.cli.arguments import field_defaults, show_option_default
 from eascal.options import declared_options
 from eascal.reco.selection import EventSelection
 from eascal.sim.corsika_showers import CorsikaShowers
@@ -72,7 +72,7 @@ def test_every_declared_option_is_in_the_help_with_its_default(command, monkeypa
                 else defaults[name]
             if opt.fills and value is not None:
                 value = (value, *(defaults[f] for f in opt.fills))
-            shown = opt.default_text or show_default(value)
+            shown = show_option_default(opt, value)
             help_text = opt.help.format_map(defaults)
             # A command may add a note after the default ("; ~860 MB").
             assert f"{help_text} (default: {shown}" in text, (command, name)

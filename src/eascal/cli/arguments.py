@@ -17,7 +17,7 @@ import dataclasses
 from eascal.options import Option, declared_options
 
 __all__ = ["add_options", "option_values", "config_from_args", "field_defaults", "show_default",
-           "add_quiet_option", "progress_mode", "REQUIRED", "NOT_WRITTEN"]
+           "add_quiet_option", "progress_mode", "REQUIRED", "NOT_WRITTEN", "show_option_default"]
 
 #: How the help of a required option ends.
 REQUIRED = "(required)"
@@ -55,11 +55,21 @@ def show_default(value) -> str:
     return str(value)
 
 
-def _time_default(t_ns: int) -> str:
-    """A time default as the user writes it: ISO 8601 UTC, not raw ns."""
-    from eascal.calib.windows import format_time_ns
+def show_option_default(opt: Option, value) -> str:
+    """How the default ``value`` of ``opt`` reads in the help: its
+    ``default_text``, else :func:`show_default`, a time (type ``time_ns``)
+    as ISO 8601 UTC as the user writes it, not as raw ns.
 
-    return format_time_ns(t_ns)
+    >>> show_option_default(Option("--start", "start", type="time_ns"), 1767225600000000000)
+    '2026-01-01T00:00:00Z'
+    """
+    if opt.default_text is not None:
+        return opt.default_text
+    if opt.type == "time_ns":
+        from eascal.calib.windows import format_time_ns
+
+        return format_time_ns(value)
+    return show_default(value)
 
 
 def _value_type(opt: Option):
@@ -85,11 +95,10 @@ def _help(opt: Option, default, defaults: dict, note: str | None = None) -> str:
     text = opt.help.format_map(defaults)
     if isinstance(default, bool):
         return text.replace("%", "%%")  # a flag: given or not
-    shown = opt.default_text
-    if shown is None:
-        if default is None or (isinstance(default, tuple) and not opt.fills):
-            raise ValueError(f"{opt.flag}: a default of {default!r} needs a default_text")
-        shown = _time_default(default) if opt.type == "time_ns" else show_default(default)
+    if opt.default_text is None and (
+            default is None or (isinstance(default, tuple) and not opt.fills)):
+        raise ValueError(f"{opt.flag}: a default of {default!r} needs a default_text")
+    shown = show_option_default(opt, default)
     if note:
         shown = f"{shown}; {note}"
     # argparse %-formats the help: a literal % must be doubled.
