@@ -83,10 +83,10 @@ def test_every_value_option_states_its_default_or_required(command):
             faults.append(f"{_name(a)}: no '(default: X)'")
         default = a.default
         if isinstance(default, (int, float)) and not isinstance(default, bool) \
-                and "%(default)" not in a.help:
-            if f"(default: {show_default(default)}" not in text:
-                faults.append(f"{_name(a)}: the help does not show the default "
-                              f"{show_default(default)}")
+                and "%(default)" not in a.help \
+                and f"(default: {show_default(default)}" not in text:
+            faults.append(f"{_name(a)}: the help does not show the default "
+                          f"{show_default(default)}")
     assert not faults, f"{command}: " + "; ".join(faults)
 
 

@@ -27,7 +27,12 @@ def add_parser(subparsers):
     """
     from eascal.calib.config import CalibrationConfig
     from eascal.calib.windows import WindowConfig
-    from eascal.cli.arguments import NOT_WRITTEN, REQUIRED, add_options, add_quiet_option
+    from eascal.cli.arguments import (
+        NOT_WRITTEN,
+        REQUIRED,
+        add_options,
+        add_quiet_option,
+    )
     from eascal.cli.hisparc import GEOMETRY_HELP, add_hisparc_arguments
     from eascal.cli.inputs import add_hit_filter_arguments, add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
@@ -208,10 +213,10 @@ def _calibrate_from(args, config, geometry, hits, windows, tally=None) -> dict:
     from eascal import io
     from eascal.calib import calibrate
     from eascal.calib.result import time_span_ns
-    from eascal.cli.hisparc import hisparc_paths, write_hisparc_outputs
-    from eascal.cli.verdict import print_reasons, reported_by_verdict
     from eascal.cli.arguments import progress_mode
+    from eascal.cli.hisparc import hisparc_paths, write_hisparc_outputs
     from eascal.cli.inputs import hit_filter_of
+    from eascal.cli.verdict import print_reasons, reported_by_verdict
     from eascal.hits import Hits
 
     in_memory = isinstance(hits, Hits)

@@ -36,11 +36,15 @@ def add_parser(subparsers):
     >>> p.parse_args(["a.root", "b.parquet", "--geometry", "g.csv", "--chunk-hits", "1e3"]).chunk_hits
     1000
     """
-    from eascal.cli.arguments import REQUIRED, add_quiet_option, show_default
+    from eascal.cli.arguments import (
+        REQUIRED,
+        add_quiet_option,
+        field_defaults,
+        show_default,
+    )
     from eascal.cli.hisparc import GEOMETRY_HELP, add_hisparc_arguments
     from eascal.cli.inputs import add_hit_filter_arguments, add_root_input_arguments
     from eascal.cli.types import field_branch, positive_int
-    from eascal.cli.arguments import field_defaults
     from eascal.io import DEFAULT_CHUNK_HITS
     from eascal.io.root import RootLayout
 
@@ -96,7 +100,11 @@ def run(args) -> int:
     """
     from eascal import io
     from eascal.cli.arguments import progress_mode
-    from eascal.cli.hisparc import command_geometry, hisparc_paths, write_hisparc_outputs
+    from eascal.cli.hisparc import (
+        command_geometry,
+        hisparc_paths,
+        write_hisparc_outputs,
+    )
     from eascal.cli.inputs import hit_filter_of, input_layout, layout_from_options
     from eascal.cli.preflight import check_convert
     from eascal.io.convert import convert

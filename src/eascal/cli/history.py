@@ -72,34 +72,6 @@ def _times(text: str, option: str) -> list[int]:
         raise InputError(f"{option}: {err.reason}") from None
 
 
-def check_history(args) -> None:
-    """The paths of ``eascal history``: every RUN exists as a file, no
-    output is a RUN or another output, the suffixes fit.
-
-    Raises
-    ------
-    InputError
-        The first fault (exit 2).
-
-    Examples
-    --------
-    >>> import argparse
-    >>> args = argparse.Namespace(runs=[Path("a.json"), Path("b.json")], output=Path("a.json"),
-    ...                           jumps=None, report=None)
-    >>> check_history(args)
-    Traceback (most recent call last):
-    eascal.errors.InputError: a.json: --output and RUN name the same file (an input is never written)
-    """
-    from eascal.cli.paths import Input, Output, check_paths, existing_input
-
-    inputs = [Input("RUN", path) for path in args.runs]
-    check_paths(inputs, [Output("--output", args.output, "the history CSV", (".csv",)),
-                         Output("--jumps", args.jumps, "the jumps CSV", (".csv",)),
-                         Output("--report", args.report, "the history page", (".html",))])
-    for item in inputs:
-        existing_input(item)
-
-
 def read_runs(paths, times=()) -> list:
     """The runs of summary JSONs and offsets CSVs (by suffix).
 
@@ -166,6 +138,7 @@ def run(args) -> int:
     from eascal import io
     from eascal.calib.history import combine_runs, write_history, write_jumps
     from eascal.calib.windows import WindowConfig, format_time_ns
+    from eascal.cli.preflight import check_history
 
     if len(args.runs) < 2:
         raise InputError(f"a history needs at least 2 runs, got {len(args.runs)}")

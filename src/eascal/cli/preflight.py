@@ -12,7 +12,8 @@ options that exclude or need each other are checked where they are parsed
 
 One function per command: :func:`check_calibrate` (then :func:`check_truth`
 once the geometry is read), :func:`check_reconstruct`, :func:`check_convert`,
-:func:`check_report`, :func:`check_plan`, :func:`check_simulate`.
+:func:`check_report`, :func:`check_plan`, :func:`check_simulate`,
+:func:`check_history`.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from eascal.runfolder import (OPTIONAL_RUN_FILES, RUN_FILES, TRUTH_EVENTS_FILE,
 
 __all__ = ["check_calibrate", "check_truth", "truth_files", "check_reconstruct",
            "check_convert", "check_report", "check_plan", "check_simulate", "check_simulate_options",
-           "check_run_folder"]
+           "check_run_folder", "check_history"]
 
 CSV, JSON, HTML, PARQUET = (".csv",), (".json",), (".html",), (".parquet",)
 
@@ -242,6 +243,31 @@ def check_simulate_options(args) -> None:
     if getattr(args, "duration", None) is not None and hasattr(args, "rate"):
         raise InputError("--rate and --duration exclude each other: the duration sets the "
                          "rate to --events/S")
+
+
+def check_history(args) -> None:
+    """The paths of ``eascal history``: every RUN exists as a file, no
+    output is a RUN or another output, the suffixes fit.
+
+    Raises
+    ------
+    InputError
+        The first fault (exit 2).
+
+    Examples
+    --------
+    >>> import argparse
+    >>> args = argparse.Namespace(runs=[Path("a.json"), Path("b.json")], output=Path("a.json"),
+    ...                           jumps=None, report=None)
+    >>> check_history(args)
+    Traceback (most recent call last):
+    eascal.errors.InputError: a.json: --output and RUN name the same file (an input is never written)
+    """
+    inputs = [Input("RUN", path) for path in args.runs]
+    check_paths(inputs, [Output("--output", args.output, "the history CSV", CSV),
+                         Output("--jumps", args.jumps, "the jumps CSV", CSV),
+                         Output("--report", args.report, "the history page", HTML)])
+    _inputs_exist((i, "file") for i in inputs)
 
 
 def check_run_folder(directory: Path, overwrite: bool) -> None:

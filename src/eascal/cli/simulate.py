@@ -38,12 +38,17 @@ def add_parser(subparsers):
     >>> config.harmonics, config.jitter_ns, config.realism
     (((1, 0.05, 0.3),), 1.0, None)
     """
-    from eascal.cli.arguments import REQUIRED, add_options, add_quiet_option, field_defaults
+    from eascal.cli.arguments import (
+        REQUIRED,
+        add_options,
+        add_quiet_option,
+        field_defaults,
+    )
     from eascal.cli.types import non_negative_float, positive_float
-    from eascal.textformat import count
     from eascal.runfolder import RUN_FILES
     from eascal.sim.scenarios import DEMO_JITTER_NS, PAPER_GRID
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
+    from eascal.textformat import count
 
     p = subparsers.add_parser("simulate", help=HELP,
                               description="Simulate plane-front showers on an array and write "
