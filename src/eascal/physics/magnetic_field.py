@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from eascal import arrays
 from eascal.errors import InputError
 from eascal.frame import wrap_azimuth
 
@@ -59,6 +60,16 @@ class SiteLocation:
     altitude_m: float
     experiment: str = ""
 
+    @classmethod
+    def of(cls, site, experiment: str = "") -> SiteLocation:
+        """The location of a site of :mod:`eascal.arrays` (the one home of
+        the coordinates), named for its ``experiment``.
+
+        >>> SiteLocation.of(arrays.OOTY, "GRAPES-3").latitude_deg
+        11.4
+        """
+        return cls(site.name, site.latitude_deg, site.longitude_deg, site.altitude_m, experiment)
+
     def field_enu(self, date):
         """IGRF (B_east, B_north, B_up) in nT at this site; see :func:`field_enu`.
 
@@ -68,10 +79,11 @@ class SiteLocation:
         return field_enu(self.latitude_deg, self.longitude_deg, self.altitude_m, date)
 
 
-#: ARGO-YBJ at the Yangbajing Cosmic Ray Observatory, Tibet.
-YANGBAJING = SiteLocation("Yangbajing", 30.10, 90.52, 4300.0, "ARGO-YBJ")
-#: LHAASO on Haizi Mountain, Daocheng, Sichuan.
-HAIZISHAN = SiteLocation("Haizishan", 29.36, 100.14, 4410.0, "LHAASO")
+#: ARGO-YBJ at the Yangbajing Cosmic Ray Observatory, Tibet: the coordinates
+#: of :data:`eascal.arrays.YANGBAJING` (30.11° N, 90.53° E, 4300 m).
+YANGBAJING = SiteLocation.of(arrays.YANGBAJING, "ARGO-YBJ")
+#: LHAASO on Haizi Mountain, Daocheng, Sichuan: :data:`eascal.arrays.HAIZISHAN`.
+HAIZISHAN = SiteLocation.of(arrays.HAIZISHAN, "LHAASO")
 
 
 def _import_ppigrf():
