@@ -4,6 +4,8 @@
   geometrical simulation and its realistic variant.
 - :mod:`eascal.sim.directions`: the law of the simulated arrival directions
   (zenith law, Eq. 8 harmonics, efficiency) as the kernels take it.
+- :mod:`eascal.sim.shower_model`: the detectors' quadtree and the shower
+  parameters that the kernels of the realistic showers take.
 - :mod:`eascal.sim.scenarios`: the paper's scenarios (Sec. 3.1, 3.2) and the
   real-front case of :func:`~eascal.sim.scenarios.corsika_scenario`.
 - :mod:`eascal.sim.corsika`: the ground particles of CORSIKA showers, read

@@ -13,7 +13,8 @@ showers closer to real ones instead (:class:`ShowerRealism`): a core spread
 over a rectangle larger than the array, a shower size from a power law, hits
 from the NKG lateral density, a conical or parabolic front of a thickness
 that grows with the distance to the axis, noise hits, and a trigger: to see
-how the calibration fares on showers that break the paper's assumptions.
+how the calibration fares on showers that break the paper's assumptions
+(the kernels' inputs of these showers: :mod:`eascal.sim.shower_model`).
 
 With ``SimulationConfig(efficiency=model)`` (anything with
 ``efficiency(theta, phi)`` in [0, 1], e.g. a
@@ -40,10 +41,10 @@ from eascal.errors import InputError
 from eascal.frame import C_M_PER_NS, angles_from_cosines
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
-from eascal.kernels.records import (FRONT_CONE, FRONT_PARABOLA, FRONT_PLANE, Quadtree,
-                                    ShowerHits, ShowerModel, ShowerTruth, SimulatedDetectors)
+from eascal.kernels.records import ShowerHits, ShowerTruth, SimulatedDetectors
 from eascal.options import option
 from eascal.sim.directions import direction_law, harmonic_density
+from eascal.sim.shower_model import detector_quadtree, shower_model
 from eascal.sim.trigger import triggered_attempts
 from eascal.reco.selection import (NKG_AGE, NKG_MOLIERE_RADIUS_M, THICKNESS_INDEX,
                                    THICKNESS_RADIUS_M)
@@ -628,88 +629,6 @@ def event_timestamps(config: SimulationConfig, ne: int) -> np.ndarray:
     return config.start_time_ns + np.cumsum(np.round(gaps).astype(np.int64))
 
 
-@dataclass(frozen=True, eq=False)
-class _Quadtree:
-    """Detectors sorted by the Morton code of their leaf cell, for the
-    kernels of the realism (layout: kernels/simulate.py, "quadtree")."""
-
-    px: np.ndarray
-    py: np.ndarray
-    pz: np.ndarray
-    peff: np.ndarray
-    tree_det: np.ndarray
-    leaf_start: np.ndarray
-    tree_f: np.ndarray
-    levels: int
-
-    def kernel_args(self) -> Quadtree:
-        """The quadtree as the kernels take it."""
-        x0, y0, side, zspan = (float(v) for v in self.tree_f)
-        return Quadtree(self.px, self.py, self.pz, self.peff, self.tree_det, self.leaf_start,
-                        x0, y0, side, zspan, self.levels)
-
-
-def _morton(cx: np.ndarray, cy: np.ndarray, levels: int) -> np.ndarray:
-    """Interleaved bits of (cx, cy), x in the even bits."""
-    code = np.zeros(cx.shape, dtype=np.int64)
-    for bit in range(levels):
-        code |= ((cx >> bit) & 1) << (2 * bit)
-        code |= ((cy >> bit) & 1) << (2 * bit + 1)
-    return code
-
-
-def _quadtree(geometry: ArrayGeometry, efficiency: np.ndarray, z_core: float) -> _Quadtree:
-    x, y, z = geometry.x, geometry.y, geometry.z
-    n_det = x.size
-    x0, y0 = float(x.min()), float(y.min())
-    span_x, span_y = float(x.max()) - x0, float(y.max()) - y0
-    span = max(span_x, span_y)
-    # Leaves of ~4 detectors (side twice the mean spacing), but no more than
-    # ~16 leaves per detector on the 2^L × 2^L grid (elongated arrays).
-    spacing = (math.sqrt(span_x * span_y / n_det) if span_x * span_y > 0
-               else span / n_det)
-    h = 2.0 * spacing if spacing > 0 else 1.0
-    max_levels = max(1, int(math.log(16 * n_det, 4)))
-    h = max(h, span / (2 ** max_levels - 1))
-    n_side = int(span // h) + 1
-    levels = max(1, int(math.ceil(math.log2(n_side))))
-    cx = np.minimum(((x - x0) / h).astype(np.int64), 2 ** levels - 1)
-    cy = np.minimum(((y - y0) / h).astype(np.int64), 2 ** levels - 1)
-    code = _morton(cx, cy, levels)
-    order = np.argsort(code, kind="stable")
-    leaf_start = np.zeros(4 ** levels + 1, dtype=np.int64)
-    np.cumsum(np.bincount(code, minlength=4 ** levels), out=leaf_start[1:])
-    zspan = float(np.max(np.abs(z - z_core)))
-    return _Quadtree(np.ascontiguousarray(x[order]), np.ascontiguousarray(y[order]),
-                     np.ascontiguousarray(z[order]), np.ascontiguousarray(efficiency[order]),
-                     order.astype(np.int64), leaf_start, np.array([x0, y0, h, zspan]),
-                     int(levels))
-
-
-def _shower_model(geometry: ArrayGeometry, config: SimulationConfig) -> ShowerModel:
-    """The showers of ``config.realism`` on ``geometry`` as the kernels take them."""
-    r = config.realism
-    cx, cy, cz = geometry.centroid()
-    front, coef = {"plane": (FRONT_PLANE, 0.0),
-                   "cone": (FRONT_CONE, r.front_slope_ns_per_m),
-                   "parabola": (FRONT_PARABOLA, r.front_curvature_ns_per_m2)}[r.front]
-    tail = 0.0 if r.size_max is None else (r.size_max / r.size_min) ** (1.0 - r.size_index)
-    values = {
-        "core_x_lo": geometry.x.min() - r.core_margin_m,
-        "core_x_hi": geometry.x.max() + r.core_margin_m,
-        "core_y_lo": geometry.y.min() - r.core_margin_m,
-        "core_y_hi": geometry.y.max() + r.core_margin_m,
-        "core_z": cz, "size_min": r.size_min, "size_index": r.size_index, "size_tail": tail,
-        "density": r.detector_area_m2 * r.nkg_normalisation / r.moliere_radius_m ** 2,
-        "age": r.age, "inv_moliere_radius": 1.0 / r.moliere_radius_m, "front_coef": coef,
-        "tau0": r.thickness_ns, "inv_tau_radius": 1.0 / r.thickness_radius_m,
-        "tau_index": r.thickness_index, "noise_rate": r.noise_rate_hz * 1e-9,
-        "noise_window": r.noise_window_ns, "centre_x": cx, "centre_y": cy, "centre_z": cz,
-        "jitter": config.jitter_ns, "trigger_hits": r.trigger_hits}
-    # Floats throughout (a field's type is part of the kernels' signature).
-    return ShowerModel(front=front, **{k: float(v) for k, v in values.items()})
-
-
 #: Showers drawn without a single trigger after which :func:`simulate` gives up.
 _MAX_ATTEMPTS_WITHOUT_TRIGGER = 10_000_000
 
@@ -730,9 +649,9 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
     if realism.trigger_hits > n_det:
         raise InputError(f"shower realism: trigger_hits = {realism.trigger_hits} exceeds the "
                          f"{n_det} detectors: no shower can trigger")
-    shower = _shower_model(geometry, config)
+    shower = shower_model(geometry, config)
     efficiency = np.ascontiguousarray(efficiency, dtype=np.float64)
-    tree = _quadtree(geometry, efficiency, shower.core_z).kernel_args()
+    tree = detector_quadtree(geometry, efficiency, shower.core_z).kernel_args()
     law = direction_law(config)
 
     ne = int(config.n_events)
