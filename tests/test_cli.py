@@ -302,7 +302,7 @@ def test_bad_geometry_and_hopeless_data_are_exit_2(run_dir, tmp_path, capsys):
     # Fewer events than the minimum.
     assert main(["calibrate", hits, "--geometry", str(run_dir / "geometry.csv"), "--output",
                  str(tmp_path / "m.out.csv"), "--min-events", "1000000"]) == 2
-    one_line_error(capsys, "at least 1000000")
+    one_line_error(capsys, "at least 1,000,000")
     assert not list(tmp_path.glob("*.out.csv"))
 
 

@@ -130,3 +130,30 @@ def test_counts_in_help_have_thousands_separators_regression_plain_1000000():
     for command in ("simulate", "paper", "demo"):
         events = next(a for a in _arguments(command) if a.dest == "events")
         assert "(default: 1,000,000" in " ".join(events.help.split()), command
+
+
+def test_success_line_counts_have_separators_regression_plain_200000(tmp_path, capsys):
+    """``simulate`` printed "2000 events, 200000 hits": counts in text carry
+    thousands separators (eascal.textformat.count), as everywhere else."""
+    from eascal.cli import main
+
+    assert main(["simulate", "--output", str(tmp_path / "run"), "--events", "2000", "-q"]) == 0
+    out = capsys.readouterr().out
+    # The default grid has 10 × 10 units, each hit in every event.
+    assert "simulated 2,000 events, 200,000 hits on 100 detectors in " in out, out
+    assert "200000" not in out
+
+
+def test_demo_table_gives_phi0_its_unit_regression_bare_phi0():
+    """The demo table printed the CP's φ0 as a bare number."""
+    import re
+
+    from eascal.studies.demo import run_demo
+
+    lines = []
+    run_demo(n_events=2_000, out=lines.append)
+    rows = [line for line in lines if line.startswith("Sec. 3.")]
+    assert len(rows) == 3
+    for row in rows:   # θ0 in mrad, φ0 in degrees, the floor and the time with their units
+        assert len(re.findall(r"\d mrad +-?\d+(\.\d+)?°", row)) == 2, row
+        assert re.search(r"\d ns +\d+\.\d+ ns ", row) and row.endswith(" s"), row

@@ -52,7 +52,7 @@ CASES = (
          "column 'charge', row 7"),
         (RUN + " --weights charge --min-hits 1", EXIT_BAD_INPUT,
          "--weights charge needs a 'charge' column"),
-        (RUN + " --min-events 1000000", EXIT_BAD_INPUT, "at least 1000000"),
+        (RUN + " --min-events 1000000", EXIT_BAD_INPUT, "at least 1,000,000"),
         (RUN + " --reference-detector 12345", EXIT_BAD_INPUT, "12345"),
         (RUN + " --zenith-range 60:10", EXIT_BAD_INPUT, "zenith range"),
         (RUN + " --premodulation x", EXIT_BAD_INPUT, "--premodulation"),

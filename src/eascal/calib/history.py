@@ -22,6 +22,7 @@ import numpy as np
 
 from eascal.calib.windows import find_jumps, format_time_ns
 from eascal.errors import InputError
+from eascal.textformat import count
 
 __all__ = ["Run", "run_of_summary", "read_offsets_run", "History", "combine_runs",
            "HISTORY_COLUMNS", "JUMP_COLUMNS", "write_history", "write_jumps"]
@@ -302,7 +303,7 @@ def combine_runs(runs, *, jump_sigma: float = 5.0, split_at_ns=(),
     for k in range(1, len(runs)):
         both = np.isfinite(offsets[k - 1]) & np.isfinite(offsets[k])
         if both.sum() < 2:
-            raise InputError(f"shares {int(both.sum())} calibrated detector(s) with "
+            raise InputError(f"shares {count(both.sum())} calibrated detector(s) with "
                              f"{runs[k - 1].source} (another array?): the runs cannot be put on "
                              "one gauge", file=runs[k].source)
         if regauge:

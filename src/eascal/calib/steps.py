@@ -67,6 +67,7 @@ from eascal.calib.premodulation import premodulation_step
 from eascal.calib.state import CalibrationState
 from eascal.errors import ConvergenceWarning, IllConditionedWarning, InputError
 from eascal.reco.selection import STATUS_NAMES
+from eascal.textformat import count
 
 #: |k| below which the pre-modulation step warns: it amplifies the noise by 1/|k|.
 ILL_CONDITIONED_K = 0.1
@@ -158,11 +159,11 @@ def check_events(state: CalibrationState) -> None:
     n_ok = moments.n_ok
     if n_ok == 0:
         counts = moments.status_counts
-        why = ", ".join(f"{c} {n}" for n, c in zip(STATUS_NAMES, counts) if c)
+        why = ", ".join(f"{count(c)} {n}" for n, c in zip(STATUS_NAMES, counts) if c)
         raise InputError(f"no event passed the fit and the cuts ({why})")
     if n_ok < config.min_events:
-        raise InputError(f"only {n_ok} events pass the fit and the cuts; at least "
-                         f"{config.min_events} are needed (min_events)")
+        raise InputError(f"only {count(n_ok)} events pass the fit and the cuts; at least "
+                         f"{count(config.min_events)} are needed (min_events)")
 
 
 def drop_starved(state: CalibrationState) -> bool:
@@ -173,9 +174,9 @@ def drop_starved(state: CalibrationState) -> bool:
     starved = state.used & (state.last.count < min_hits)
     if not starved.any():
         return False
-    drop(state, starved, "too_few_hits", state.last.count, f"has fewer than {min_hits} hits")
+    drop(state, starved, "too_few_hits", state.last.count, f"has fewer than {count(min_hits)} hits")
     if not state.used.any():
-        raise InputError(f"no detector has {min_hits} hits or more")
+        raise InputError(f"no detector has {count(min_hits)} hits or more")
     return True
 
 

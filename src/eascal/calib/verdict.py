@@ -44,6 +44,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from eascal.textformat import count
+
 #: Verdicts, from the best.
 VERDICTS = ("ok", "warning", "failed")
 
@@ -275,7 +277,7 @@ def _detectors_excluded(result) -> list:
     if n_ok >= MIN_CALIBRATED_FRACTION * n:
         return []
     return [_reason("detectors_excluded", "warning", n_ok / n, MIN_CALIBRATED_FRACTION,
-                    f"only {n_ok} of {n} detectors have an offset")]
+                    f"only {count(n_ok)} of {count(n)} detectors have an offset")]
 
 
 #: The checks of :func:`verdict`, in the order of their reasons.

@@ -23,11 +23,12 @@ from datetime import datetime, timezone
 
 import numpy as np
 
-from eascal.calib import calibrate, CalibrationConfig, CalibrationResult
+from eascal.calib import CalibrationConfig, CalibrationResult, calibrate
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
 from eascal.options import option
+from eascal.textformat import count
 
 _UNITS_NS = {"s": 10**9, "min": 60 * 10**9, "h": 3600 * 10**9, "d": 86400 * 10**9}
 
@@ -302,8 +303,8 @@ def calibrate_windows(hits: Hits, geometry: ArrayGeometry, config: CalibrationCo
         offsets[k] = r.offsets_ns
         sigma[k] = r.sigma_ns
         if log is not None:
-            log(f"  window {k}: {format_time_ns(edges[k])}, {n_events[k]} events, "
-                f"{int(r.ok.sum())} detectors, floor {r.floor_ns:.3g} ns")
+            log(f"  window {k}: {format_time_ns(edges[k])}, {count(n_events[k])} events, "
+                f"{count(r.ok.sum())} detectors, floor {r.floor_ns:.3g} ns")
     jumps = find_jumps(offsets, sigma, geometry.detector_id, edges, windows.split_at_ns,
                        windows.jump_sigma, regauge=config.reference_detector is None)
     return WindowedCalibration(edges, n_events, results, failures, offsets, sigma, jumps, windows)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from eascal import __version__
 from eascal.errors import InputError
+from eascal.textformat import count, ns
 
 __all__ = ["HELP", "add_parser", "run", "calibration_config", "window_config"]
 
@@ -286,9 +287,9 @@ def _calibrate_from(args, config, geometry, hits, windows, tally=None) -> dict:
                               None if stamps is None else int(stamps.min() // 10**9))
     cp = result.characteristic_plane
     state = "converged" if result.converged else "NOT converged"
-    print(f"calibrated {int(result.ok.sum())}/{geometry.n_detectors} detectors in "
+    print(f"calibrated {count(int(result.ok.sum()))}/{count(geometry.n_detectors)} detectors in "
           f"{result.passes} passes ({state}, {elapsed:.1f} s); CP θ0 = {cp['theta0_rad']:.3g} rad, "
-          f"φ0 = {cp['phi0_rad']:.3f} rad; floor {result.floor_ns:.3g} ns → {args.output}; "
+          f"φ0 = {cp['phi0_rad']:.3f} rad; floor {ns(result.floor_ns, 3)} → {args.output}; "
           f"verdict {summary['verdict']['status']}")
     print_reasons(summary["verdict"])
     if hit_filter.active:
@@ -303,19 +304,20 @@ def _print_windows(windowed, windows) -> None:
     from eascal.calib.windows import format_time_ns
 
     n, failed = windowed.n_events.size, len(windowed.failures)
-    counted = f" ({n - failed} calibrated, {failed} failed)" if failed else ""
-    print(f"{n} windows{counted}, {len(windowed.jumps)} jumps above {windows.jump_sigma:g} σ")
+    counted = f" ({count(n - failed)} calibrated, {count(failed)} failed)" if failed else ""
+    print(f"{count(n)} windows{counted}, {count(len(windowed.jumps))} jumps above "
+          f"{windows.jump_sigma:g} σ")
     for j in windowed.jumps:
         print(f"  jump: detector {j['detector_id']} at window {j['window']} "
               f"({format_time_ns(windowed.edges_ns[j['window']])}): "
               f"{j['delta_ns']:+.3f} ± {j['sigma_ns']:.3f} ns ({j['significance']:.1f} σ)"
               + (", at a split point" if j["at_split"] else ""))
     if windowed.failures:
-        print(f"{len(windowed.failures)} of {windowed.n_events.size} windows failed "
+        print(f"{count(len(windowed.failures))} of {count(windowed.n_events.size)} windows failed "
               "(no offsets; status window_failed):", file=sys.stderr)
         for k, reason in sorted(windowed.failures.items()):
             print(f"  window {k} ({format_time_ns(windowed.edges_ns[k])}, "
-                  f"{windowed.n_events[k]} events): {' '.join(str(reason).split())}",
+                  f"{count(windowed.n_events[k])} events): {' '.join(str(reason).split())}",
                   file=sys.stderr)
 
 

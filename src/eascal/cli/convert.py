@@ -8,6 +8,7 @@ import argparse
 from pathlib import Path
 
 from eascal.cli.exit_codes import EXIT_OK
+from eascal.textformat import count
 
 __all__ = ["HELP", "DESCRIPTION", "EPILOG", "add_parser", "run"]
 
@@ -121,7 +122,7 @@ def run(args) -> int:
     with io.atomic_outputs(hisparc_paths(args)) as temps:
         write_hisparc_outputs(dict(zip(hisparc_paths(args), temps)), args, geometry)
     charge = "with" if done.has_charge else "without"
-    print(f"converted {done.n_events} events, {done.n_hits} hits ({charge} charge): "
+    print(f"converted {count(done.n_events)} events, {count(done.n_hits)} hits ({charge} charge): "
           f"{done.source} ({done.source_format}) → {done.output} ({done.output_format})")
     if done.tally is not None:
         print(done.tally.line())

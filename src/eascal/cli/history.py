@@ -15,6 +15,7 @@ from pathlib import Path
 
 from eascal.cli.exit_codes import EXIT_OK
 from eascal.errors import InputError
+from eascal.textformat import count
 
 __all__ = ["HELP", "add_parser", "run", "read_runs"]
 
@@ -160,9 +161,9 @@ def run(args) -> int:
 
             write_history_page(history, temps[args.report])
     first, last = history.runs[0], history.runs[-1]
-    print(f"history of {len(history.runs)} runs, {format_time_ns(first.start_ns)} to "
-          f"{format_time_ns(last.stop_ns)}, {history.detector_id.size} detectors → {args.output}; "
-          f"{len(history.jumps)} jump(s) above {windows.jump_sigma:g} σ")
+    print(f"history of {count(len(history.runs))} runs, {format_time_ns(first.start_ns)} to "
+          f"{format_time_ns(last.stop_ns)}, {count(history.detector_id.size)} detectors → "
+          f"{args.output}; {count(len(history.jumps))} jump(s) above {windows.jump_sigma:g} σ")
     for jump in history.jump_rows():
         split = " (at a split)" if jump["at_split"] else ""
         print(f"  jump at run {jump['run']} ({jump['start_utc']}, {jump['source']}): detector "

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from eascal.cli.exit_codes import EXIT_OK
+from eascal.textformat import count
 from eascal.errors import InputError
 
 __all__ = ["HELP", "add_parser", "run"]
@@ -90,6 +91,7 @@ def run(args) -> int:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     n_agree = sum(c["agree"] for c in numbers["checks"])
-    print(f"reproduced Fig. 1-5 and {len(numbers['checks'])} numbers ({n_agree} agree) in "
+    print(f"reproduced Fig. 1-5 and {count(len(numbers['checks']))} numbers ({count(n_agree)} "
+          "agree) in "
           f"{time.perf_counter() - t:.0f} s → {out}/numbers.md")
     return EXIT_OK

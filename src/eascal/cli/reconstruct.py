@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from eascal.cli.exit_codes import EXIT_OK
+from eascal.textformat import count
 
 __all__ = ["HELP", "add_parser", "run"]
 
@@ -110,8 +111,8 @@ def run(args) -> int:
             from eascal.reco.profile import write_profile_csv
 
             write_profile_csv(selection.front_profile, temps[1])
-    counts = ", ".join(f"{v} {k}" for k, v in fits.status_counts().items() if v)
-    print(f"reconstructed {hits.n_events} events ({counts}) → {args.output}")
+    counts = ", ".join(f"{count(v)} {k}" for k, v in fits.status_counts().items() if v)
+    print(f"reconstructed {count(hits.n_events)} events ({counts}) → {args.output}")
     if hit_filter_of(args).active:
         print(tally.line())
     return EXIT_OK

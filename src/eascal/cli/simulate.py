@@ -10,6 +10,7 @@ from pathlib import Path
 
 from eascal.cli.exit_codes import EXIT_OK
 from eascal.errors import InputError
+from eascal.textformat import count
 
 __all__ = ["HELP", "ARRAYS", "SITES", "add_parser", "corsika_showers", "offset_changes", "run",
            "simulation_config", "site_efficiency", "simulation_geometry"]
@@ -318,8 +319,8 @@ def run(args) -> int:
         raise
     if not changes.active and changes_path.exists():
         changes_path.unlink()  # an overwritten run's changes are not this run's truth
-    print(f"simulated {sim.hits.n_events} events, {sim.hits.n_hits} hits on "
-          f"{geometry.n_detectors} detectors in {time.perf_counter() - t:.1f} s → {out}/ "
+    print(f"simulated {count(sim.hits.n_events)} events, {count(sim.hits.n_hits)} hits on "
+          f"{count(geometry.n_detectors)} detectors in {time.perf_counter() - t:.1f} s → {out}/ "
           f"(run id {run})")
     return EXIT_OK
 

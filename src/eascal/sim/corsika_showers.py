@@ -48,6 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
+from eascal import textformat
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
@@ -55,14 +56,14 @@ from eascal.kernels.records import ShowerHits, ShowerTruth, SimulatedDetectors
 from eascal.options import option
 from eascal.sim.corsika import ShowerLibrary, read_corsika
 from eascal.sim.directions import direction_law
-from eascal.sim.trigger import triggered_attempts
 from eascal.sim.simulation import (
     ShowerRealism,
     Simulation,
     SimulationConfig,
-    event_timestamps,
     draw_offsets,
+    event_timestamps,
 )
+from eascal.sim.trigger import triggered_attempts
 
 __all__ = ["PARTICLE_CHOICES", "CorsikaShowers", "particle_grid", "simulate_corsika"]
 
@@ -185,7 +186,7 @@ def _checked(values, n_det: int, name: str, what: str, ok) -> np.ndarray:
     """``values`` as float64, or the InputError of :func:`simulate` for them."""
     arr = np.ascontiguousarray(values, dtype=np.float64)
     if arr.shape != (n_det,) or not ok(arr):
-        raise InputError(f"{name} must be {n_det} {what}, one per detector")
+        raise InputError(f"{name} must be {textformat.count(n_det)} {what}, one per detector")
     return arr
 
 
@@ -239,7 +240,7 @@ def simulate_corsika(geometry: ArrayGeometry, config: SimulationConfig, corsika:
     n_det = geometry.n_detectors
     if corsika.trigger_hits > n_det:
         raise InputError(f"CORSIKA showers: trigger_hits = {corsika.trigger_hits} exceeds the "
-                         f"{n_det} detectors: no shower can trigger")
+                         f"{textformat.count(n_det)} detectors: no shower can trigger")
     offsets = (draw_offsets(n_det, config.offset_spread_ns, config.offset_distribution,
                             config.seed) if offsets_ns is None
                else _checked(offsets_ns, n_det, "offsets", "finite numbers",

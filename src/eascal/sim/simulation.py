@@ -37,17 +37,22 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy import special
 
+from eascal import textformat
 from eascal.errors import InputError
 from eascal.frame import C_M_PER_NS, angles_from_cosines
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
 from eascal.kernels.records import ShowerHits, ShowerTruth, SimulatedDetectors
 from eascal.options import option
+from eascal.reco.selection import (
+    NKG_AGE,
+    NKG_MOLIERE_RADIUS_M,
+    THICKNESS_INDEX,
+    THICKNESS_RADIUS_M,
+)
 from eascal.sim.directions import direction_law, harmonic_density
 from eascal.sim.shower_model import detector_quadtree, shower_model
 from eascal.sim.trigger import triggered_attempts
-from eascal.reco.selection import (NKG_AGE, NKG_MOLIERE_RADIUS_M, THICKNESS_INDEX,
-                                   THICKNESS_RADIUS_M)
 
 #: 2026-01-01T00:00:00Z in ns since the Unix epoch: start of simulated runs.
 DEFAULT_START_NS = 1_767_225_600_000_000_000
@@ -582,13 +587,15 @@ def simulate(geometry: ArrayGeometry, config: SimulationConfig = SimulationConfi
     else:
         offsets = np.ascontiguousarray(offsets_ns, dtype=np.float64)
         if offsets.shape != (n_det,) or not np.all(np.isfinite(offsets)):
-            raise InputError(f"offsets must be {n_det} finite numbers, one per detector")
+            raise InputError(f"offsets must be {textformat.count(n_det)} finite numbers, one per "
+                             "detector")
     if hit_probability is None:
         prob = np.full(n_det, config.hit_probability)
     else:
         prob = np.ascontiguousarray(hit_probability, dtype=np.float64)
         if prob.shape != (n_det,) or not np.all((prob >= 0) & (prob <= 1)):
-            raise InputError(f"hit_probability must be {n_det} numbers in [0, 1]")
+            raise InputError(f"hit_probability must be {textformat.count(n_det)} numbers in "
+                             "[0, 1]")
     if config.realism is not None:
         return _simulate_realistic(geometry, config, offsets, prob)
     all_hit = bool(np.all(prob >= 1.0))
@@ -648,7 +655,7 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
     n_det = geometry.n_detectors
     if realism.trigger_hits > n_det:
         raise InputError(f"shower realism: trigger_hits = {realism.trigger_hits} exceeds the "
-                         f"{n_det} detectors: no shower can trigger")
+                         f"{textformat.count(n_det)} detectors: no shower can trigger")
     shower = shower_model(geometry, config)
     efficiency = np.ascontiguousarray(efficiency, dtype=np.float64)
     tree = detector_quadtree(geometry, efficiency, shower.core_z).kernel_args()

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from eascal.errors import InputError
+from eascal import textformat
 
 #: Largest batch of the count pass (its per-attempt arrays are 16 B a shower).
 MAX_BATCH = 1 << 22
@@ -49,7 +50,7 @@ def triggered_attempts(count, n_events: int, trigger_hits: int, max_tries: int,
         n_attempts = attempt0 + (int(triggered[-1]) + 1 if n_kept == ne else batch)
         attempt0 += batch
         if n_kept == 0 and attempt0 >= max_tries:
-            raise InputError(no_trigger.format(tries=attempt0))
+            raise InputError(no_trigger.format(tries=textformat.count(attempt0)))
         efficiency = max(n_kept, 1) / attempt0
         batch = int(min(max(1.1 * (ne - n_kept) / efficiency + 1024, 4096), MAX_BATCH))
     return np.concatenate(kept).astype(np.int64), np.concatenate(kept_counts), n_attempts

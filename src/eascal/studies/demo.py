@@ -11,6 +11,7 @@ the wall time of the calibration.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ from eascal.calib import calibrate, CalibrationConfig, CalibrationResult
 from eascal.sim.scenarios import paper_config, paper_geometry
 from eascal.sim.simulation import Simulation, simulate
 from eascal.calib.truth import offset_differences
+from eascal.textformat import count, deg
 
 
 @dataclass(frozen=True)
@@ -63,6 +65,12 @@ def compare(sim: Simulation, result: CalibrationResult) -> Comparison:
                       rms_ns=rms, floor_ns=result.floor_ns)
 
 
+def _cp(cp) -> str:
+    """θ0 in mrad and φ0 in degrees, each with its unit, 19 columns."""
+    theta0, phi0 = cp
+    return f"{theta0 * 1e3:6.2f} mrad {deg(math.degrees(phi0), 4):>7}"
+
+
 def _harmonic(h) -> str:
     return f"{h.amplitude:.4f}±{h.sigma_amplitude:.4f} (P={h.rayleigh_probability:.2g})"
 
@@ -81,7 +89,7 @@ def run_demo(n_events: int = 1_000_000, seed: int = 1, out=print) -> list[tuple]
     """
     geometry = paper_geometry()
     rows = []
-    out(f"eascal demo: {n_events:,} showers on 10 × 10 units over 40 × 40 m², zenith pdf "
+    out(f"eascal demo: {count(n_events)} showers on 10 × 10 units over 40 × 40 m², zenith pdf "
         f"∝ cos⁶θ sinθ, Gaussian offsets (RMS 3 ns), 1 ns jitter, seed {seed}")
     # Compile the kernels on a small sample first (cached on disk: only the
     # first run on a machine pays), so that the times below are the work.
@@ -101,7 +109,7 @@ def run_demo(n_events: int = 1_000_000, seed: int = 1, out=print) -> list[tuple]
             sims[premodulated] = simulate(geometry, paper_config(premodulated=premodulated,
                                                                  n_events=n_events, seed=seed))
             out(f"  simulated {'Sec. 3.2' if premodulated else 'Sec. 3.1'}: "
-                f"{sims[premodulated].hits.n_hits:,} hits in {time.perf_counter() - t:.1f} s")
+                f"{count(sims[premodulated].hits.n_hits)} hits in {time.perf_counter() - t:.1f} s")
         sim = sims[premodulated]
         t = time.perf_counter()
         result = calibrate(sim.hits, geometry, CalibrationConfig(premodulation=mode))
@@ -109,17 +117,16 @@ def run_demo(n_events: int = 1_000_000, seed: int = 1, out=print) -> list[tuple]
         c = compare(sim, result)
         rows.append((label, c, result, elapsed))
 
-    header = (f"{'scenario':<30} {'CP true θ0, φ0':>18} {'CP found θ0, φ0':>18} "
-              f"{'RMS(true−found)':>16} {'floor':>8} {'g1 before':>26} {'g1 after':>26} "
-              f"{'passes':>6} {'time':>6}")
+    header = (f"{'scenario':<30} {'CP true θ0, φ0':>19} {'CP found θ0, φ0':>19} "
+              f"{'RMS(true−found)':>16} {'floor':>9} {'g1 before':>26} {'g1 after':>26} "
+              f"{'passes':>6} {'time':>7}")
     out("")
     out(header)
     out("-" * len(header))
     for label, c, r, elapsed in rows:
-        out(f"{label:<30} {c.true_cp[0] * 1e3:7.2f} mrad {c.true_cp[1]:5.2f} "
-            f"{c.found_cp[0] * 1e3:7.2f} mrad {c.found_cp[1]:5.2f} "
-            f"{c.rms_ns:13.4f} ns {c.floor_ns:5.4f} {_harmonic(r.harmonics_before[0]):>26} "
-            f"{_harmonic(r.harmonics_after[0]):>26} {r.passes:>6} {elapsed:5.1f}s")
+        out(f"{label:<30} {_cp(c.true_cp)} {_cp(c.found_cp)} "
+            f"{c.rms_ns:13.4f} ns {c.floor_ns:6.4f} ns {_harmonic(r.harmonics_before[0]):>26} "
+            f"{_harmonic(r.harmonics_after[0]):>26} {r.passes:>6} {elapsed:5.1f} s")
     out("")
     out("RMS(true−found) is over detectors, both offset sets with zero mean; floor = RMS of the "
         "per-detector σ (docs/conventions.md §4). When the CP term dominates, RMS/floor is distributed as "
