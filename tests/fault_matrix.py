@@ -33,6 +33,7 @@ PARTS = (
     ("test_faults_hitcuts", "The hit filter: --duplicates, --min-charge, --hit-cut", "CASES"),
     ("test_faults_simulate", "simulate: arrays, sites, event times, offset changes", "CASES"),
     ("test_faults_history", "Runs that cannot be combined: eascal history", "CASES"),
+    ("test_faults_options", "Options without the option they refine", "CASES"),
 )
 
 #: Faults that no command line can cause, made in the test by replacing a

@@ -13,11 +13,16 @@ options that exclude or need each other are checked where they are parsed
 One function per command: :func:`check_calibrate` (then :func:`check_truth`
 once the geometry is read), :func:`check_reconstruct`, :func:`check_convert`,
 :func:`check_report`, :func:`check_plan`, :func:`check_simulate`,
-:func:`check_history`.
+:func:`check_history`. :func:`check_option_parents` refuses an option given
+without the option it refines (``--reject-iterations`` without
+``--reject-sigma``, …: :data:`OPTION_PARENTS`), which it would otherwise leave
+silently unused.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
 from pathlib import Path
 
 from eascal.cli.hisparc import geometry_input, hisparc_outputs
@@ -28,9 +33,109 @@ from eascal.runfolder import (OPTIONAL_RUN_FILES, RUN_FILES, TRUTH_EVENTS_FILE,
 
 __all__ = ["check_calibrate", "check_truth", "truth_files", "check_reconstruct",
            "check_convert", "check_report", "check_plan", "check_simulate", "check_simulate_options",
-           "check_run_folder", "check_history"]
+           "check_run_folder", "check_history", "OptionParent", "OPTION_PARENTS",
+           "check_option_parents"]
 
 CSV, JSON, HTML, PARQUET = (".csv",), (".json",), (".html",), (".parquet",)
+
+
+@dataclass(frozen=True)
+class OptionParent:
+    """An option that only refines another: without its parent it would do
+    nothing, so it is refused rather than silently unused.
+
+    Attributes
+    ----------
+    config : str
+        The configuration class that declares the option,
+        ``"module:Class"`` (its default, and the flag, come from there).
+    field : str
+        The field of the option.
+    parent : str
+        The parent option as the message names it (``--reject-sigma``).
+    present : callable
+        ``present(args)``: whether the parent is given.
+    unused : str
+        What the option's value would be left to (the message's reason).
+    applies : callable
+        ``applies(args)``: whether the rule holds for this command's options.
+    """
+
+    config: str
+    field: str
+    parent: str
+    present: object
+    unused: str
+    applies: object = lambda args: True
+
+
+_SELECTION = "eascal.reco.selection:EventSelection"
+_CALIBRATION = "eascal.calib.config:CalibrationConfig"
+_REALISM = "eascal.sim.simulation:ShowerRealism"
+
+#: The options that refine another one: the rows :func:`check_option_parents`
+#: checks. (calibrate's ``--events`` without ``--window`` is not one: it gives
+#: the summary its time span and dates ``--hisparc-offsets-output``.)
+OPTION_PARENTS = (
+    OptionParent(_SELECTION, "reject_iterations", "--reject-sigma",
+                 lambda a: a.reject_sigma is not None, "no hit is rejected"),
+    OptionParent(_SELECTION, "ldf_age", "--core ldf", lambda a: a.core == "ldf",
+                 "the core is the centroid, no LDF is fitted"),
+    OptionParent(_SELECTION, "ldf_moliere_radius_m", "--core ldf", lambda a: a.core == "ldf",
+                 "the core is the centroid, no LDF is fitted"),
+    OptionParent(_SELECTION, "front_profile_mode", "--front-profile learn",
+                 lambda a: getattr(a, "front_profile", None) == "learn",
+                 "no profile is learned"),
+    OptionParent(_CALIBRATION, "premodulation_shape", "--premodulation auto",
+                 lambda a: a.premodulation == "auto", "no pre-modulation is inferred"),
+    OptionParent(_CALIBRATION, "max_premodulation_steps", "--premodulation auto",
+                 lambda a: a.premodulation == "auto", "no pre-modulation is inferred"),
+    OptionParent("eascal.calib.windows:WindowConfig", "jump_sigma", "--window",
+                 lambda a: a.window is not None, "there are no windows to compare",
+                 applies=lambda a: hasattr(a, "window")),
+    # simulate: the realism's options (given only when given, argparse SUPPRESS).
+    OptionParent(_REALISM, "front_slope_ns_per_m", "--front cone",
+                 lambda a: getattr(a, "front", "cone") == "cone", "the front is no cone",
+                 applies=lambda a: hasattr(a, "realistic")),
+    OptionParent(_REALISM, "front_curvature_ns_per_m2", "--front parabola",
+                 lambda a: getattr(a, "front", "cone") == "parabola",
+                 "the front is no parabola", applies=lambda a: hasattr(a, "realistic")),
+    OptionParent(_REALISM, "noise_window_ns", "--noise-rate HZ > 0",
+                 lambda a: getattr(a, "noise_rate", 0.0) > 0, "there is no noise",
+                 applies=lambda a: hasattr(a, "realistic")),
+)
+
+
+def check_option_parents(args) -> None:
+    """Refuse an option of :data:`OPTION_PARENTS` given (a value other than
+    its default) without its parent: one line naming both.
+
+    Raises
+    ------
+    InputError
+        The first such option (exit 2).
+
+    Examples
+    --------
+    >>> import argparse
+    >>> check_option_parents(argparse.Namespace(reject_sigma=None, reject_iterations=5))
+    Traceback (most recent call last):
+    eascal.errors.InputError: --reject-iterations needs --reject-sigma: without it no hit is rejected
+    >>> check_option_parents(argparse.Namespace(reject_sigma=3.0, reject_iterations=5))
+    """
+    import importlib
+
+    from eascal.options import declared_options
+
+    for rule in OPTION_PARENTS:
+        module, name = rule.config.split(":")
+        config = getattr(importlib.import_module(module), name)
+        opt = declared_options(config)[rule.field]
+        if not hasattr(args, opt.dest) or not rule.applies(args):
+            continue
+        default = next(f.default for f in dataclasses.fields(config) if f.name == rule.field)
+        if getattr(args, opt.dest) != default and not rule.present(args):
+            raise InputError(f"{opt.flag} needs {rule.parent}: without it {rule.unused}")
 
 
 def _front_profile(args) -> Input:
@@ -80,6 +185,7 @@ def check_calibrate(args) -> None:
     ...
     eascal.errors.InputError: s/hits.parquet: --output and HITS name the same file (an input is never written)
     """
+    check_option_parents(args)
     truth_inputs = ([] if args.truth is None else
                     [Input("--truth", f) for f in truth_files(args.truth)])
     inputs = [Input("HITS", args.hits), geometry_input(args),
@@ -144,6 +250,7 @@ def check_reconstruct(args) -> None:
     ...
     eascal.errors.InputError: o.csv: --output and --offsets name the same file (an input is never written)
     """
+    check_option_parents(args)
     inputs = [Input("HITS", args.hits), geometry_input(args),
               Input("--offsets", args.offsets), _front_profile(args),
               Input("--events", getattr(args, "events", None))]
@@ -243,6 +350,7 @@ def check_simulate_options(args) -> None:
     if getattr(args, "duration", None) is not None and hasattr(args, "rate"):
         raise InputError("--rate and --duration exclude each other: the duration sets the "
                          "rate to --events/S")
+    check_option_parents(args)
 
 
 def check_history(args) -> None:

@@ -372,7 +372,8 @@ def corsika_showers(args):
         if args.realistic:
             given.pop("detector_area_m2", None)  # the model showers' detector area
         if given:
-            raise InputError("the CORSIKA options need --corsika")
+            flags = ", ".join(declared_options(CorsikaShowers)[name].flag for name in given)
+            raise InputError(f"{flags}: the CORSIKA options need --corsika")
         return None
     if args.realistic:
         raise InputError("--corsika and --realistic exclude each other: the CORSIKA showers "
