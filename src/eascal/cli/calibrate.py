@@ -288,7 +288,8 @@ def _calibrate_from(args, config, geometry, hits, windows, tally=None) -> dict:
     cp = result.characteristic_plane
     state = "converged" if result.converged else "NOT converged"
     print(f"calibrated {count(int(result.ok.sum()))}/{count(geometry.n_detectors)} detectors in "
-          f"{result.passes} passes ({state}, {elapsed:.1f} s); CP θ0 = {cp['theta0_rad']:.3g} rad, "
+          f"{result.passes} passes ({state}, {elapsed:.1f} s); "
+          f"CP θ0 = {cp['theta0_rad']:.3g} rad, "
           f"φ0 = {cp['phi0_rad']:.3f} rad; floor {ns(result.floor_ns, 3)} → {args.output}; "
           f"verdict {summary['verdict']['status']}")
     print_reasons(summary["verdict"])

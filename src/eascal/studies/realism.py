@@ -7,7 +7,8 @@ check of the Characteristic Plane (CP) and of the Sec. 3.2 correction.
   per-bin harmonics into a CP part (∝ ⟨1/sinθ⟩, Eq. 6) and a physical part of
   an assumed zenith shape (flat, as Sec. 3.2 assumes, or sinθ cosθ, the
   geomagnetic shape of docs/geomagnetic.md).
-- :func:`study`: the figures of docs/realism.md and their numbers.
+- :func:`study`: the figures of docs/realism.md and their numbers;
+  :func:`harmonics_study` its part (b) alone, drawn by :func:`harmonics_figure`.
 
 References
 ----------
@@ -24,7 +25,8 @@ import numpy as np
 
 from eascal.errors import InputError
 
-__all__ = ["DEFAULT_EDGES_DEG", "harmonics_by_zenith", "decompose_first_harmonic", "study"]
+__all__ = ["DEFAULT_EDGES_DEG", "HARMONICS_PANELS", "harmonics_by_zenith",
+           "decompose_first_harmonic", "study", "harmonics_study", "harmonics_figure"]
 
 #: Zenith bins (deg) of the study. They start at 5°: below, sinθ is no longer
 #: large against a CP of sinθ0 ~ 0.01 and Eq. 6 (first order in sinθ0/sinθ)
@@ -265,6 +267,139 @@ def _scenario(result, sim, edges, which="after"):
                 "_fits": (flat, sincos)}
 
 
+def harmonics_study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
+                    edges_deg=DEFAULT_EDGES_DEG) -> dict:
+    """Part (b) of :func:`study` alone: ``harmonics_by_zenith.png`` in
+    ``output_dir`` and its numbers (``paper_rms_ns``, ``scenarios``; the
+    figure's path under ``figure``), the same as :func:`study` gives them.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     numbers = harmonics_study(tmp, n_events=3_000)
+    ...     os.listdir(tmp), sorted(numbers["scenarios"])[:2]
+    (['harmonics_by_zenith.png'], ['i_before', 'ii_after'])
+    """
+    from pathlib import Path
+
+    from eascal.calib import CalibrationConfig, calibrate
+    from eascal.calib.truth import offset_differences
+    from eascal.geometry import ArrayGeometry
+    from eascal.physics.geomagnetic import YANGBAJING, GeomagneticEfficiency
+    from eascal.sim.simulation import SimulationConfig, simulate
+
+    Path(output_dir).mkdir(parents=True, exist_ok=True)
+    numbers: dict = {}
+    paper = ArrayGeometry.square_grid(10, side=40.0)
+    base = dict(n_events=n_events, jitter_ns=1.0)
+    scen = {}
+    sim_u = simulate(paper, SimulationConfig(**base, seed=seed))
+    res_u = calibrate(sim_u.hits, paper)
+    scen["i_before"] = _scenario(res_u, sim_u, edges_deg, "before")
+    scen["ii_after"] = _scenario(res_u, sim_u, edges_deg, "after")
+    sim_h = simulate(paper, SimulationConfig(**base, harmonics=((1, 0.05, 0.3),), seed=seed + 1))
+    res_h = calibrate(sim_h.hits, paper)
+    scen["iii_premodulated"] = _scenario(res_h, sim_h, edges_deg)
+    eff = GeomagneticEfficiency.at_site(YANGBAJING, "2026-01-01")
+    sim_g = simulate(paper, SimulationConfig(**base, efficiency=eff, seed=seed + 2))
+    res_g = calibrate(sim_g.hits, paper)
+    scen["iv_geomagnetic"] = _scenario(res_g, sim_g, edges_deg)
+    res_ga = calibrate(sim_g.hits, paper, CalibrationConfig(premodulation="auto"))
+    scen["iv_geomagnetic_auto"] = _scenario(res_ga, sim_g, edges_deg)
+    scen["iv_geomagnetic_auto"][1]["premodulation_LM"] = [
+        float(res_ga.premodulation["L"]), float(res_ga.premodulation["M"])]
+    res_gs = calibrate(sim_g.hits, paper, CalibrationConfig(premodulation="auto",
+                                                            premodulation_shape="sincos"))
+    scen["iv_geomagnetic_auto_sincos"] = _scenario(res_gs, sim_g, edges_deg)
+    scen["iv_geomagnetic_auto_sincos"][1]["premodulation_LM"] = [
+        float(res_gs.premodulation["L"]), float(res_gs.premodulation["M"])]
+    _, rms_gs = offset_differences(sim_g.true_offsets_ns, res_gs.offsets_ns, res_gs.ok)
+    _, rms_ga = offset_differences(sim_g.true_offsets_ns, res_ga.offsets_ns, res_ga.ok)
+    _, rms_g = offset_differences(sim_g.true_offsets_ns, res_g.offsets_ns, res_g.ok)
+    _, rms_h = offset_differences(sim_h.true_offsets_ns, res_h.offsets_ns, res_h.ok)
+    _, rms_u = offset_differences(sim_u.true_offsets_ns, res_u.offsets_ns, res_u.ok)
+    numbers["paper_rms_ns"] = {"uniform": rms_u, "premodulated_none": rms_h,
+                               "geomagnetic_none": rms_g, "geomagnetic_auto": rms_ga,
+                               "geomagnetic_auto_sincos": rms_gs,
+                               "floor_uniform": res_u.floor_ns,
+                               "floor_geomagnetic_auto": res_ga.floor_ns,
+                               "floor_geomagnetic_auto_sincos": res_gs.floor_ns}
+
+    path = harmonics_figure(scen, Path(output_dir) / "harmonics_by_zenith.png")
+    numbers["scenarios"] = {}
+    for key, (bz, summary) in scen.items():
+        entry = {k: v for k, v in summary.items() if k != "_fits"}
+        entry["bins"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                         for k, v in bz.items()}
+        numbers["scenarios"][key] = entry
+    numbers["figure"] = path
+    return numbers
+
+
+#: The panels of harmonics_by_zenith.png: scenario → title.
+HARMONICS_PANELS = {
+    "i_before": "(i) before calibration",
+    "ii_after": "(ii) after calibration",
+    "iii_premodulated": "(iii) Sec. 3.2 sky, CP step with L = M = 0",
+    "iv_geomagnetic": "(iv) Yangbajing geomagnetic, L = M = 0",
+    "iv_geomagnetic_auto": "(iv′) geomagnetic, premodulation auto",
+    "iv_geomagnetic_auto_sincos": "(iv″) geomagnetic, auto, sinθ cosθ shape"}
+
+
+def harmonics_figure(scenarios: dict, path) -> str:
+    """Draw the per-bin first harmonics of the scenarios of
+    :func:`harmonics_study` as a 2 × 3 grid, legend and fit numbers outside
+    the data (titles and one legend below the grid), fonts ≥ 9 pt; the path.
+
+    Parameters
+    ----------
+    scenarios : dict
+        Scenario (the keys of :data:`HARMONICS_PANELS`) → (bins of
+        :func:`harmonics_by_zenith`, summary of the decomposition).
+    path : path
+        The PNG to write.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    with plt.rc_context({"font.size": 10, "axes.titlesize": 10, "axes.labelsize": 10,
+                         "xtick.labelsize": 9, "ytick.labelsize": 9, "legend.fontsize": 10}):
+        fig, grid = plt.subplots(2, 3, figsize=(14.0, 8.6), constrained_layout=True)
+        for ax, (key, title) in zip(grid.ravel(), HARMONICS_PANELS.items()):
+            bz, summary = scenarios[key]
+            flat, sincos = summary["_fits"]
+            fit = sincos if key.startswith("iv") else flat
+            th = bz["theta_mean_deg"]
+            for comp, colour, dx in (("A", "C3", -0.4), ("B", "C0", 0.4)):
+                ax.errorbar(th + dx, bz[f"{comp}1"], yerr=bz[f"sigma_{comp}1"], fmt="o",
+                            ms=4, color=colour)
+                ax.plot(th, fit[f"cp_part_{comp}"] + fit[f"physical_part_{comp}"], "-",
+                        color=colour, lw=1.2)
+                ax.plot(th, fit[f"cp_part_{comp}"], ":", color=colour, lw=1.2)
+                ax.plot(th, fit[f"physical_part_{comp}"], "--", color=colour, lw=1.2)
+            ax.axhline(0.0, color="k", lw=0.5)
+            # The fit's numbers in the title, above the data, not over it.
+            ax.set_title(f"{title}\nCP fit ({fit['shape']}): ({fit['cp_x']:+.4f} ± "
+                         f"{fit['sigma_cp_x']:.4f}, {fit['cp_y']:+.4f} ± "
+                         f"{fit['sigma_cp_y']:.4f})\ntrue CP: ({summary['true_cp_x']:+.4f}, "
+                         f"{summary['true_cp_y']:+.4f})", loc="left")
+        for ax in grid[1]:
+            ax.set_xlabel("zenith θ (°, bin mean, reconstructed)")
+        for ax in grid[:, 0]:
+            ax.set_ylabel("first harmonic A1, B1")
+        handles = [Line2D([], [], color="C3", marker="o", ls="none", label="A1 (x component)"),
+                   Line2D([], [], color="C0", marker="o", ls="none", label="B1 (y component)"),
+                   Line2D([], [], color="0.3", ls="-", label="fit: CP + physical part"),
+                   Line2D([], [], color="0.3", ls=":", label="CP part (∝ ⟨1/sinθ⟩, Eq. 6)"),
+                   Line2D([], [], color="0.3", ls="--", label="physical part")]
+        fig.legend(handles=handles, loc="outside lower center", ncol=5, frameon=False)
+        return _save_png(fig, path)
+
+
 def _save_png(fig, path):
     import matplotlib.pyplot as plt
 
@@ -321,7 +456,6 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
     from pathlib import Path
 
     from eascal.calib import calibrate, CalibrationConfig
-    from eascal.physics.geomagnetic import YANGBAJING, GeomagneticEfficiency
     from eascal.geometry import ArrayGeometry
     from eascal.report.plotting import figure
     from eascal.reco.reconstruction import EventSelection
@@ -391,79 +525,9 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
         ("plane", EventSelection()), ("cone", cone), ("cone_ldf", ldf))}
 
     # (b) zenith-resolved first harmonic on the paper's array.
-    paper = ArrayGeometry.square_grid(10, side=40.0)
-    base = dict(n_events=n_events, jitter_ns=1.0)
-    scen = {}
-    sim_u = simulate(paper, SimulationConfig(**base, seed=seed))
-    res_u = calibrate(sim_u.hits, paper)
-    scen["i_before"] = _scenario(res_u, sim_u, edges_deg, "before")
-    scen["ii_after"] = _scenario(res_u, sim_u, edges_deg, "after")
-    sim_h = simulate(paper, SimulationConfig(**base, harmonics=((1, 0.05, 0.3),), seed=seed + 1))
-    res_h = calibrate(sim_h.hits, paper)
-    scen["iii_premodulated"] = _scenario(res_h, sim_h, edges_deg)
-    eff = GeomagneticEfficiency.at_site(YANGBAJING, "2026-01-01")
-    sim_g = simulate(paper, SimulationConfig(**base, efficiency=eff, seed=seed + 2))
-    res_g = calibrate(sim_g.hits, paper)
-    scen["iv_geomagnetic"] = _scenario(res_g, sim_g, edges_deg)
-    res_ga = calibrate(sim_g.hits, paper, CalibrationConfig(premodulation="auto"))
-    scen["iv_geomagnetic_auto"] = _scenario(res_ga, sim_g, edges_deg)
-    scen["iv_geomagnetic_auto"][1]["premodulation_LM"] = [
-        float(res_ga.premodulation["L"]), float(res_ga.premodulation["M"])]
-    res_gs = calibrate(sim_g.hits, paper, CalibrationConfig(premodulation="auto",
-                                                            premodulation_shape="sincos"))
-    scen["iv_geomagnetic_auto_sincos"] = _scenario(res_gs, sim_g, edges_deg)
-    scen["iv_geomagnetic_auto_sincos"][1]["premodulation_LM"] = [
-        float(res_gs.premodulation["L"]), float(res_gs.premodulation["M"])]
-    _, rms_gs = offset_differences(sim_g.true_offsets_ns, res_gs.offsets_ns, res_gs.ok)
-    _, rms_ga = offset_differences(sim_g.true_offsets_ns, res_ga.offsets_ns, res_ga.ok)
-    _, rms_g = offset_differences(sim_g.true_offsets_ns, res_g.offsets_ns, res_g.ok)
-    _, rms_h = offset_differences(sim_h.true_offsets_ns, res_h.offsets_ns, res_h.ok)
-    _, rms_u = offset_differences(sim_u.true_offsets_ns, res_u.offsets_ns, res_u.ok)
-    numbers["paper_rms_ns"] = {"uniform": rms_u, "premodulated_none": rms_h,
-                               "geomagnetic_none": rms_g, "geomagnetic_auto": rms_ga,
-                               "geomagnetic_auto_sincos": rms_gs,
-                               "floor_uniform": res_u.floor_ns,
-                               "floor_geomagnetic_auto": res_ga.floor_ns,
-                               "floor_geomagnetic_auto_sincos": res_gs.floor_ns}
-
-    titles = {"i_before": "(i) before calibration",
-              "ii_after": "(ii) after calibration",
-              "iii_premodulated": "(iii) Sec. 3.2 sky, CP step with L = M = 0",
-              "iv_geomagnetic": "(iv) Yangbajing geomagnetic, L = M = 0",
-              "iv_geomagnetic_auto": "(iv') Yangbajing geomagnetic, premodulation auto",
-              "iv_geomagnetic_auto_sincos": "(iv'') the same, auto with the sinθ cosθ shape"}
-    fig, axes = figure(len(titles), width=3.9, height=3.7)
-    for ax, (key, title) in zip(axes, titles.items()):
-        bz, summary = scen[key]
-        flat, sincos = summary["_fits"]
-        fit = sincos if key.startswith("iv") else flat
-        th = bz["theta_mean_deg"]
-        for comp, colour, dx in (("A", "C3", -0.4), ("B", "C0", 0.4)):
-            ax.errorbar(th + dx, bz[f"{comp}1"], yerr=bz[f"sigma_{comp}1"], fmt="o", ms=3,
-                        color=colour, label=f"{comp}1")
-            ax.plot(th, fit[f"cp_part_{comp}"] + fit[f"physical_part_{comp}"], "-",
-                    color=colour, lw=1)
-            ax.plot(th, fit[f"cp_part_{comp}"], ":", color=colour, lw=1)
-            ax.plot(th, fit[f"physical_part_{comp}"], "--", color=colour, lw=1)
-        ax.axhline(0.0, color="k", lw=0.5)
-        ax.set_xlabel("zenith θ (deg, bin mean, reconstructed)")
-        ax.set_ylabel("first harmonic A1, B1 (dimensionless)")
-        ax.set_title(title, fontsize=8.5)
-        txt = (f"shape {fit['shape']}: CP fit ({fit['cp_x']:+.4f}±{fit['sigma_cp_x']:.4f},\n"
-               f"  {fit['cp_y']:+.4f}±{fit['sigma_cp_y']:.4f})\n"
-               f"true CP ({summary['true_cp_x']:+.4f}, {summary['true_cp_y']:+.4f})")
-        ax.text(0.03, 0.03, txt, transform=ax.transAxes, fontsize=6.5, family="monospace",
-                va="bottom", bbox={"facecolor": "white", "alpha": 0.85, "lw": 0})
-    axes[0].legend(fontsize=7, title="solid: fit, dotted: CP part,\ndashed: physical part",
-                   title_fontsize=6.5, loc="upper right")
-    path_b = _save_png(fig, out_dir / "harmonics_by_zenith.png")
-
-    numbers["scenarios"] = {}
-    for key, (bz, summary) in scen.items():
-        entry = {k: v for k, v in summary.items() if k != "_fits"}
-        entry["bins"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
-                         for k, v in bz.items()}
-        numbers["scenarios"][key] = entry
+    harmonics = harmonics_study(out_dir, n_events, seed, edges_deg=edges_deg)
+    path_b = harmonics.pop("figure")
+    numbers.update(harmonics)
     numbers["figures"] = [path_a, path_b]
     numbers["wall_time_s"] = time.perf_counter() - start
     return numbers
