@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from eascal.calib import calibrate, CalibrationConfig, CalibrationResult
-from eascal.sim.scenarios import paper_config, paper_geometry
+from eascal.sim.scenarios import PAPER_GRID, paper_config, paper_geometry
 from eascal.sim.simulation import Simulation, simulate
 from eascal.calib.truth import offset_differences
 from eascal.textformat import count, deg
@@ -89,8 +89,13 @@ def run_demo(n_events: int = 1_000_000, seed: int = 1, out=print) -> list[tuple]
     """
     geometry = paper_geometry()
     rows = []
-    out(f"eascal demo: {count(n_events)} showers on 10 × 10 units over 40 × 40 m², zenith pdf "
-        f"∝ cos⁶θ sinθ, Gaussian offsets (RMS 3 ns), 1 ns jitter, seed {seed}")
+    # The scenario as paper_config declares it, not re-typed.
+    (units, side), config = PAPER_GRID, paper_config(n_events=n_events, seed=seed)
+    power = f"{config.zenith_index:g}".translate(str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻"))
+    out(f"eascal demo: {count(n_events)} showers on {units} × {units} units over {side:g} × "
+        f"{side:g} m², zenith pdf ∝ cos{power}θ sinθ, "
+        f"{config.offset_distribution.capitalize()} offsets (RMS {config.offset_spread_ns:g} ns), "
+        f"{config.jitter_ns:g} ns jitter, seed {seed}")
     # Compile the kernels on a small sample first (cached on disk: only the
     # first run on a machine pays), so that the times below are the work.
     t = time.perf_counter()

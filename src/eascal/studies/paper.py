@@ -520,7 +520,7 @@ def _fig1(out, runs, law):
                       prediction=toy_exact_pdf(run, law),
                       prediction_label="Eq. 5 integrated over θ (exact)",
                       text=fit_text(run.fit) + f"\nEq. 7: g1 = sinθ0⟨1/sinθ⟩ = {predicted_g1:.4f}, "
-                      f"φ1 = −φ0 = {-run.phi0:+.3f}")
+                      f"φ1 = −φ0 = {-run.phi0:+.3f} rad")
     save(fig, out / "fig1_toy_cp")
 
 
