@@ -283,7 +283,8 @@ def run(args) -> int:
     changes = offset_changes(args, geometry)
     out = args.output
     t = time.perf_counter()
-    progress_note(f"simulating: {config.n_events:,} events on {geometry.n_detectors} detectors",
+    progress_note(f"simulating: {count(config.n_events)} events on "
+                  f"{count(geometry.n_detectors)} detectors",
                   progress_mode(args))
     if corsika is None:
         sim = simulate(geometry, config)

@@ -56,6 +56,7 @@ from eascal.physics.cp_modulation import (cp_azimuth_pdf_integrated,
 from eascal.physics.harmonics import azimuthal_harmonics, fit_harmonics_binned
 from eascal.sim.scenarios import PAPER_EVENTS, PAPER_PREMODULATION, paper_config, paper_geometry
 from eascal.sim.simulation import draw_offsets, simulate, toy_characteristic_plane
+from eascal.textformat import count
 from eascal.calib.truth import offset_differences
 from eascal.studies.verdicts import (FALSE_ALARM_RATE, FloorRms, Gaussian, HarmonicPhase, InverseSineMean,
                        Null, Rayleigh, Rice, first_harmonic_sigma_after_cp_step)
@@ -677,7 +678,7 @@ def _markdown(numbers) -> str:
     verdict = lambda c: "agree" if c["agree"] else "**disagree**"
     reproduced = [c for c in numbers["checks"] if c["kind"] == "reproduced"]
     arithmetic = [c for c in numbers["checks"] if c["kind"] == "arithmetic"]
-    lines = [f"# The paper's numbers, reproduced ({numbers['n_events']:,} showers, seed "
+    lines = [f"# The paper's numbers, reproduced ({count(numbers['n_events'])} showers, seed "
              f"{numbers['seed']})", "",
              "## Reproduced on the simulations", "",
              f"Each number is compared with the paper's, or with the statistical floor, under its "

@@ -24,6 +24,7 @@ import time
 import numpy as np
 
 from eascal.errors import InputError
+from eascal.textformat import count
 
 __all__ = ["DEFAULT_EDGES_DEG", "HARMONICS_PANELS", "harmonics_by_zenith",
            "decompose_first_harmonic", "study", "harmonics_study", "harmonics_figure"]
@@ -511,7 +512,7 @@ def study(output_dir, n_events: int = 1_000_000, seed: int = 1, *,
     ax.set_xlabel("distance of the detector from the array centre (m)")
     ax.set_ylabel("found − true offset, zero mean (ns)")
     ax.set_title(f"ShowerRealism() defaults, 10×10 over 150×150 m², 1 ns jitter, "
-                 f"{n_realistic:,} showers", fontsize=9)
+                 f"{count(n_realistic)} showers", fontsize=9)
     ax.legend(fontsize=8)
     numbers["realistic"] = real
     path_a = _save_png(fig, out_dir / "bias_vs_distance.png")

@@ -27,6 +27,7 @@ import numpy as np
 from scipy import integrate, optimize, special, stats
 
 from eascal.frame import wrap_phase
+from eascal.textformat import count
 
 __all__ = ["FALSE_ALARM_RATE", "FloorRms", "Gaussian", "HarmonicPhase", "InverseSineMean", "Null",
            "Rayleigh", "Rice", "first_harmonic_sigma_after_cp_step", "inverse_sine_excess_cf"]
@@ -444,7 +445,7 @@ class InverseSineMean(Null):
         return max(1.0, self.mean - 40 * self.scale), self.mean + 100 * self.scale
 
     def describe(self):
-        return (f"mean of the 1/x³-tailed 1/sinθ over {self.n:,} showers (exact cdf; "
+        return (f"mean of the 1/x³-tailed 1/sinθ over {count(self.n)} showers (exact cdf; "
                 f"scale {self.scale:.3g})")
 
 
