@@ -117,6 +117,11 @@ def test_help_fits_100_columns(command, monkeypatch):
     assert not wide, f"{command}: {len(wide)} help lines wider than 100 columns: {wide[0]!r}"
 
 
+def test_top_level_help_fits_100_columns(monkeypatch):
+    monkeypatch.setenv("COLUMNS", "100")
+    assert max(len(line) for line in build_parser().format_help().splitlines()) <= 100
+
+
 def test_start_default_reads_as_iso_time_regression_raw_ns_default():
     """``simulate --start`` showed its default as 1767225600000000000."""
     start = next(a for a in _arguments("simulate") if a.dest == "start")

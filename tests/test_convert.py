@@ -24,6 +24,7 @@ from eascal.io.convert import convert  # noqa: E402
 from eascal.errors import InputError  # noqa: E402
 from eascal.geometry import ArrayGeometry  # noqa: E402
 from eascal.hits import Hits  # noqa: E402
+from eascal.textformat import count  # noqa: E402
 
 from helpers import assert_hits_equal
 
@@ -235,7 +236,7 @@ def test_run_converts_with_options(tmp_path, geometry, capsys, monkeypatch):
     assert conv.run(args) == 0
     assert done[0].n_chunks >= hits.n_hits // 10  # --chunk-hits reached the conversion
     out = capsys.readouterr().out
-    assert f"converted {hits.n_events} events, {hits.n_hits} hits (with charge)" in out
+    assert f"converted {count(hits.n_events)} events, {count(hits.n_hits)} hits (with charge)" in out
     back_layout = io.RootLayout(tree="flat", charge="Q")
     assert_hits_equal(io.read_hits(tmp_path / "out.root", geometry, layout=back_layout), hits)
 
