@@ -37,18 +37,20 @@ def field_defaults(config_class) -> dict:
 
 
 def show_default(value) -> str:
-    """How a default reads in the help: floats with ``g``, integers with
-    thousands separators (:func:`eascal.textformat.count`), a tuple as
-    ``A:B``.
+    """How a default reads in the help: floats with ``g``, integers (and
+    whole floats from 1,000) with thousands separators
+    (:func:`eascal.textformat.count`), a tuple as ``A:B``.
 
-    >>> show_default(1e-3), show_default(1_000_000), show_default((0.0, 90.0))
-    ('0.001', '1,000,000', '0:90')
+    >>> show_default(1e-3), show_default(1_000_000), show_default(1e4), show_default((0.0, 90.0))
+    ('0.001', '1,000,000', '10,000', '0:90')
     """
     from eascal.textformat import count
 
     if isinstance(value, tuple):
         return ":".join(show_default(v) for v in value)
     if isinstance(value, float):
+        if value.is_integer() and 1e3 <= abs(value) < 1e15:
+            return count(value)
         return f"{value:g}"
     if isinstance(value, int) and not isinstance(value, bool):
         return count(value)
