@@ -465,7 +465,9 @@ def test_core_and_slope_options_need_a_cone_and_charges(realistic_dir, tmp_path,
     for command, out, extra, needle in (
             ("reconstruct", "e.parquet", ["--core", "ldf"], "--core ldf needs a conical front"),
             ("calibrate", "o.csv", ["--fit-front-slope"], "--fit-front-slope needs a conical"),
-            ("calibrate", "o.csv", ["--front-slope", "0.05", "--ldf-age", "3"], "ldf_age")):
+            # With its parent --core ldf (without it: tests/test_faults_options.py).
+            ("calibrate", "o.csv", ["--front-slope", "0.05", "--core", "ldf", "--ldf-age", "3"],
+             "ldf_age")):
         assert main([command, hits, "--geometry", geo, "--output", str(tmp_path / out)]
                     + extra) == 2
         one_line_error(capsys, needle)

@@ -32,6 +32,8 @@ CASES = [
     (CAL + " --ldf-moliere-radius 80", EXIT_BAD_INPUT, "--ldf-moliere-radius needs --core ldf"),
     (REC + " --front-profile-mode tilt", EXIT_BAD_INPUT,
      "--front-profile-mode needs --front-profile learn"),
+    (CAL + " --front-profile-weights learned", EXIT_BAD_INPUT,
+     "--front-profile-weights needs --front-profile learn"),
     (CAL + " --front-profile-output {out}/p.csv", EXIT_BAD_INPUT,
      "--front-profile-output needs --front-profile"),
     (REC + " --fit-front-slope", EXIT_BAD_INPUT, "--fit-front-slope needs a conical front"),

@@ -16,7 +16,8 @@ once the geometry is read), :func:`check_reconstruct`, :func:`check_convert`,
 :func:`check_history`. :func:`check_option_parents` refuses an option given
 without the option it refines (``--reject-iterations`` without
 ``--reject-sigma``, …: :data:`OPTION_PARENTS`), which it would otherwise leave
-silently unused.
+silently unused; :func:`eascal.cli.selection.selection_from_args` (calibrate,
+reconstruct) and :func:`check_simulate_options` call it first.
 """
 
 from __future__ import annotations
@@ -84,6 +85,9 @@ OPTION_PARENTS = (
     OptionParent(_SELECTION, "ldf_moliere_radius_m", "--core ldf", lambda a: a.core == "ldf",
                  "the core is the centroid, no LDF is fitted"),
     OptionParent(_SELECTION, "front_profile_mode", "--front-profile learn",
+                 lambda a: getattr(a, "front_profile", None) == "learn",
+                 "no profile is learned"),
+    OptionParent(_SELECTION, "front_profile_weights", "--front-profile learn",
                  lambda a: getattr(a, "front_profile", None) == "learn",
                  "no profile is learned"),
     OptionParent(_CALIBRATION, "premodulation_shape", "--premodulation auto",
@@ -185,7 +189,6 @@ def check_calibrate(args) -> None:
     ...
     eascal.errors.InputError: s/hits.parquet: --output and HITS name the same file (an input is never written)
     """
-    check_option_parents(args)
     truth_inputs = ([] if args.truth is None else
                     [Input("--truth", f) for f in truth_files(args.truth)])
     inputs = [Input("HITS", args.hits), geometry_input(args),
@@ -250,7 +253,6 @@ def check_reconstruct(args) -> None:
     ...
     eascal.errors.InputError: o.csv: --output and --offsets name the same file (an input is never written)
     """
-    check_option_parents(args)
     inputs = [Input("HITS", args.hits), geometry_input(args),
               Input("--offsets", args.offsets), _front_profile(args),
               Input("--events", getattr(args, "events", None))]

@@ -45,8 +45,12 @@ def selection_from_args(args):
     eascal.errors.InputError: --core ldf needs a conical front: give --front-slope NS/M > 0
     """
     from eascal.cli.arguments import config_from_args
+    from eascal.cli.preflight import check_option_parents
     from eascal.reco.selection import EventSelection
 
+    # First: an option without its parent is named as the user wrote it,
+    # before the configuration refuses the field.
+    check_option_parents(args)
     profile = getattr(args, "front_profile", None)
     if profile is not None and (args.front_slope or args.fit_front_slope
                                 or args.front_thickness):
