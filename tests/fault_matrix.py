@@ -35,6 +35,7 @@ PARTS = (
     ("test_faults_history", "Runs that cannot be combined: eascal history", "CASES"),
     ("test_faults_plan", "plan: arrays, realistic showers, the quick simulation", "CASES"),
     ("test_faults_report", "Summaries the report cannot draw: eascal report", "CASES"),
+    ("test_faults_options", "Options without the option they refine", "CASES"),
 )
 
 #: Faults that no command line can cause, made in the test by replacing a

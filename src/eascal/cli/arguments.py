@@ -17,7 +17,12 @@ import dataclasses
 from eascal.options import Option, declared_options
 
 __all__ = ["add_options", "option_values", "config_from_args", "field_defaults", "show_default",
-           "add_quiet_option", "progress_mode"]
+           "add_quiet_option", "progress_mode", "REQUIRED", "NOT_WRITTEN", "show_option_default"]
+
+#: How the help of a required option ends.
+REQUIRED = "(required)"
+#: How the help of an output that is written only when asked for ends.
+NOT_WRITTEN = "(default: not written)"
 
 
 def field_defaults(config_class) -> dict:
@@ -32,17 +37,41 @@ def field_defaults(config_class) -> dict:
 
 
 def show_default(value) -> str:
-    """How a default reads in the help: numbers with ``g``, a tuple as
-    ``A:B``.
+    """How a default reads in the help: floats with ``g``, integers (and
+    whole floats from 1,000) with thousands separators
+    (:func:`eascal.textformat.count`), a tuple as ``A:B``.
 
-    >>> show_default(1e-3), show_default(1_000_000), show_default((0.0, 90.0))
-    ('0.001', '1000000', '0:90')
+    >>> show_default(1e-3), show_default(1_000_000), show_default(1e4), show_default((0.0, 90.0))
+    ('0.001', '1,000,000', '10,000', '0:90')
     """
+    from eascal.textformat import count
+
     if isinstance(value, tuple):
         return ":".join(show_default(v) for v in value)
     if isinstance(value, float):
+        if value.is_integer() and 1e3 <= abs(value) < 1e15:
+            return count(value)
         return f"{value:g}"
+    if isinstance(value, int) and not isinstance(value, bool):
+        return count(value)
     return str(value)
+
+
+def show_option_default(opt: Option, value) -> str:
+    """How the default ``value`` of ``opt`` reads in the help: its
+    ``default_text``, else :func:`show_default`, a time (type ``time_ns``)
+    as ISO 8601 UTC as the user writes it, not as raw ns.
+
+    >>> show_option_default(Option("--start", "start", type="time_ns"), 1767225600000000000)
+    '2026-01-01T00:00:00Z'
+    """
+    if opt.default_text is not None:
+        return opt.default_text
+    if opt.type == "time_ns":
+        from eascal.calib.windows import format_time_ns
+
+        return format_time_ns(value)
+    return show_default(value)
 
 
 def _value_type(opt: Option):
@@ -64,20 +93,21 @@ def _command_default(name: str, opt: Option, defaults: dict):
     return own
 
 
-def _help(opt: Option, default, defaults: dict) -> str:
+def _help(opt: Option, default, defaults: dict, note: str | None = None) -> str:
     text = opt.help.format_map(defaults)
     if isinstance(default, bool):
         return text.replace("%", "%%")  # a flag: given or not
-    shown = opt.default_text
-    if shown is None:
-        if default is None or (isinstance(default, tuple) and not opt.fills):
-            raise ValueError(f"{opt.flag}: a default of {default!r} needs a default_text")
-        shown = show_default(default)
+    if opt.default_text is None and (
+            default is None or (isinstance(default, tuple) and not opt.fills)):
+        raise ValueError(f"{opt.flag}: a default of {default!r} needs a default_text")
+    shown = show_option_default(opt, default)
+    if note:
+        shown = f"{shown}; {note}"
     # argparse %-formats the help: a literal % must be doubled.
     return f"{text} (default: {shown})".replace("%", "%%")
 
 
-def add_options(parser, config_class, fields=None, *, defaults=None,
+def add_options(parser, config_class, fields=None, *, defaults=None, notes=None,
                 given_only: bool = False) -> None:
     """Add the declared options of ``config_class`` to ``parser``.
 
@@ -92,6 +122,9 @@ def add_options(parser, config_class, fields=None, *, defaults=None,
     defaults : dict, optional
         Field name → this command's default where it is not the field's
         (shown in the help as such).
+    notes : dict, optional
+        Field name → what this command adds to the default in the help, e.g.
+        how large the output it makes is: "(default: X; note)".
     given_only : bool, optional
         Store only the options given (argparse ``SUPPRESS``): the parsed
         namespace then lacks the others, and :func:`option_values` leaves
@@ -113,7 +146,7 @@ def add_options(parser, config_class, fields=None, *, defaults=None,
     for name in declared if fields is None else fields:
         opt = declared[name]
         default = _command_default(name, opt, values)
-        kwargs = {"dest": opt.dest, "help": _help(opt, default, values)}
+        kwargs = {"dest": opt.dest, "help": _help(opt, default, values, (notes or {}).get(name))}
         if isinstance(default, bool):
             if default:
                 raise ValueError(f"{opt.flag}: a flag sets True; its field must default to False")

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from eascal import __version__
 from eascal.errors import InputError
+from eascal.textformat import count, ns
 
 __all__ = ["HELP", "add_parser", "run", "calibration_config", "window_config"]
 
@@ -27,7 +28,12 @@ def add_parser(subparsers):
     """
     from eascal.calib.config import CalibrationConfig
     from eascal.calib.windows import WindowConfig
-    from eascal.cli.arguments import add_options, add_quiet_option
+    from eascal.cli.arguments import (
+        NOT_WRITTEN,
+        REQUIRED,
+        add_options,
+        add_quiet_option,
+    )
     from eascal.cli.hisparc import GEOMETRY_HELP, add_hisparc_arguments
     from eascal.cli.inputs import add_hit_filter_arguments, add_root_input_arguments
     from eascal.cli.selection import add_profile_output, add_selection_options
@@ -39,29 +45,37 @@ def add_parser(subparsers):
                               "and Characteristic Plane steps (docs/conventions.md §3).")
     p.add_argument("hits", type=Path, metavar="HITS",
                    help="hits: a Parquet file or directory, a .root, .csv or HiSPARC .h5 file")
-    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv", help=GEOMETRY_HELP)
-    p.add_argument("--output", required=True, type=Path, metavar="OFFSETS.csv")
-    p.add_argument("--summary", type=Path, metavar="S.json", help="also write the summary JSON")
+    p.add_argument("--geometry", required=True, type=Path, metavar="G.csv",
+                   help=f"{GEOMETRY_HELP} {REQUIRED}")
+    p.add_argument("--output", required=True, type=Path, metavar="OFFSETS.csv",
+                   help=f"the offsets CSV to write, one row per detector {REQUIRED}")
+    p.add_argument("--summary", type=Path, metavar="S.json",
+                   help=f"also write the summary JSON {NOT_WRITTEN}")
     add_options(p, CalibrationConfig, ("premodulation", "premodulation_shape", "solver",
                                        "tolerance_ns", "max_passes", "min_hits", "min_events",
                                        "reference_detector", "weights"))
     p.add_argument("--report", type=Path, metavar="R.html",
-                   help="also write the calibration report (one self-contained HTML file)")
+                   help=f"also write the calibration report (one self-contained HTML file) "
+                   f"{NOT_WRITTEN}")
     p.add_argument("--truth", type=Path, metavar="DIR",
                    help="simulation truth (truth_offsets.csv, truth_events.parquet of "
-                   "'eascal simulate') to compare with, in the summary and the report")
+                   "'eascal simulate') to compare with, in the summary and the report "
+                   "(default: none)")
     g = p.add_argument_group("time windows and drift")
     g.add_argument("--events", type=Path, metavar="EVENTS.parquet",
-                   help="events file with the int64 timestamp_ns of each event_id")
+                   help="events file with the int64 timestamp_ns of each event_id (default: "
+                   "none; a HiSPARC input brings its own)")
     g.add_argument("--window", metavar="1h|1d|30min|run",
                    help="also calibrate per time window (UTC-aligned) or per run between "
-                   "--split-at points; needs --events (a HiSPARC input has its own)")
+                   "--split-at points; needs --events (a HiSPARC input has its own) "
+                   "(default: none, one calibration of all the data)")
     g.add_argument("--split-at", default="", metavar="T[,T…]",
                    help="hardware changes (ns since the epoch or ISO 8601 UTC): no window "
-                   "straddles one")
+                   "straddles one (default: none)")
     add_options(g, WindowConfig, ("jump_sigma",))
     g.add_argument("--windows-output", type=Path, metavar="W.csv",
-                   help="offsets against time, one row per window and detector")
+                   help="also write the offsets against time, one row per window and "
+                   f"detector {NOT_WRITTEN}")
     add_options(p, CalibrationConfig, ("health_sigma", "rate_factor", "width_factor",
                                        "max_premodulation_steps"))
     add_source_arguments(p)
@@ -200,10 +214,10 @@ def _calibrate_from(args, config, geometry, hits, windows, tally=None) -> dict:
     from eascal import io
     from eascal.calib import calibrate
     from eascal.calib.result import time_span_ns
-    from eascal.cli.hisparc import hisparc_paths, write_hisparc_outputs
-    from eascal.cli.verdict import print_reasons, reported_by_verdict
     from eascal.cli.arguments import progress_mode
+    from eascal.cli.hisparc import hisparc_paths, write_hisparc_outputs
     from eascal.cli.inputs import hit_filter_of
+    from eascal.cli.verdict import print_reasons, reported_by_verdict
     from eascal.hits import Hits
 
     in_memory = isinstance(hits, Hits)
@@ -273,9 +287,10 @@ def _calibrate_from(args, config, geometry, hits, windows, tally=None) -> dict:
                               None if stamps is None else int(stamps.min() // 10**9))
     cp = result.characteristic_plane
     state = "converged" if result.converged else "NOT converged"
-    print(f"calibrated {int(result.ok.sum())}/{geometry.n_detectors} detectors in "
-          f"{result.passes} passes ({state}, {elapsed:.1f} s); CP θ0 = {cp['theta0_rad']:.3g} rad, "
-          f"φ0 = {cp['phi0_rad']:.3f} rad; floor {result.floor_ns:.3g} ns → {args.output}; "
+    print(f"calibrated {count(int(result.ok.sum()))}/{count(geometry.n_detectors)} detectors in "
+          f"{result.passes} passes ({state}, {elapsed:.1f} s); "
+          f"CP θ0 = {cp['theta0_rad']:.3g} rad, "
+          f"φ0 = {cp['phi0_rad']:.3f} rad; floor {ns(result.floor_ns, 3)} → {args.output}; "
           f"verdict {summary['verdict']['status']}")
     print_reasons(summary["verdict"])
     if hit_filter.active:
@@ -290,19 +305,20 @@ def _print_windows(windowed, windows) -> None:
     from eascal.calib.windows import format_time_ns
 
     n, failed = windowed.n_events.size, len(windowed.failures)
-    counted = f" ({n - failed} calibrated, {failed} failed)" if failed else ""
-    print(f"{n} windows{counted}, {len(windowed.jumps)} jumps above {windows.jump_sigma:g} σ")
+    counted = f" ({count(n - failed)} calibrated, {count(failed)} failed)" if failed else ""
+    print(f"{count(n)} windows{counted}, {count(len(windowed.jumps))} jumps above "
+          f"{windows.jump_sigma:g} σ")
     for j in windowed.jumps:
         print(f"  jump: detector {j['detector_id']} at window {j['window']} "
               f"({format_time_ns(windowed.edges_ns[j['window']])}): "
               f"{j['delta_ns']:+.3f} ± {j['sigma_ns']:.3f} ns ({j['significance']:.1f} σ)"
               + (", at a split point" if j["at_split"] else ""))
     if windowed.failures:
-        print(f"{len(windowed.failures)} of {windowed.n_events.size} windows failed "
+        print(f"{count(len(windowed.failures))} of {count(windowed.n_events.size)} windows failed "
               "(no offsets; status window_failed):", file=sys.stderr)
         for k, reason in sorted(windowed.failures.items()):
             print(f"  window {k} ({format_time_ns(windowed.edges_ns[k])}, "
-                  f"{windowed.n_events[k]} events): {' '.join(str(reason).split())}",
+                  f"{count(windowed.n_events[k])} events): {' '.join(str(reason).split())}",
                   file=sys.stderr)
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from eascal.cli.exit_codes import EXIT_OK
 from eascal.errors import InputError
+from eascal.textformat import count
 
 __all__ = ["HELP", "add_parser", "run", "read_runs"]
 
@@ -32,7 +33,7 @@ def add_parser(subparsers):
     """
     from eascal.calib.config import CalibrationConfig
     from eascal.calib.windows import WindowConfig
-    from eascal.cli.arguments import add_options
+    from eascal.cli.arguments import NOT_WRITTEN, REQUIRED, add_options
 
     p = subparsers.add_parser("history", help=HELP,
                               description="Combine the calibrations of many runs into offsets "
@@ -45,12 +46,11 @@ def add_parser(subparsers):
                    "--events there) or an offsets CSV of 'eascal calibrate --output' "
                    "(then --times); at least 2")
     p.add_argument("--output", required=True, type=Path, metavar="H.csv",
-                   help="the history CSV to write: one row per run and detector (required)")
+                   help=f"the history CSV to write: one row per run and detector {REQUIRED}")
     p.add_argument("--jumps", type=Path, metavar="J.csv",
-                   help="also write the jumps, one row each (default: not written)")
+                   help=f"also write the jumps, one row each {NOT_WRITTEN}")
     p.add_argument("--report", type=Path, metavar="H.html",
-                   help="also write the history page, one self-contained HTML file "
-                   "(default: not written)")
+                   help=f"also write the history page, one self-contained HTML file {NOT_WRITTEN}")
     p.add_argument("--times", default="", metavar="T[,T…]",
                    help="the start of each RUN in the order given (ns since the epoch or "
                    "ISO 8601 UTC); needed for offsets CSVs and summaries without a time span "
@@ -71,34 +71,6 @@ def _times(text: str, option: str) -> list[int]:
         return [parse_time_ns(t) for t in text.split(",") if t.strip()]
     except InputError as err:
         raise InputError(f"{option}: {err.reason}") from None
-
-
-def check_history(args) -> None:
-    """The paths of ``eascal history``: every RUN exists as a file, no
-    output is a RUN or another output, the suffixes fit.
-
-    Raises
-    ------
-    InputError
-        The first fault (exit 2).
-
-    Examples
-    --------
-    >>> import argparse
-    >>> args = argparse.Namespace(runs=[Path("a.json"), Path("b.json")], output=Path("a.json"),
-    ...                           jumps=None, report=None)
-    >>> check_history(args)
-    Traceback (most recent call last):
-    eascal.errors.InputError: a.json: --output and RUN name the same file (an input is never written)
-    """
-    from eascal.cli.paths import Input, Output, check_paths, existing_input
-
-    inputs = [Input("RUN", path) for path in args.runs]
-    check_paths(inputs, [Output("--output", args.output, "the history CSV", (".csv",)),
-                         Output("--jumps", args.jumps, "the jumps CSV", (".csv",)),
-                         Output("--report", args.report, "the history page", (".html",))])
-    for item in inputs:
-        existing_input(item)
 
 
 def read_runs(paths, times=()) -> list:
@@ -167,6 +139,7 @@ def run(args) -> int:
     from eascal import io
     from eascal.calib.history import combine_runs, write_history, write_jumps
     from eascal.calib.windows import WindowConfig, format_time_ns
+    from eascal.cli.preflight import check_history
 
     if len(args.runs) < 2:
         raise InputError(f"a history needs at least 2 runs, got {len(args.runs)}")
@@ -188,9 +161,9 @@ def run(args) -> int:
 
             write_history_page(history, temps[args.report])
     first, last = history.runs[0], history.runs[-1]
-    print(f"history of {len(history.runs)} runs, {format_time_ns(first.start_ns)} to "
-          f"{format_time_ns(last.stop_ns)}, {history.detector_id.size} detectors → {args.output}; "
-          f"{len(history.jumps)} jump(s) above {windows.jump_sigma:g} σ")
+    print(f"history of {count(len(history.runs))} runs, {format_time_ns(first.start_ns)} to "
+          f"{format_time_ns(last.stop_ns)}, {count(history.detector_id.size)} detectors → "
+          f"{args.output}; {count(len(history.jumps))} jump(s) above {windows.jump_sigma:g} σ")
     for jump in history.jump_rows():
         split = " (at a split)" if jump["at_split"] else ""
         print(f"  jump at run {jump['run']} ({jump['start_utc']}, {jump['source']}): detector "

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from eascal.cli.exit_codes import EXIT_OK
+from eascal.textformat import count
 from eascal.errors import InputError
 
 __all__ = ["HELP", "add_parser", "run"]
@@ -23,7 +24,7 @@ def add_parser(subparsers):
     >>> args.events, args.seed
     (1000000, 1)
     """
-    from eascal.cli.arguments import add_options, add_quiet_option
+    from eascal.cli.arguments import REQUIRED, add_options, add_quiet_option
     from eascal.sim.scenarios import DEMO_SEED, PAPER_EVENTS
     from eascal.sim.simulation import SimulationConfig
 
@@ -32,7 +33,8 @@ def add_parser(subparsers):
                               "PDF and write numbers.md / numbers.json: each number of the paper "
                               "beside the reproduced one, its statistical tolerance, and agree "
                               "or disagree.")
-    p.add_argument("--output", required=True, type=Path, metavar="DIR")
+    p.add_argument("--output", required=True, type=Path, metavar="DIR",
+                   help=f"the folder to write the figures and numbers into {REQUIRED}")
     add_options(p, SimulationConfig, ("n_events", "seed"),
                 defaults={"n_events": PAPER_EVENTS, "seed": DEMO_SEED})
     add_quiet_option(p)
@@ -89,6 +91,7 @@ def run(args) -> int:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     n_agree = sum(c["agree"] for c in numbers["checks"])
-    print(f"reproduced Fig. 1-5 and {len(numbers['checks'])} numbers ({n_agree} agree) in "
+    print(f"reproduced Fig. 1-5 and {count(len(numbers['checks']))} numbers ({count(n_agree)} "
+          "agree) in "
           f"{time.perf_counter() - t:.0f} s → {out}/numbers.md")
     return EXIT_OK
