@@ -20,7 +20,7 @@ import pytest
 
 from eascal.cli import main
 from eascal.io.run_id import csv_run_id, parquet_run_id
-from eascal.sim.offset_changes import NS_PER_DAY
+from eascal.sim.offset_changes import NS_PER_DAY, RUN_MEAN
 
 START = "2026-01-01T00:00:00Z"
 START_NS = 1_767_225_600_000_000_000
@@ -70,13 +70,43 @@ def test_timestamps_follow_rate_and_start(jump_run):
 def test_truth_says_the_changes_and_carries_the_run_id(jump_run):
     run = jump_run / "run"
     with open(run / "truth_offset_changes.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
+        rows = [r for r in csv.DictReader(f) if r["kind"] != RUN_MEAN]
     assert [int(r["detector_id"]) for r in rows] == list(JUMPED)
     assert {(r["kind"], int(r["time_ns"]), float(r["delta_ns"])) for r in rows} == {
         ("jump", START_NS + HOUR_NS, JUMP_NS)}
     ids = {parquet_run_id(run / "hits.parquet"), parquet_run_id(run / "truth_events.parquet"),
            csv_run_id(run / "truth_offsets.csv"), csv_run_id(run / "truth_offset_changes.csv")}
     assert len(ids) == 1 and None not in ids
+
+
+def test_truth_compares_with_the_offsets_mean_over_the_run(jump_run, tmp_path):
+    """A calibration of the whole run finds each detector's offset averaged
+    over its hits: the truth's ``run_mean`` rows are that mean of the change
+    (the jump times the fraction of the detector's hits after it), and
+    ``--truth`` compares with it. Compared with the offsets at the start, the
+    five detectors 10 ns × ~2/3 off would make the RMS ~2.7 ns, ≫ the floor."""
+    run = jump_run / "run"
+    with open(run / "truth_offset_changes.csv", newline="") as f:
+        means = {int(r["detector_id"]): float(r["delta_ns"]) for r in csv.DictReader(f)
+                 if r["kind"] == RUN_MEAN}
+    hits = pq.read_table(run / "hits.parquet", columns=["event_id", "detector_id"])
+    events = pq.read_table(run / "truth_events.parquet", columns=["event_id", "timestamp_ns"])
+    when = dict(zip(events["event_id"].to_numpy().tolist(),
+                    events["timestamp_ns"].to_numpy().tolist()))
+    t = np.array([when[e] for e in hits["event_id"].to_numpy().tolist()])
+    d = hits["detector_id"].to_numpy()
+    assert sorted(means) == list(range(25))
+    for j in range(25):
+        after = np.mean(t[d == j] >= START_NS + HOUR_NS)
+        expected = JUMP_NS * after if j in JUMPED else 0.0
+        assert means[j] == pytest.approx(expected, abs=1e-12), j
+    assert main(["calibrate", str(run / "hits.parquet"), "--geometry", str(run / "geometry.csv"),
+                 "--output", str(tmp_path / "o.csv"), "--summary", str(tmp_path / "s.json"),
+                 "--truth", str(run), "--quiet"]) == 0
+    summary = json.loads((tmp_path / "s.json").read_text())
+    # RMS² = CP² χ²₂/2 + residual² (docs/method.md): above 3 floors with
+    # probability < e⁻⁹ ≈ 1e-4 even when the CP term is all of the floor.
+    assert summary["truth"]["rms_true_minus_found_ns"] < 3 * summary["statistical_floor_ns"]["total"]
 
 
 def test_run_id_changes_with_the_new_options(tmp_path, capsys):
@@ -131,7 +161,8 @@ def test_offset_drift_is_the_drift_of_the_window_offsets(tmp_path):
     run = tmp_path / "run"
     assert main(["simulate", "--output", str(run), *BASE, "--offset-drift", "48"]) == 0
     with open(run / "truth_offset_changes.csv", newline="") as f:
-        slope = {int(r["detector_id"]): float(r["drift_ns_per_day"]) for r in csv.DictReader(f)}
+        slope = {int(r["detector_id"]): float(r["drift_ns_per_day"]) for r in csv.DictReader(f)
+                 if r["kind"] == "drift"}
     windows = _calibrate_windows(run, run / "truth_events.parquet", tmp_path)
     t = pq.read_table(run / "truth_events.parquet")["timestamp_ns"].to_numpy()
     edges = START_NS + HOUR_NS * np.arange(4)

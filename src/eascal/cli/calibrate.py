@@ -311,9 +311,24 @@ def _truth(directory: Path, geometry, hits, result) -> dict:
     from eascal import io
     from eascal.calib.truth import truth_section
     from eascal.cli.preflight import truth_files
+    from eascal.runfolder import TRUTH_OFFSET_CHANGES_FILE
 
     offsets_file, events_file = truth_files(directory)
     true_offsets = io.read_offsets(offsets_file, geometry)
+    changes_file = directory / TRUTH_OFFSET_CHANGES_FILE
+    if changes_file.is_file():
+        # The offsets changed during the run: the calibration of the whole
+        # run finds each detector's mean offset over its hits.
+        import warnings
+
+        from eascal.sim.offset_changes import read_run_mean_changes
+
+        run_mean = read_run_mean_changes(changes_file, geometry)
+        if run_mean is None:
+            warnings.warn(f"{changes_file}: no run_mean rows (written by an older eascal): the "
+                 "offsets found are compared with the offsets at the start of the run")
+        else:
+            true_offsets = true_offsets + run_mean
     events = io.read_events(events_file)
     for column in ("l", "m", "n"):
         if column not in events:

@@ -254,7 +254,8 @@ def run(args) -> int:
     from eascal.io.run_id import run_id_metadata, stamp_csv
     from eascal.progress import progress_note
     from eascal.runfolder import RUN_FILES, TRUTH_OFFSET_CHANGES_FILE
-    from eascal.sim.offset_changes import apply_offset_changes, write_offset_changes
+    from eascal.sim.offset_changes import (apply_offset_changes, run_mean_changes,
+                                           write_offset_changes)
     from eascal.sim.run_id import run_id
     from eascal.sim.simulation import simulate
 
@@ -293,7 +294,8 @@ def run(args) -> int:
             stamp_csv(off_p, run)
             io.write_events(ev_p, sim.truth_events(), metadata=run_id_metadata(run))
             if changes_p:
-                write_offset_changes(changes_p[0], changes, geometry.detector_id, config.seed)
+                write_offset_changes(changes_p[0], changes, geometry.detector_id, config.seed,
+                                     run_mean_ns=run_mean_changes(sim, changes))
                 stamp_csv(changes_p[0], run)
     except BaseException:
         if created:

@@ -15,6 +15,12 @@ common to all detectors is invisible to a calibration that fixes only
 differences of offsets. :func:`apply_offset_changes` adds Δ_j(t) − Δ_j(t_s) to
 the time of every hit, t the timestamp of its event: the hits carry the offset
 as it was when the shower came.
+
+A calibration of the whole run measures, for each detector, the mean of its
+offset over its hits, not the offset at the start: :func:`run_mean_changes`
+is that mean of Δ_j(t) − Δ_j(t_s), written as ``run_mean`` rows of
+``truth_offset_changes.csv`` and added to the start offsets by
+:func:`read_run_mean_changes` where ``calibrate --truth`` compares.
 """
 
 from __future__ import annotations
@@ -28,15 +34,19 @@ import numpy as np
 
 from eascal.errors import InputError
 
-__all__ = ["NS_PER_DAY", "CHANGE_COLUMNS", "OffsetJump", "OffsetChanges", "parse_offset_jump",
-           "offset_change_ns", "apply_offset_changes", "write_offset_changes"]
+__all__ = ["NS_PER_DAY", "CHANGE_COLUMNS", "RUN_MEAN", "OffsetJump", "OffsetChanges",
+           "parse_offset_jump", "offset_change_ns", "apply_offset_changes", "run_mean_changes",
+           "write_offset_changes", "read_run_mean_changes"]
 
 #: Nanoseconds in a day: the unit of time of the drift slopes.
 NS_PER_DAY = 86_400 * 10**9
 
-#: Columns of ``truth_offset_changes.csv``, one row per jump and detector and
-#: one per drifting detector (docs/conventions.md §5).
+#: Columns of ``truth_offset_changes.csv``, one row per jump and detector, one
+#: per drifting detector and one run mean per detector (docs/conventions.md §5).
 CHANGE_COLUMNS = ("kind", "detector_id", "time_ns", "delta_ns", "drift_ns_per_day")
+#: ``kind`` of the rows whose ``delta_ns`` is the mean change over the
+#: detector's hits of the run (:func:`run_mean_changes`).
+RUN_MEAN = "run_mean"
 
 
 @dataclass(frozen=True)
@@ -195,6 +205,16 @@ def offset_change_ns(changes: OffsetChanges, masks, slopes, start_ns: int, detec
     return change
 
 
+def _hit_changes(sim, changes: OffsetChanges) -> np.ndarray:
+    """Δ_j(t) − Δ_j(t_s) of every hit of ``sim``, t its event's timestamp."""
+    hits, g = sim.hits, sim.geometry
+    masks = changes.jump_masks(g.detector_id)
+    slopes = changes.slopes(g.n_detectors, sim.config.seed)
+    t = np.repeat(hits.timestamp_ns, np.diff(hits.event_offsets))
+    return offset_change_ns(changes, masks, slopes, sim.config.start_time_ns,
+                            hits.detector_index, t)
+
+
 def apply_offset_changes(sim, changes: OffsetChanges):
     """``sim`` (a :class:`~eascal.sim.simulation.Simulation`) with the hit
     times moved by the offset changes at their events' timestamps; ``sim``
@@ -211,27 +231,50 @@ def apply_offset_changes(sim, changes: OffsetChanges):
     """
     if not changes.active:
         return sim
-    hits, g = sim.hits, sim.geometry
-    masks = changes.jump_masks(g.detector_id)
-    slopes = changes.slopes(g.n_detectors, sim.config.seed)
-    j = hits.detector_index
-    t = np.repeat(hits.timestamp_ns, np.diff(hits.event_offsets))
-    shift = offset_change_ns(changes, masks, slopes, sim.config.start_time_ns, j, t)
-    moved = dataclasses.replace(hits, time_ns=hits.time_ns + shift)
+    moved = dataclasses.replace(sim.hits, time_ns=sim.hits.time_ns + _hit_changes(sim, changes))
     return dataclasses.replace(sim, hits=moved)
 
 
-def write_offset_changes(path, changes: OffsetChanges, detector_id, seed: int) -> None:
+def run_mean_changes(sim, changes: OffsetChanges) -> np.ndarray:
+    """Per detector of ``sim`` (before or after :func:`apply_offset_changes`:
+    only its events' timestamps and detectors are used), the mean of
+    Δ_j(t) − Δ_j(t_s) over the detector's hits: what a calibration of the
+    whole run finds added to the offset at the start. 0 for a detector
+    without hits.
+
+    >>> from eascal.geometry import ArrayGeometry
+    >>> from eascal.sim.simulation import SimulationConfig, simulate
+    >>> sim = simulate(ArrayGeometry.square_grid(2, side=10.0), SimulationConfig(n_events=4))
+    >>> t = int(sim.hits.timestamp_ns[1])      # the jump comes with the second of 4 events
+    >>> run_mean_changes(sim, OffsetChanges((OffsetJump(t, (3,), 4.0),))).tolist()
+    [0.0, 0.0, 0.0, 3.0]
+    """
+    n = sim.geometry.n_detectors
+    if not changes.active:
+        return np.zeros(n)
+    j = sim.hits.detector_index
+    hits = np.bincount(j, minlength=n)
+    total = np.bincount(j, weights=_hit_changes(sim, changes), minlength=n)
+    return np.divide(total, hits, out=np.zeros(n), where=hits > 0)
+
+
+def write_offset_changes(path, changes: OffsetChanges, detector_id, seed: int,
+                         run_mean_ns=None) -> None:
     """Write ``truth_offset_changes.csv``: a ``jump`` row per jump and
-    detector it moves (time_ns, delta_ns) and a ``drift`` row per detector
-    (drift_ns_per_day from the start of the run), :data:`CHANGE_COLUMNS`.
+    detector it moves (time_ns, delta_ns), a ``drift`` row per detector
+    (drift_ns_per_day from the start of the run) and, given ``run_mean_ns``
+    (:func:`run_mean_changes`), a :data:`RUN_MEAN` row per detector (its
+    delta_ns); :data:`CHANGE_COLUMNS`.
 
     >>> import tempfile, pathlib
     >>> ch = OffsetChanges((OffsetJump(7, (2,), 1.5),))
     >>> with tempfile.TemporaryDirectory() as d:
-    ...     write_offset_changes(pathlib.Path(d) / "c.csv", ch, np.array([1, 2]), seed=1)
-    ...     print((pathlib.Path(d) / "c.csv").read_text().splitlines()[1])
+    ...     write_offset_changes(pathlib.Path(d) / "c.csv", ch, np.array([1, 2]), seed=1,
+    ...                          run_mean_ns=[0.0, 0.75])
+    ...     print(*(pathlib.Path(d) / "c.csv").read_text().splitlines()[1:], sep="\\n")
     jump,2,7,1.5,
+    run_mean,1,,0.0,
+    run_mean,2,,0.75,
     """
     ids = np.asarray(detector_id)
     with open(path, "w", newline="") as f:
@@ -243,3 +286,49 @@ def write_offset_changes(path, changes: OffsetChanges, detector_id, seed: int) -
         if changes.drift_ns_per_day > 0:
             for d, s in zip(ids, changes.slopes(ids.size, seed)):
                 out.writerow(["drift", int(d), "", "", repr(float(s))])
+        if run_mean_ns is not None:
+            for d, m in zip(ids, run_mean_ns):
+                out.writerow([RUN_MEAN, int(d), "", repr(float(m)), ""])
+
+
+def read_run_mean_changes(path, geometry) -> np.ndarray | None:
+    """The :data:`RUN_MEAN` changes of ``truth_offset_changes.csv``, one per
+    detector of ``geometry`` (0 for a detector without a row); None when the
+    file has no such rows (written before they existed).
+
+    Raises
+    ------
+    InputError
+        For an unreadable file, a missing column, an unknown detector id or
+        a delta that is not a finite number (file and row named).
+
+    >>> import tempfile, pathlib
+    >>> from eascal.geometry import ArrayGeometry
+    >>> g = ArrayGeometry([1, 2], [0.0, 1.0], [0.0, 0.0])
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     path = pathlib.Path(d) / "c.csv"
+    ...     write_offset_changes(path, OffsetChanges((OffsetJump(7, (2,), 1.5),)),
+    ...                          g.detector_id, 1, run_mean_ns=[0.0, 0.75])
+    ...     read_run_mean_changes(path, g).tolist()
+    [0.0, 0.75]
+    """
+    from eascal.io.csvfiles import CsvReader
+
+    index = {int(d): k for k, d in enumerate(geometry.detector_id)}
+    means, found = np.zeros(len(index)), False
+    with CsvReader(path, ("kind", "detector_id", "delta_ns"), ",".join(CHANGE_COLUMNS)) as reader:
+        c = reader.columns
+        for row, cells in reader.rows():
+            if cells[c["kind"]] != RUN_MEAN:
+                continue
+            try:
+                k = index[int(cells[c["detector_id"]])]
+                value = float(cells[c["delta_ns"]])
+            except (KeyError, ValueError):
+                raise InputError("a run_mean row needs a detector id of the geometry and a "
+                                 "number delta_ns", file=path, row=row) from None
+            if not np.isfinite(value):
+                raise InputError("delta_ns is not a finite number", file=path, column="delta_ns",
+                                 row=row)
+            means[k], found = value, True
+    return means if found else None
