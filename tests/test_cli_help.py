@@ -5,19 +5,17 @@ parser:
 
 - every argument has a help text; a flag's says what it turns on;
 - an option that takes a value says ``(default: X)`` or ``(required)``; a
-  required option says ``(required)``; a numeric default shown is the
+  required option says ``(required)``, one of a required group of options
+  ``(one of …, … is required)``; a numeric default shown is the
   parser's own (generated from its one declaration, never re-typed);
 - outputs: the primary output of a command (what the command is run for:
   the run folder of ``simulate``, the events of ``reconstruct``, the offsets
   of ``calibrate``, DST of ``convert``, the history CSV of ``history``, the
-  figure folder of ``paper``) is required; every other output is optional,
-  its help starts with "also write" and says ``(default: not written)``.
-  ``demo`` prints only;
+  figure folder of ``paper``, the page of ``report``) is required; every
+  other output is optional, its help starts with "also write" and says
+  ``(default: not written)``. ``demo`` and ``plan`` print their result;
 - every line of a help, at a 100-column terminal, is at most 100 columns
   (argparse wraps the option texts; the raw descriptions are written so).
-
-``plan`` and ``report`` get these rules in their own branches: they are
-skipped through :data:`_DONE_ELSEWHERE`, emptied when those merge.
 """
 
 from __future__ import annotations
@@ -29,13 +27,12 @@ import pytest
 from eascal.cli import COMMANDS, build_parser
 from eascal.cli.arguments import show_default
 
-_DONE_ELSEWHERE = ()
-
 #: Command → the dest of its primary output (None: it writes no file).
 PRIMARY_OUTPUT = {"simulate": "output", "reconstruct": "output", "calibrate": "output",
-                  "convert": "dst", "history": "output", "paper": "output", "demo": None}
+                  "convert": "dst", "history": "output", "paper": "output", "report": "output",
+                  "plan": None, "demo": None}
 
-CHECKED = [c for c in COMMANDS if c not in _DONE_ELSEWHERE]
+CHECKED = list(COMMANDS)
 
 
 def _subparser(command: str) -> argparse.ArgumentParser:
@@ -54,13 +51,21 @@ def _name(action) -> str:
 
 
 def _is_output(action) -> bool:
-    return action.dest in ("output", "summary", "report", "jumps", "dst") or \
+    if not action.option_strings:
+        return action.dest == "dst"      # other positionals are inputs (report's SUMMARY.json)
+    return action.dest in ("output", "summary", "report", "jumps", "figures") or \
         action.dest.endswith("_output")
 
 
-def test_every_command_is_checked_or_done_elsewhere():
-    assert set(CHECKED) | set(_DONE_ELSEWHERE) == set(COMMANDS)
-    assert set(PRIMARY_OUTPUT) == set(CHECKED)
+def _one_required(command: str) -> set:
+    """Dests of the options of a required mutually exclusive group (plan's
+    --grid/--geometry/--array): each says which one is required."""
+    return {a.dest for g in _subparser(command)._mutually_exclusive_groups if g.required
+            for a in g._group_actions}
+
+
+def test_every_command_has_its_output_rule():
+    assert set(PRIMARY_OUTPUT) == set(COMMANDS)
 
 
 @pytest.mark.parametrize("command", CHECKED)
@@ -79,6 +84,9 @@ def test_every_value_option_states_its_default_or_required(command):
         if a.required:
             if "(required)" not in text:
                 faults.append(f"{_name(a)}: required but its help does not say '(required)'")
+        elif a.dest in _one_required(command):
+            if "is required)" not in text:
+                faults.append(f"{_name(a)}: one of its group is required, and it does not say so")
         elif "(default: " not in text:
             faults.append(f"{_name(a)}: no '(default: X)'")
         default = a.default

@@ -85,8 +85,8 @@ def add_parser(subparsers):
                    help="showers of the quick simulation; given, it replaces the closed form "
                    f"also for plane fronts (default: {count(DEFAULT_QUICK_EVENTS)}, used only where "
                    "no closed form applies)")
-    g = p.add_argument_group("realistic showers, as simulate --realistic (all off by default: "
-                             "a plane front hits detectors with --hit-probability)")
+    g = p.add_argument_group("realistic showers", "As simulate --realistic; all off by default: "
+                             "a plane front hits detectors with --hit-probability.")
     g.add_argument("--realistic", action="store_true",
                    help="cores spread over the array, NKG lateral density, curved and thick "
                    "front, trigger (simulation.ShowerRealism with its defaults, changed by "

@@ -29,7 +29,7 @@ def add_parser(subparsers):
                    help="the HTML file to write, replaced atomically (required)")
     p.add_argument("--figures", type=Path, default=None, metavar="DIR",
                    help="also write every figure of the page as DIR/NAME.png and DIR/NAME.pdf "
-                   "(for slides; DIR is made if missing; default: none)")
+                   "(for slides; DIR is made if missing) (default: not written)")
     p.set_defaults(run=run)
     return p
 
