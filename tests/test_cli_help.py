@@ -53,7 +53,7 @@ def _name(action) -> str:
 def _is_output(action) -> bool:
     if not action.option_strings:
         return action.dest == "dst"      # other positionals are inputs (report's SUMMARY.json)
-    return action.dest in ("output", "summary", "report", "jumps", "figures") or \
+    return action.dest in ("output", "summary", "report", "jumps", "figures", "json") or \
         action.dest.endswith("_output")
 
 

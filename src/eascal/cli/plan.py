@@ -18,18 +18,10 @@ from eascal.physics.zenith import ZenithLaw
 from eascal.sim.scenarios import DEMO_JITTER_NS
 from eascal.textformat import count
 
-__all__ = ["HELP", "REALISM_FIELDS", "add_parser", "quick_simulation_needed", "run",
+__all__ = ["HELP", "add_parser", "quick_simulation_needed", "run",
            "plan_table", "format_plan"]
 
 HELP = "events needed to reach a target precision"
-
-
-#: The realistic-shower options of ``plan``: those of ``simulate --realistic``
-#: that shape the showers (the CORSIKA ones aside), declared once in
-#: :class:`eascal.sim.simulation.ShowerRealism`.
-REALISM_FIELDS = ("front", "front_slope_ns_per_m", "front_curvature_ns_per_m2", "thickness_ns",
-                  "noise_rate_hz", "noise_window_ns", "core_margin_m", "size_min", "size_max",
-                  "size_index", "moliere_radius_m", "age", "trigger_hits")
 
 
 def add_parser(subparsers):
@@ -45,7 +37,7 @@ def add_parser(subparsers):
     1000.0
     """
     from eascal.cli.arguments import add_options, add_quiet_option
-    from eascal.cli.simulate import ARRAYS
+    from eascal.cli.simulate import ARRAYS, REALISM_FIELDS, add_site_option
     from eascal.reco.selection import EventSelection
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
     from eascal.studies.plan_simulation import DEFAULT_QUICK_EVENTS
@@ -71,10 +63,7 @@ def add_parser(subparsers):
     add_options(p, SimulationConfig, ("zenith_index", "theta_max_deg", "jitter_ns",
                                       "hit_probability", "seed"),
                 defaults={"jitter_ns": DEMO_JITTER_NS})
-    p.add_argument("--site", metavar="yangbajing|haizishan|LAT,LON,ALT_M[@DATE]",
-                   help="pre-modulate the azimuths by the geomagnetic detection efficiency "
-                   "at this site, as simulate --site (docs/geomagnetic.md; needs "
-                   "'eascal[geomagnetic]'); planned by a quick simulation (default: none)")
+    add_site_option(p, "; planned by a quick simulation")
     p.add_argument("--premodulation", default="none", metavar="none|auto",
                    help="without (none) or with (auto) the pre-modulation step "
                    "(default: none)")
@@ -94,7 +83,7 @@ def add_parser(subparsers):
                    "fronts)")
     add_options(g, ShowerRealism, REALISM_FIELDS, given_only=True)
     p.add_argument("--json", metavar="PATH",
-                   help="also write the plan, its path and inputs, as JSON (default: none)")
+                   help="also write the plan, its path and inputs, as JSON (default: not written)")
     add_quiet_option(p)
     # simulate's options that plan lacks: simulation_config reads them.
     p.set_defaults(run=run, duration=None)

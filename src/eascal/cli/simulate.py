@@ -12,8 +12,9 @@ from eascal.cli.exit_codes import EXIT_OK
 from eascal.errors import InputError
 from eascal.textformat import count
 
-__all__ = ["HELP", "ARRAYS", "SITES", "add_parser", "corsika_showers", "offset_changes", "run",
-           "simulation_config", "site_efficiency", "simulation_geometry"]
+__all__ = ["HELP", "ARRAYS", "SITES", "REALISM_FIELDS", "add_parser", "add_site_option",
+           "corsika_showers", "offset_changes", "run", "simulation_config", "site_efficiency",
+           "simulation_geometry"]
 
 #: ``--array`` name → the preset of eascal.arrays.PRESETS it builds.
 ARRAYS = {"argo": "argo-ybj", "km2a": "km2a", "hawc": "hawc", "grapes3": "grapes3"}
@@ -28,6 +29,11 @@ HELP = "simulate showers (the paper's fast geometrical simulation)"
 #: writes ~860 MB (issue 14).
 _HITS_FILE_BYTES_PER_HIT = 8.6
 
+
+#: The options of ``--realistic`` (fields of ShowerRealism), simulate's and plan's.
+REALISM_FIELDS = ("front", "front_slope_ns_per_m", "front_curvature_ns_per_m2", "thickness_ns",
+                  "noise_rate_hz", "noise_window_ns", "core_margin_m", "size_min", "size_max",
+                  "size_index", "moliere_radius_m", "age", "trigger_hits")
 
 def add_parser(subparsers):
     """Add ``simulate`` to the subcommands; its parser.
@@ -81,10 +87,7 @@ def add_parser(subparsers):
                                       "jitter_ns", "hit_probability", "harmonics",
                                       "zenith_index", "theta_max_deg", "seed"),
                 defaults={"jitter_ns": DEMO_JITTER_NS}, notes={"n_events": size})
-    p.add_argument("--site", metavar="yangbajing|haizishan|LAT,LON,ALT_M[@DATE]",
-                   help="pre-modulate the azimuths by the geomagnetic detection efficiency "
-                   "at this site (IGRF field on DATE, default the date of --start; "
-                   "docs/geomagnetic.md; needs 'eascal[geomagnetic]') (default: none)")
+    add_site_option(p)
     t = p.add_argument_group("time: event timestamps and offsets that change")
     add_options(t, SimulationConfig, ("event_rate_hz", "start_time_ns"), given_only=True)
     t.add_argument("--duration", type=positive_float, metavar="S",
@@ -104,15 +107,20 @@ def add_parser(subparsers):
                    help="cores spread over the array, NKG lateral density, curved and thick "
                    "front, trigger (simulation.ShowerRealism with its defaults, changed by "
                    "the options below)")
-    add_options(g, ShowerRealism, ("front", "front_slope_ns_per_m",
-                                   "front_curvature_ns_per_m2", "thickness_ns", "noise_rate_hz",
-                                   "noise_window_ns", "core_margin_m", "size_min", "size_max",
-                                   "size_index", "moliere_radius_m", "age", "trigger_hits"),
-                given_only=True)
+    add_options(g, ShowerRealism, REALISM_FIELDS, given_only=True)
     _add_corsika_options(p)
     add_quiet_option(p)
     p.set_defaults(run=run)
     return p
+
+
+def add_site_option(p, note: str = "") -> None:
+    """Add ``--site`` (the geomagnetic pre-modulation of the azimuths) to the
+    parser ``p``, its help followed by ``note``: simulate's and plan's."""
+    p.add_argument("--site", metavar="yangbajing|haizishan|LAT,LON,ALT_M[@DATE]",
+                   help="pre-modulate the azimuths by the geomagnetic detection efficiency "
+                   "at this site (IGRF field on DATE, default the date of --start; "
+                   f"docs/geomagnetic.md; needs 'eascal[geomagnetic]'){note} (default: none)")
 
 
 def simulation_config(args):
