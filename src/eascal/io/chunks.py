@@ -599,10 +599,28 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
     """
     stream = iter_hits(path, geometry, chunk_hits=_READ_CHUNK_HITS, use_charge=use_charge,
                        layout=layout, hit_filter=hit_filter)
-    hits = _gathered(stream, progress)
+    hits = _read_whole(stream, geometry, progress)
+    if hits is None:  # the chunks, checked and worded batch by batch
+        hits = _gathered(stream, progress)
     if tally is not None:
         tally.add(stream.tally)
     return hits
+
+
+def _read_whole(stream: HitsStream, geometry: ArrayGeometry, progress) -> Hits | None:
+    """The hits of a source that reads its whole input at once with every check
+    (``read_whole``: Parquet), or None: no such source, a hit filter (which
+    acts on the chunks), or a fault, which the chunks then word."""
+    read_whole = getattr(stream.source, "read_whole", None)
+    if read_whole is None or stream.hit_filter.active:
+        return None
+    bar = progress_bar("reading hits", total=stream.source.count(), unit="hits",
+                       enabled=progress, line_every_s=LINE_EVERY_S)
+    try:
+        return read_whole(DetectorLookup(geometry), stream.has_charge, len(geometry),
+                          progress=bar.update)
+    finally:
+        bar.close()
 
 
 def _gathered(stream: HitsStream, progress) -> Hits:

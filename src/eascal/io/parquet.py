@@ -34,8 +34,8 @@ from eascal.io.formats import (HIT_FIELDS, ROW_GROUP_ROWS, HitsFormat, HitsWrite
 from eascal.io.parquet_integrity import (READ_OPTIONS, WRITE_OPTIONS, DecodedCheck,
                                          check_footer, read_failure)
 from eascal.runfolder import HITS_FILE, is_run_folder
-from eascal.io.validate import (INT64_MAX, RawBatch, check_cut_type, check_hit_types,
-                                existing_file, first_line, int64_values)
+from eascal.io.validate import (INT64_MAX, DetectorLookup, RawBatch, check_cut_type,
+                                check_hit_types, existing_file, first_line, int64_values)
 
 __all__ = [
     "open_parquet", "check_hits_schema", "hits_directory_files",
@@ -176,6 +176,30 @@ def _read_column(pf: pq.ParquetFile, path: Path, name: str, dtype=None, *, safe=
             raise InputError(f"does not fit {dtype}: {first_line(err)}", file=path, column=name,
                              row=int(too_big[0]) if len(too_big) else None) from None
     return column.to_numpy(zero_copy_only=False)
+
+
+def _row_group_columns(pf: pq.ParquetFile, k: int, names: list[str]) -> list[np.ndarray] | None:
+    """The columns ``names`` of row group ``k`` as numpy arrays, for the kernel
+    (ids of any integer type, the time and charge as float64); None for a
+    read error, a null or a uint64 id (which may not fit int64): the batch
+    reader then words what is wrong."""
+    try:
+        table = pf.read_row_groups([k], columns=names, use_threads=True)
+    except (pa.ArrowException, OSError):
+        return None
+    arrays = []
+    for name in names:
+        column = table.column(name)
+        if column.null_count:
+            return None
+        values = (column.chunk(0) if column.num_chunks == 1 else column.combine_chunks()).to_numpy()
+        if values.dtype == np.uint64:
+            return None
+        if name == "charge" and values.dtype != np.float64:
+            # As the batch reader casts it: an integer charge beyond 2^53 may round.
+            values = column.cast(pa.float64(), safe=False).to_numpy()
+        arrays.append(values)
+    return arrays
 
 
 def hits_directory_files(directory: Path) -> list[Path]:
@@ -411,6 +435,98 @@ class ParquetHitsSource:
                                values.get("charge"), start,
                                extra=None if extra is None else values[extra])
                 start += batch.num_rows
+
+    def read_whole(self, lookup: DetectorLookup, with_charge: bool, n_detectors: int,
+                   progress=None) -> Hits | None:
+        """Every hit of the source as one Hits, read a row group at a time and
+        checked by one kernel (:func:`eascal.kernels.validate.check_hit_rows`),
+        or None when the input breaks the contract anywhere.
+
+        This is what :func:`~eascal.io.read_hits` does without a hit filter:
+        the same checks as :meth:`batches` and the chunker, with pyarrow's
+        threads and pre-buffering over whole row groups and the hits written
+        straight into the output columns. It words no error: on None, read
+        the input again with :meth:`batches` for the message of its first
+        fault (a bad file costs a second read, a good one none).
+
+        ``progress``, when given, is called with the rows of each row group read.
+
+        >>> import tempfile
+        >>> geometry = ArrayGeometry([3, 4], [0.0, 5.0], [0.0, 0.0])
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     path = Path(d) / "h.parquet"
+        ...     pq.write_table(pa.table({"event_id": [1, 1, 2], "detector_id": [3, 4, 3],
+        ...                              "time_ns": [0.5, 1.5, 2.5]}), path)
+        ...     source = ParquetHitsSource(path)
+        ...     hits = source.read_whole(DetectorLookup(geometry), False, 2)
+        ...     pq.write_table(pa.table({"event_id": [1, 1], "detector_id": [3, 3],
+        ...                              "time_ns": [0.5, 1.5]}), path)
+        ...     twice = ParquetHitsSource(path).read_whole(DetectorLookup(geometry), False, 2)
+        >>> hits.event_offsets, hits.detector_index, twice
+        (array([0, 2, 3]), array([0, 1, 0], dtype=int32), None)
+        """
+        from eascal import interrupts
+        from eascal.kernels import validate as kernel  # numba: loaded on first use
+
+        names = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
+        total = self.count()
+        out_index = np.empty(total, dtype=np.int32)
+        out_time = np.empty(total, dtype=np.float64)
+        out_charge = np.empty(total if with_charge else 0, dtype=np.float64)
+        no_charge = np.zeros(0, dtype=np.float64)
+        base, dense, sorted_ids, order = lookup.tables()
+        state = kernel.new_state()
+        last_event = np.full(n_detectors, -1, dtype=np.int64)
+        int_extremes = np.zeros(4, dtype=np.int64)
+        float_extremes = np.zeros(4, dtype=np.float64)
+        starts, ids, filled = [], [], 0
+        for file in self.files:
+            with open_parquet(file) as pf:
+                meta = pf.metadata
+                check = DecodedCheck(pf, file, names)
+                state[kernel.HAS_LAST] = 0  # an event never continues in the next file
+                for k in range(meta.num_row_groups):
+                    rows = meta.row_group(k).num_rows
+                    if rows == 0:
+                        continue
+                    if filled + rows > total:
+                        return None
+                    columns = _row_group_columns(pf, k, names)
+                    if columns is None or len(columns[0]) != rows:
+                        return None
+                    event_id, detector_id, time_ns = columns[:3]
+                    charge = columns[3] if with_charge else no_charge
+                    block_starts = np.empty(rows, dtype=np.int64)
+                    block_ids = np.empty(rows, dtype=np.int64)
+                    n_before = int(state[kernel.N_EVENTS])
+                    fault, _ = kernel.check_hit_rows(
+                        event_id, detector_id, time_ns, charge, base, dense, sorted_ids, order,
+                        out_index, out_time, out_charge, filled, block_starts, block_ids, state,
+                        last_event, int_extremes, float_extremes)
+                    if fault != kernel.CLEAN:
+                        return None
+                    extremes = {"event_id": int_extremes[:2].tolist(),
+                                "detector_id": int_extremes[2:].tolist(),
+                                "time_ns": float_extremes[:2].tolist(),
+                                "charge": float_extremes[2:].tolist()}
+                    if not all(check.agrees(name, k, *extremes[name]) for name in names):
+                        return None
+                    new = int(state[kernel.N_EVENTS]) - n_before
+                    starts.append(block_starts[:new].copy())
+                    ids.append(block_ids[:new].copy())
+                    filled += rows
+                    if progress is not None:
+                        progress(rows)
+                    interrupts.check()  # a signal a library swallowed (eascal.interrupts)
+        if filled != total:
+            return None
+        event_id = np.concatenate(ids)
+        if not state[kernel.INCREASING]:
+            ordered = np.sort(event_id)
+            if np.any(ordered[1:] == ordered[:-1]):
+                return None  # an event repeated, or split across files
+        offsets = np.concatenate(starts + [np.array([total], dtype=np.int64)])
+        return Hits(offsets, out_index, out_time, event_id, out_charge if with_charge else None)
 
     def locate(self, event_id: int) -> tuple[Path, int]:
         """File and row where ``event_id`` first appears (for an error message)."""

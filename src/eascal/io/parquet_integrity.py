@@ -229,6 +229,29 @@ class DecodedCheck:
             raise _corrupt(group, f"decoded values span {b.seen_low!r}…{b.seen_high!r} where "
                            f"the footer says {b.low!r}…{b.high!r}", self.path, name)
 
+    def agrees(self, name: str, g: int, low, high) -> bool:
+        """Whether a whole row group of ``name`` decoded without nulls, its values
+        spanning ``low``…``high``, agrees with the footer (``g``: its position in
+        the row groups read). A reader that checks whole row groups at once
+        calls this instead of :meth:`check`; it words no error: on False, read
+        the file again with :meth:`check` for the message.
+
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     path = Path(d) / "h.parquet"
+        ...     pq.write_table(pa.table({"t": [0.5, 2.5, 1.0]}), path)
+        ...     with pq.ParquetFile(path) as pf:
+        ...         check = DecodedCheck(pf, path, ["t"])
+        ...         print(check.agrees("t", 0, 0.5, 2.5), check.agrees("t", 0, 0.0, 2.5))
+        True False
+        """
+        if name not in self.bounds:
+            return True
+        b = self.bounds[name][g]
+        if b.nulls not in (None, 0):
+            return False
+        return b.low is None or (low == b.low and high == b.high)
+
     def finish(self) -> None:
         """Check that every row group read gave all its rows.
 

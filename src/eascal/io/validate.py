@@ -22,12 +22,15 @@ from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
 
 __all__ = [
-    "INT64_MAX", "existing_file", "first_line", "int64_values", "first_rows_by_id",
+    "INT64_MAX", "DENSE_LOOKUP_SPAN", "existing_file", "first_line", "int64_values", "first_rows_by_id",
     "check_hit_types", "RawBatch", "Segment", "also", "DetectorLookup", "checked_segment",
     "EventIdSet", "DUPLICATE_HINT", "duplicate_hit_message", "check_cut_type",
 ]
 
 INT64_MAX = np.iinfo(np.int64).max
+#: Widest span of detector ids looked up in a dense table (4 MB of int32);
+#: wider ones are searched in the sorted ids.
+DENSE_LOOKUP_SPAN = 1 << 20
 
 
 # ================================================================ messages
@@ -248,6 +251,30 @@ class DetectorLookup:
     def __init__(self, geometry: ArrayGeometry):
         self.order = np.argsort(geometry.detector_id, kind="stable")
         self.sorted_ids = geometry.detector_id[self.order]
+
+    def tables(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """The lookup as :func:`eascal.kernels.validate.check_hit_rows` takes it.
+
+        ``(base, dense, sorted_ids, order)``: ``dense[d - base]`` is the
+        index of id ``d`` (-1 for none) when the ids span at most
+        :data:`DENSE_LOOKUP_SPAN` values; else ``dense`` is empty and the
+        kernel searches ``sorted_ids``.
+
+        >>> lookup = DetectorLookup(ArrayGeometry([12, 10], [0.0, 1.0], [0.0, 0.0]))
+        >>> base, dense, _, _ = lookup.tables()
+        >>> base, dense.tolist()
+        (10, [1, -1, 0])
+        """
+        ids = self.sorted_ids.astype(np.int64)
+        order = self.order.astype(np.int32)
+        base = int(ids[0]) if ids.size else 0
+        span = int(ids[-1]) - base + 1 if ids.size else 0
+        if not 0 < span <= DENSE_LOOKUP_SPAN:
+            return base, np.zeros(0, dtype=np.int32), ids, order
+        dense = np.full(span, -1, dtype=np.int32)
+        # Repeated ids (refused by the geometry readers) resolve as index() does: the first.
+        dense[(ids - base)[::-1]] = order[::-1]
+        return base, dense, ids, order
 
     def index(self, ids: np.ndarray) -> tuple[np.ndarray | None, int]:
         """(indices as int32, position of the first unknown id or -1)."""
