@@ -192,14 +192,26 @@ def _row_group_columns(pf: pq.ParquetFile, k: int, names: list[str]) -> list[np.
         column = table.column(name)
         if column.null_count:
             return None
-        values = (column.chunk(0) if column.num_chunks == 1 else column.combine_chunks()).to_numpy()
+        if name == "charge" and column.type != pa.float64():
+            # As the batch reader casts it: an integer charge beyond 2^53 may round.
+            column = column.cast(pa.float64(), safe=False)
+        values = _numpy_view(column.chunk(0) if column.num_chunks == 1
+                             else column.combine_chunks())
         if values.dtype == np.uint64:
             return None
-        if name == "charge" and values.dtype != np.float64:
-            # As the batch reader casts it: an integer charge beyond 2^53 may round.
-            values = column.cast(pa.float64(), safe=False).to_numpy()
         arrays.append(values)
     return arrays
+
+
+def _numpy_view(array: pa.Array) -> np.ndarray:
+    """A numeric Arrow array without nulls as a (read-only) numpy view of its buffer.
+
+    The same values as ``array.to_numpy()``, which imports pandas on first
+    use (~0.5 s of a process that reads one file).
+    """
+    dtype = _numpy_type(array.type)
+    return np.frombuffer(array.buffers()[1], dtype=dtype, count=len(array),
+                         offset=array.offset * dtype.itemsize)
 
 
 def hits_directory_files(directory: Path) -> list[Path]:
