@@ -125,9 +125,17 @@ def compare_calibrate(path: Path, geometry_csv: Path, repeats: int = REPEATS) ->
             "eascal_all_s": runs["eascal"], "pyarrow_all_s": runs["pyarrow"]}
 
 
-def run(hits, geometry, repeats: int = REPEATS, progress=print) -> dict:
+def _to_stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def run(hits, geometry, repeats: int = REPEATS, progress=_to_stderr) -> dict:
     """Figures 5a-5c on ``hits``: written once by plain pyarrow defaults and
-    once by eascal, in a temporary directory deleted afterwards."""
+    once by eascal, in a temporary directory deleted afterwards.
+
+    Returns ``{"plain": …, "eascal_file": …}`` of :func:`compare_reads` and
+    ``{"calibrate": …}`` of :func:`compare_calibrate`; ``progress`` gets a
+    line before each step."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 

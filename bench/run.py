@@ -44,6 +44,7 @@ from eascal.sim.simulation import simulate
 
 import bandwidth
 import numpy_baseline
+import read as reading
 import scaling
 from measure import (BUSY_CPUS, SETTLE_S, CpuMeter, Timings, memory_status, quiet,
                      repeat_timed, reset_peak_rss)
@@ -385,6 +386,38 @@ def bench_parquet(sim, geometry, settle_s):
     return rows, dict(w, write_s=write_s, file_bytes=file_bytes)
 
 
+def bench_read(sim, geometry, settle_s):
+    """Rows 5a-5c: read_hits and eascal calibrate against pyarrow's read_table
+    of the same file, as fresh processes (bench/read.py)."""
+    quiet.wait(settle_s)
+    with CpuMeter() as meter:
+        out = reading.run(sim.hits, geometry, progress=progress)
+    gb = 1e9
+
+    def read_note(r: dict, written: str) -> str:
+        return (f"file written by {written} ({r['file_bytes'] / gb:.2f} GB, in the page cache): "
+                f"read_hits {r['eascal_s']:.2f} s, read_table {r['pyarrow_s']:.2f} s, best of "
+                f"{r['repeats']} interleaved fresh processes; peak RSS {r['eascal_peak_rss'] / gb:.2f}"
+                f" GB vs {r['pyarrow_peak_rss'] / gb:.2f} GB")
+
+    c = out["calibrate"]
+    rows = [
+        Row("5a", "read_hits / read_table, pyarrow-written file", "end-to-end",
+            out["plain"]["ratio"], "x", reading.TARGET_READ_RATIO,
+            note=read_note(out["plain"], "pq.write_table defaults"), other_cpus=meter.other_cpus),
+        Row("5b", "read_hits / read_table, eascal-written file", "end-to-end",
+            out["eascal_file"]["ratio"], "x", reading.TARGET_READ_RATIO,
+            note=read_note(out["eascal_file"], "eascal.io.write_hits (page checksums)"),
+            other_cpus=meter.other_cpus),
+        Row("5c", "eascal calibrate / read_table, processes", "end-to-end", c["ratio"], "x",
+            reading.TARGET_CALIBRATE_RATIO,
+            note=f"`eascal calibrate` of the pyarrow-written file {c['eascal_s']:.2f} s, a process "
+                 f"that only runs read_table {c['pyarrow_s']:.2f} s, spawn to exit, best of "
+                 f"{c['repeats']} interleaved", other_cpus=meter.other_cpus),
+    ]
+    return rows, out
+
+
 # =================================================================== table
 def format_value(value: float | None, unit: str) -> str:
     if value is None:
@@ -525,7 +558,8 @@ def main(argv=None) -> int:
     pass_rows, pass_details = bench_pass(sim, geometry, bw, settle_s)
     cal_rows, cal_details = bench_calibrate(sim, geometry, settle_s)
     pq_rows, pq_details = bench_parquet(sim, geometry, settle_s)
-    rows = pass_rows + cal_rows + pq_rows + sim_rows
+    read_rows, read_details = bench_read(sim, geometry, settle_s)
+    rows = pass_rows + cal_rows + pq_rows + sim_rows + read_rows
 
     scenario = {"n_events": config.n_events, "n_detectors": geometry.n_detectors,
                 "n_hits": sim.hits.n_hits, "jitter_ns": config.jitter_ns,
@@ -553,7 +587,8 @@ def main(argv=None) -> int:
             "scenario": scenario, "machine": machine, "bandwidth_bytes_per_s": bw,
             "settle_s": settle_s, "rows": [r.to_dict() for r in rows],
             "details": {"simulator": sim_details, "pass": pass_details,
-                        "calibrate": cal_details, "parquet": pq_details},
+                        "calibrate": cal_details, "parquet": pq_details,
+                        "read": read_details},
             "wall_time_s": elapsed, "scaling": scaling_out, "sapphire": sapphire_out})
     return 0
 

@@ -170,3 +170,19 @@ def test_sapphire_bench_without_sapphire_names_the_install(monkeypatch):
         monkeypatch.setitem(sys.modules, name, None)
     with pytest.raises(SystemExit, match=r"pip install -e '\.\[bench\]'"):
         side_by_side.sapphire_calibration()
+
+
+# ------------------------------------------------------ bench/read.py
+def test_read_bench_runs_at_tiny_size():
+    # Rows 5a-5c on 2000 showers, one fresh process of each kind: the
+    # workers run, read the same hits and the ratios are of their times.
+    reading = _load_bench("read")
+    geometry = paper_geometry()
+    sim = simulate(geometry, paper_config(n_events=2_000))
+    out = reading.run(sim.hits, geometry, repeats=1, progress=lambda message: None)
+    for key in ("plain", "eascal_file"):
+        r = out[key]
+        assert r["n_hits"] == sim.hits.n_hits
+        assert r["ratio"] == r["eascal_s"] / r["pyarrow_s"] > 0
+        assert r["eascal_peak_rss"] > 0 and r["pyarrow_peak_rss"] > 0
+    assert out["calibrate"]["ratio"] == out["calibrate"]["eascal_s"] / out["calibrate"]["pyarrow_s"]
