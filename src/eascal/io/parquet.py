@@ -18,6 +18,7 @@ of ``eascal simulate`` carry a run id in their key-value metadata
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -176,6 +177,35 @@ def _read_column(pf: pq.ParquetFile, path: Path, name: str, dtype=None, *, safe=
             raise InputError(f"does not fit {dtype}: {first_line(err)}", file=path, column=name,
                              row=int(too_big[0]) if len(too_big) else None) from None
     return column.to_numpy(zero_copy_only=False)
+
+
+def _row_groups_ahead(files: list[Path], names: list[str]):
+    """``(file, None, check, None)`` at the start of each file, then
+    ``(file, k, check, columns)`` for each of its row groups with rows
+    (:func:`_row_group_columns`; ``check`` its :class:`DecodedCheck`).
+
+    The next row group is decoded in a thread while the caller works on this
+    one: pyarrow and the numba kernels release the GIL, so that decoding and
+    checking overlap (and the first touch of the output columns, slow on a
+    VM, overlaps the decoding).
+    """
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="eascal-read") as pool:
+        for file in files:
+            with open_parquet(file) as pf:
+                meta = pf.metadata
+                check = DecodedCheck(pf, file, names)
+                yield file, None, check, None
+                groups = [k for k in range(meta.num_row_groups) if meta.row_group(k).num_rows]
+                ahead = pool.submit(_row_group_columns, pf, groups[0], names) if groups else None
+                try:
+                    for j, k in enumerate(groups):
+                        columns = ahead.result()
+                        ahead = (pool.submit(_row_group_columns, pf, groups[j + 1], names)
+                                 if j + 1 < len(groups) else None)
+                        yield file, k, check, columns
+                finally:
+                    if ahead is not None:  # stopped early: let the read end before closing
+                        ahead.cancel() or ahead.exception()
 
 
 def _row_group_columns(pf: pq.ParquetFile, k: int, names: list[str]) -> list[np.ndarray] | None:
@@ -491,45 +521,40 @@ class ParquetHitsSource:
         last_event = np.full(n_detectors, -1, dtype=np.int64)
         int_extremes = np.zeros(4, dtype=np.int64)
         float_extremes = np.zeros(4, dtype=np.float64)
+        block_starts = block_ids = np.zeros(0, dtype=np.int64)
         starts, ids, filled = [], [], 0
-        for file in self.files:
-            with open_parquet(file) as pf:
-                meta = pf.metadata
-                check = DecodedCheck(pf, file, names)
-                state[kernel.HAS_LAST] = 0  # an event never continues in the next file
-                for k in range(meta.num_row_groups):
-                    rows = meta.row_group(k).num_rows
-                    if rows == 0:
-                        continue
-                    if filled + rows > total:
-                        return None
-                    columns = _row_group_columns(pf, k, names)
-                    if columns is None or len(columns[0]) != rows:
-                        return None
-                    event_id, detector_id, time_ns = columns[:3]
-                    charge = columns[3] if with_charge else no_charge
-                    block_starts = np.empty(rows, dtype=np.int64)
-                    block_ids = np.empty(rows, dtype=np.int64)
-                    n_before = int(state[kernel.N_EVENTS])
-                    fault, _ = kernel.check_hit_rows(
-                        event_id, detector_id, time_ns, charge, base, dense, sorted_ids, order,
-                        out_index, out_time, out_charge, filled, block_starts, block_ids, state,
-                        last_event, int_extremes, float_extremes)
-                    if fault != kernel.CLEAN:
-                        return None
-                    extremes = {"event_id": int_extremes[:2].tolist(),
-                                "detector_id": int_extremes[2:].tolist(),
-                                "time_ns": float_extremes[:2].tolist(),
-                                "charge": float_extremes[2:].tolist()}
-                    if not all(check.agrees(name, k, *extremes[name]) for name in names):
-                        return None
-                    new = int(state[kernel.N_EVENTS]) - n_before
-                    starts.append(block_starts[:new].copy())
-                    ids.append(block_ids[:new].copy())
-                    filled += rows
-                    if progress is not None:
-                        progress(rows)
-                    interrupts.check()  # a signal a library swallowed (eascal.interrupts)
+        for file, k, check, columns in _row_groups_ahead(self.files, names):
+            if k is None:  # a new file: an event never continues in it
+                state[kernel.HAS_LAST] = 0
+                continue
+            rows = None if columns is None else len(columns[0])
+            if rows is None or rows != check.rows_of(k) or filled + rows > total:
+                return None
+            event_id, detector_id, time_ns = columns[:3]
+            charge = columns[3] if with_charge else no_charge
+            if block_starts.size < rows:  # room for an event per row, reused
+                block_starts = np.empty(rows, dtype=np.int64)
+                block_ids = np.empty(rows, dtype=np.int64)
+            n_before = int(state[kernel.N_EVENTS])
+            fault, _ = kernel.check_hit_rows(
+                event_id, detector_id, time_ns, charge, base, dense, sorted_ids, order,
+                out_index, out_time, out_charge, filled, block_starts, block_ids, state,
+                last_event, int_extremes, float_extremes)
+            if fault != kernel.CLEAN:
+                return None
+            extremes = {"event_id": int_extremes[:2].tolist(),
+                        "detector_id": int_extremes[2:].tolist(),
+                        "time_ns": float_extremes[:2].tolist(),
+                        "charge": float_extremes[2:].tolist()}
+            if not all(check.agrees(name, k, *extremes[name]) for name in names):
+                return None
+            new = int(state[kernel.N_EVENTS]) - n_before
+            starts.append(block_starts[:new].copy())
+            ids.append(block_ids[:new].copy())
+            filled += rows
+            if progress is not None:
+                progress(rows)
+            interrupts.check()  # a signal a library swallowed (eascal.interrupts)
         if filled != total:
             return None
         event_id = np.concatenate(ids)

@@ -229,6 +229,19 @@ class DecodedCheck:
             raise _corrupt(group, f"decoded values span {b.seen_low!r}…{b.seen_high!r} where "
                            f"the footer says {b.low!r}…{b.high!r}", self.path, name)
 
+    def rows_of(self, g: int) -> int:
+        """Rows the footer gives the ``g``-th row group read.
+
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     path = Path(d) / "h.parquet"
+        ...     pq.write_table(pa.table({"t": [0.5, 2.5, 1.0]}), path, row_group_size=2)
+        ...     with pq.ParquetFile(path) as pf:
+        ...         print([DecodedCheck(pf, path, ["t"]).rows_of(g) for g in (0, 1)])
+        [2, 1]
+        """
+        return self.ends[g] - (self.ends[g - 1] if g else 0)
+
     def agrees(self, name: str, g: int, low, high) -> bool:
         """Whether a whole row group of ``name`` decoded without nulls, its values
         spanning ``low``…``high``, agrees with the footer (``g``: its position in

@@ -39,23 +39,48 @@ def new_state():
 
 
 @njit(cache=True, nogil=True)
-def _index_of(d, lut_base, lut, sorted_ids, order):
-    """Geometry index of detector id ``d``, or -1 when the geometry lacks it."""
+def _mapped(detector_id, lut_base, lut, sorted_ids, order, out_index, first):
+    """Write the geometry index of every detector id at ``out_index[first:]``;
+    return the row of the first id the geometry lacks, or -1."""
     if lut.size:
-        k = d - lut_base
-        if k < 0 or k >= lut.size:
-            return -1
-        return lut[k]
-    lo, hi = 0, sorted_ids.size
-    while lo < hi:  # the first sorted id >= d
-        mid = (lo + hi) >> 1
-        if sorted_ids[mid] < d:
-            lo = mid + 1
-        else:
-            hi = mid
-    if lo == sorted_ids.size or sorted_ids[lo] != d:
+        for i in range(detector_id.size):
+            k = np.int64(detector_id[i]) - lut_base
+            if k < 0 or k >= lut.size or lut[k] < 0:
+                return i
+            out_index[first + i] = lut[k]
         return -1
-    return order[lo]
+    for i in range(detector_id.size):
+        d = np.int64(detector_id[i])
+        lo, hi = 0, sorted_ids.size
+        while lo < hi:  # the first sorted id >= d
+            mid = (lo + hi) >> 1
+            if sorted_ids[mid] < d:
+                lo = mid + 1
+            else:
+                hi = mid
+        if lo == sorted_ids.size or sorted_ids[lo] != d:
+            return i
+        out_index[first + i] = order[lo]
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def _copied_finite(values, out, first, extremes, slot):
+    """Copy ``values`` to ``out[first:]`` with their min and max into
+    ``extremes[slot:slot + 2]``; return the row of the first value that is
+    not finite, or -1."""
+    lo = hi = values[0]
+    for i in range(values.size):
+        x = values[i]
+        if not np.isfinite(x):
+            return i
+        out[first + i] = x
+        if x < lo:
+            lo = x
+        if x > hi:
+            hi = x
+    extremes[slot], extremes[slot + 1] = lo, hi
+    return -1
 
 
 @njit(cache=True, nogil=True)
@@ -72,7 +97,7 @@ def check_hit_rows(event_id, detector_id, time_ns, charge, lut_base, lut, sorted
     lut_base, lut : int, int32 array
         Dense table of geometry indices (-1 for none) of the ids
         ``lut_base + k``; empty to look the ids up in ``sorted_ids``.
-    sorted_ids, order : int64 arrays
+    sorted_ids, order : int64 and int32 arrays
         The geometry's ids sorted, and the index of each.
     out_index, out_time, out_charge : output columns (int32, float64, float64)
         Written at rows ``first…``; ``out_charge`` empty when no charge.
@@ -92,9 +117,20 @@ def check_hit_rows(event_id, detector_id, time_ns, charge, lut_base, lut, sorted
     -------
     (int, int)
         The fault code and the row of the block it is at (-1 when clean).
+        The checks run column by column (tight loops, one pass each over
+        memory the block already holds), so that of several faults of a
+        block the one reported is the first of the first check that fails.
     """
-    n = event_id.size
-    with_charge = charge.size > 0
+    bad = _mapped(detector_id, lut_base, lut, sorted_ids, order, out_index, first)
+    if bad >= 0:
+        return UNKNOWN_DETECTOR, bad
+    bad = _copied_finite(time_ns, out_time, first, float_extremes, 0)
+    if bad >= 0:
+        return NOT_FINITE_TIME, bad
+    if charge.size:
+        bad = _copied_finite(charge, out_charge, first, float_extremes, 2)
+        if bad >= 0:
+            return NOT_FINITE_CHARGE, bad
     n_events = state[N_EVENTS]
     n_before = n_events
     last_id = state[LAST_ID]
@@ -102,17 +138,8 @@ def check_hit_rows(event_id, detector_id, time_ns, charge, lut_base, lut, sorted
     increasing = state[INCREASING] != 0
     e_lo = e_hi = np.int64(event_id[0])
     d_lo = d_hi = np.int64(detector_id[0])
-    t_lo = t_hi = time_ns[0]
-    c_lo = c_hi = charge[0] if with_charge else 0.0
-    for i in range(n):
+    for i in range(event_id.size):
         e = np.int64(event_id[i])
-        d = np.int64(detector_id[i])
-        t = time_ns[i]
-        index = _index_of(d, lut_base, lut, sorted_ids, order)
-        if index < 0:
-            return UNKNOWN_DETECTOR, i
-        if not np.isfinite(t):
-            return NOT_FINITE_TIME, i
         if not has_last or e != last_id:
             if n_events and e <= last_id:
                 increasing = False
@@ -121,26 +148,23 @@ def check_hit_rows(event_id, detector_id, time_ns, charge, lut_base, lut, sorted
             n_events += 1
             last_id = e
             has_last = True
+        index = out_index[first + i]
         if last_event[index] == n_events - 1:
             return DUPLICATE_HIT, i
         last_event[index] = n_events - 1
-        out_index[first + i] = index
-        out_time[first + i] = t
-        e_lo, e_hi = min(e_lo, e), max(e_hi, e)
-        d_lo, d_hi = min(d_lo, d), max(d_hi, d)
-        t_lo, t_hi = min(t_lo, t), max(t_hi, t)
-        if with_charge:
-            c = charge[i]
-            if not np.isfinite(c):
-                return NOT_FINITE_CHARGE, i
-            out_charge[first + i] = c
-            c_lo, c_hi = min(c_lo, c), max(c_hi, c)
+        if e < e_lo:
+            e_lo = e
+        if e > e_hi:
+            e_hi = e
+        d = np.int64(detector_id[i])
+        if d < d_lo:
+            d_lo = d
+        if d > d_hi:
+            d_hi = d
     state[N_EVENTS] = n_events
     state[LAST_ID] = last_id
     state[HAS_LAST] = 1
     state[INCREASING] = 1 if increasing else 0
     int_extremes[0], int_extremes[1] = e_lo, e_hi
     int_extremes[2], int_extremes[3] = d_lo, d_hi
-    float_extremes[0], float_extremes[1] = t_lo, t_hi
-    float_extremes[2], float_extremes[3] = c_lo, c_hi
     return CLEAN, -1
