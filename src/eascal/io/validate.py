@@ -251,6 +251,7 @@ class DetectorLookup:
     def __init__(self, geometry: ArrayGeometry):
         self.order = np.argsort(geometry.detector_id, kind="stable")
         self.sorted_ids = geometry.detector_id[self.order]
+        self._tables = None
 
     def tables(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
         """The lookup as :func:`eascal.kernels.validate.check_hit_rows` takes it.
@@ -265,25 +266,31 @@ class DetectorLookup:
         >>> base, dense.tolist()
         (10, [1, -1, 0])
         """
-        ids = self.sorted_ids.astype(np.int64)
-        order = self.order.astype(np.int32)
-        base = int(ids[0]) if ids.size else 0
-        span = int(ids[-1]) - base + 1 if ids.size else 0
-        if not 0 < span <= DENSE_LOOKUP_SPAN:
-            return base, np.zeros(0, dtype=np.int32), ids, order
-        dense = np.full(span, -1, dtype=np.int32)
-        # Repeated ids (refused by the geometry readers) resolve as index() does: the first.
-        dense[(ids - base)[::-1]] = order[::-1]
-        return base, dense, ids, order
+        if self._tables is None:
+            ids = self.sorted_ids.astype(np.int64)
+            order = self.order.astype(np.int32)
+            base = int(ids[0]) if ids.size else 0
+            span = int(ids[-1]) - base + 1 if ids.size else 0
+            dense = np.zeros(0, dtype=np.int32)
+            if 0 < span <= DENSE_LOOKUP_SPAN:
+                dense = np.full(span, -1, dtype=np.int32)
+                # A repeated id (refused by the geometry readers) maps to its first index,
+                # as a search of the sorted ids finds it.
+                dense[(ids - base)[::-1]] = order[::-1]
+            self._tables = base, dense, ids, order
+        return self._tables
 
     def index(self, ids: np.ndarray) -> tuple[np.ndarray | None, int]:
         """(indices as int32, position of the first unknown id or -1)."""
-        pos = np.searchsorted(self.sorted_ids, ids)
-        np.minimum(pos, self.sorted_ids.size - 1, out=pos)
-        unknown = np.flatnonzero(self.sorted_ids[pos] != ids)
-        if unknown.size:
-            return None, int(unknown[0])
-        return self.order[pos].astype(np.int32), -1
+        from eascal.kernels.validate import map_detector_ids  # numba: loaded on first use
+
+        out = np.empty(ids.size, dtype=np.int32)
+        if ids.size == 0:
+            return out, -1
+        unknown = map_detector_ids(ids, *self.tables(), out, 0)
+        if unknown >= 0:
+            return None, int(unknown)
+        return out, -1
 
 
 def checked_segment(path: Path, raw: RawBatch, lookup: DetectorLookup,

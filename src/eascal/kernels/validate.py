@@ -6,6 +6,8 @@ checks the times and charges, finds where the events start, checks that no
 detector is hit twice in an event, and writes the hits straight into the
 output columns. It only says *whether* a block breaks the contract (a
 fault code): the reader that calls it words the error (eascal.io).
+:func:`map_detector_ids` is its lookup of the detector ids alone, which
+every reader's batches go through (eascal.io.validate.DetectorLookup).
 
 The state carried from block to block (``state``) and the extremes of the
 block (``int_extremes``, ``float_extremes``, to compare with the file's
@@ -39,9 +41,12 @@ def new_state():
 
 
 @njit(cache=True, nogil=True)
-def _mapped(detector_id, lut_base, lut, sorted_ids, order, out_index, first):
+def map_detector_ids(detector_id, lut_base, lut, sorted_ids, order, out_index, first):
     """Write the geometry index of every detector id at ``out_index[first:]``;
-    return the row of the first id the geometry lacks, or -1."""
+    return the row of the first id the geometry lacks, or -1.
+
+    ``lut_base, lut, sorted_ids, order`` as in :func:`check_hit_rows`.
+    """
     if lut.size:
         for i in range(detector_id.size):
             k = np.int64(detector_id[i]) - lut_base
@@ -65,7 +70,7 @@ def _mapped(detector_id, lut_base, lut, sorted_ids, order, out_index, first):
 
 
 @njit(cache=True, nogil=True)
-def _copied_finite(values, out, first, extremes, slot):
+def copy_finite(values, out, first, extremes, slot):
     """Copy ``values`` to ``out[first:]`` with their min and max into
     ``extremes[slot:slot + 2]``; return the row of the first value that is
     not finite, or -1."""
@@ -121,14 +126,14 @@ def check_hit_rows(event_id, detector_id, time_ns, charge, lut_base, lut, sorted
         memory the block already holds), so that of several faults of a
         block the one reported is the first of the first check that fails.
     """
-    bad = _mapped(detector_id, lut_base, lut, sorted_ids, order, out_index, first)
+    bad = map_detector_ids(detector_id, lut_base, lut, sorted_ids, order, out_index, first)
     if bad >= 0:
         return UNKNOWN_DETECTOR, bad
-    bad = _copied_finite(time_ns, out_time, first, float_extremes, 0)
+    bad = copy_finite(time_ns, out_time, first, float_extremes, 0)
     if bad >= 0:
         return NOT_FINITE_TIME, bad
     if charge.size:
-        bad = _copied_finite(charge, out_charge, first, float_extremes, 2)
+        bad = copy_finite(charge, out_charge, first, float_extremes, 2)
         if bad >= 0:
             return NOT_FINITE_CHARGE, bad
     n_events = state[N_EVENTS]
