@@ -19,6 +19,13 @@ gathers the segments of one file, cuts them at event boundaries into pieces,
 checks the event structure of each piece (contiguous events, one hit per
 detector and event, event ids unique across chunks and files) and packs
 pieces into ``Hits`` chunks of at most ``chunk_hits`` hits.
+
+:func:`read_hits` without a hit filter takes a shorter way where the source
+offers one (``read_whole``: Parquet): whole row groups, every check in one
+numba kernel, written straight into the result
+(:meth:`~eascal.io.parquet.ParquetHitsSource.read_whole`). It words no
+error: on any fault the input is read again the way above, which names the
+file, row group, column and row as it always has.
 """
 
 from __future__ import annotations
@@ -527,6 +534,10 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
     This is the concatenation of the chunks of :func:`iter_hits`: the same
     checks, and a memory peak of the result plus about one chunk of 2**20
     hits (the hit columns are allocated once, from :func:`count_hits`).
+    Parquet without a hit filter is read a row group at a time with pyarrow's
+    threads, checked by one kernel and written into the result (the peak:
+    the result plus two row groups in Arrow); a fault is then worded by
+    reading the input again as :func:`iter_hits` does.
 
     Parameters
     ----------

@@ -4,6 +4,11 @@
   :class:`ParquetHitsWriter` is the writer :func:`~eascal.io.open_hits_writer`
   makes for Parquet, :class:`ParquetHitsSource` the reader behind
   :func:`~eascal.io.read_hits` and :func:`~eascal.io.iter_hits`.
+  :meth:`ParquetHitsSource.batches` yields batches for the checks of
+  :mod:`eascal.io.chunks`; :meth:`ParquetHitsSource.read_whole` reads whole
+  row groups (pyarrow's threads, the next one decoded while this one is
+  checked) through one kernel (:mod:`eascal.kernels.validate`) into the
+  hit columns, for :func:`~eascal.io.read_hits`.
 - :func:`read_events` / :func:`write_events`: the optional per-event file.
 - :func:`open_parquet`, :func:`check_hits_schema` and
   :func:`hits_directory_files` open and check hits files for other readers

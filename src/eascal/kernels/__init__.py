@@ -22,4 +22,6 @@ that wrap them validate, convert and document.
 - :mod:`~eascal.kernels.simulate`, :mod:`~eascal.kernels.rng`: the simulator
   and its counter-based random numbers.
 - :mod:`~eascal.kernels.hits`: structural checks on hits.
+- :mod:`~eascal.kernels.validate`: the checks of the data contract over the
+  decoded columns of a block of rows (the Parquet row-group reader).
 """

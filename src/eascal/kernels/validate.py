@@ -46,6 +46,14 @@ def map_detector_ids(detector_id, lut_base, lut, sorted_ids, order, out_index, f
     return the row of the first id the geometry lacks, or -1.
 
     ``lut_base, lut, sorted_ids, order`` as in :func:`check_hit_rows`.
+
+    >>> out = np.zeros(3, dtype=np.int32)
+    >>> ids, order = np.array([10, 12]), np.array([1, 0], dtype=np.int32)
+    >>> map_detector_ids(np.array([12, 10, 12]), 10, np.array([1, -1, 0], dtype=np.int32),
+    ...                  ids, order, out, 0), out.tolist()
+    (-1, [0, 1, 0])
+    >>> map_detector_ids(np.array([10, 11]), 0, np.zeros(0, dtype=np.int32), ids, order, out, 0)
+    1
     """
     if lut.size:
         for i in range(detector_id.size):
@@ -73,7 +81,14 @@ def map_detector_ids(detector_id, lut_base, lut, sorted_ids, order, out_index, f
 def copy_finite(values, out, first, extremes, slot):
     """Copy ``values`` to ``out[first:]`` with their min and max into
     ``extremes[slot:slot + 2]``; return the row of the first value that is
-    not finite, or -1."""
+    not finite, or -1.
+
+    >>> out, extremes = np.zeros(3), np.zeros(4)
+    >>> copy_finite(np.array([2.0, -1.0, 5.0]), out, 0, extremes, 2), extremes.tolist()
+    (-1, [0.0, 0.0, -1.0, 5.0])
+    >>> copy_finite(np.array([2.0, np.inf]), out, 0, extremes, 0)
+    1
+    """
     lo = hi = values[0]
     for i in range(values.size):
         x = values[i]
@@ -125,6 +140,27 @@ def check_hit_rows(event_id, detector_id, time_ns, charge, lut_base, lut, sorted
         The checks run column by column (tight loops, one pass each over
         memory the block already holds), so that of several faults of a
         block the one reported is the first of the first check that fails.
+
+    Examples
+    --------
+    Two events on detectors with ids 10 and 12 (indices 1 and 0); the
+    second hits detector 12 twice:
+
+    >>> ids, order = np.array([10, 12]), np.array([1, 0], dtype=np.int32)
+    >>> lut = np.array([1, -1, 0], dtype=np.int32)
+    >>> def check(event_id, detector_id):
+    ...     n = len(event_id)
+    ...     out_index, out_time = np.zeros(n, np.int32), np.zeros(n)
+    ...     starts, found, state = np.zeros(n, np.int64), np.zeros(n, np.int64), new_state()
+    ...     fault = check_hit_rows(np.array(event_id), np.array(detector_id), np.arange(n * 1.0),
+    ...                            np.zeros(0), 10, lut, ids, order, out_index, out_time,
+    ...                            np.zeros(0), 0, starts, found, state, np.full(2, -1),
+    ...                            np.zeros(4, np.int64), np.zeros(4))
+    ...     return fault, out_index.tolist(), starts[:state[N_EVENTS]].tolist()
+    >>> check([7, 7, 8], [10, 12, 12])
+    ((0, -1), [1, 0, 0], [0, 2])
+    >>> check([7, 8, 8], [10, 12, 12])[0] == (DUPLICATE_HIT, 2)
+    True
     """
     bad = map_detector_ids(detector_id, lut_base, lut, sorted_ids, order, out_index, first)
     if bad >= 0:
