@@ -14,8 +14,9 @@ Rows 5a-5c of ``bench/run.py`` (see bench/README.md), or alone::
 
 Each figure is the best of N fresh processes, eascal and pyarrow
 interleaved (so that a busy neighbour slows both alike), as a ratio. In a
-read worker (``--worker``) the numba kernels are loaded from their on-disk
-cache by a tiny read first, so that the read excludes the JIT; the peak
+read worker (``--worker``) the one-time costs are paid before the clock
+starts: eascal's numba kernels are loaded from their on-disk cache by a
+tiny read, pyarrow's pandas (which ``read_table`` imports) is imported; the peak
 RSS is that of the process (``resource.getrusage``), the file in the page
 cache.
 """
@@ -50,6 +51,12 @@ def worker(reader: str, path: str, geometry_csv: str) -> dict:
     if reader == "pyarrow":
         import pyarrow.parquet as pq
 
+        # read_table imports pandas on first use (for the pandas metadata of a
+        # file): 0.25-0.8 s here, which is no reading; imported before the clock.
+        try:
+            import pandas  # noqa: F401
+        except ImportError:  # pragma: no cover - pyarrow reads without it
+            pass
         start = time.perf_counter()
         table = pq.read_table(path)
         seconds = time.perf_counter() - start

@@ -255,3 +255,17 @@ def test_row_group_reader_gives_up_when_the_footer_statistics_disagree(tmp_path,
     assert source.read_whole(DetectorLookup(geometry), True, len(geometry)) is None
     with pytest.raises(InputError, match="row group 0: decoded values span"):
         io.read_hits(path, geometry)
+
+
+def test_row_groups_read_ahead_in_threads_each_on_its_own_reader(tmp_path, geometry):
+    # A pyarrow ParquetFile read by two threads at once can crash the process:
+    # two row groups decoded ahead on one reader segfaulted in the bit-for-bit
+    # tests above (3 runs of 3). Here many row groups are read ten times, two
+    # reads in flight all along; every read must give the hits written. (A
+    # race: this test alone does not reproduce the crash every time.)
+    rng = np.random.default_rng(5)
+    hits = random_hits(rng, 2000, geometry)
+    path = tmp_path / "h.parquet"
+    write_plain(path, hits, geometry, row_group_size=777)
+    for _ in range(10):
+        assert_hits_equal(io.read_hits(path, geometry), hits)

@@ -23,6 +23,8 @@ of ``eascal simulate`` carry a run id in their key-value metadata
 
 from __future__ import annotations
 
+import contextlib
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -50,6 +52,11 @@ __all__ = [
 
 #: Read buffer of a streamed Parquet file.
 _PARQUET_BUFFER_BYTES = 1 << 20
+#: Row groups read_hits decodes ahead, each in a thread of its own, while the
+#: kernel checks the current one: with two, pyarrow decodes two row groups'
+#: time columns at once (a row group's columns are decoded in parallel, but
+#: its time column is most of the work).
+_ROW_GROUPS_AHEAD = 2
 
 
 # ================================================================ opening
@@ -189,28 +196,39 @@ def _row_groups_ahead(files: list[Path], names: list[str]):
     ``(file, k, check, columns)`` for each of its row groups with rows
     (:func:`_row_group_columns`; ``check`` its :class:`DecodedCheck`).
 
-    The next row group is decoded in a thread while the caller works on this
-    one: pyarrow and the numba kernels release the GIL, so that decoding and
-    checking overlap (and the first touch of the output columns, slow on a
-    VM, overlaps the decoding).
+    The next :data:`_ROW_GROUPS_AHEAD` row groups are decoded in threads
+    while the caller works on this one: pyarrow and the numba kernels
+    release the GIL, so that decoding and checking overlap (and the first
+    touch of the output columns, slow on a VM, overlaps the decoding).
     """
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="eascal-read") as pool:
+    with ThreadPoolExecutor(max_workers=_ROW_GROUPS_AHEAD,
+                            thread_name_prefix="eascal-read") as pool:
         for file in files:
-            with open_parquet(file) as pf:
-                meta = pf.metadata
-                check = DecodedCheck(pf, file, names)
+            # A ParquetFile must not read in two threads at once: one reader
+            # per read in flight, row group j on reader j % _ROW_GROUPS_AHEAD
+            # (whose previous read has ended by the time j is submitted).
+            with contextlib.ExitStack() as stack:
+                readers = [stack.enter_context(open_parquet(file))
+                           for _ in range(_ROW_GROUPS_AHEAD)]
+                meta = readers[0].metadata
+                check = DecodedCheck(readers[0], file, names)
                 yield file, None, check, None
                 groups = [k for k in range(meta.num_row_groups) if meta.row_group(k).num_rows]
-                ahead = pool.submit(_row_group_columns, pf, groups[0], names) if groups else None
+
+                def submit(j):
+                    return pool.submit(_row_group_columns, readers[j % _ROW_GROUPS_AHEAD],
+                                       groups[j], names)
+
+                ahead = deque(submit(j) for j in range(min(_ROW_GROUPS_AHEAD, len(groups))))
                 try:
                     for j, k in enumerate(groups):
-                        columns = ahead.result()
-                        ahead = (pool.submit(_row_group_columns, pf, groups[j + 1], names)
-                                 if j + 1 < len(groups) else None)
+                        columns = ahead.popleft().result()
+                        if j + _ROW_GROUPS_AHEAD < len(groups):
+                            ahead.append(submit(j + _ROW_GROUPS_AHEAD))
                         yield file, k, check, columns
                 finally:
-                    if ahead is not None:  # stopped early: let the read end before closing
-                        ahead.cancel() or ahead.exception()
+                    for read in ahead:  # stopped early: let the reads end before closing
+                        read.cancel() or read.exception()
 
 
 def _row_group_columns(pf: pq.ParquetFile, k: int, names: list[str]) -> list[np.ndarray] | None:
