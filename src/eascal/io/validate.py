@@ -287,7 +287,7 @@ class DetectorLookup:
         out = np.empty(ids.size, dtype=np.int32)
         if ids.size == 0:
             return out, -1
-        unknown = map_detector_ids(ids, *self.tables(), out, 0)
+        unknown = map_detector_ids(ids, *self.tables(), out, 0, np.zeros(2, dtype=np.int64))
         if unknown >= 0:
             return None, int(unknown)
         return out, -1

@@ -41,39 +41,46 @@ def new_state():
 
 
 @njit(cache=True, nogil=True)
-def map_detector_ids(detector_id, lut_base, lut, sorted_ids, order, out_index, first):
-    """Write the geometry index of every detector id at ``out_index[first:]``;
-    return the row of the first id the geometry lacks, or -1.
+def map_detector_ids(detector_id, lut_base, lut, sorted_ids, order, out_index, first, extremes):
+    """Write the geometry index of every detector id at ``out_index[first:]``
+    and the ids' min and max into ``extremes[0:2]``; return the row of the
+    first id the geometry lacks, or -1.
 
     ``lut_base, lut, sorted_ids, order`` as in :func:`check_hit_rows`.
 
-    >>> out = np.zeros(3, dtype=np.int32)
+    >>> out, extremes = np.zeros(3, dtype=np.int32), np.zeros(2, dtype=np.int64)
     >>> ids, order = np.array([10, 12]), np.array([1, 0], dtype=np.int32)
     >>> map_detector_ids(np.array([12, 10, 12]), 10, np.array([1, -1, 0], dtype=np.int32),
-    ...                  ids, order, out, 0), out.tolist()
-    (-1, [0, 1, 0])
-    >>> map_detector_ids(np.array([10, 11]), 0, np.zeros(0, dtype=np.int32), ids, order, out, 0)
+    ...                  ids, order, out, 0, extremes), out.tolist(), extremes.tolist()
+    (-1, [0, 1, 0], [10, 12])
+    >>> map_detector_ids(np.array([10, 11]), 0, np.zeros(0, dtype=np.int32), ids, order, out, 0,
+    ...                  extremes)
     1
     """
-    if lut.size:
-        for i in range(detector_id.size):
-            k = np.int64(detector_id[i]) - lut_base
+    lo = hi = np.int64(detector_id[0]) if detector_id.size else np.int64(0)
+    for i in range(detector_id.size):
+        d = np.int64(detector_id[i])
+        if d < lo:
+            lo = d
+        if d > hi:
+            hi = d
+        if lut.size:
+            k = d - lut_base
             if k < 0 or k >= lut.size or lut[k] < 0:
                 return i
             out_index[first + i] = lut[k]
-        return -1
-    for i in range(detector_id.size):
-        d = np.int64(detector_id[i])
-        lo, hi = 0, sorted_ids.size
-        while lo < hi:  # the first sorted id >= d
-            mid = (lo + hi) >> 1
+            continue
+        a, b = 0, sorted_ids.size
+        while a < b:  # the first sorted id >= d
+            mid = (a + b) >> 1
             if sorted_ids[mid] < d:
-                lo = mid + 1
+                a = mid + 1
             else:
-                hi = mid
-        if lo == sorted_ids.size or sorted_ids[lo] != d:
+                b = mid
+        if a == sorted_ids.size or sorted_ids[a] != d:
             return i
-        out_index[first + i] = order[lo]
+        out_index[first + i] = order[a]
+    extremes[0], extremes[1] = lo, hi
     return -1
 
 
@@ -162,7 +169,8 @@ def check_hit_rows(event_id, detector_id, time_ns, charge, lut_base, lut, sorted
     >>> check([7, 8, 8], [10, 12, 12])[0] == (DUPLICATE_HIT, 2)
     True
     """
-    bad = map_detector_ids(detector_id, lut_base, lut, sorted_ids, order, out_index, first)
+    bad = map_detector_ids(detector_id, lut_base, lut, sorted_ids, order, out_index, first,
+                           int_extremes[2:])
     if bad >= 0:
         return UNKNOWN_DETECTOR, bad
     bad = copy_finite(time_ns, out_time, first, float_extremes, 0)
@@ -178,10 +186,10 @@ def check_hit_rows(event_id, detector_id, time_ns, charge, lut_base, lut, sorted
     has_last = state[HAS_LAST] != 0
     increasing = state[INCREASING] != 0
     e_lo = e_hi = np.int64(event_id[0])
-    d_lo = d_hi = np.int64(detector_id[0])
     for i in range(event_id.size):
         e = np.int64(event_id[i])
         if not has_last or e != last_id:
+            # The rows of a run share its id: its extremes are those of the runs.
             if n_events and e <= last_id:
                 increasing = False
             event_starts[n_events - n_before] = first + i
@@ -189,23 +197,17 @@ def check_hit_rows(event_id, detector_id, time_ns, charge, lut_base, lut, sorted
             n_events += 1
             last_id = e
             has_last = True
+            if e < e_lo:
+                e_lo = e
+            if e > e_hi:
+                e_hi = e
         index = out_index[first + i]
         if last_event[index] == n_events - 1:
             return DUPLICATE_HIT, i
         last_event[index] = n_events - 1
-        if e < e_lo:
-            e_lo = e
-        if e > e_hi:
-            e_hi = e
-        d = np.int64(detector_id[i])
-        if d < d_lo:
-            d_lo = d
-        if d > d_hi:
-            d_hi = d
     state[N_EVENTS] = n_events
     state[LAST_ID] = last_id
     state[HAS_LAST] = 1
     state[INCREASING] = 1 if increasing else 0
     int_extremes[0], int_extremes[1] = e_lo, e_hi
-    int_extremes[2], int_extremes[3] = d_lo, d_hi
     return CLEAN, -1
