@@ -191,16 +191,18 @@ def _read_column(pf: pq.ParquetFile, path: Path, name: str, dtype=None, *, safe=
     return column.to_numpy(zero_copy_only=False)
 
 
-def _row_groups_ahead(files: list[Path], names: list[str]):
+def _row_groups_ahead(files: list[Path], names: list[str], work):
     """``(file, None, check, None)`` at the start of each file, then
-    ``(file, k, check, columns)`` for each of its row groups with rows
-    (:func:`_row_group_columns`; ``check`` its :class:`DecodedCheck`).
+    ``(file, k, check, work(reader, k, first, rows))`` for each of its row
+    groups with rows (``check``: the file's :class:`DecodedCheck`; ``first``:
+    the row group's first row over all the files, from the footers).
 
-    The next :data:`_ROW_GROUPS_AHEAD` row groups are decoded in threads
-    while the caller works on this one: pyarrow and the numba kernels
-    release the GIL, so that decoding and checking overlap (and the first
-    touch of the output columns, slow on a VM, overlaps the decoding).
+    The next :data:`_ROW_GROUPS_AHEAD` row groups are worked on in threads
+    while the caller goes on with this one: pyarrow and the numba kernels
+    release the GIL, so that the decoding, the checks and the first touch of
+    the output columns (slow on a VM) of several row groups overlap.
     """
+    first = 0
     with ThreadPoolExecutor(max_workers=_ROW_GROUPS_AHEAD,
                             thread_name_prefix="eascal-read") as pool:
         for file in files:
@@ -213,19 +215,25 @@ def _row_groups_ahead(files: list[Path], names: list[str]):
                 meta = readers[0].metadata
                 check = DecodedCheck(readers[0], file, names)
                 yield file, None, check, None
-                groups = [k for k in range(meta.num_row_groups) if meta.row_group(k).num_rows]
+                groups, starts = [], []
+                for k in range(meta.num_row_groups):
+                    if meta.row_group(k).num_rows:
+                        groups.append(k)
+                        starts.append(first)
+                        first += meta.row_group(k).num_rows
 
                 def submit(j):
-                    return pool.submit(_row_group_columns, readers[j % _ROW_GROUPS_AHEAD],
-                                       groups[j], names)
+                    k = groups[j]
+                    return pool.submit(work, readers[j % _ROW_GROUPS_AHEAD], k, starts[j],
+                                       meta.row_group(k).num_rows)
 
                 ahead = deque(submit(j) for j in range(min(_ROW_GROUPS_AHEAD, len(groups))))
                 try:
                     for j, k in enumerate(groups):
-                        columns = ahead.popleft().result()
+                        done = ahead.popleft().result()
                         if j + _ROW_GROUPS_AHEAD < len(groups):
                             ahead.append(submit(j + _ROW_GROUPS_AHEAD))
-                        yield file, k, check, columns
+                        yield file, k, check, done
                 finally:
                     for read in ahead:  # stopped early: let the reads end before closing
                         read.cancel() or read.exception()
@@ -538,31 +546,44 @@ class ParquetHitsSource:
         out_index = np.empty(total, dtype=np.int32)
         out_time = np.empty(total, dtype=np.float64)
         out_charge = np.empty(total if with_charge else 0, dtype=np.float64)
-        no_charge = np.zeros(0, dtype=np.float64)
-        base, dense, sorted_ids, order = lookup.tables()
+        tables = lookup.tables()
+
+        def decoded_and_checked(pf, k, first, rows):
+            """Row group k decoded and its columns checked into the output
+            (in a thread); None where the batch reader must word a fault."""
+            columns = _row_group_columns(pf, k, names)
+            if columns is None or len(columns[0]) != rows or first + rows > total:
+                return None
+            int_extremes = np.zeros(4, dtype=np.int64)
+            float_extremes = np.zeros(4, dtype=np.float64)
+            charge = columns[3] if with_charge else out_charge
+            fault, _ = kernel.check_columns(columns[1], columns[2], charge, *tables, out_index,
+                                            out_time, out_charge, first, int_extremes,
+                                            float_extremes)
+            if fault != kernel.CLEAN:
+                return None
+            return first, columns[0], int_extremes, float_extremes
+
         state = kernel.new_state()
         last_event = np.full(n_detectors, -1, dtype=np.int64)
-        int_extremes = np.zeros(4, dtype=np.int64)
-        float_extremes = np.zeros(4, dtype=np.float64)
         block_starts = block_ids = np.zeros(0, dtype=np.int64)
         starts, ids, filled = [], [], 0
-        for file, k, check, columns in _row_groups_ahead(self.files, names):
+        for file, k, check, done in _row_groups_ahead(self.files, names, decoded_and_checked):
             if k is None:  # a new file: an event never continues in it
                 state[kernel.HAS_LAST] = 0
                 continue
-            rows = None if columns is None else len(columns[0])
-            if rows is None or rows != check.rows_of(k) or filled + rows > total:
+            if done is None:
                 return None
-            event_id, detector_id, time_ns = columns[:3]
-            charge = columns[3] if with_charge else no_charge
+            first, event_id, int_extremes, float_extremes = done
+            rows = len(event_id)
+            if first != filled:
+                return None
             if block_starts.size < rows:  # room for an event per row, reused
                 block_starts = np.empty(rows, dtype=np.int64)
                 block_ids = np.empty(rows, dtype=np.int64)
             n_before = int(state[kernel.N_EVENTS])
-            fault, _ = kernel.check_hit_rows(
-                event_id, detector_id, time_ns, charge, base, dense, sorted_ids, order,
-                out_index, out_time, out_charge, filled, block_starts, block_ids, state,
-                last_event, int_extremes, float_extremes)
+            fault, _ = kernel.check_events(event_id, out_index, first, block_starts, block_ids,
+                                           state, last_event, int_extremes)
             if fault != kernel.CLEAN:
                 return None
             extremes = {"event_id": int_extremes[:2].tolist(),

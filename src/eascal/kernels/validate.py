@@ -169,6 +169,31 @@ def check_hit_rows(event_id, detector_id, time_ns, charge, lut_base, lut, sorted
     >>> check([7, 8, 8], [10, 12, 12])[0] == (DUPLICATE_HIT, 2)
     True
     """
+    fault = check_columns(detector_id, time_ns, charge, lut_base, lut, sorted_ids, order,
+                          out_index, out_time, out_charge, first, int_extremes, float_extremes)
+    if fault[0] != CLEAN:
+        return fault
+    return check_events(event_id, out_index, first, event_starts, event_ids, state, last_event,
+                        int_extremes)
+
+
+@njit(cache=True, nogil=True)
+def check_columns(detector_id, time_ns, charge, lut_base, lut, sorted_ids, order, out_index,
+                  out_time, out_charge, first, int_extremes, float_extremes):
+    """The checks of :func:`check_hit_rows` that need no other block: the
+    detector ids mapped, the times and charges finite, all written at rows
+    ``first…`` of the output columns (``int_extremes[2:4]`` and
+    ``float_extremes`` receive their extremes). Blocks can be checked so in
+    any order, in parallel; :func:`check_events` then goes through them in
+    order.
+
+    >>> ids, order = np.array([10, 12]), np.array([1, 0], dtype=np.int32)
+    >>> out_index, out_time = np.zeros(2, np.int32), np.zeros(2)
+    >>> check_columns(np.array([12, 10]), np.array([0.5, np.nan]), np.zeros(0), 10,
+    ...               np.array([1, -1, 0], dtype=np.int32), ids, order, out_index, out_time,
+    ...               np.zeros(0), 0, np.zeros(4, np.int64), np.zeros(4)) == (NOT_FINITE_TIME, 1)
+    True
+    """
     bad = map_detector_ids(detector_id, lut_base, lut, sorted_ids, order, out_index, first,
                            int_extremes[2:])
     if bad >= 0:
@@ -180,6 +205,22 @@ def check_hit_rows(event_id, detector_id, time_ns, charge, lut_base, lut, sorted
         bad = copy_finite(charge, out_charge, first, float_extremes, 2)
         if bad >= 0:
             return NOT_FINITE_CHARGE, bad
+    return CLEAN, -1
+
+
+@njit(cache=True, nogil=True)
+def check_events(event_id, out_index, first, event_starts, event_ids, state, last_event,
+                 int_extremes):
+    """The checks of :func:`check_hit_rows` that carry from block to block,
+    on a block :func:`check_columns` has written at rows ``first…``: where
+    events start, no detector twice in one (``int_extremes[0:2]`` receive
+    the event ids' extremes). Blocks in order.
+
+    >>> starts, found, state = np.zeros(3, np.int64), np.zeros(3, np.int64), new_state()
+    >>> check_events(np.array([7, 7, 8]), np.array([0, 1, 0], np.int32), 0, starts, found,
+    ...              state, np.full(2, -1), np.zeros(4, np.int64)), starts[:state[N_EVENTS]]
+    ((0, -1), array([0, 2]))
+    """
     n_events = state[N_EVENTS]
     n_before = n_events
     last_id = state[LAST_ID]
