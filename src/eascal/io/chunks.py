@@ -19,6 +19,13 @@ gathers the segments of one file, cuts them at event boundaries into pieces,
 checks the event structure of each piece (contiguous events, one hit per
 detector and event, event ids unique across chunks and files) and packs
 pieces into ``Hits`` chunks of at most ``chunk_hits`` hits.
+
+:func:`read_hits` without a hit filter takes a shorter way where the source
+offers one (``read_whole``: Parquet): whole row groups, every check in one
+numba kernel, written straight into the result
+(:meth:`~eascal.io.parquet.ParquetHitsSource.read_whole`). It words no
+error: on any fault the input is read again the way above, which names the
+file, row group, column and row as it always has.
 """
 
 from __future__ import annotations
@@ -527,6 +534,10 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
     This is the concatenation of the chunks of :func:`iter_hits`: the same
     checks, and a memory peak of the result plus about one chunk of 2**20
     hits (the hit columns are allocated once, from :func:`count_hits`).
+    Parquet without a hit filter is read a row group at a time with pyarrow's
+    threads, checked by one kernel and written into the result (the peak:
+    the result plus two row groups in Arrow); a fault is then worded by
+    reading the input again as :func:`iter_hits` does.
 
     Parameters
     ----------
@@ -599,10 +610,28 @@ def read_hits(path, geometry: ArrayGeometry, *, use_charge: bool = True,
     """
     stream = iter_hits(path, geometry, chunk_hits=_READ_CHUNK_HITS, use_charge=use_charge,
                        layout=layout, hit_filter=hit_filter)
-    hits = _gathered(stream, progress)
+    hits = _read_whole(stream, geometry, progress)
+    if hits is None:  # the chunks, checked and worded batch by batch
+        hits = _gathered(stream, progress)
     if tally is not None:
         tally.add(stream.tally)
     return hits
+
+
+def _read_whole(stream: HitsStream, geometry: ArrayGeometry, progress) -> Hits | None:
+    """The hits of a source that reads its whole input at once with every check
+    (``read_whole``: Parquet), or None: no such source, a hit filter (which
+    acts on the chunks), or a fault, which the chunks then word."""
+    read_whole = getattr(stream.source, "read_whole", None)
+    if read_whole is None or stream.hit_filter.active:
+        return None
+    bar = progress_bar("reading hits", total=stream.source.count(), unit="hits",
+                       enabled=progress, line_every_s=LINE_EVERY_S)
+    try:
+        return read_whole(DetectorLookup(geometry), stream.has_charge, len(geometry),
+                          progress=bar.update)
+    finally:
+        bar.close()
 
 
 def _gathered(stream: HitsStream, progress) -> Hits:

@@ -4,6 +4,11 @@
   :class:`ParquetHitsWriter` is the writer :func:`~eascal.io.open_hits_writer`
   makes for Parquet, :class:`ParquetHitsSource` the reader behind
   :func:`~eascal.io.read_hits` and :func:`~eascal.io.iter_hits`.
+  :meth:`ParquetHitsSource.batches` yields batches for the checks of
+  :mod:`eascal.io.chunks`; :meth:`ParquetHitsSource.read_whole` reads whole
+  row groups (pyarrow's threads, the next one decoded while this one is
+  checked) through one kernel (:mod:`eascal.kernels.validate`) into the
+  hit columns, for :func:`~eascal.io.read_hits`.
 - :func:`read_events` / :func:`write_events`: the optional per-event file.
 - :func:`open_parquet`, :func:`check_hits_schema` and
   :func:`hits_directory_files` open and check hits files for other readers
@@ -18,6 +23,9 @@ of ``eascal simulate`` carry a run id in their key-value metadata
 
 from __future__ import annotations
 
+import contextlib
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -34,8 +42,8 @@ from eascal.io.formats import (HIT_FIELDS, ROW_GROUP_ROWS, HitsFormat, HitsWrite
 from eascal.io.parquet_integrity import (READ_OPTIONS, WRITE_OPTIONS, DecodedCheck,
                                          check_footer, read_failure)
 from eascal.runfolder import HITS_FILE, is_run_folder
-from eascal.io.validate import (INT64_MAX, RawBatch, check_cut_type, check_hit_types,
-                                existing_file, first_line, int64_values)
+from eascal.io.validate import (INT64_MAX, DetectorLookup, RawBatch, check_cut_type,
+                                check_hit_types, existing_file, first_line, int64_values)
 
 __all__ = [
     "open_parquet", "check_hits_schema", "hits_directory_files",
@@ -44,6 +52,11 @@ __all__ = [
 
 #: Read buffer of a streamed Parquet file.
 _PARQUET_BUFFER_BYTES = 1 << 20
+#: Row groups read_hits decodes ahead, each in a thread of its own, while the
+#: kernel checks the current one: with two, pyarrow decodes two row groups'
+#: time columns at once (a row group's columns are decoded in parallel, but
+#: its time column is most of the work).
+_ROW_GROUPS_AHEAD = 2
 
 
 # ================================================================ opening
@@ -176,6 +189,90 @@ def _read_column(pf: pq.ParquetFile, path: Path, name: str, dtype=None, *, safe=
             raise InputError(f"does not fit {dtype}: {first_line(err)}", file=path, column=name,
                              row=int(too_big[0]) if len(too_big) else None) from None
     return column.to_numpy(zero_copy_only=False)
+
+
+def _row_groups_ahead(files: list[Path], names: list[str], work):
+    """``(file, None, check, None)`` at the start of each file, then
+    ``(file, k, check, work(reader, k, first, rows))`` for each of its row
+    groups with rows (``check``: the file's :class:`DecodedCheck`; ``first``:
+    the row group's first row over all the files, from the footers).
+
+    The next :data:`_ROW_GROUPS_AHEAD` row groups are worked on in threads
+    while the caller goes on with this one: pyarrow and the numba kernels
+    release the GIL, so that the decoding, the checks and the first touch of
+    the output columns (slow on a VM) of several row groups overlap.
+    """
+    first = 0
+    with ThreadPoolExecutor(max_workers=_ROW_GROUPS_AHEAD,
+                            thread_name_prefix="eascal-read") as pool:
+        for file in files:
+            # A ParquetFile must not read in two threads at once: one reader
+            # per read in flight, row group j on reader j % _ROW_GROUPS_AHEAD
+            # (whose previous read has ended by the time j is submitted).
+            with contextlib.ExitStack() as stack:
+                readers = [stack.enter_context(open_parquet(file))
+                           for _ in range(_ROW_GROUPS_AHEAD)]
+                meta = readers[0].metadata
+                check = DecodedCheck(readers[0], file, names)
+                yield file, None, check, None
+                groups, starts = [], []
+                for k in range(meta.num_row_groups):
+                    if meta.row_group(k).num_rows:
+                        groups.append(k)
+                        starts.append(first)
+                        first += meta.row_group(k).num_rows
+
+                def submit(j):
+                    k = groups[j]
+                    return pool.submit(work, readers[j % _ROW_GROUPS_AHEAD], k, starts[j],
+                                       meta.row_group(k).num_rows)
+
+                ahead = deque(submit(j) for j in range(min(_ROW_GROUPS_AHEAD, len(groups))))
+                try:
+                    for j, k in enumerate(groups):
+                        done = ahead.popleft().result()
+                        if j + _ROW_GROUPS_AHEAD < len(groups):
+                            ahead.append(submit(j + _ROW_GROUPS_AHEAD))
+                        yield file, k, check, done
+                finally:
+                    for read in ahead:  # stopped early: let the reads end before closing
+                        read.cancel() or read.exception()
+
+
+def _row_group_columns(pf: pq.ParquetFile, k: int, names: list[str]) -> list[np.ndarray] | None:
+    """The columns ``names`` of row group ``k`` as numpy arrays, for the kernel
+    (ids of any integer type, the time and charge as float64); None for a
+    read error, a null or a uint64 id (which may not fit int64): the batch
+    reader then words what is wrong."""
+    try:
+        table = pf.read_row_groups([k], columns=names, use_threads=True)
+    except (pa.ArrowException, OSError):
+        return None
+    arrays = []
+    for name in names:
+        column = table.column(name)
+        if column.null_count:
+            return None
+        if name == "charge" and column.type != pa.float64():
+            # As the batch reader casts it: an integer charge beyond 2^53 may round.
+            column = column.cast(pa.float64(), safe=False)
+        values = _numpy_view(column.chunk(0) if column.num_chunks == 1
+                             else column.combine_chunks())
+        if values.dtype == np.uint64:
+            return None
+        arrays.append(values)
+    return arrays
+
+
+def _numpy_view(array: pa.Array) -> np.ndarray:
+    """A numeric Arrow array without nulls as a (read-only) numpy view of its buffer.
+
+    The same values as ``array.to_numpy()``, which imports pandas on first
+    use (~0.5 s of a process that reads one file).
+    """
+    dtype = _numpy_type(array.type)
+    return np.frombuffer(array.buffers()[1], dtype=dtype, count=len(array),
+                         offset=array.offset * dtype.itemsize)
 
 
 def hits_directory_files(directory: Path) -> list[Path]:
@@ -411,6 +508,106 @@ class ParquetHitsSource:
                                values.get("charge"), start,
                                extra=None if extra is None else values[extra])
                 start += batch.num_rows
+
+    def read_whole(self, lookup: DetectorLookup, with_charge: bool, n_detectors: int,
+                   progress=None) -> Hits | None:
+        """Every hit of the source as one Hits, read a row group at a time and
+        checked by one kernel (:func:`eascal.kernels.validate.check_hit_rows`),
+        or None when the input breaks the contract anywhere.
+
+        This is what :func:`~eascal.io.read_hits` does without a hit filter:
+        the same checks as :meth:`batches` and the chunker, with pyarrow's
+        threads and pre-buffering over whole row groups and the hits written
+        straight into the output columns. It words no error: on None, read
+        the input again with :meth:`batches` for the message of its first
+        fault (a bad file costs a second read, a good one none).
+
+        ``progress``, when given, is called with the rows of each row group read.
+
+        >>> import tempfile
+        >>> geometry = ArrayGeometry([3, 4], [0.0, 5.0], [0.0, 0.0])
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     path = Path(d) / "h.parquet"
+        ...     pq.write_table(pa.table({"event_id": [1, 1, 2], "detector_id": [3, 4, 3],
+        ...                              "time_ns": [0.5, 1.5, 2.5]}), path)
+        ...     source = ParquetHitsSource(path)
+        ...     hits = source.read_whole(DetectorLookup(geometry), False, 2)
+        ...     pq.write_table(pa.table({"event_id": [1, 1], "detector_id": [3, 3],
+        ...                              "time_ns": [0.5, 1.5]}), path)
+        ...     twice = ParquetHitsSource(path).read_whole(DetectorLookup(geometry), False, 2)
+        >>> hits.event_offsets, hits.detector_index, twice
+        (array([0, 2, 3]), array([0, 1, 0], dtype=int32), None)
+        """
+        from eascal import interrupts
+        from eascal.kernels import validate as kernel  # numba: loaded on first use
+
+        names = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
+        total = self.count()
+        out_index = np.empty(total, dtype=np.int32)
+        out_time = np.empty(total, dtype=np.float64)
+        out_charge = np.empty(total if with_charge else 0, dtype=np.float64)
+        tables = lookup.tables()
+
+        def decoded_and_checked(pf, k, first, rows):
+            """Row group k decoded and its columns checked into the output
+            (in a thread); None where the batch reader must word a fault."""
+            columns = _row_group_columns(pf, k, names)
+            if columns is None or len(columns[0]) != rows or first + rows > total:
+                return None
+            int_extremes = np.zeros(4, dtype=np.int64)
+            float_extremes = np.zeros(4, dtype=np.float64)
+            charge = columns[3] if with_charge else out_charge
+            fault, _ = kernel.check_columns(columns[1], columns[2], charge, *tables, out_index,
+                                            out_time, out_charge, first, int_extremes,
+                                            float_extremes)
+            if fault != kernel.CLEAN:
+                return None
+            return first, columns[0], int_extremes, float_extremes
+
+        state = kernel.new_state()
+        last_event = np.full(n_detectors, -1, dtype=np.int64)
+        block_starts = block_ids = np.zeros(0, dtype=np.int64)
+        starts, ids, filled = [], [], 0
+        for file, k, check, done in _row_groups_ahead(self.files, names, decoded_and_checked):
+            if k is None:  # a new file: an event never continues in it
+                state[kernel.HAS_LAST] = 0
+                continue
+            if done is None:
+                return None
+            first, event_id, int_extremes, float_extremes = done
+            rows = len(event_id)
+            if first != filled:
+                return None
+            if block_starts.size < rows:  # room for an event per row, reused
+                block_starts = np.empty(rows, dtype=np.int64)
+                block_ids = np.empty(rows, dtype=np.int64)
+            n_before = int(state[kernel.N_EVENTS])
+            fault, _ = kernel.check_events(event_id, out_index, first, block_starts, block_ids,
+                                           state, last_event, int_extremes)
+            if fault != kernel.CLEAN:
+                return None
+            extremes = {"event_id": int_extremes[:2].tolist(),
+                        "detector_id": int_extremes[2:].tolist(),
+                        "time_ns": float_extremes[:2].tolist(),
+                        "charge": float_extremes[2:].tolist()}
+            if not all(check.agrees(name, k, *extremes[name]) for name in names):
+                return None
+            new = int(state[kernel.N_EVENTS]) - n_before
+            starts.append(block_starts[:new].copy())
+            ids.append(block_ids[:new].copy())
+            filled += rows
+            if progress is not None:
+                progress(rows)
+            interrupts.check()  # a signal a library swallowed (eascal.interrupts)
+        if filled != total:
+            return None
+        event_id = np.concatenate(ids)
+        if not state[kernel.INCREASING]:
+            ordered = np.sort(event_id)
+            if np.any(ordered[1:] == ordered[:-1]):
+                return None  # an event repeated, or split across files
+        offsets = np.concatenate(starts + [np.array([total], dtype=np.int64)])
+        return Hits(offsets, out_index, out_time, event_id, out_charge if with_charge else None)
 
     def locate(self, event_id: int) -> tuple[Path, int]:
         """File and row where ``event_id`` first appears (for an error message)."""
