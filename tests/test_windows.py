@@ -113,3 +113,35 @@ def test_reference_gauge_makes_no_infinite_jumps(paper_geometry):
                           CalibrationConfig(tolerance_ns=1e-4, reference_detector=0),
                           WindowConfig(length_ns=HOUR // 4, jump_sigma=5.0))
     assert w.jumps == []
+
+
+def test_jumps_are_tested_beyond_the_plane_of_the_windows_cp_errors():
+    """On a large array a window's offset errors are mostly its CP term, a
+    plane: 256 detectors over 600 × 600 m², ~10,000 showers a window with 20 %
+    of the detectors hit give σ_CP ≈ 2.6 ns (median; 4.4 ns at the corners)
+    against σ_res ≈ 0.022 ns. Ten detectors jump by 1 ns: ≲ 0.3 σ of the
+    total error, ≈ 30 σ of the change beyond the fitted plane. Regression: the jumps were tested against
+    the total error and none was found. No other detector passes 5 σ but by
+    a chance of ~1.5e-4 (256 one-sided Gaussian tails at 5 σ, twice)."""
+    from eascal.calib.windows import find_jumps
+    from eascal.geometry import ArrayGeometry
+    from eascal.sim.offset_changes import OffsetChanges, OffsetJump, apply_offset_changes
+
+    geometry = ArrayGeometry.square_grid(16, side=600.0)
+    config = SimulationConfig(n_events=20_000, hit_probability=0.2, jitter_ns=1.0, seed=11,
+                              event_rate_hz=20_000 / 7000)  # ends ~200 s before 2 h
+    jumped = tuple(range(40, 50))
+    changes = OffsetChanges((OffsetJump(DEFAULT_START_NS + HOUR, jumped, 1.0),))
+    sim = apply_offset_changes(simulate(geometry, config), changes)
+    windowed = calibrate_windows(sim.hits, geometry, CalibrationConfig(),
+                                 WindowConfig(length_ns=HOUR))
+    assert windowed.n_events.size == 2
+    found = {j["detector_id"]: j for j in windowed.jumps}
+    assert sorted(found) == list(jumped)
+    for j in found.values():
+        assert j["window"] == 1 and abs(j["delta_ns"] - 1.0) < 4 * j["sigma_ns"], j
+    cp = np.nanmax(windowed.sigma_ns)
+    assert cp > 1.0                                  # the total error hides a 1 ns jump
+    plain = find_jumps(windowed.offsets_ns, windowed.sigma_ns, geometry.detector_id,
+                       windowed.edges_ns, (), 5.0)
+    assert not {j["detector_id"] for j in plain} & set(jumped)

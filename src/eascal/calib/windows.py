@@ -12,6 +12,16 @@ Each window is gauged on its own (mean offset 0, or the reference detector):
 a drift common to all detectors is unobservable, as in any one calibration.
 Before differencing, two windows are re-gauged on the detectors calibrated in
 both, so that a detector missing from one window does not fake a jump.
+
+The error of a window's offsets is mostly its CP term on a large array (the
+sky's mean direction, known to σ_a, σ_b from the window's showers): a plane
+across the array, common to all detectors. Two windows then differ by a plane
+of a few ns on a km² array, which hides every jump smaller than it. The jumps
+are therefore tested on the change with that plane removed: a plane
+c + p x + q y fitted to the changes (weights 1/σ_res², the detectors beyond
+``jump_sigma`` left out and the fit repeated), each detector's change minus
+the plane against σ_res of both windows and the plane's own error
+(:func:`find_jumps`; docs/method.md §8 for σ_res).
 """
 
 from __future__ import annotations
@@ -202,14 +212,43 @@ class WindowedCalibration:
                        "status": status}
 
 
+def _plane_removed(change, sigma_res, x, y, use, jump_sigma, max_rounds: int = 20):
+    """(change minus a plane fitted robustly over ``use``, its error) or None
+    when the plane cannot be fitted (fewer than 4 detectors, collinear)."""
+    keep = use.copy()
+    for _ in range(max_rounds):
+        if keep.sum() < 4:
+            return None
+        w = 1.0 / sigma_res[keep]
+        design = np.column_stack([np.ones(keep.sum()), x[keep], y[keep]]) * w[:, None]
+        if np.linalg.matrix_rank(design) < 3:
+            return None
+        coef = np.linalg.lstsq(design, change[keep] * w, rcond=None)[0]
+        resid = change - (coef[0] + coef[1] * x + coef[2] * y)
+        with np.errstate(invalid="ignore"):
+            again = use & (np.abs(resid) <= jump_sigma * sigma_res)
+        if np.array_equal(again, keep):
+            break
+        keep = again
+    cov = np.linalg.inv(design.T @ design)
+    rows = np.column_stack([np.ones(x.size), x, y])
+    plane_var = np.einsum("ij,jk,ik->i", rows, cov, rows)
+    return resid, np.sqrt(sigma_res ** 2 + plane_var)
+
+
 def find_jumps(offsets, sigma, detector_id, edges_ns, split_at_ns, jump_sigma,
-               regauge: bool = True) -> list[dict]:
+               regauge: bool = True, *, xy=None, sigma_residual=None) -> list[dict]:
     """Jumps between consecutive windows that both have offsets.
 
     With ``regauge`` (mean gauge) both windows are first moved to zero mean
     over the detectors they share; without it (a reference detector, whose
     offset is 0 in every window) they are compared as they are, and the
     reference itself (σ = 0) is never a jump.
+
+    Given the detectors' positions ``xy`` (2, n_detectors) and the residual
+    part of each window's errors ``sigma_residual``, the change minus the
+    plane the two windows' CP errors differ by is tested against σ_res (see
+    the module): ``delta_ns`` is then that change beyond the plane.
 
     Detector 3 moves by 1 ns between two windows, with errors of 0.1 ns:
 
@@ -218,6 +257,23 @@ def find_jumps(offsets, sigma, detector_id, edges_ns, split_at_ns, jump_sigma,
     >>> jumps = find_jumps(offsets, sigma, np.arange(4), np.array([0, 10, 20]), (), 5.0)
     >>> [(j["detector_id"], j["window"], round(j["delta_ns"], 3)) for j in jumps]
     [(3, 1, 0.75)]
+
+    On a 6 × 6 grid the second window's CP error tilts all offsets by up to
+    ±1.25 ns (σ = 0.5 ns, nearly all CP) and detector 20 jumps by 1 ns
+    (σ_res = 0.05 ns): only the plane-removed test sees it, and nothing else:
+
+    >>> x, y = (v.ravel() for v in np.meshgrid(np.arange(6.0), np.arange(6.0)))
+    >>> offsets = np.zeros((2, 36))
+    >>> offsets[1] = 0.5 * (x - 2.5)
+    >>> offsets[1, 20] += 1.0
+    >>> sigma, sigma_res = np.full((2, 36), 0.5), np.full((2, 36), 0.05)
+    >>> edges = np.array([0, 10, 20])
+    >>> find_jumps(offsets, sigma, np.arange(36), edges, (), 5.0)
+    []
+    >>> jumps = find_jumps(offsets, sigma, np.arange(36), edges, (), 5.0, xy=np.array([x, y]),
+    ...                    sigma_residual=sigma_res)
+    >>> [(j["detector_id"], round(j["delta_ns"], 2)) for j in jumps]
+    [(20, 1.0)]
     """
     jumps = []
     splits = set(split_at_ns)
@@ -231,14 +287,22 @@ def find_jumps(offsets, sigma, detector_id, edges_ns, split_at_ns, jump_sigma,
             # Same gauge for both: zero mean over the detectors they share.
             a = a - a[both].mean()
             b = b - b[both].mean()
-        s = np.hypot(sigma[k_prev], sigma[k])
+        change, s = b - a, np.hypot(sigma[k_prev], sigma[k])
+        if xy is not None and sigma_residual is not None:
+            s_res = np.hypot(sigma_residual[k_prev], sigma_residual[k])
+            use = both & (s_res > 0)
+            removed = _plane_removed(np.where(use, change, 0.0), np.where(use, s_res, 1.0),
+                                     xy[0], xy[1], use, jump_sigma)
+            if removed is not None:
+                change, s = removed
+                both = use
         both &= s > 0
         with np.errstate(invalid="ignore", divide="ignore"):
-            significance = np.abs(b - a) / s
+            significance = np.abs(change) / s
         at_split = any(edges_ns[k_prev + 1] <= t <= edges_ns[k] for t in splits)
         for j in np.flatnonzero(both & (significance > jump_sigma)):
             jumps.append({"detector_id": int(detector_id[j]), "window": int(k),
-                          "delta_ns": float(b[j] - a[j]), "sigma_ns": float(s[j]),
+                          "delta_ns": float(change[j]), "sigma_ns": float(s[j]),
                           "significance": float(significance[j]), "at_split": bool(at_split)})
     return jumps
 
@@ -281,6 +345,7 @@ def calibrate_windows(hits: Hits, geometry: ArrayGeometry, config: CalibrationCo
     nd = geometry.n_detectors
     offsets = np.full((n_win, nd), np.nan)
     sigma = np.full((n_win, nd), np.nan)
+    sigma_res = np.full((n_win, nd), np.nan)
     results: list[CalibrationResult | None] = []
     failures = {}
     for k in range(n_win):
@@ -302,11 +367,13 @@ def calibrate_windows(hits: Hits, geometry: ArrayGeometry, config: CalibrationCo
         results.append(r)
         offsets[k] = r.offsets_ns
         sigma[k] = r.sigma_ns
+        sigma_res[k] = r.sigma_residual_ns
         if log is not None:
             log(f"  window {k}: {format_time_ns(edges[k])}, {count(n_events[k])} events, "
                 f"{count(r.ok.sum())} detectors, floor {r.floor_ns:.3g} ns")
     jumps = find_jumps(offsets, sigma, geometry.detector_id, edges, windows.split_at_ns,
-                       windows.jump_sigma, regauge=config.reference_detector is None)
+                       windows.jump_sigma, regauge=config.reference_detector is None,
+                       xy=np.array([geometry.x, geometry.y]), sigma_residual=sigma_res)
     return WindowedCalibration(edges, n_events, results, failures, offsets, sigma, jumps, windows)
 
 
