@@ -108,8 +108,9 @@ def test_reading_lines_name_rows_total_and_rate(tmp_path, monkeypatch, capsys):
     geometry = ArrayGeometry.square_grid(3, side=30.0)
     sim = simulate(geometry, SimulationConfig(n_events=500, seed=4))
     path = tmp_path / "hits.parquet"
-    io.write_hits(sim.hits, geometry, path)
-    # Several chunks, and a line at every one (the interval made 0 s for the test).
+    # Several row groups (the reader counts whole row groups) and chunks, and
+    # a line at every one (the interval made 0 s for the test).
+    io.write_hits(sim.hits, geometry, path, row_group_size=1000)
     monkeypatch.setattr(chunks, "_READ_CHUNK_HITS", 1000)
     monkeypatch.setattr(chunks, "LINE_EVERY_S", 0.0)
     hits = io.read_hits(path, geometry, progress=AUTO)

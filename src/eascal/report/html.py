@@ -258,8 +258,9 @@ def _truth_section(summary: dict, det: Detectors) -> str:
     body = ""
     if det.true is not None:
         body += found_vs_true_figure(det) + difference_histograms(det, _floor_total(summary))
-    if truth.get("characteristic_plane") is not None:
-        found, true = summary["characteristic_plane"], truth["characteristic_plane"]
+    found, true = summary.get("characteristic_plane") or {}, truth.get("characteristic_plane") or {}
+    if all(is_finite(cp.get(k)) for cp in (found, true) for k in ("a", "b")):
+        # A two-detector station has no plane (a, b): its CP is one baseline's.
         body += "<h3>The Characteristic Plane, found and true</h3>" + _plane_table(found, true)
         body += plane_figure(found, true)
     space = truth["space_angle_deg"]
