@@ -170,3 +170,37 @@ def test_demo_table_gives_phi0_its_unit_regression_bare_phi0():
     for row in rows:   # θ0 in mrad, φ0 in degrees, the floor and the time with their units
         assert len(re.findall(r"\d mrad +-?\d+(\.\d+)?°", row)) == 2, row
         assert re.search(r"\d ns +\d+\.\d+ ns ", row) and row.endswith(" s"), row
+
+
+def _readme_commands():
+    """Every ``eascal …`` line of README.md's code blocks, continuation lines
+    joined; the synopsis (brackets, bars) and lines with shell variables
+    are left out."""
+    import re
+    import shlex
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    commands = []
+    for block in re.findall(r"^ *```\n(.*?)^ *```$", text, flags=re.S | re.M):
+        for line in block.replace("\\\n", " ").splitlines():
+            line = line.split("  #")[0].strip().removeprefix("$ ")
+            if not line.startswith("eascal ") or re.search(r"[\[|$]|\.\.\.|…", line):
+                continue
+            commands.append(shlex.split(line)[1:])
+    return commands
+
+
+@pytest.mark.parametrize("argv", _readme_commands(), ids=lambda argv: " ".join(argv)[:60])
+def test_every_readme_command_parses(argv):
+    """The README's commands name options that exist, with values of their
+    types (argparse exits 2 otherwise)."""
+    args = build_parser(argv[0]).parse_args(argv)
+    assert args.run is not None
+
+
+def test_the_readme_has_the_km2a_study_and_the_month_of_runs():
+    commands = [" ".join(argv) for argv in _readme_commands()]
+    assert any(c.startswith("simulate --output km2a/sim --array km2a") for c in commands)
+    assert any(c.startswith("report km2a/summary.json --output") for c in commands)
+    assert any(c.startswith("history day*/summary.json") for c in commands)
