@@ -369,11 +369,14 @@ def test_min_event_hits_cuts_the_events_the_hit_probability_predicts(paper_geome
 # ============================================================ jumps
 def test_jump_sigma_reports_a_jump_only_below_its_significance(paper_geometry):
     """Two runs of 10 000 showers; in the second, detectors 3 and 17 are 4 ns
-    later. Re-gauged to a zero mean over the 100 detectors, each has moved
-    by 4 × 0.98 ns; its expected significance is that over the calibrations'
-    σ of the difference, ≈ 13. The measured significance scatters by ±1
-    about it: a threshold 5 below reports both (and no other detector: a
-    false alarm at ≳ 8σ has probability ~1e-15), 5 above reports none."""
+    later. The jumps are tested beyond the plane fitted to the changes (the
+    windows' CP errors; its constant is the gauge), so each has moved by
+    4 ns; its expected significance is that over the residual part of the
+    calibrations' σ of the difference, ≈ 290 (σ_res ≈ 0.014 ns where the
+    total σ, nearly all CP, is 0.24 ns); the plane's own error adds ~3/100
+    of σ_res² and the measured value scatters by ±1: within 5 % of it. A
+    threshold at half of it reports both (and no other detector: a false
+    alarm at ≳ 140σ is impossible), one at 1.5 times none."""
     g = paper_geometry
     first = simulate(g, SimulationConfig(n_events=10_000, jitter_ns=1.0, seed=90,
                                          event_rate_hz=20.0))
@@ -398,13 +401,15 @@ def test_jump_sigma_reports_a_jump_only_below_its_significance(paper_geometry):
 
     w = windows(5.0)
     assert w.n_events.tolist() == [10_000, 10_000]
-    expected = 4.0 * (1 - 2 / 100) / np.hypot(w.sigma_ns[0], w.sigma_ns[1])[[3, 17]]
-    assert expected.min() > 10.0
-    low = windows(expected.min() - 5.0)
+    sigma_res = np.hypot(*(r.sigma_residual_ns for r in w.results))[[3, 17]]
+    expected = 4.0 / sigma_res
+    assert expected.min() > 100.0
+    low = windows(0.5 * expected.min())
     assert sorted(j["detector_id"] for j in low.jumps) == [3, 17]
-    for j in low.jumps:
-        assert j["at_split"] and j["delta_ns"] == pytest.approx(3.92, abs=5 * j["sigma_ns"])
-    assert windows(expected.max() + 5.0).jumps == []
+    for j, e in zip(sorted(low.jumps, key=lambda j: j["detector_id"]), expected):
+        assert j["at_split"] and j["delta_ns"] == pytest.approx(4.0, abs=5 * j["sigma_ns"])
+        assert j["significance"] == pytest.approx(e, rel=0.05)
+    assert windows(1.5 * expected.max()).jumps == []
 
 
 # ============================================================ χ² cut
