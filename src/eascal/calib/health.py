@@ -53,7 +53,9 @@ from __future__ import annotations
 from statistics import NormalDist
 
 import numpy as np
-from scipy import stats
+# scipy.special, not scipy.stats: the same functions (bit for bit) without
+# the ~1 s that importing scipy.stats adds to every command's start.
+from scipy import special
 
 #: Largest chance, per check (``high_rate``, ``wide_residuals``) and per
 #: calibration, of excluding at least one healthy detector (a Bonferroni
@@ -90,9 +92,7 @@ def evidence_threshold(n_tested: int, health_sigma: float, dof: float = np.inf) 
     """
     p = FALSE_EXCLUSION_RATE / max(int(n_tested), 1)
     if np.isfinite(dof):
-        from scipy.stats import t
-
-        quantile = float(t.isf(p, dof))
+        quantile = float(-special.stdtrit(dof, p))     # t.isf(p, dof)
     else:
         quantile = NormalDist().inv_cdf(1.0 - p)
     return max(float(health_sigma), quantile)
@@ -245,9 +245,10 @@ def noisy_detectors(dropped, n_events: int, readout_span_ns: float, noise_window
         return None
     dropped = np.asarray(dropped, dtype=float)
     mu = max(float(np.median(dropped)), 1.0)
-    p_max = stats.norm.sf(config.health_sigma)
-    # sf(D − 1) = P(X ≥ D)
-    tail = stats.poisson.sf(dropped - 1.0, mu)
+    p_max = special.ndtr(-config.health_sigma)        # norm.sf
+    # P(X ≥ D) = poisson.sf(D − 1): pdtrc of floor(D − 1), 1 for D = 0.
+    with np.errstate(invalid="ignore"):
+        tail = np.where(dropped >= 1.0, special.pdtrc(np.floor(dropped - 1.0), mu), 1.0)
     mask = np.asarray(candidates, bool) & (tail < p_max) & (dropped > config.rate_factor * mu)
     exposure_ns = n_events * (readout_span_ns - noise_window_ns)
     scale = 1e9 / exposure_ns if exposure_ns > 0 else np.nan

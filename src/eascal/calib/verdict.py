@@ -257,10 +257,11 @@ def _radial_pattern(result) -> list:
         return []
     beta, se, dof, rms = fit
     z = abs(beta) / se
-    from scipy.stats import norm, t
+    from scipy import special
 
-    # The Student t of the fit turned into the normal scale of the thresholds.
-    z = float(-norm.ppf(t.sf(z, dof)))
+    # The Student t of the fit turned into the normal scale of the thresholds:
+    # −norm.ppf(t.sf(z, dof)), through scipy.special (scipy.stats costs ~1 s to import).
+    z = float(-special.ndtri(special.stdtr(dof, -z)))
     effect = rms / sigma
     for level, rate, factor in (("failed", FAILURE_RATE, RADIAL_FRACTION_FAILED),
                                 ("warning", FALSE_ALARM_RATE, RADIAL_FRACTION)):
