@@ -204,3 +204,23 @@ def test_the_readme_has_the_km2a_study_and_the_month_of_runs():
     assert any(c.startswith("simulate --output km2a/sim --array km2a") for c in commands)
     assert any(c.startswith("report km2a/summary.json --output") for c in commands)
     assert any(c.startswith("history day*/summary.json") for c in commands)
+
+
+@pytest.mark.parametrize("command", CHECKED)
+def test_helps_name_only_options_of_their_command(command):
+    """An option a help names is one of the command's own, or is named with
+    its command ("as simulate --realistic"). Regression: plan's --site
+    said "default the date of --start", an option plan lacks."""
+    import re
+
+    own = {s for a in _arguments(command) for s in a.option_strings}
+    others = "|".join(c for c in COMMANDS if c != command)
+    faults = []
+    for a in _arguments(command):
+        text = " ".join((a.help or "").split())
+        for m in re.finditer(r"(?<![\w-])--[a-z][a-z0-9-]*", text):
+            before = text[:m.start()].rstrip()
+            if m.group() in own or re.search(rf"\b({others})(['’]s)?$", before):
+                continue
+            faults.append(f"{_name(a)} names {m.group()}")
+    assert not faults, f"{command}: " + "; ".join(faults)

@@ -43,7 +43,7 @@ def add_parser(subparsers):
                               "--jump-sigma.")
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
                    help="a summary JSON of 'eascal calibrate --summary' (its time span needs "
-                   "--events there) or an offsets CSV of 'eascal calibrate --output' "
+                   "calibrate's --events) or an offsets CSV of 'eascal calibrate --output' "
                    "(then --times); at least 2")
     p.add_argument("--output", required=True, type=Path, metavar="H.csv",
                    help=f"the history CSV to write: one row per run and detector {REQUIRED}")

@@ -36,7 +36,8 @@ def add_parser(subparsers):
     ...               "--noise-rate", "1000"]).noise_rate
     1000.0
     """
-    from eascal.cli.arguments import add_options, add_quiet_option
+    from eascal.calib.windows import format_time_ns
+    from eascal.cli.arguments import add_options, add_quiet_option, field_defaults
     from eascal.cli.simulate import ARRAYS, REALISM_FIELDS, add_site_option
     from eascal.reco.selection import EventSelection
     from eascal.sim.simulation import ShowerRealism, SimulationConfig
@@ -63,7 +64,9 @@ def add_parser(subparsers):
     add_options(p, SimulationConfig, ("zenith_index", "theta_max_deg", "jitter_ns",
                                       "hit_probability", "seed"),
                 defaults={"jitter_ns": DEMO_JITTER_NS})
-    add_site_option(p, "; planned by a quick simulation")
+    add_site_option(p, "; planned by a quick simulation",
+                    date=f"{format_time_ns(field_defaults(SimulationConfig)['start_time_ns'])[:10]}, "
+                    "simulate's default start")
     p.add_argument("--premodulation", default="none", metavar="none|auto",
                    help="without (none) or with (auto) the pre-modulation step "
                    "(default: none)")

@@ -114,12 +114,13 @@ def add_parser(subparsers):
     return p
 
 
-def add_site_option(p, note: str = "") -> None:
+def add_site_option(p, note: str = "", date: str = "the date of --start") -> None:
     """Add ``--site`` (the geomagnetic pre-modulation of the azimuths) to the
-    parser ``p``, its help followed by ``note``: simulate's and plan's."""
+    parser ``p``, its help followed by ``note``, ``date`` the default DATE:
+    simulate's and plan's."""
     p.add_argument("--site", metavar="yangbajing|haizishan|LAT,LON,ALT_M[@DATE]",
                    help="pre-modulate the azimuths by the geomagnetic detection efficiency "
-                   "at this site (IGRF field on DATE, default the date of --start; "
+                   f"at this site (IGRF field on DATE, default {date}; "
                    f"docs/geomagnetic.md; needs 'eascal[geomagnetic]'){note} (default: none)")
 
 
