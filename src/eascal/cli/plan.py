@@ -38,9 +38,9 @@ def add_parser(subparsers):
     """
     from eascal.calib.windows import format_time_ns
     from eascal.cli.arguments import add_options, add_quiet_option, field_defaults
-    from eascal.cli.simulate import ARRAYS, REALISM_FIELDS, add_site_option
+    from eascal.cli.simulate import ARRAYS, add_realistic_options, add_site_option
     from eascal.reco.selection import EventSelection
-    from eascal.sim.simulation import ShowerRealism, SimulationConfig
+    from eascal.sim.simulation import SimulationConfig
     from eascal.studies.plan_simulation import DEFAULT_QUICK_EVENTS
 
     p = subparsers.add_parser("plan", help=HELP,
@@ -77,14 +77,9 @@ def add_parser(subparsers):
                    help="showers of the quick simulation; given, it replaces the closed form "
                    f"also for plane fronts (default: {count(DEFAULT_QUICK_EVENTS)}, used only where "
                    "no closed form applies)")
-    g = p.add_argument_group("realistic showers", "As simulate --realistic; all off by default: "
-                             "a plane front hits detectors with --hit-probability.")
-    g.add_argument("--realistic", action="store_true",
-                   help="cores spread over the array, NKG lateral density, curved and thick "
-                   "front, trigger (simulation.ShowerRealism with its defaults, changed by "
-                   "the options below); planned by a quick simulation (default: off, plane "
-                   "fronts)")
-    add_options(g, ShowerRealism, REALISM_FIELDS, given_only=True)
+    add_realistic_options(p, "As simulate --realistic; all off by default: a plane front hits "
+                          "detectors with --hit-probability.",
+                          "; planned by a quick simulation (default: off, plane fronts)")
     p.add_argument("--json", metavar="PATH",
                    help="also write the plan, its path and inputs, as JSON (default: not written)")
     add_quiet_option(p)

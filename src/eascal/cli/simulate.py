@@ -12,9 +12,9 @@ from eascal.cli.exit_codes import EXIT_OK
 from eascal.errors import InputError
 from eascal.textformat import count
 
-__all__ = ["HELP", "ARRAYS", "SITES", "REALISM_FIELDS", "add_parser", "add_site_option",
-           "corsika_showers", "offset_changes", "run", "simulation_config", "site_efficiency",
-           "simulation_geometry"]
+__all__ = ["HELP", "ARRAYS", "SITES", "REALISM_FIELDS", "add_parser", "add_realistic_options",
+           "add_site_option", "corsika_showers", "offset_changes", "run", "simulation_config",
+           "site_efficiency", "simulation_geometry"]
 
 #: ``--array`` name → the preset of eascal.arrays.PRESETS it builds.
 ARRAYS = {"argo": "argo-ybj", "km2a": "km2a", "hawc": "hawc", "grapes3": "grapes3"}
@@ -54,7 +54,7 @@ def add_parser(subparsers):
     from eascal.cli.types import non_negative_float, positive_float
     from eascal.runfolder import RUN_FILES
     from eascal.sim.scenarios import DEMO_JITTER_NS, PAPER_GRID
-    from eascal.sim.simulation import ShowerRealism, SimulationConfig
+    from eascal.sim.simulation import SimulationConfig
     from eascal.textformat import count
 
     p = subparsers.add_parser("simulate", help=HELP,
@@ -101,17 +101,27 @@ def add_parser(subparsers):
                    metavar="NS_PER_DAY",
                    help="the offsets drift from --start with per-detector slopes, Gaussian "
                    "of this RMS, ns per day, seeded by --seed (default: %(default)g)")
-    g = p.add_argument_group("realistic showers", "All off by default: a plane front hits "
-                             "detectors with --hit-probability, as in the paper.")
-    g.add_argument("--realistic", action="store_true",
-                   help="cores spread over the array, NKG lateral density, curved and thick "
-                   "front, trigger (simulation.ShowerRealism with its defaults, changed by "
-                   "the options below)")
-    add_options(g, ShowerRealism, REALISM_FIELDS, given_only=True)
+    add_realistic_options(p, "All off by default: a plane front hits detectors with "
+                          "--hit-probability, as in the paper.")
     _add_corsika_options(p)
     add_quiet_option(p)
     p.set_defaults(run=run)
     return p
+
+
+def add_realistic_options(p, description: str, note: str = "") -> None:
+    """Add the group of ``--realistic`` and its options (:data:`REALISM_FIELDS`)
+    to the parser ``p``, ``description`` under its title and ``note`` after
+    the flag's help: simulate's and plan's."""
+    from eascal.cli.arguments import add_options
+    from eascal.sim.simulation import ShowerRealism
+
+    g = p.add_argument_group("realistic showers", description)
+    g.add_argument("--realistic", action="store_true",
+                   help="cores spread over the array, NKG lateral density, curved and thick "
+                   "front, trigger (simulation.ShowerRealism with its defaults, changed by "
+                   f"the options below){note}")
+    add_options(g, ShowerRealism, REALISM_FIELDS, given_only=True)
 
 
 def add_site_option(p, note: str = "", date: str = "the date of --start") -> None:
