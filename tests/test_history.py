@@ -5,9 +5,13 @@ The runs are re-gauged on the detectors they share (zero mean change), so a
 jump J of one detector of N shows as J (1 − 1/N) on it and −J/N on each of
 the others. Two calibrations of one array differ by a plane within the
 errors of their CPs (the σ of each offset holds that term: 0.2 ns at the
-centre, 0.5 ns at the corners with 10,000 events), so J = 3 ns on a central
-detector is ~12 σ, while −J/N = −0.08 ns is 0.3 σ: at 5 σ a spurious jump
-(~10⁻⁶ per comparison, 108 comparisons) is a 10⁻⁴ event.
+centre, 0.5 ns at the corners with 10,000 events). The summaries carry the
+positions and σ_res, so the change minus a robustly fitted plane is tested
+against σ_res (~0.01 ns here): the jumper then shows its whole J, the
+others' −J/N falls into the plane; at 5 σ a spurious jump (~10⁻⁶ per
+comparison, 108 comparisons) is a 10⁻⁴ event. Offsets CSVs carry neither:
+their runs are compared against the total errors, where J = 3 ns on a
+central detector is ~12 σ and −J/N = −0.08 ns is 0.3 σ.
 """
 
 import csv
@@ -76,8 +80,13 @@ def test_history_finds_the_jump_and_no_other(runs, tmp_path, capsys):
     jumps = _rows(tmp_path / "j.csv")
     assert [(int(j["run"]), int(j["detector_id"])) for j in jumps] == [(2, JUMPER)], jumps
     jump = jumps[0]
-    expected = JUMP_NS * (1 - 1 / 36)
-    assert abs(float(jump["delta_ns"]) - expected) < 4 * float(jump["sigma_ns"])
+    # Beyond the plane the whole jump (the re-gauge's −J/N is in the plane),
+    # tested against σ_res and the plane's error: well below the total σ of
+    # the offsets, mostly the CP term.
+    assert abs(float(jump["delta_ns"]) - JUMP_NS) < 4 * float(jump["sigma_ns"])
+    total = json.loads((runs / "s2.json").read_text())["detectors"]
+    k = total["detector_id"].index(JUMPER)
+    assert float(jump["sigma_ns"]) < 0.25 * total["sigma_ns"][k], (jump, total["sigma_ns"][k])
     assert jump["at_split"] == "True"       # the split between days 1 and 2 flags it
     page = (tmp_path / "h.html").read_text()
     assert page.count("<img ") == 2 and "<script" not in page
@@ -92,8 +101,12 @@ def test_offsets_files_with_times_give_the_same_history(runs, tmp_path):
           "--output", str(tmp_path / "b.csv"), "--jumps", str(tmp_path / "jb.csv")])
     a, b = _rows(tmp_path / "a.csv"), _rows(tmp_path / "b.csv")
     assert [r["offset_ns"] for r in a] == [r["offset_ns"] for r in b]
-    assert ([(j["run"], j["detector_id"]) for j in _rows(tmp_path / "ja.csv")]
-            == [(j["run"], j["detector_id"]) for j in _rows(tmp_path / "jb.csv")])
+    ja, jb = _rows(tmp_path / "ja.csv"), _rows(tmp_path / "jb.csv")
+    assert [(j["run"], j["detector_id"]) for j in ja] == [(j["run"], j["detector_id"]) for j in jb]
+    # The CSVs' runs are tested against the total errors: J (1 − 1/N) against
+    # the summaries' J beyond the plane, each within 4 of its σ.
+    assert abs(float(ja[0]["delta_ns"]) - JUMP_NS * (1 - 1 / 36)) < 4 * float(ja[0]["sigma_ns"])
+    assert float(ja[0]["sigma_ns"]) > 4 * float(jb[0]["sigma_ns"])
 
 
 def test_runs_out_of_order_are_sorted_with_a_warning(runs, tmp_path, capsys):
@@ -117,3 +130,32 @@ def test_reference_detector_gauge(runs, tmp_path):
     jumps = _rows(tmp_path / "j.csv")
     assert [(j["run"], j["detector_id"]) for j in jumps] == [("2", "14")]
     assert abs(float(jumps[0]["delta_ns"]) - JUMP_NS) < 4 * float(jumps[0]["sigma_ns"])
+
+
+def test_history_tests_jumps_beyond_the_plane_of_the_runs_cp_errors():
+    """Regression: jumps between runs were tested against the total errors,
+    nearly all CP term, so a jump small beside the CP error was missed. On a
+    6 × 6 grid the second run's CP error tilts the offsets by ±1.25 ns
+    (σ = 0.5 ns) and detector 20 jumps by 1 ns (σ_res = 0.05 ns): 1 ns is
+    2σ of the total (not a jump at 5σ) but 14σ of σ_res; with the
+    positions and σ_res (as summaries carry them) it is found, with nothing
+    else; without them (offsets CSVs), not."""
+    from eascal.calib.history import Run, combine_runs
+
+    x, y = (v.ravel() for v in np.meshgrid(np.arange(6.0), np.arange(6.0)))
+    second = 0.5 * (x - 2.5)
+    second[20] += 1.0
+    ids = np.arange(100, 136)
+
+    def run(day, offsets, placed):
+        return Run(f"d{day}.json", day * DAY, day * DAY, ids, offsets, np.full(36, 0.5),
+                   ["ok"] * 36, None, np.array([x, y]) if placed else None,
+                   np.full(36, 0.05) if placed else None)
+
+    found = combine_runs([run(1, np.zeros(36), True), run(2, second, True)]).jumps
+    assert [(j["run"], j["detector_id"]) for j in found] == [(1, 120)]
+    assert abs(found[0]["delta_ns"] - 1.0) < 4 * found[0]["sigma_ns"]
+    assert found[0]["sigma_ns"] < 0.1
+    assert combine_runs([run(1, np.zeros(36), False), run(2, second, False)]).jumps == []
+    # One run without σ_res (an offsets CSV): that pair falls back to the total errors.
+    assert combine_runs([run(1, np.zeros(36), False), run(2, second, True)]).jumps == []

@@ -8,8 +8,14 @@ change over the detectors calibrated in both is zero; with a reference
 detector, that detector is 0 in every run) and reports the detectors whose
 change between consecutive runs exceeds ``jump_sigma`` times its error, with
 the statistic of the time windows (:func:`eascal.calib.windows.find_jumps`,
-its one home). Hardware-change dates (split points) do not hide a jump: as
-between windows, a jump across one is flagged ``at_split``.
+its one home). Two calibrations of one array differ by a plane within the
+errors of their CPs, nearly all of each offset's error on a large array;
+where the runs are summaries (they carry the detectors' positions and the
+residual part σ_res of each error) the change minus a robustly fitted plane
+is tested against σ_res, as between windows; offsets CSVs carry neither, so
+a pair of runs with one of them is tested against the total errors.
+Hardware-change dates (split points) do not hide a jump: as between
+windows, a jump across one is flagged ``at_split``.
 """
 
 from __future__ import annotations
@@ -54,6 +60,11 @@ class Run:
     status : list of str
     reference_detector : int, optional
         The run's own reference detector, if it had one.
+    xy : ndarray, shape (2, n_detectors), optional
+        The detectors' positions (m), when the run's file gives them.
+    sigma_residual_ns : ndarray, optional
+        The residual part of each σ (the CP term's removed), when the run's
+        file gives it; NaN where the status is not ``ok``.
     """
 
     source: str
@@ -64,6 +75,8 @@ class Run:
     sigma_ns: np.ndarray
     status: list
     reference_detector: int | None = None
+    xy: np.ndarray | None = None
+    sigma_residual_ns: np.ndarray | None = None
 
 
 def _float_column(values) -> np.ndarray:
@@ -118,8 +131,15 @@ def run_of_summary(summary: dict, source, start_ns: int | None = None) -> Run:
         raise InputError("records no time span (calibrate it with --events, or give --times)",
                          file=source)
     reference = (summary.get("config") or {}).get("reference_detector")
+    xy = None
+    if table.get("x") is not None and table.get("y") is not None:
+        xy = np.array([_float_column(table["x"]), _float_column(table["y"])])
+    sigma_res = None
+    if table.get("sigma_residual_ns") is not None:
+        sigma_res = _float_column(table["sigma_residual_ns"])
+        sigma_res[bad] = np.nan
     return Run(str(source), start, stop, ids, offset, sigma, status,
-               None if reference is None else int(reference))
+               None if reference is None else int(reference), xy, sigma_res)
 
 
 def read_offsets_run(path, start_ns: int) -> Run:
@@ -232,6 +252,25 @@ def _on_common_grid(runs, ids):
     return offsets, sigma, status.astype(str)
 
 
+def _residual_errors_on_grid(runs, ids):
+    """The detectors' positions (2, n) and σ_res (n_runs, n) on the common
+    grid ``ids``; (None, None) when no run gives both. NaN σ_res where a run
+    gives none (an offsets CSV) and for detectors no run places, so that the
+    plane-removed test leaves them out (find_jumps fits only σ_res > 0)."""
+    placed = [r for r in runs if r.xy is not None and r.sigma_residual_ns is not None]
+    if not placed:
+        return None, None
+    xy = np.full((2, ids.size), np.nan)
+    for run in reversed(placed):  # the first run giving a position wins
+        xy[:, np.searchsorted(ids, run.detector_id)] = run.xy
+    sigma_res = np.full((len(runs), ids.size), np.nan)
+    for k, run in enumerate(runs):
+        if run.xy is not None and run.sigma_residual_ns is not None:
+            sigma_res[k, np.searchsorted(ids, run.detector_id)] = run.sigma_residual_ns
+    sigma_res[:, ~np.all(np.isfinite(xy), axis=0)] = np.nan
+    return np.nan_to_num(xy), sigma_res
+
+
 def combine_runs(runs, *, jump_sigma: float = 5.0, split_at_ns=(),
                  reference_detector: int | None = None) -> History:
     """Sort the runs, put them on one gauge and find the jumps between
@@ -310,7 +349,9 @@ def combine_runs(runs, *, jump_sigma: float = 5.0, split_at_ns=(),
             # The gauge of the run before: zero mean change over the detectors both calibrated.
             offsets[k] -= np.mean(offsets[k, both] - offsets[k - 1, both])
     edges = np.arange(len(runs) + 1)  # consecutive runs only: the split test is done below
-    jumps = find_jumps(offsets, sigma, ids, edges, (), jump_sigma, regauge=regauge)
+    xy, sigma_res = _residual_errors_on_grid(runs, ids)
+    jumps = find_jumps(offsets, sigma, ids, edges, (), jump_sigma, regauge=regauge, xy=xy,
+                       sigma_residual=sigma_res)
     splits = sorted(int(t) for t in split_at_ns)
     for jump in jumps:
         k = jump.pop("window")
