@@ -65,6 +65,8 @@ CASES = [
      "--detector-area: the CORSIKA options need --corsika"),
     (SIM + " --corsika-particles all", EXIT_BAD_INPUT,
      "--corsika-particles: the CORSIKA options need --corsika"),
+    ("plan --grid 3x3:20 --target 1 --premodulation-shape sincos", EXIT_BAD_INPUT,
+     "--premodulation-shape needs --premodulation auto"),
 ]
 
 

@@ -111,3 +111,39 @@ def test_predicted_floor_holds_against_simulation(runs, plan):
     p = np.asarray(plan["prediction"]["detectors"]["expected_hits"]) / plan["prediction"]["n_events"]
     closed = expected_floor(geometry, N_EVENTS, jitter_ns=1.0, hit_probability=float(p.mean()))
     assert abs(mean_rest - closed.residual_ns ** 2) > SIGMAS * sd_rest
+
+
+def test_plan_predicts_the_floor_of_the_sincos_premodulation_step(tmp_path):
+    """``plan --premodulation-shape sincos`` plans by a quick simulation the
+    floor of the step calibrate then makes: the fixed point of the sincos
+    condition (eascal.calib.premodulation) costs ~1.8× the flat one's on this
+    sky (a 6 × 6 grid of 75 m at Yangbajing), which the closed form cannot say.
+
+    Statistics: the CP term is a variance estimated from 10⁵ showers whose
+    sincos influence has heavy tails (1/sinθ): over the plan's seeds 1–6 it
+    scattered by 4 % (95.0–105.8 ns/√N, mean 97.8); calibrate's own floor of
+    an independent sample scatters alike, so their ratio is checked to
+    3.5 × √2 × 4 % = 20 %. Measured: plan 95.0, calibrate 96.4 ns/√N
+    (seed 7); the flat shape's plan 53.0 ns/√N, a ratio of 1.84 (sd ~0.1),
+    checked above 1.4."""
+    n = 100_000
+    common = ["plan", "--grid", "6x6:75", "--target", "0.5", "--premodulation", "auto",
+              "--site", "yangbajing", "--seed", "1", "--quick-events", str(n), "--quiet"]
+    assert main([*common, "--premodulation-shape", "sincos", "--json",
+                 str(tmp_path / "sincos.json")]) == 0
+    assert main([*common, "--json", str(tmp_path / "flat.json")]) == 0
+    sincos = json.loads((tmp_path / "sincos.json").read_text())
+    flat = json.loads((tmp_path / "flat.json").read_text())
+    assert sincos["path"]["kind"] == "quick simulation"
+    assert sincos["path"]["premodulation_shape"] == "sincos"
+    ratio = sincos["floor_per_sqrt_event_ns"] / flat["floor_per_sqrt_event_ns"]
+    assert ratio > 1.4, ratio
+    run = tmp_path / "run"
+    assert main(["simulate", "--grid", "6x6:75", "--site", "yangbajing", "--events", str(n),
+                 "--seed", "7", "--output", str(run), "--quiet"]) == 0
+    assert main(["calibrate", str(run / "hits.parquet"), "--geometry", str(run / "geometry.csv"),
+                 "--premodulation", "auto", "--premodulation-shape", "sincos", "--output",
+                 str(tmp_path / "o.csv"), "--summary", str(tmp_path / "s.json"),
+                 "--quiet"]) in (0, 3)
+    floor = json.loads((tmp_path / "s.json").read_text())["statistical_floor_ns"]["total"]
+    assert abs(floor * np.sqrt(n) / sincos["floor_per_sqrt_event_ns"] - 1) < 0.20

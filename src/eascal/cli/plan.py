@@ -70,8 +70,9 @@ def add_parser(subparsers):
     p.add_argument("--premodulation", default="none", metavar="none|auto",
                    help="without (none) or with (auto) the pre-modulation step "
                    "(default: none)")
-    add_options(p.add_argument_group("the calibration planned"), EventSelection,
-                ("noise_window_ns",))
+    planned = p.add_argument_group("the calibration planned")
+    add_options(planned, CalibrationConfig, ("premodulation_shape",))
+    add_options(planned, EventSelection, ("noise_window_ns",))
     q = p.add_argument_group("the quick simulation (where no closed form applies)")
     q.add_argument("--quick-events", type=int, metavar="N",
                    help="showers of the quick simulation; given, it replaces the closed form "
@@ -90,8 +91,8 @@ def add_parser(subparsers):
 
 def quick_simulation_needed(args) -> bool:
     """Whether the plan of ``args`` needs the quick simulation: realistic
-    showers, a site's pre-modulation, a noise window, or ``--quick-events``
-    given.
+    showers, a site's pre-modulation, a noise window, a pre-modulation shape
+    other than flat, or ``--quick-events`` given.
 
     >>> import argparse
     >>> p = add_parser(argparse.ArgumentParser().add_subparsers())
@@ -99,8 +100,11 @@ def quick_simulation_needed(args) -> bool:
     ...  for extra in ([], ["--realistic"], ["--quick-events", "100"])]
     [False, True, True]
     """
+    from eascal.cli.arguments import field_defaults
+
     return (args.realistic or args.site is not None or args.noise_window is not None
-            or args.quick_events is not None)
+            or args.quick_events is not None
+            or args.premodulation_shape != field_defaults(CalibrationConfig)["premodulation_shape"])
 
 
 def run(args) -> int:
@@ -143,9 +147,11 @@ def run(args) -> int:
                       progress_mode(args))
         measured, seconds = measure_floor_terms(geometry, sim_config, n_showers=n_quick,
                                                 selection=selection,
-                                                premodulation=args.premodulation)
+                                                premodulation=args.premodulation,
+                                                premodulation_shape=args.premodulation_shape)
         path = {"kind": "quick simulation", "quick_events": n_quick, "seed": sim_config.seed,
-                "seconds": seconds, "measured": measured.to_dict()}
+                "seconds": seconds, "premodulation_shape": args.premodulation_shape,
+                "measured": measured.to_dict()}
         if measured.k is not None and abs(measured.k / law.premodulation_k - 1) > 0.5:
             path["note"] = (f"the measured pre-modulation response k = {measured.k:.3g} is far "
                             f"from the zenith law's {law.premodulation_k:.3g}: the fits are too "
@@ -163,7 +169,8 @@ def run(args) -> int:
         data["path"] = path
         data["inputs"] = {"grid": args.grid, "geometry": args.geometry, "array": args.array,
                           "simulation": _simulation_inputs(sim_config) if measured else None,
-                          "noise_window_ns": args.noise_window}
+                          "noise_window_ns": args.noise_window,
+                          "premodulation_shape": args.premodulation_shape}
         io.write_json(args.json, data)
     print(text)
     return EXIT_OK
@@ -225,7 +232,9 @@ def format_plan(plan: dict, min_events: int, path: dict | None = None) -> str:
         f"eascal plan: {count(pr.calibrated.sum())} detectors, zenith pdf ∝ cos^{law.p:g}θ sinθ "
         f"on [0°, {math.degrees(law.theta_max):g}°], jitter {pr.jitter_ns:g} ns, "
         f"hit probability {p_text} ({pr.hits_per_event:.3g} hits per fitted event), "
-        f"premodulation {pr.premodulation}",
+        f"premodulation {pr.premodulation}"
+        + (f" ({path['premodulation_shape']} zenith shape)"
+           if path.get("premodulation_shape", "flat") != "flat" else ""),
         _path_line(path),
         "",
         f"target floor {plan['target_ns']:.4g} ns  →  {count(plan['events_needed'])} "

@@ -343,6 +343,7 @@ def check_plan(args) -> None:
 
     if args.premodulation not in ("none", "auto"):
         raise InputError(f"--premodulation must be none or auto, not '{args.premodulation}'")
+    check_option_parents(args)
     checks = [
         (math.isfinite(args.target) and args.target > 0, f"--target must be > 0 ns, not {args.target}"),
         (math.isfinite(args.zenith_index) and args.zenith_index > -1,

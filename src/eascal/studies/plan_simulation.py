@@ -46,7 +46,8 @@ DEFAULT_QUICK_EVENTS = 20_000
 
 def measure_floor_terms(geometry: ArrayGeometry, config, *, n_showers: int = DEFAULT_QUICK_EVENTS,
                         selection: EventSelection = EventSelection(),
-                        premodulation: str = "none") -> tuple[MeasuredTerms, float]:
+                        premodulation: str = "none",
+                        premodulation_shape: str = "flat") -> tuple[MeasuredTerms, float]:
     """Simulate ``n_showers`` showers of ``config`` on ``geometry`` and
     measure the terms of the floor; (the terms, the seconds it took).
 
@@ -60,6 +61,9 @@ def measure_floor_terms(geometry: ArrayGeometry, config, *, n_showers: int = DEF
     selection : EventSelection
         The event selection of the calibration planned.
     premodulation : {'none', 'auto'}
+    premodulation_shape : {'flat', 'sincos'}
+        The zenith shape the pre-modulation step assumes (calibrate's
+        ``--premodulation-shape``): its fixed point's covariance is the CP term.
 
     Returns
     -------
@@ -99,7 +103,8 @@ def measure_floor_terms(geometry: ArrayGeometry, config, *, n_showers: int = DEF
     sim = simulate(geometry, dataclasses.replace(config, n_events=int(n_showers)),
                    offsets_ns=zero)
     used = sim.hits.detector_hit_counts(nd) > 0
-    stats = calibration_pass(sim.hits, geometry, zero, used, selection=selection)
+    stats = calibration_pass(sim.hits, geometry, zero, used, selection=selection,
+                             shape=premodulation_shape)
     # Detectors whose hits all fell in events the fit refused measure nothing.
     used &= stats.count > 0
     n_fitted = int(stats.moments.n_ok)
