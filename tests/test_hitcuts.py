@@ -39,6 +39,7 @@ from eascal.io import HitFilter, parse_hit_cut
 from eascal.io.hitfilter import filter_event_hits
 from eascal.sim.simulation import SimulationConfig, simulate
 from eascal.sources import ParquetSource
+from eascal.textformat import count
 
 CLEAN = HitFilter("first", 1e-3, parse_hit_cut("status>=3"))
 #: Offsets from sums taken in another order agree to rounding (tests/test_sources.py).
@@ -328,11 +329,11 @@ def test_calibrate_summary_counts_per_detector(geometry, geometry_csv, data, tmp
         assert section["totals"][name] == int(expected[name].sum())
     assert section["totals"]["events_dropped"] == expected["events_dropped"]
     out = capsys.readouterr().out
-    assert f"{int(expected['repeats_dropped'].sum())} repeats dropped" in out
+    assert f"{count(int(expected['repeats_dropped'].sum()))} repeats dropped" in out
 
 
 def test_reconstruct_and_convert_print_the_totals(geometry_csv, data, tmp_path, capsys):
-    repeats = f"{int(data['expected']['repeats_dropped'].sum())} repeats dropped"
+    repeats = f"{count(int(data['expected']['repeats_dropped'].sum()))} repeats dropped"
     assert _cli("reconstruct", data["paths"]["csv"], "--geometry", geometry_csv, "--output",
                 tmp_path / "e.parquet", *OPTIONS) == 0
     assert repeats in capsys.readouterr().out

@@ -227,7 +227,9 @@ class HitTally:
         >>> HitTally.empty(2).line()
         'hit filter: 0 hits below --min-charge, 0 failing --hit-cut, 0 repeats dropped, 0 events left empty'
         """
-        t = self.totals()
+        from eascal.textformat import count
+
+        t = {k: count(v) for k, v in self.totals().items()}
         return (f"hit filter: {t['cut_charge']} hits below --min-charge, {t['cut_hit_cut']} "
                 f"failing --hit-cut, {t['repeats_dropped']} repeats dropped, "
                 f"{t['events_dropped']} events left empty")
