@@ -362,6 +362,16 @@ def _windows_section(summary: dict, det: Detectors) -> str:
     return _section("windows", "Offsets in time windows", body)
 
 
+def _degrees(phase, sigma):
+    """A phase and its error (rad, either may be None) in degrees, as the
+    report gives every angle (the summary keeps radians).
+
+    >>> _degrees(math.pi / 2, None)
+    (90.0, None)
+    """
+    return tuple(None if v is None else math.degrees(v) for v in (phase, sigma))
+
+
 def _harmonics_section(summary: dict) -> str:
     stages = [("before (first pass)", summary["harmonics_before"])]
     if summary.get("harmonics_after_cp_step"):
@@ -373,12 +383,12 @@ def _harmonics_section(summary: dict) -> str:
             label = f'<th scope="rowgroup" rowspan="{len(harmonics)}">{escape(name)}</th>' if i == 0 else ""
             rows.append(f"<tr>{label}<td>{escape(h['order'])}</td>"
                         f"<td>{with_error(h['amplitude'], h.get('sigma_amplitude'))}</td>"
-                        f"<td>{with_error(h['phase'], h.get('sigma_phase'))}</td>"
+                        f"<td>{with_error(*_degrees(h['phase'], h.get('sigma_phase')))}</td>"
                         f"<td>{number(h.get('A'))}</td><td>{number(h.get('B'))}</td>"
                         f"<td>{probability(h.get('rayleigh_probability'))}</td>"
                         f"<td>{number(h.get('n_events'))}</td></tr>")
     table = ('<table class="grid num"><thead><tr><th>stage</th><th>n</th><th>g<sub>n</sub></th>'
-             '<th>φ<sub>n</sub> (rad)</th><th>A<sub>n</sub></th><th>B<sub>n</sub></th>'
+             '<th>φ<sub>n</sub> (°)</th><th>A<sub>n</sub></th><th>B<sub>n</sub></th>'
              '<th>P<sub>Rayleigh</sub></th><th>events</th></tr></thead>'
              f'<tbody>{"".join(rows)}</tbody></table>')
     note = ("<p class=\"note\">Unbinned estimates of Eq. 8, f(φ) = 1/2π [1 + Σ g<sub>n</sub> "
