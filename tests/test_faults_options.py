@@ -67,6 +67,7 @@ CASES = [
      "--corsika-particles: the CORSIKA options need --corsika"),
     ("plan --grid 3x3:20 --target 1 --premodulation-shape sincos", EXIT_BAD_INPUT,
      "--premodulation-shape needs --premodulation auto"),
+    (CAL + " --figures {out}/f", EXIT_BAD_INPUT, "--figures needs --report"),
 ]
 
 
@@ -95,6 +96,21 @@ def test_option_with_its_parent_runs(run, tmp_path, capsys, command):
     import shlex
 
     assert main(shlex.split(command.format(out=tmp_path, run=run)) + ["-q"]) == 0
+
+
+def test_calibrate_report_figures_are_those_of_eascal_report(run, tmp_path):
+    """``calibrate --report R --figures DIR`` writes the figures of its page,
+    the same files ``eascal report --figures`` writes from its summary."""
+    import shlex
+
+    command = CAL + " --summary {out}/s.json --report {out}/r.html --figures {out}/f"
+    assert main(shlex.split(command.format(out=tmp_path, run=run)) + ["-q"]) == 0
+    assert main(["report", str(tmp_path / "s.json"), "--output", str(tmp_path / "r2.html"),
+                 "--figures", str(tmp_path / "f2")]) == 0
+    names = sorted(f.name for f in (tmp_path / "f").iterdir())
+    assert names == sorted(f.name for f in (tmp_path / "f2").iterdir())
+    assert "offsets_with_errors.png" in names and "offsets_with_errors.pdf" in names
+    assert all((tmp_path / "f" / n).stat().st_size > 1000 for n in names)
 
 
 def test_the_default_value_given_is_no_fault():

@@ -36,6 +36,7 @@ def add_parser(subparsers):
     )
     from eascal.cli.hisparc import GEOMETRY_HELP, add_hisparc_arguments
     from eascal.cli.inputs import add_hit_filter_arguments, add_root_input_arguments
+    from eascal.cli.report import add_figures_option
     from eascal.cli.selection import add_profile_output, add_selection_options
     from eascal.cli.sources import add_source_arguments
     from eascal.cli.verdict import add_strict_argument
@@ -57,6 +58,7 @@ def add_parser(subparsers):
     p.add_argument("--report", type=Path, metavar="R.html",
                    help=f"also write the calibration report (one self-contained HTML file) "
                    f"{NOT_WRITTEN}")
+    add_figures_option(p, "the --report page")
     p.add_argument("--truth", type=Path, metavar="DIR",
                    help="simulation truth (truth_offsets.csv, truth_events.parquet of "
                    "'eascal simulate') to compare with, in the summary and the report "
@@ -272,7 +274,9 @@ def _calibrate_from(args, config, geometry, hits, windows, tally=None) -> dict:
         if args.report is not None:
             from eascal.report import write_report
 
-            write_report(summary, temps[args.report])
+            if args.figures is not None:
+                args.figures.mkdir(parents=True, exist_ok=True)
+            write_report(summary, temps[args.report], figures=args.figures)
         if args.windows_output is not None:
             from eascal.calib.windows import write_window_table
 

@@ -203,6 +203,10 @@ def check_calibrate(args) -> None:
                CSV), *hisparc_outputs(args)])
     if args.truth is not None:
         existing_input(Input("--truth", args.truth), "directory")
+    figures = getattr(args, "figures", None)
+    if figures is not None and args.report is None:
+        raise InputError("--figures needs --report: without it no page is drawn")
+    check_figures(figures, args.report, "--report")
     _inputs_exist([(inputs[0], "any"), *((i, "file") for i in inputs[1:])])
 
 
@@ -305,16 +309,27 @@ def check_report(args) -> None:
     summary = Input("SUMMARY.json", args.summary)
     check_paths([summary], [Output("--output", args.output, "the HTML report", HTML)])
     existing_input(summary)
-    figures = getattr(args, "figures", None)
-    if figures is not None:
-        # Only NAME.png and NAME.pdf are written there: a folder that holds
-        # the summary or other files is fine.
-        if figures.exists() and not figures.is_dir():
-            raise InputError("--figures names a file: it must be a folder (made if missing) for "
-                             "the PNG and PDF of each figure", file=figures)
-        if resolved(figures) == resolved(args.output):
-            raise InputError("--figures and --output name the same path", file=figures)
-        writable_directory(figures)
+    check_figures(getattr(args, "figures", None), args.output, "--output")
+
+
+def check_figures(figures, page, page_option: str) -> None:
+    """``--figures`` (None: not asked for) is a folder that exists or can be
+    made, and not the page's own path (``page``, given by ``page_option``).
+
+    >>> check_figures(Path("r.html"), Path("r.html"), "--report")
+    Traceback (most recent call last):
+    eascal.errors.InputError: r.html: --figures and --report name the same path
+    """
+    if figures is None:
+        return
+    # Only NAME.png and NAME.pdf are written there: a folder that holds
+    # the summary or other files is fine.
+    if figures.exists() and not figures.is_dir():
+        raise InputError("--figures names a file: it must be a folder (made if missing) for "
+                         "the PNG and PDF of each figure", file=figures)
+    if resolved(figures) == resolved(page):
+        raise InputError(f"--figures and {page_option} name the same path", file=figures)
+    writable_directory(figures)
 
 
 def check_plan(args) -> None:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from eascal.cli.exit_codes import EXIT_OK
 
-__all__ = ["HELP", "add_parser", "run"]
+__all__ = ["HELP", "add_parser", "add_figures_option", "run"]
 
 HELP = "the calibration report of a summary JSON, as HTML"
 
@@ -27,11 +27,24 @@ def add_parser(subparsers):
                    help="the summary JSON of 'eascal calibrate --summary' (required)")
     p.add_argument("--output", type=Path, required=True, metavar="R.html",
                    help="the HTML file to write, replaced atomically (required)")
-    p.add_argument("--figures", type=Path, default=None, metavar="DIR",
-                   help="also write every figure of the page as DIR/NAME.png and DIR/NAME.pdf "
-                   "(for slides; DIR is made if missing) (default: not written)")
+    add_figures_option(p)
     p.set_defaults(run=run)
     return p
+
+
+def add_figures_option(p, page: str = "the page") -> None:
+    """``--figures DIR``, of ``report`` and of ``calibrate --report`` (``page``
+    names the page the figures are of).
+
+    >>> import argparse
+    >>> p = argparse.ArgumentParser()
+    >>> add_figures_option(p)
+    >>> str(p.parse_args(["--figures", "f"]).figures)
+    'f'
+    """
+    p.add_argument("--figures", type=Path, default=None, metavar="DIR",
+                   help=f"also write every figure of {page} as DIR/NAME.png and DIR/NAME.pdf "
+                   "(for slides; DIR is made if missing) (default: not written)")
 
 
 def run(args) -> int:
