@@ -34,7 +34,7 @@ from .constants import C_M_PER_NS
 from .status import COLLINEAR, OK, TOO_FEW_HITS, UNPHYSICAL
 
 # det(S) below this fraction of trace(S)² means the hit pattern is a line.
-_COLLINEAR_RTOL = 1e-10
+COLLINEAR_RTOL = 1e-10
 # det of the (x, y, ρ) moments below this fraction of det(x, y) · S_ρρ: ρ is
 # an affine function of the positions and the slope is not determined.
 _SLOPE_RTOL = 1e-8
@@ -119,7 +119,7 @@ def _fit_event(hits, detectors, start, stop, rejected, rejecting, corr, correcti
     syt -= sy * mt
     det = sxx * syy - sxy * sxy
     trace = sxx + syy
-    if not (det > _COLLINEAR_RTOL * trace * trace):
+    if not (det > COLLINEAR_RTOL * trace * trace):
         return COLLINEAR, np.nan, np.nan, np.nan, np.nan, n_used
     l0 = (sxy * syt - syy * sxt) / det
     m0 = (sxy * sxt - sxx * syt) / det
@@ -229,7 +229,7 @@ def fit_event_slope(hits, detectors, start, stop, rejected, rejecting, rho):
     spt -= sp * mt
     det2 = sxx * syy - sxy * sxy
     trace = sxx + syy
-    if not (det2 > _COLLINEAR_RTOL * trace * trace):
+    if not (det2 > COLLINEAR_RTOL * trace * trace):
         return COLLINEAR, np.nan, np.nan, np.nan, np.nan, n_used, np.nan
     # Normal equations of (l, m, b = −cα) at fixed n: S (l, m, b) = −(s_·t + n s_·z),
     # S the moment matrix of (x, y, ρ); the solution is affine in n.

@@ -143,6 +143,30 @@ def n_blocks(n_events: int, n_detectors: int) -> int:
     return int(max(1, min(n_events // 1024, cap)))
 
 
+def fast_pass_applies(kernel_selection, weights, vectors) -> bool:
+    """Whether a pass can use the fast kernel (eascal.kernels.fastpass, the
+    same bits as the general one): unit weights, no products, and a
+    selection (its :meth:`EventSelection.kernel_array`) of plain plane fits:
+    no hit rejection, noise window, front corrections (cone or profile),
+    decision offsets or χ² cut. The one place that decides it.
+
+    >>> fast_pass_applies(EventSelection().kernel_array(), None, None)
+    True
+    >>> [fast_pass_applies(EventSelection(**option).kernel_array(), None, None)
+    ...  for option in ({"reject_sigma": 3.0}, {"max_chi2_ndf": 5.0},
+    ...                 {"noise_window_ns": 100.0}, {"front_slope_ns_per_m": 0.05})]
+    [False, False, False, False]
+    >>> fast_pass_applies(EventSelection().kernel_array(), np.ones(4), None)
+    False
+    """
+    s = kernel_selection
+    # No profile nodes: no profile applied, none being learned either.
+    return (weights is None and vectors is None and not s.reject_k > 0.0
+            and not s.noise_window > 0.0 and not s.front_slope > 0.0
+            and s.profile_nodes.size == 0 and s.decision_offsets.size == 0
+            and not s.max_chi2_ndf < np.inf)
+
+
 def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights=None,
                      out=None, selection: EventSelection = EventSelection(),
                      shape: str = "flat", vectors=None) -> PassStatistics:
@@ -178,17 +202,27 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     span = np.zeros(nb)
     charge, cores = front_arrays(hits, selection)  # core 'given' has no cores here: an error
     kernel_selection = selection.kernel_array()
+    max_hits = max_hits_per_event(hits)
     args = (hits.event_offsets, hits.detector_index, hits.time_ns, w, x, y, z, off, use,
-            kernel_selection, max_hits_per_event(hits), status, l, m)
+            kernel_selection, max_hits, status, l, m)
     profile = _profile_arrays(selection, kernel_selection, nb, nd)
     products = None
     lever = {}
     if vectors is None:
         # The leverage sample, for the residual term of σ (eascal.physics.floor).
         lever_w, lever_wh = np.zeros((nb, nd)), np.zeros((nb, nd))
-        kernels.calibration_pass(*args, *sums, count, rejected, charge, cores,
-                                 np.ascontiguousarray(hits.event_id, dtype=np.int64),
-                                 lever_w, lever_wh, dropped, span, *profile)
+        event_id = np.ascontiguousarray(hits.event_id, dtype=np.int64)
+        if fast_pass_applies(kernel_selection, weights, vectors):
+            from eascal.kernels.fastpass import calibration_pass_plain
+
+            calibration_pass_plain(hits.event_offsets, hits.detector_index, hits.time_ns, x, y,
+                                   z, off, use, kernel_selection.min_hits,
+                                   kernel_selection.cos_min, kernel_selection.cos_max,
+                                   max_hits, status, l, m, sums[2], sums[3], count, event_id,
+                                   lever_w, lever_wh)
+        else:
+            kernels.calibration_pass(*args, *sums, count, rejected, charge, cores, event_id,
+                                     lever_w, lever_wh, dropped, span, *profile)
         lever = {"lever_w": lever_w.sum(axis=0), "lever_wh": lever_wh.sum(axis=0)}
     else:
         products, prod_arrays = _product_arrays(vectors, nb, nd)
