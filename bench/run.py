@@ -64,6 +64,7 @@ PASS_BYTES_PER_HIT = 12
 SIMULATOR_BYTES_PER_HIT = 12
 
 TARGET_PASS_MHITS = 150.0
+TARGET_FAST_PASS_MHITS = 250.0
 TARGET_CALIBRATE_S = 3.0
 TARGET_MEMORY_RATIO = 2.5
 TARGET_SIMULATOR_MHITS = 100.0
@@ -272,19 +273,33 @@ def reference_slice(hits, geometry) -> tuple[int, float]:
 
 
 def bench_pass(sim, geometry, bw, settle_s):
-    """Rows 1 and 1b: one calibration pass, numba and NumPy, and its bound."""
+    """Rows 1, 1b and 1c: one calibration pass with the general kernel, numba
+    and NumPy, its bound, and the fast pass (eascal.kernels.fastpass, the
+    default selection's kernel) beside the general one, their calls interleaved."""
     hits = sim.hits
     ne, nd = hits.n_events, geometry.n_detectors
     offsets, used = np.zeros(nd), np.ones(nd, dtype=bool)
     buffers = (np.empty(ne, dtype=np.int8), np.empty(ne), np.empty(ne))
 
-    def one_pass():
+    def general_pass():
+        return calibration_pass(hits, geometry, offsets, used, None, buffers, fast=False)
+
+    def fast_pass():
         return calibration_pass(hits, geometry, offsets, used, None, buffers)
 
-    progress(f"calibration pass (numba) x{REPEATS} after a warm-up")
-    one_pass()
-    timed = repeat_timed(one_pass, REPEATS)
+    progress(f"calibration pass (numba), general and fast kernels x{REPEATS}, interleaved, "
+             "after a warm-up")
+    general_pass()
+    fast_pass()
+    timed, fast = Timings(), Timings()
+    for _ in range(REPEATS):
+        for timings, fn in ((timed, general_pass), (fast, fast_pass)):
+            quiet.wait()
+            with CpuMeter() as meter:
+                fn()
+            timings.add(meter)
     rate = mhits(hits.n_hits, timed.median)
+    fast_rate = mhits(hits.n_hits, fast.median)
 
     n_ref, bytes_per_hit = reference_slice(hits, geometry)
     n_ref_hits = int(hits.event_offsets[n_ref])
@@ -296,7 +311,8 @@ def bench_pass(sim, geometry, bw, settle_s):
              f"~{bytes_per_hit * hits.n_hits / 1e9:.0f} GB")
     bound = bw["read"] / PASS_BYTES_PER_HIT / 1e6
     rows = [
-        Row("1", "calibration pass (numba)", "warm kernel", rate, "Mhit/s", TARGET_PASS_MHITS,
+        Row("1", "calibration pass (numba, general kernel)", "warm kernel", rate, "Mhit/s",
+            TARGET_PASS_MHITS,
             mhits(n_ref_hits, ref.median),
             f"median of {len(timed.seconds)} after a warm-up pass, {numba.get_num_threads()} "
             f"threads; NumPy reference (eascal.reference, 1 thread) on {scope}, median of "
@@ -306,9 +322,17 @@ def bench_pass(sim, geometry, bw, settle_s):
         Row("1b", "  bound: 12 B/hit read", "bound", bound, "Mhit/s",
             note=f"read bandwidth {bw['read'] / 1e9:.1f} GB/s / {PASS_BYTES_PER_HIT} B "
                  f"(int32 index + float64 time, read once per hit); the pass runs at "
-                 f"{100 * rate / bound:.0f} % of it"),
+                 f"{100 * rate / bound:.0f} % of it, the fast pass at "
+                 f"{100 * fast_rate / bound:.0f} %"),
+        Row("1c", "fast pass (default selection)", "warm kernel", fast_rate, "Mhit/s",
+            TARGET_FAST_PASS_MHITS, rate,
+            f"calibration_pass(…) with the default selection: eascal.kernels.fastpass, the "
+            f"same bits as the general kernel; baseline: the general kernel of row 1 "
+            f"(fast=False), calls interleaved, median of {len(fast.seconds)} each",
+            fast.contention, timed.contention),
     ]
-    details = {"pass": timed.to_dict(), "reference_pass": ref.to_dict(),
+    details = {"pass": timed.to_dict(), "fast_pass": fast.to_dict(),
+               "reference_pass": ref.to_dict(),
                "reference_events": n_ref, "reference_hits": n_ref_hits,
                "reference_bytes_per_hit": bytes_per_hit}
     return rows, details

@@ -1,6 +1,8 @@
 """The fast pass (eascal.kernels.fastpass) against the general kernel: the same
 bits in every output, for every thread count, and the dispatch."""
 
+import dataclasses
+
 import numba
 import numpy as np
 import pytest
@@ -170,3 +172,20 @@ def test_fast_pass_applies_only_to_plain_plane_fits():
                                  None)
     # Options the fast kernel ignores because a plane front never reads them.
     assert fast_pass_applies(plain._replace(fit_slope=True, thickness_tau0=5.0), None, None)
+
+
+def test_public_pass_statistics_are_the_same_with_either_kernel(cases):
+    hits, g = cases
+    offsets = np.random.default_rng(8).normal(0.0, 3.0, g.n_detectors)
+    used = np.ones(g.n_detectors, bool)
+    used[5] = False
+    fast = calibration_pass(hits, g, offsets, used)
+    slow = calibration_pass(hits, g, offsets, used, fast=False)
+    for name in ("sum_w", "sum_w2", "sum_wr", "sum_wr2", "count", "rejected", "status", "l",
+                 "m", "lever_w", "lever_wh", "dropped"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        assert np.array_equal(a.view(np.uint8), b.view(np.uint8)), name
+    assert fast.readout_span_ns == slow.readout_span_ns == 0.0
+    for field in dataclasses.fields(fast.moments):
+        a, b = (np.atleast_1d(getattr(x.moments, field.name)) for x in (fast, slow))
+        assert np.array_equal(a.view(np.uint8), b.view(np.uint8)), field.name

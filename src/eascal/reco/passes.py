@@ -169,7 +169,7 @@ def fast_pass_applies(kernel_selection, weights, vectors) -> bool:
 
 def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights=None,
                      out=None, selection: EventSelection = EventSelection(),
-                     shape: str = "flat", vectors=None) -> PassStatistics:
+                     shape: str = "flat", vectors=None, fast: bool = True) -> PassStatistics:
     """Fit all events with times t − Δ̂ and sum the residuals per detector.
 
     ``weights`` are per-hit weights (None: unit weights); ``out`` may hold
@@ -177,6 +177,8 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
     shape of the pre-modulation sums (:mod:`eascal.reco.moments`). With
     ``vectors`` (k × n_detectors), the same sweep also applies the normal
     matrix of the offsets to them (``products``; :mod:`eascal.calib.solver`).
+    Where :func:`fast_pass_applies`, the fast kernel runs (the same bits);
+    ``fast=False`` runs the general one regardless, to compare them.
 
     The last detector of the square 1 ns late: with that offset the residuals vanish.
 
@@ -212,7 +214,7 @@ def calibration_pass(hits: Hits, geometry: ArrayGeometry, offsets, used, weights
         # The leverage sample, for the residual term of σ (eascal.physics.floor).
         lever_w, lever_wh = np.zeros((nb, nd)), np.zeros((nb, nd))
         event_id = np.ascontiguousarray(hits.event_id, dtype=np.int64)
-        if fast_pass_applies(kernel_selection, weights, vectors):
+        if fast and fast_pass_applies(kernel_selection, weights, vectors):
             from eascal.kernels.fastpass import calibration_pass_plain
 
             calibration_pass_plain(hits.event_offsets, hits.detector_index, hits.time_ns, x, y,
