@@ -54,7 +54,11 @@ def pair_of(hits, geometry: ArrayGeometry, config: CalibrationConfig):
         return 0, 1
     if not isinstance(hits, Hits):
         return None
-    counts = np.bincount(hits.detector_index, minlength=geometry.n_detectors)
+    from eascal.kernels.counts import detector_hit_counts
+
+    counts, outside = detector_hit_counts(hits.detector_index, geometry.n_detectors)
+    if outside:  # not for this geometry: as np.bincount has it (the source's check says why)
+        counts = np.bincount(hits.detector_index, minlength=geometry.n_detectors)
     usable = np.flatnonzero(counts >= config.min_hits)
     return (int(usable[0]), int(usable[1])) if usable.size == 2 else None
 
