@@ -88,14 +88,15 @@ def _plain_block(event_offsets, detector_index, time_ns, x, y, z, offsets, used,
         m[e] = me
         if st != OK:
             continue
-        _sum_residuals(hit_d, hit_tau, k, offsets, x, y, z, te, le, me, ne, sum_wr, sum_wr2,
-                       count)
+        _sum_residuals(hit_d, hit_tau, k, x, y, z, te, le, me, ne, sum_wr, sum_wr2, count)
         if sampling and leverage_sampled(event_id[e]):
             add_leverages(event_offsets[e], event_offsets[e + 1], b, detector_index, no_weight,
                           False, x, y, z, used, no_rejected, False, le / ne, me / ne, lever_w,
                           lever_wh)
 
 
+# Only (d, τ): gathering x, y, z as well (rows of 4, contiguous for the fit
+# and the sums) measured 0.84× the speed: the detectors' columns stay in L1.
 @njit(cache=True, nogil=True, inline="always")
 def _gather(a, z_end, detector_index, time_ns, offsets, used, hit_d, hit_tau):
     """The used hits a … z_end − 1 into (``hit_d``, ``hit_tau``): detector and
@@ -187,7 +188,7 @@ def _plane_solve(x_r, y_r, z_r, t_r, sw, sx, sy, sz, st, sxx, sxy, syy, sxz, syz
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _sum_residuals(hit_d, hit_tau, k, offsets, x, y, z, t0, l, m, n, sum_wr, sum_wr2, count):
+def _sum_residuals(hit_d, hit_tau, k, x, y, z, t0, l, m, n, sum_wr, sum_wr2, count):
     """Add the residuals of the ``k`` gathered hits of a passing event to the
     block's rows, as :func:`eascal.kernels.passes.sum_event` (unit weights)."""
     for i in range(k):
