@@ -15,22 +15,28 @@ Its ``enabled`` says where the progress goes:
   read and rate), never one per chunk.
 
 :func:`progress_note` prints a line of progress that no count measures (a
-stage of a command) under the same rule.
+stage of a command) under the same rule; :func:`compile_note` the line of
+the kernels' first compilation (numba compiles a kernel on its first call
+and caches it on disk: only a cold cache pays), when it happens.
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 
 from eascal.textformat import count
 
-__all__ = ["AUTO", "LINE_EVERY_S", "ProgressLines", "progress_bar", "progress_note"]
+__all__ = ["AUTO", "COMPILING", "LINE_EVERY_S", "ProgressLines", "compile_note", "progress_bar",
+           "progress_note"]
 
 #: ``enabled`` of the commands: a bar on a terminal, lines elsewhere.
 AUTO = "auto"
 #: Off a terminal, the shortest interval between two lines of a growing count, s.
 LINE_EVERY_S = 5.0
+#: The line of a run whose kernels are not in numba's cache yet.
+COMPILING = "compiling kernels (first run only)…"
 
 
 def _format_count(value) -> str:
@@ -161,7 +167,7 @@ def progress_bar(desc: str, total=None, unit: str = "it", enabled: bool | str | 
                 file=sys.stderr, dynamic_ncols=True)
 
 
-def progress_note(text: str, enabled: bool | str | None) -> None:
+def progress_note(text: str, enabled: bool | str | None, file=None) -> None:
     """A line of progress that no count measures (a stage of a command), on
     stderr unless ``enabled`` is False; None prints it only on a terminal.
 
@@ -169,4 +175,63 @@ def progress_note(text: str, enabled: bool | str | None) -> None:
     """
     if enabled is False or (enabled is None and not sys.stderr.isatty()):
         return
-    print(text, file=sys.stderr, flush=True)
+    print(text, file=file or sys.stderr, flush=True)
+
+
+class _CompileWatch:
+    """(Made a numba ``Listener`` by :func:`compile_note`.) A listener of numba's ``numba:compile`` events: the first compilation
+    prints :data:`COMPILING`, each outermost one adds its time (a kernel's
+    compilation includes its callees'). A kernel loaded from the cache
+    sends no event: a warm run prints nothing."""
+
+    def __init__(self, enabled, file=None):
+        self.enabled, self.file = enabled, file
+        self.depth, self.kernels, self.seconds, self._start = 0, 0, 0.0, 0.0
+
+    def on_start(self, event):
+        if self.depth == 0:
+            if self.kernels == 0:
+                progress_note(COMPILING, self.enabled, file=self.file)
+            self._start = time.perf_counter()
+            self.kernels += 1
+        self.depth += 1
+
+    def on_end(self, event):
+        self.depth -= 1
+        if self.depth == 0:
+            self.seconds += time.perf_counter() - self._start
+
+
+@contextlib.contextmanager
+def compile_note(enabled: bool | str | None, file=None):
+    """Announce the kernels' compilation within the block, on stderr (as
+    :func:`progress_note`): :data:`COMPILING` when the first kernel starts
+    compiling, and at the end the time they took. Nothing when every kernel
+    came from numba's cache. It imports numba: for the commands that run kernels.
+
+    Yields the watch (``kernels``: kernels compiled, ``seconds``: their time).
+
+    >>> import io
+    >>> from numba import njit
+    >>> out = io.StringIO()
+    >>> with compile_note(True, file=out) as watch:
+    ...     _ = njit(lambda x: x + 1)(1)      # a new function: compiled
+    >>> lines = out.getvalue().splitlines()
+    >>> lines[0], lines[1].startswith("kernels compiled in "), watch.kernels
+    ('compiling kernels (first run only)…', True, 1)
+    >>> with compile_note(True, file=out) as watch:
+    ...     pass                               # nothing compiled: nothing printed
+    >>> len(out.getvalue().splitlines()), watch.kernels
+    (2, 0)
+    """
+    from numba.core import event
+
+    watch = type("CompileWatch", (_CompileWatch, event.Listener), {})(enabled, file)
+    event.register("numba:compile", watch)
+    try:
+        yield watch
+    finally:
+        event.unregister("numba:compile", watch)
+        if watch.kernels:
+            progress_note(f"kernels compiled in {watch.seconds:.1f} s (cached: the next runs "
+                          "load them)", enabled, file=file)

@@ -43,6 +43,9 @@ __all__ = ["main", "build_parser", "interrupted", "crash_report", "COMMANDS", "E
 #: The subcommands, in the order of ``eascal --help``; each the module of its name.
 COMMANDS = ("simulate", "reconstruct", "calibrate", "convert", "plan", "report", "history",
             "paper", "demo")
+#: The subcommands that run numba kernels: on a cold cache they announce the
+#: compilation (:func:`eascal.progress.compile_note`); the others import no numba.
+KERNEL_COMMANDS = ("simulate", "reconstruct", "calibrate", "convert", "plan", "paper", "demo")
 
 
 _PARSER_CLASS = []
@@ -133,7 +136,8 @@ def main(argv=None, *, progress_lines: bool = False) -> int:
             # cut short) is for developers, as Python's default has it.
             warnings.simplefilter("ignore", ResourceWarning)
             warnings.showwarning = _show_warning
-            code = args.run(args)
+            with _compile_note(args):
+                code = args.run(args)
         # A signal whose exception a library swallowed still ends the run.
         interrupts.check()
         return code
@@ -161,6 +165,19 @@ def main(argv=None, *, progress_lines: bool = False) -> int:
         print(f"{prog}: internal error: {type(err).__name__}: {' '.join(str(err).split())}{where}",
               file=sys.stderr)
         return EXIT_FAILURE
+
+
+def _compile_note(args):
+    """The compilation's note of a command that runs kernels, in its progress
+    mode; nothing for the others."""
+    import contextlib
+
+    if args.command not in KERNEL_COMMANDS:
+        return contextlib.nullcontext()
+    from eascal.cli.arguments import progress_mode
+    from eascal.progress import compile_note
+
+    return compile_note(progress_mode(args))
 
 
 def crash_report(err: BaseException) -> str | None:
