@@ -288,15 +288,48 @@ class _RowRangeParquet(ParquetHitsSource):
 @dataclass(frozen=True)
 class _Failed:
     """An InputError of a task, carried back whole (file, column, row): a
-    pickled exception keeps only its message."""
+    pickled exception keeps only its message; the worker it failed on, and
+    whether that worker saw no file at the error's path."""
 
     reason: str
     file: str | None
     column: str | None
     row: int | None
+    worker: str | None = None
+    missing: bool = False
 
     def error(self) -> InputError:
-        return InputError(self.reason, file=self.file, column=self.column, row=self.row)
+        reason = _worker_view(self.reason, self.file, self.worker) if self.missing else self.reason
+        return InputError(reason, file=self.file, column=self.column, row=self.row)
+
+
+def _task_worker() -> str | None:
+    """The address of the worker running this task (None outside a worker)."""
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return None
+
+
+def _worker_view(reason: str, file: str, worker: str | None) -> str:
+    """The reason of a task that found no ``file``, naming its ``worker``, and
+    saying so when this process (the client) sees the file: the path is
+    then not one the workers share.
+
+    >>> _worker_view("not a readable Parquet file: …", "/no/h.parquet", "tcp://10.0.0.2:4000")
+    'no such file or directory on the worker tcp://10.0.0.2:4000'
+    >>> import tempfile
+    >>> with tempfile.NamedTemporaryFile() as f:
+    ...     print(_worker_view("not a readable Parquet file: …", f.name, "tcp://10.0.0.2:4000"))
+    no such file or directory on the worker tcp://10.0.0.2:4000, though this machine has it: the workers must read the data at the same path (a shared file system)
+    """
+    where = f" on the worker {worker}" if worker else " on a worker"
+    if Path(file).exists():
+        return (f"no such file or directory{where}, though this machine has it: the workers "
+                "must read the data at the same path (a shared file system)")
+    return f"no such file or directory{where}"
 
 
 def _guarded(fn):
@@ -309,7 +342,8 @@ def _guarded(fn):
         try:
             return fn(data, *args, **kwargs)
         except InputError as err:
-            return _Failed(err.reason, err.file, err.column, err.row)
+            missing = err.file is not None and not Path(err.file).exists()
+            return _Failed(err.reason, err.file, err.column, err.row, _task_worker(), missing)
     return task
 
 
