@@ -13,6 +13,11 @@ $(BIN)/python:
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[test]"
+	@# numba's cache of the kernels of a simulation and a default calibration,
+	@# beside the sources (src/eascal/kernels/__pycache__): valid as long as
+	@# the sources keep their modification times, so the first command after
+	@# the install loads them instead of compiling (a minute on a busy machine).
+	$(BIN)/eascal demo --events 2000 > /dev/null
 	touch $(STAMP)
 
 # The bench extra: hisparc-sapphire, the field's tool that bench/sapphire.py compares with.

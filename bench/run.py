@@ -44,6 +44,7 @@ from eascal.sim.simulation import simulate
 
 import bandwidth
 import numpy_baseline
+import compile as compiling
 import read as reading
 import scaling
 from measure import (BUSY_CPUS, SETTLE_S, CpuMeter, Timings, memory_status, quiet,
@@ -513,6 +514,24 @@ def load_sapphire_bench():
     return module
 
 
+def bench_compile():
+    """Rows 6a-6b: a command with numba's cache empty against the same command
+    warm, fresh processes side by side (bench/compile.py)."""
+    with CpuMeter() as meter:
+        out = compiling.run(progress=progress)
+
+    def row(rid, name):
+        r = out[name]
+        return Row(rid, f"first-run compile: eascal {name}, cold cache (warm beside)", "end-to-end",
+                   r["cold_s"], "s", baseline=r["warm_s"],
+                   note=f"`eascal {' '.join(r['argv'])}`: {r['cold_s']:.1f} s with NUMBA_CACHE_DIR "
+                        f"empty, {r['warm_s']:.1f} s warm ({r['cache_files']} cache files); "
+                        f"compiling line shown cold {r['cold_announced']}, warm "
+                        f"{r['warm_announced']}", other_cpus=meter.other_cpus)
+
+    return [row("6a", "simulate"), row("6b", "calibrate")], out
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--events", type=int, default=1_000_000,
@@ -559,7 +578,8 @@ def main(argv=None) -> int:
     cal_rows, cal_details = bench_calibrate(sim, geometry, settle_s)
     pq_rows, pq_details = bench_parquet(sim, geometry, settle_s)
     read_rows, read_details = bench_read(sim, geometry, settle_s)
-    rows = pass_rows + cal_rows + pq_rows + sim_rows + read_rows
+    compile_rows, compile_details = bench_compile()
+    rows = pass_rows + cal_rows + pq_rows + sim_rows + read_rows + compile_rows
 
     scenario = {"n_events": config.n_events, "n_detectors": geometry.n_detectors,
                 "n_hits": sim.hits.n_hits, "jitter_ns": config.jitter_ns,
@@ -588,7 +608,7 @@ def main(argv=None) -> int:
             "settle_s": settle_s, "rows": [r.to_dict() for r in rows],
             "details": {"simulator": sim_details, "pass": pass_details,
                         "calibrate": cal_details, "parquet": pq_details,
-                        "read": read_details},
+                        "read": read_details, "compile": compile_details},
             "wall_time_s": elapsed, "scaling": scaling_out, "sapphire": sapphire_out})
     return 0
 

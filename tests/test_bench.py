@@ -186,3 +186,14 @@ def test_read_bench_runs_at_tiny_size():
         assert r["ratio"] == r["eascal_s"] / r["pyarrow_s"] > 0
         assert r["eascal_peak_rss"] > 0 and r["pyarrow_peak_rss"] > 0
     assert out["calibrate"]["ratio"] == out["calibrate"]["eascal_s"] / out["calibrate"]["pyarrow_s"]
+
+
+# ------------------------------------------------------ bench/compile.py
+def test_compile_bench_small_mode_cold_then_warm():
+    # Row 6a at 200 showers: the cold process (an empty NUMBA_CACHE_DIR)
+    # compiles and says so, the warm one loads the cache and says nothing.
+    compiling = _load_bench("compile")
+    out = compiling.run(small=True)["simulate"]
+    assert out["cold_announced"] and not out["warm_announced"]
+    assert out["cache_files"] > 0
+    assert out["ratio"] == out["cold_s"] / out["warm_s"] > 0
