@@ -48,3 +48,14 @@ def test_the_note_follows_the_progress_mode():
             njit(lambda x: 2 * x)(3.0)  # a new function: compiled, its callees within
         assert watch.kernels == 1 and watch.seconds > 0
         assert len(out.getvalue().splitlines()) == lines
+
+
+def test_no_time_after_a_failure():
+    # The error's one line is the run's last word: no "kernels compiled" after it.
+    import pytest
+
+    out = io.StringIO()
+    with pytest.raises(ValueError), compile_note(True, file=out):
+        njit(lambda x: x - 1)(3)
+        raise ValueError("bad input")
+    assert out.getvalue() == COMPILING + "\n"

@@ -12,7 +12,7 @@ import time
 import pytest
 
 from eascal import ArrayGeometry, SimulationConfig, io, simulate
-from eascal.progress import AUTO, ProgressLines, progress_bar
+from eascal.progress import AUTO, COMPILING, ProgressLines, progress_bar
 
 ENTRY = [sys.executable, "-c", "import sys; from eascal.cli.entry import main; sys.exit(main())"]
 #: A pass line, as ProgressLines writes it for the calibration's bar.
@@ -33,6 +33,12 @@ def run(tmp_path_factory):
     return base
 
 
+def _progress(stderr: str) -> str:
+    """stderr without the kernels' compilation note (a cold numba cache only)."""
+    return "".join(line for line in stderr.splitlines(keepends=True)
+                   if not line.startswith((COMPILING, "kernels compiled in ")))
+
+
 def _calibrate(base, *extra):
     out = base / "o.csv"
     return subprocess.run([*ENTRY, "calibrate", str(base / "run" / "hits.parquet"),
@@ -44,7 +50,7 @@ def _calibrate(base, *extra):
 def test_pass_lines_off_a_terminal_and_none_with_quiet(run):
     loud, quiet = _calibrate(run), _calibrate(run, "--quiet")
     assert loud.returncode == quiet.returncode == 0, loud.stderr + quiet.stderr
-    passes = [PASS_LINE.match(line) for line in loud.stderr.splitlines()]
+    passes = [PASS_LINE.match(line) for line in _progress(loud.stderr).splitlines()]
     assert passes and all(passes), loud.stderr
     # one line per update of the offsets, counting up to at most --max-passes (50)
     numbers = [int(m.group(1)) for m in passes]
@@ -62,7 +68,7 @@ def test_simulate_reports_its_stage_and_quiet_silences_it(tmp_path):
     quiet = subprocess.run([*ENTRY, *args, str(tmp_path / "b"), "--quiet"],
                            capture_output=True, text=True)
     assert loud.returncode == quiet.returncode == 0
-    assert loud.stderr == "simulating: 200 events on 9 detectors\n"
+    assert _progress(loud.stderr) == "simulating: 200 events on 9 detectors\n"
     assert quiet.stderr == ""
     assert WALL_TIME.sub("", loud.stdout).replace("/a/", "/b/") == \
         WALL_TIME.sub("", quiet.stdout)

@@ -207,7 +207,8 @@ def compile_note(enabled: bool | str | None, file=None):
     """Announce the kernels' compilation within the block, on stderr (as
     :func:`progress_note`): :data:`COMPILING` when the first kernel starts
     compiling, and at the end the time they took. Nothing when every kernel
-    came from numba's cache. It imports numba: for the commands that run kernels.
+    came from numba's cache, and no time after an exception (the error is the
+    run's last line). It imports numba: for the commands that run kernels.
 
     Yields the watch (``kernels``: kernels compiled, ``seconds``: their time).
 
@@ -232,6 +233,7 @@ def compile_note(enabled: bool | str | None, file=None):
         yield watch
     finally:
         event.unregister("numba:compile", watch)
-        if watch.kernels:
-            progress_note(f"kernels compiled in {watch.seconds:.1f} s (cached: the next runs "
-                          "load them)", enabled, file=file)
+    # Not after a failure: its one line is the last word (docs/conventions.md §5).
+    if watch.kernels:
+        progress_note(f"kernels compiled in {watch.seconds:.1f} s (cached: the next runs "
+                      "load them)", enabled, file=file)
