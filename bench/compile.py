@@ -14,6 +14,11 @@ command's "compiling kernels (first run only)…" line; the warm one must not.
 Alone::
 
     .venv/bin/python bench/compile.py [--small]
+    .venv/bin/python bench/compile.py --kernels -- calibrate HITS --geometry G --output O
+
+``--kernels`` runs one command cold in this process and lists, per kernel,
+its specialisations (signatures) and the time spent compiling each, its
+callees' excluded (the parallel ones marked): what a first run pays for.
 """
 
 from __future__ import annotations
@@ -77,9 +82,66 @@ def run(small: bool = False, progress=lambda message: None) -> dict:
     return out
 
 
+def kernel_profile(command: list[str]) -> dict:
+    """Run ``eascal COMMAND`` in this process, timing every kernel's
+    compilation or cache load: {kernel: [(signature, compiled, seconds), …]},
+    seconds excluding the kernels it compiled within (its callees)."""
+    import numba.core.dispatcher as nd
+
+    from eascal.cli import main as eascal_main
+
+    records, stack, original = [], [], nd.Dispatcher.compile
+
+    def timed(self, sig):
+        misses, n_before = sum(self._cache_misses.values()), len(self.overloads)
+        t = time.perf_counter()
+        stack.append(0.0)
+        try:
+            return original(self, sig)
+        finally:
+            dt, inner = time.perf_counter() - t, stack.pop()
+            if stack:
+                stack[-1] += dt
+            if len(self.overloads) > n_before:
+                name = f"{self.py_func.__module__}.{self.py_func.__qualname__}"
+                if self.targetoptions.get("parallel"):
+                    name += " (parallel)"
+                records.append((name, str(sig), sum(self._cache_misses.values()) > misses,
+                                dt - inner))
+
+    nd.Dispatcher.compile = timed
+    try:
+        t = time.perf_counter()
+        code = eascal_main(command, progress_lines=True)
+        wall = time.perf_counter() - t
+    finally:
+        nd.Dispatcher.compile = original
+    kernels = {}
+    for name, sig, compiled, seconds in records:
+        kernels.setdefault(name, []).append((sig, compiled, seconds))
+    return {"code": code, "wall_s": wall, "kernels": kernels}
+
+
+def _print_profile(out: dict) -> None:
+    rows = sorted(out["kernels"].items(), key=lambda kv: -sum(s for _, _, s in kv[1]))
+    compiled = [s for v in out["kernels"].values() for _, c, s in v if c]
+    print(f"wall {out['wall_s']:.1f} s, exit {out['code']}: {len(compiled)} specialisations "
+          f"compiled in {sum(compiled):.1f} s")
+    for name, sigs in rows:
+        how = "compiled" if all(c for _, c, _ in sigs) else "loaded"
+        print(f"{sum(s for _, _, s in sigs):7.2f} s  {len(sigs)} sig  {how:8s}  {name}")
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--kernels" in argv:  # the rest is the command (after an optional "--")
+        command = argv[argv.index("--kernels") + 1:]
+        _print_profile(kernel_profile(command[1:] if command[:1] == ["--"] else command))
+        return 0
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--small", action="store_true", help="simulate only, 200 showers")
+    parser.add_argument("--kernels", metavar="COMMAND", help="profile the kernels of one eascal "
+                        "command in this process (with NUMBA_CACHE_DIR an empty directory: cold)")
     args = parser.parse_args(argv)
     out = run(args.small, progress=lambda m: print(m, file=sys.stderr, flush=True))
     print(json.dumps(out, indent=1))
