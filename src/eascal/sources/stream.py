@@ -21,7 +21,7 @@ import numpy as np
 
 from eascal.errors import InputError
 from eascal.hits import Hits
-from eascal.io import DEFAULT_CHUNK_HITS, iter_hits
+from eascal.io import DEFAULT_CHUNK_HITS, HitTally, hits_cache, iter_hits
 
 __all__ = [
     "DEFAULT_CHUNK_HITS", "PassArguments", "HitRows", "chunk_weights", "check_stream_config",
@@ -231,6 +231,18 @@ def prefetched(iterator, depth: int):
 
 
 # =========================================================== out of core
+def _tally_of(counts: dict | None, n_detectors: int) -> HitTally:
+    """The HitTally of the counts a cache entry stored (None: nothing dropped).
+
+    >>> _tally_of(None, 2).totals()["events_dropped"]
+    0
+    """
+    if counts is None:
+        return HitTally.empty(n_detectors)
+    return HitTally(*(np.array(counts[name], dtype=np.int64) for name in HitTally.columns),
+                    int(counts["events_dropped"]))
+
+
 class ParquetSource:
     """Passes that stream a hits dataset from disk, one chunk at a time.
 
@@ -304,7 +316,8 @@ class ParquetSource:
     """
 
     def __init__(self, path, geometry, *, chunk_hits: int = DEFAULT_CHUNK_HITS,
-                 use_charge: bool = True, layout=None, prefetch: int = 0, hit_filter=None):
+                 use_charge: bool = True, layout=None, prefetch: int = 0, hit_filter=None,
+                 cache_dir=None):
         if int(chunk_hits) < 1:
             raise InputError(f"chunk_hits must be at least 1, not {chunk_hits}")
         self.path = Path(path)
@@ -314,6 +327,7 @@ class ParquetSource:
         self.layout = layout
         self.hit_filter = hit_filter
         self.prefetch = int(prefetch)
+        self.cache_dir = None if cache_dir is None else Path(cache_dir)
         stream = self._stream()  # the schema is checked here
         try:
             self.has_charge = stream.has_charge
@@ -337,15 +351,52 @@ class ParquetSource:
                          hit_filter=self.hit_filter)
 
     def chunks(self):
-        """(first hit, chunk) of one read of the dataset, in order."""
+        """(first hit, chunk) of one read of the dataset, in order: from the
+        columnar cache when ``cache_dir`` holds a valid entry of the dataset,
+        else from the input (writing the entry on the way, with ``cache_dir``)."""
         def located():
-            first = 0
             with self._stream() as stream:
-                for chunk in stream:
-                    yield first, chunk
-                    first += chunk.n_hits
+                key = self._cache_key(stream)
+                cached = None if key is None else hits_cache.open_cached(self.cache_dir, key)
+                if cached is not None:
+                    stream.close()
+                    yield from cached.chunks(self.chunk_hits)
+                    self.tally = _tally_of(cached.tally, len(self.geometry))
+                    return
+                yield from self._read_and_cache(stream, key)
             self.tally = stream.tally  # of a whole read: every pass drops the same
         return prefetched(located(), self.prefetch)
+
+    def _cache_key(self, stream):
+        """The key of the dataset's cache entry, or None without a cache."""
+        if self.cache_dir is None:
+            return None
+        return hits_cache.cache_key(stream.source.files, path=self.path,
+                                    detector_id=self._detector_id, with_charge=self.has_charge,
+                                    hit_filter=stream.hit_filter, layout=self.layout,
+                                    chunk_hits=self.chunk_hits)
+
+    def _read_and_cache(self, stream, key):
+        """(first hit, chunk) of the input; with ``key``, the entry written
+        from them, committed only once the whole input was read unchanged."""
+        writer = None
+        if key is not None:
+            writer = hits_cache.CacheWriter(self.cache_dir, key,
+                                            expected_hits=stream.source.count(),
+                                            with_charge=self.has_charge,
+                                            record_chunks=stream.hit_filter.active)
+        try:
+            first = 0
+            for chunk in stream:
+                if writer is not None:
+                    writer.add(chunk)
+                yield first, chunk
+                first += chunk.n_hits
+            if writer is not None and self._cache_key(stream) == key:
+                writer.commit(stream.tally)
+        finally:
+            if writer is not None:
+                writer.abort()  # nothing left of an entry not committed
 
     def check(self, geometry, config) -> None:
         """Fail early, from the schema alone, on what every pass would fail on."""
