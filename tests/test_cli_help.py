@@ -30,7 +30,7 @@ from eascal.cli.arguments import show_default
 #: Command → the dest of its primary output (None: it writes no file).
 PRIMARY_OUTPUT = {"simulate": "output", "reconstruct": "output", "calibrate": "output",
                   "convert": "dst", "history": "output", "paper": "output", "report": "output",
-                  "plan": None, "demo": None}
+                  "plan": None, "demo": None, "cache": None}
 
 CHECKED = list(COMMANDS)
 

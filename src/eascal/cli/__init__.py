@@ -5,7 +5,7 @@ Subcommands, one module each, with ``HELP``, ``add_parser(subparsers)`` and
 :mod:`~eascal.cli.reconstruct`, :mod:`~eascal.cli.calibrate`,
 :mod:`~eascal.cli.convert`, :mod:`~eascal.cli.plan`,
 :mod:`~eascal.cli.report`, :mod:`~eascal.cli.history`, :mod:`~eascal.cli.paper`,
-:mod:`~eascal.cli.demo`.
+:mod:`~eascal.cli.demo`, :mod:`~eascal.cli.cache`.
 What they share: :mod:`~eascal.cli.types` (the value types of the options),
 :mod:`~eascal.cli.arguments` (the options of the configurations, built from
 their declarations in :mod:`eascal.options`), :mod:`~eascal.cli.inputs`
@@ -42,7 +42,7 @@ __all__ = ["main", "build_parser", "interrupted", "crash_report", "COMMANDS", "E
 
 #: The subcommands, in the order of ``eascal --help``; each the module of its name.
 COMMANDS = ("simulate", "reconstruct", "calibrate", "convert", "plan", "report", "history",
-            "paper", "demo")
+            "paper", "demo", "cache")
 
 
 _PARSER_CLASS = []

@@ -39,6 +39,7 @@ def add_parser(subparsers):
     from eascal.cli.selection import add_profile_output, add_selection_options
     from eascal.cli.sources import add_source_arguments
     from eascal.cli.verdict import add_strict_argument
+    from eascal.io.hits_cache import HitsCacheOptions
 
     p = subparsers.add_parser("calibrate", help=HELP,
                               description="Calibrate the detector time offsets with the residual "
@@ -79,6 +80,7 @@ def add_parser(subparsers):
     add_options(p, CalibrationConfig, ("health_sigma", "rate_factor", "width_factor",
                                        "max_premodulation_steps"))
     add_source_arguments(p)
+    add_options(p, HitsCacheOptions)
     add_selection_options(p)
     add_profile_output(p)
     add_root_input_arguments(p)
@@ -187,6 +189,8 @@ def run(args) -> int:
         check_truth_run(args.hits, args.truth)  # footers only: a wrong truth costs no work
     if kind is not None:
         with open_source(args, geometry, kind) as source:
+            if kind == "out_of_core":
+                source.cache_dir = _cache_dir(args)
             verdict = _calibrate_from(args, config, geometry, source, None)
         return exit_code(verdict, args.strict)
     tally = io.HitTally.empty(len(geometry))
@@ -206,6 +210,19 @@ def run(args) -> int:
                                  file=args.events)
     verdict = _calibrate_from(args, config, geometry, hits, windows, tally)
     return exit_code(verdict, args.strict)
+
+
+def _cache_dir(args):
+    """The cache directory of the options (None: --no-cache).
+
+    >>> import argparse
+    >>> _cache_dir(argparse.Namespace(cache_dir="/tmp/c", no_cache=False))
+    PosixPath('/tmp/c')
+    """
+    from eascal.cli.arguments import config_from_args
+    from eascal.io.hits_cache import HitsCacheOptions
+
+    return config_from_args(HitsCacheOptions, args).directory()
 
 
 def _calibrate_from(args, config, geometry, hits, windows, tally=None) -> dict:

@@ -151,7 +151,10 @@ def _digest(data) -> str:
 
 
 def _entry_name(key: dict) -> str:
-    return _digest(key)[:32]
+    """The entry's directory: a digest of what the key says of the data asked
+    for, not of the files' state, so that a changed input meets its stale
+    entry (and removes it) instead of leaving it behind."""
+    return _digest({k: v for k, v in key.items() if k not in ("files", "version")})[:32]
 
 
 def greedy_chunk_ends(event_offsets: np.ndarray, chunk_hits: int) -> np.ndarray:
@@ -278,7 +281,8 @@ class CacheWriter:
     :meth:`add` each chunk in order, then :meth:`commit` with the stream's
     tally once the pass went through the whole input; :meth:`abort` (or a
     missing commit) leaves nothing. A disk too small or full gives one
-    warning and the pass goes on without a cache (``active`` False).
+    warning and the pass goes on without a cache (``active`` False,
+    ``failed`` True).
 
     Examples
     --------
@@ -302,6 +306,7 @@ class CacheWriter:
         self.target = self.cache_dir / _entry_name(key)
         self.with_charge = bool(with_charge)
         self.active = False
+        self.failed = False  # the disk had no room (warned)
         self._files = {}
         self._lengths = {}
         self._temp = None
@@ -330,6 +335,7 @@ class CacheWriter:
         self._write("event_offsets", np.zeros(1, dtype=np.int64))
 
     def _warn(self, why: str) -> None:
+        self.failed = True
         warnings.warn(f"{self.cache_dir}: no columnar cache written ({why}); the passes read "
                       "the input each time", UserWarning, stacklevel=3)
 

@@ -328,6 +328,7 @@ class ParquetSource:
         self.hit_filter = hit_filter
         self.prefetch = int(prefetch)
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
+        self._cache_failed = False  # no room for it: said once, not tried again
         stream = self._stream()  # the schema is checked here
         try:
             self.has_charge = stream.has_charge
@@ -369,7 +370,7 @@ class ParquetSource:
 
     def _cache_key(self, stream):
         """The key of the dataset's cache entry, or None without a cache."""
-        if self.cache_dir is None:
+        if self.cache_dir is None or self._cache_failed:
             return None
         return hits_cache.cache_key(stream.source.files, path=self.path,
                                     detector_id=self._detector_id, with_charge=self.has_charge,
@@ -396,6 +397,7 @@ class ParquetSource:
                 writer.commit(stream.tally)
         finally:
             if writer is not None:
+                self._cache_failed = writer.failed
                 writer.abort()  # nothing left of an entry not committed
 
     def check(self, geometry, config) -> None:
