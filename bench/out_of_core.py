@@ -17,6 +17,15 @@ loaded by a tiny in-memory calibration first, then VmHWM is reset
 (``/proc/self/clear_refs``, bench/measure.py) and ``calibrate(ParquetSource(DIR,
 geometry, chunk_hits=N), geometry, CalibrationConfig())`` timed.
 
+``--cache`` compares, on the same dataset in the same run, the time per pass
+cold (``--no-cache``: every pass reads and checks the Parquet files) with the
+columnar cache (:mod:`eascal.io.hits_cache`): a first run that writes it while
+it reads, and a second run, in a fresh process, that reads only the cache;
+on the files as ``eascal.io.write_hits`` writes them and on a copy rewritten
+by plain ``pyarrow.parquet.write_table`` (its defaults: one 2**20-row group
+per ~10⁶ rows, snappy), as a user's own tools would write them. The offsets of
+all runs must be the same bits.
+
 ``--small`` calibrates a 10⁶-hit and a 10⁷-hit dataset with the same chunk
 size and checks that the peak RSS above the start grows by less than
 ``--tolerance`` (default 25 %) of the larger dataset's hit bytes, i.e. that it
@@ -83,7 +92,18 @@ def generate(directory: Path, n_hits: int, file_hits: int = FILE_HITS,
             "generate_s": seconds, "true_offsets_ns": offsets.tolist()}
 
 
-def worker(directory: str, chunk_hits: int, prefetch: int) -> dict:
+def plain_copy(directory: Path) -> Path:
+    """The files of ``directory`` rewritten by plain ``pyarrow.parquet.write_table``."""
+    import pyarrow.parquet as pq
+
+    out = directory.parent / f"{directory.name}-plain"
+    out.mkdir()
+    for f in sorted(directory.glob("*.parquet")):
+        pq.write_table(pq.read_table(f), out / f.name)
+    return out
+
+
+def worker(directory: str, chunk_hits: int, prefetch: int, cache_dir: str | None = None) -> dict:
     """In a fresh process: calibrate ``directory`` out of core, print figures."""
     sys.path.insert(0, str(BENCH_DIR))
     from measure import memory_status, reset_peak_rss
@@ -97,7 +117,18 @@ def worker(directory: str, chunk_hits: int, prefetch: int) -> dict:
     warm = simulate(geometry, paper_config(n_events=2_000))
     calibrate(warm.hits, geometry, CalibrationConfig())
     del warm
-    source = ParquetSource(directory, geometry, chunk_hits=chunk_hits, prefetch=prefetch)
+    source = ParquetSource(directory, geometry, chunk_hits=chunk_hits, prefetch=prefetch,
+                           cache_dir=cache_dir)
+    pass_s = []
+    run_pass = source.run_pass
+
+    def timed(*args, **kwargs):
+        t = time.perf_counter()
+        try:
+            return run_pass(*args, **kwargs)
+        finally:
+            pass_s.append(time.perf_counter() - t)
+    source.run_pass = timed
     out = {"rss_start": memory_status()["rss"]}
     reset_peak_rss()
     start = time.perf_counter()
@@ -106,13 +137,23 @@ def worker(directory: str, chunk_hits: int, prefetch: int) -> dict:
     out["peak"] = memory_status()["hwm"]
     out.update(passes=result.passes, converged=result.converged, n_hits=source.n_hits,
                n_events=source.n_events, chunk_hits=chunk_hits, prefetch=prefetch,
-               offsets_ns=result.offsets_ns.tolist(), floor_ns=result.floor_ns)
+               offsets_ns=result.offsets_ns.tolist(), floor_ns=result.floor_ns,
+               pass_s=pass_s, offsets_hex=result.offsets_ns.tobytes().hex())
+    # One more read alone, each chunk's times summed (its pages touched), no
+    # fits: the reader's own speed, apart from the pass kernels'.
+    start = time.perf_counter()
+    for _, chunk in source.chunks():
+        float(chunk.time_ns.sum())
+    out["read_s"] = time.perf_counter() - start
     return out
 
 
-def calibrate_in_subprocess(directory: Path, chunk_hits: int, prefetch: int) -> dict:
+def calibrate_in_subprocess(directory: Path, chunk_hits: int, prefetch: int,
+                            cache_dir: Path | None = None) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(directory),
            "--chunk-hits", str(chunk_hits), "--prefetch", str(prefetch)]
+    if cache_dir is not None:
+        cmd += ["--cache-dir", str(cache_dir)]
     done = subprocess.run(cmd, check=True, capture_output=True, text=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -143,6 +184,44 @@ def report(gen: dict, run: dict) -> dict:
     return row
 
 
+def load_average() -> float:
+    """The 1-minute load average (other engineers' work on a shared machine)."""
+    return float(Path("/proc/loadavg").read_text().split()[0])
+
+
+def cache_rows(directory: Path, chunk: int, prefetch: int, base: Path) -> list[dict]:
+    """Per pass cold, with the cache being written, and from the cache, on
+    ``directory`` and on its plain-pyarrow copy; printed side by side."""
+    rows, bits = [], set()
+    for label, data in (("eascal", directory), ("plain pyarrow", plain_copy(directory))):
+        cache = base / f"cache-{data.name}"
+        runs = {"cold": calibrate_in_subprocess(data, chunk, prefetch, None),
+                "writing": calibrate_in_subprocess(data, chunk, prefetch, cache),
+                "cached": calibrate_in_subprocess(data, chunk, prefetch, cache)}
+        row = {"file": label, "hits": runs["cold"]["n_hits"], "load": load_average()}
+        for name, run in runs.items():
+            bits.add(run["offsets_hex"])
+            n = run["n_hits"]
+            # The cold run's first pass is like its others; the writing run's
+            # first pass writes the cache, its later passes read it.
+            row[f"{name}_first_Mhit_s"] = n / run["pass_s"][0] / 1e6
+            row[f"{name}_later_Mhit_s"] = n * (len(run["pass_s"]) - 1) / sum(run["pass_s"][1:]) \
+                / 1e6 if len(run["pass_s"]) > 1 else float("nan")
+            row[f"{name}_s"] = run["calibrate_s"]
+            row[f"{name}_read_Mhit_s"] = n / run["read_s"] / 1e6
+        row["cache_bytes"] = sum(p.stat().st_size for p in cache.rglob("*") if p.is_file())
+        row["cached_over_cold"] = row["cached_later_Mhit_s"] / row["cold_later_Mhit_s"]
+        row["read_cached_over_cold"] = row["cached_read_Mhit_s"] / row["cold_read_Mhit_s"]
+        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                       for k, v in row.items()), flush=True)
+        rows.append(row)
+    print(f"offsets of the {3 * len(rows)} runs: "
+          f"{'the same bits' if len(bits) == 1 else 'DIFFER'}", flush=True)
+    if len(bits) != 1:
+        raise SystemExit(1)
+    return rows
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--hits", type=float, default=1e9, help="hits of the dataset (default 1e9)")
@@ -155,14 +234,18 @@ def main(argv=None) -> int:
                    "hits, as in a real array; 1 is the paper's)")
     p.add_argument("--small", action="store_true",
                    help="bounded memory check on 2e6 and 1e7 hits")
+    p.add_argument("--cache", action="store_true",
+                   help="per pass cold against the columnar cache, on files of eascal and "
+                   "of plain pyarrow (module docstring)")
     p.add_argument("--tolerance", type=float, default=0.10)
     p.add_argument("--dir", type=Path, default=None, help="where to write the dataset")
     p.add_argument("--keep", action="store_true", help="keep the dataset")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--worker", metavar="DIR", help=argparse.SUPPRESS)
+    p.add_argument("--cache-dir", default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.worker:
-        print(json.dumps(worker(args.worker, args.chunk_hits, args.prefetch)))
+        print(json.dumps(worker(args.worker, args.chunk_hits, args.prefetch, args.cache_dir)))
         return 0
 
     from eascal.sources import DEFAULT_CHUNK_HITS
@@ -180,7 +263,11 @@ def main(argv=None) -> int:
                            args.hit_probability)
             progress(f"  {gen['files']} files, {gen['bytes_on_disk'] / 1e9:.2f} GB in "
                      f"{gen['generate_s']:.0f} s; calibrating (chunk_hits={chunk})")
-            rows.append(report(gen, calibrate_in_subprocess(directory, chunk, args.prefetch)))
+            if args.cache:
+                rows += cache_rows(directory, chunk, args.prefetch, base)
+            else:
+                rows.append(report(gen, calibrate_in_subprocess(directory, chunk,
+                                                                args.prefetch)))
             if not args.keep:
                 shutil.rmtree(directory)
     finally:
