@@ -80,9 +80,9 @@ class HitsCacheOptions:
     """
 
     cache_dir: str | None = field(default=None, metadata=option(
-        "--cache-dir", "with --out-of-core: where the first pass writes the columnar cache "
-        "of the checked hits that later passes and runs read (12 B/hit + 16 B/event; "
-        "'eascal cache clear' removes it)", metavar="DIR",
+        "--cache-dir", "the columnar cache of calibrate --out-of-core: its first pass "
+        "writes the checked hits there, later passes and runs read them (12 B/hit + "
+        "16 B/event; 'eascal cache clear' removes them)", metavar="DIR",
         default_text="$XDG_CACHE_HOME/eascal, else ~/.cache/eascal"))
     no_cache: bool = field(default=False, metadata=option(
         "--no-cache", "with --out-of-core: read and check the input on every pass, "
