@@ -250,3 +250,15 @@ def test_the_default_cache_dir_follows_xdg(monkeypatch, tmp_path):
     assert hits_cache.default_cache_dir() == tmp_path / "eascal"
     monkeypatch.delenv("XDG_CACHE_HOME")
     assert hits_cache.default_cache_dir() == hits_cache.Path.home() / ".cache" / "eascal"
+
+
+def test_a_csv_input_is_cached_too(hits, geometry, tmp_path):
+    """CSV has no row count without a read: the entry is written all the same."""
+    path = tmp_path / "h.csv"
+    small = simulate(geometry, SimulationConfig(n_events=300, seed=4)).hits
+    io.write_hits_csv(small, geometry, path)
+    reference, _ = _offsets(path, geometry, None, 1_000)
+    _offsets(path, geometry, tmp_path / "c", 1_000)
+    later, _ = _offsets(path, geometry, tmp_path / "c", 1_000)
+    assert later.tobytes() == reference.tobytes()
+    assert _entries(tmp_path / "c")[0]["n_hits"] == small.n_hits

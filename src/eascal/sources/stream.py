@@ -372,7 +372,7 @@ class ParquetSource:
         """The key of the dataset's cache entry, or None without a cache."""
         if self.cache_dir is None or self._cache_failed:
             return None
-        return hits_cache.cache_key(stream.source.files, path=self.path,
+        return hits_cache.cache_key(getattr(stream.source, "files", [self.path]), path=self.path,
                                     detector_id=self._detector_id, with_charge=self.has_charge,
                                     hit_filter=stream.hit_filter, layout=self.layout,
                                     chunk_hits=self.chunk_hits)
@@ -383,7 +383,9 @@ class ParquetSource:
         writer = None
         if key is not None:
             writer = hits_cache.CacheWriter(self.cache_dir, key,
-                                            expected_hits=stream.source.count(),
+                                            # None (CSV: counting is a read): the
+                                            # disk's room is then found on the way.
+                                            expected_hits=stream.source.count() or 0,
                                             with_charge=self.has_charge,
                                             record_chunks=stream.hit_filter.active)
         try:
