@@ -35,3 +35,19 @@ def one_thread():
             numba.set_num_threads(before)
 
     return _Threads()
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _cache_home(tmp_path_factory):
+    """The columnar cache of ``calibrate --out-of-core`` (on by default, in
+    $XDG_CACHE_HOME/eascal) goes to a directory of the test session, not the
+    user's home; CLI subprocesses inherit it."""
+    import os
+
+    before = os.environ.get("XDG_CACHE_HOME")
+    os.environ["XDG_CACHE_HOME"] = str(tmp_path_factory.mktemp("xdg-cache"))
+    yield
+    if before is None:
+        os.environ.pop("XDG_CACHE_HOME", None)
+    else:
+        os.environ["XDG_CACHE_HOME"] = before
