@@ -12,7 +12,8 @@ events. A *pass source* (:class:`PassSource`) runs them:
 - :class:`ParquetSource` (:mod:`eascal.sources.stream`): a hits dataset (a
   Parquet file or directory, or any other format :func:`eascal.io.iter_hits`
   reads) read again on every pass, in chunks of whole events, memory bounded
-  by the chunk size (out-of-core).
+  by the chunk size (out-of-core); with ``cache_dir``, later passes read the
+  columnar cache its first pass wrote (:mod:`eascal.io.hits_cache`).
 - :class:`eascal.sources.distributed.DaskSource`: the partitions of a dataset on a
   ``dask.distributed`` cluster, reduced on the client.
 

@@ -3,7 +3,8 @@ the pieces every pass source over chunks of hits shares.
 
 :class:`ParquetSource` reads the dataset again on every pass with
 :func:`eascal.io.iter_hits` (any format it reads), in chunks of whole events,
-memory bounded by the chunk size (out-of-core). For
+memory bounded by the chunk size (out-of-core), or, with ``cache_dir``, the
+columnar cache of its first pass (:mod:`eascal.io.hits_cache`). For
 :mod:`eascal.sources.distributed` too: :class:`PassArguments` (the arguments
 of a pass), :func:`chunk_weights` (the weights of a chunk, with the checks of
 the charges that depend on their use), :class:`HitRows` (where a hit of a
@@ -278,6 +279,14 @@ class ParquetSource:
         Chunks read ahead in a thread while the current one is fitted
         (default 0: read and fit in turn. On 2 cores numba already uses both and
         read-ahead gained nothing; it may on more, for one more chunk of memory).
+    cache_dir : str or os.PathLike, optional
+        Where the first pass writes the columnar cache of the checked hits
+        (:mod:`eascal.io.hits_cache`: 12 B/hit + 16 B/event, + 8 B/hit with a
+        charge) that later passes, and later sources on the same data, read
+        instead of the input: the same chunks, the same bits, no decoding and
+        no checks again. An entry of a changed input is rebuilt. Default None:
+        every pass reads the input (``eascal calibrate --out-of-core`` gives
+        one, :func:`eascal.io.hits_cache.default_cache_dir`).
 
     Attributes
     ----------
