@@ -3,7 +3,8 @@ the pieces every pass source over chunks of hits shares.
 
 :class:`ParquetSource` reads the dataset again on every pass with
 :func:`eascal.io.iter_hits` (any format it reads), in chunks of whole events,
-memory bounded by the chunk size (out-of-core). For
+memory bounded by the chunk size (out-of-core), or, with ``cache_dir``, the
+columnar cache of its first pass (:mod:`eascal.io.hits_cache`). For
 :mod:`eascal.sources.distributed` too: :class:`PassArguments` (the arguments
 of a pass), :func:`chunk_weights` (the weights of a chunk, with the checks of
 the charges that depend on their use), :class:`HitRows` (where a hit of a
@@ -21,7 +22,7 @@ import numpy as np
 
 from eascal.errors import InputError
 from eascal.hits import Hits
-from eascal.io import DEFAULT_CHUNK_HITS, iter_hits
+from eascal.io import DEFAULT_CHUNK_HITS, HitTally, hits_cache, iter_hits
 
 __all__ = [
     "DEFAULT_CHUNK_HITS", "PassArguments", "HitRows", "chunk_weights", "check_stream_config",
@@ -231,6 +232,18 @@ def prefetched(iterator, depth: int):
 
 
 # =========================================================== out of core
+def _tally_of(counts: dict | None, n_detectors: int) -> HitTally:
+    """The HitTally of the counts a cache entry stored (None: nothing dropped).
+
+    >>> _tally_of(None, 2).totals()["events_dropped"]
+    0
+    """
+    if counts is None:
+        return HitTally.empty(n_detectors)
+    return HitTally(*(np.array(counts[name], dtype=np.int64) for name in HitTally.columns),
+                    int(counts["events_dropped"]))
+
+
 class ParquetSource:
     """Passes that stream a hits dataset from disk, one chunk at a time.
 
@@ -266,6 +279,14 @@ class ParquetSource:
         Chunks read ahead in a thread while the current one is fitted
         (default 0: read and fit in turn. On 2 cores numba already uses both and
         read-ahead gained nothing; it may on more, for one more chunk of memory).
+    cache_dir : str or os.PathLike, optional
+        Where the first pass writes the columnar cache of the checked hits
+        (:mod:`eascal.io.hits_cache`: 12 B/hit + 16 B/event, + 8 B/hit with a
+        charge) that later passes, and later sources on the same data, read
+        instead of the input: the same chunks, the same bits, no decoding and
+        no checks again. An entry of a changed input is rebuilt. Default None:
+        every pass reads the input (``eascal calibrate --out-of-core`` gives
+        one, :func:`eascal.io.hits_cache.default_cache_dir`).
 
     Attributes
     ----------
@@ -304,7 +325,8 @@ class ParquetSource:
     """
 
     def __init__(self, path, geometry, *, chunk_hits: int = DEFAULT_CHUNK_HITS,
-                 use_charge: bool = True, layout=None, prefetch: int = 0, hit_filter=None):
+                 use_charge: bool = True, layout=None, prefetch: int = 0, hit_filter=None,
+                 cache_dir=None):
         if int(chunk_hits) < 1:
             raise InputError(f"chunk_hits must be at least 1, not {chunk_hits}")
         self.path = Path(path)
@@ -314,6 +336,8 @@ class ParquetSource:
         self.layout = layout
         self.hit_filter = hit_filter
         self.prefetch = int(prefetch)
+        self.cache_dir = None if cache_dir is None else Path(cache_dir)
+        self._cache_failed = False  # no room for it: said once, not tried again
         stream = self._stream()  # the schema is checked here
         try:
             self.has_charge = stream.has_charge
@@ -337,15 +361,55 @@ class ParquetSource:
                          hit_filter=self.hit_filter)
 
     def chunks(self):
-        """(first hit, chunk) of one read of the dataset, in order."""
+        """(first hit, chunk) of one read of the dataset, in order: from the
+        columnar cache when ``cache_dir`` holds a valid entry of the dataset,
+        else from the input (writing the entry on the way, with ``cache_dir``)."""
         def located():
-            first = 0
             with self._stream() as stream:
-                for chunk in stream:
-                    yield first, chunk
-                    first += chunk.n_hits
+                key = self._cache_key(stream)
+                cached = None if key is None else hits_cache.open_cached(self.cache_dir, key)
+                if cached is not None:
+                    stream.close()
+                    yield from cached.chunks(self.chunk_hits)
+                    self.tally = _tally_of(cached.tally, len(self.geometry))
+                    return
+                yield from self._read_and_cache(stream, key)
             self.tally = stream.tally  # of a whole read: every pass drops the same
         return prefetched(located(), self.prefetch)
+
+    def _cache_key(self, stream):
+        """The key of the dataset's cache entry, or None without a cache."""
+        if self.cache_dir is None or self._cache_failed:
+            return None
+        return hits_cache.cache_key(getattr(stream.source, "files", [self.path]), path=self.path,
+                                    detector_id=self._detector_id, with_charge=self.has_charge,
+                                    hit_filter=stream.hit_filter, layout=self.layout,
+                                    chunk_hits=self.chunk_hits)
+
+    def _read_and_cache(self, stream, key):
+        """(first hit, chunk) of the input; with ``key``, the entry written
+        from them, committed only once the whole input was read unchanged."""
+        writer = None
+        if key is not None:
+            writer = hits_cache.CacheWriter(self.cache_dir, key,
+                                            # None (CSV: counting is a read): the
+                                            # disk's room is then found on the way.
+                                            expected_hits=stream.source.count() or 0,
+                                            with_charge=self.has_charge,
+                                            record_chunks=stream.hit_filter.active)
+        try:
+            first = 0
+            for chunk in stream:
+                if writer is not None:
+                    writer.add(chunk)
+                yield first, chunk
+                first += chunk.n_hits
+            if writer is not None and self._cache_key(stream) == key:
+                writer.commit(stream.tally)
+        finally:
+            if writer is not None:
+                self._cache_failed = writer.failed
+                writer.abort()  # nothing left of an entry not committed
 
     def check(self, geometry, config) -> None:
         """Fail early, from the schema alone, on what every pass would fail on."""
