@@ -58,7 +58,7 @@ def calibration_pass_plain(event_offsets, detector_index, time_ns, x, y, z, offs
     n_blocks = sum_wr.shape[0]
     for b in prange(n_blocks):
         _plain_block(event_offsets, detector_index, time_ns, x, y, z, offsets, used, min_hits,
-                     cos_min, cos_max, max_hits, b, n_blocks, status, l, m, sum_wr[b],
+                     cos_min, cos_max, max_hits, np.int64(b), n_blocks, status, l, m, sum_wr[b],
                      sum_wr2[b], count[b], event_id, lever_w, lever_wh)
 
 

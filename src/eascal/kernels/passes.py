@@ -107,8 +107,10 @@ def calibration_pass(event_offsets, detector_index, time_ns, weight, x, y, z, of
                     profile_detector_tilt)
     n_blocks = sum_w.shape[0]
     for b in prange(n_blocks):
-        _calibration_block(hits, detectors, selection, max_hits, b, n_blocks, status, l, m,
-                           sums, event_id, lever_w, lever_wh)
+        # prange's index is uint64: as int64, the block and the functions it
+        # calls compile once for this kernel and the serial callers (~35 s less).
+        _calibration_block(hits, detectors, selection, max_hits, np.int64(b), n_blocks, status,
+                           l, m, sums, event_id, lever_w, lever_wh)
 
 
 @njit(cache=True, nogil=True)
