@@ -179,3 +179,27 @@ def test_cli_data_path_the_workers_cannot_see_exits_2(client, hooks, data, tmp_p
     assert code == 2
     assert len(err) == 1 and str(path) in err[0], err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["hits.parquet.hidden", "starts"]
+
+
+def test_a_task_that_kills_every_worker_is_one_line(client, hooks, data, tmp_path):
+    """A task whose worker dies as often as the scheduler allows (here once:
+    allowed-failures 0 for this test) ends the calibration with one OSError
+    line (the CLI's exit 1, "no output written"), not distributed's
+    KilledWorker and its traceback."""
+    def allowed(dask_scheduler, n=None):
+        old = dask_scheduler.allowed_failures
+        if n is not None:
+            dask_scheduler.allowed_failures = n
+        return old
+
+    before = client.run_on_scheduler(allowed)
+    counter = tmp_path / "counter"
+    counter.mkdir()
+    hooks("_map_task", 2, str(counter), "kill")
+    client.run_on_scheduler(allowed, n=0)
+    try:
+        with pytest.raises(OSError, match=r"the Dask workers died running _map_task") as err:
+            _calibrate(client, data)
+        assert "\n" not in str(err.value)
+    finally:
+        client.run_on_scheduler(allowed, n=before)

@@ -68,6 +68,12 @@ CASES = [
     ("plan --grid 3x3:20 --target 1 --premodulation-shape sincos", EXIT_BAD_INPUT,
      "--premodulation-shape needs --premodulation auto"),
     (CAL + " --figures {out}/f", EXIT_BAD_INPUT, "--figures needs --report"),
+    (CAL + " --cache-dir {out}/c", EXIT_BAD_INPUT, "--cache-dir needs --out-of-core"),
+    (CAL + " --no-cache", EXIT_BAD_INPUT, "--no-cache needs --out-of-core"),
+    (CAL + " --workers 1 --cache-dir {out}/c", EXIT_BAD_INPUT,
+     "--cache-dir needs --out-of-core"),
+    (CAL + " --out-of-core --no-cache --cache-dir {out}/c", EXIT_BAD_INPUT,
+     "--cache-dir and --no-cache exclude each other"),
 ]
 
 
@@ -88,6 +94,8 @@ def test_option_without_its_parent(run, tmp_path, capsys, command, code, fragmen
 @pytest.mark.parametrize("command", [
     REC + " --reject-sigma 4 --reject-iterations 5",
     CAL + " --premodulation auto --premodulation-shape sincos --max-premodulation-steps 3",
+    CAL + " --out-of-core --cache-dir {out}/c",
+    CAL + " --chunk-hits 5000 --no-cache",
     SIM + " --realistic --front parabola --front-curvature 0.001 --trigger-hits 3",
     SIM + " --realistic --noise-rate 100 --readout-window 500",
 ])

@@ -98,6 +98,13 @@ OPTION_PARENTS = (
     OptionParent("eascal.calib.windows:WindowConfig", "jump_sigma", "--window",
                  lambda a: a.window is not None, "there are no windows to compare",
                  applies=lambda a: hasattr(a, "window")),
+    # calibrate: the columnar cache serves the passes of --out-of-core only.
+    *(OptionParent("eascal.io.hits_cache:HitsCacheOptions", name, "--out-of-core",
+                   lambda a: ((a.out_of_core or a.chunk_hits is not None)
+                              and a.workers is None and a.scheduler is None),
+                   "no pass streams the hits from disk, so none reads the cache",
+                   applies=lambda a: hasattr(a, "out_of_core"))
+      for name in ("cache_dir", "no_cache")),
     # simulate: the realism's options (given only when given, argparse SUPPRESS).
     OptionParent(_REALISM, "front_slope_ns_per_m", "--front cone",
                  lambda a: getattr(a, "front", "cone") == "cone", "the front is no cone",

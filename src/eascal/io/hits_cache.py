@@ -77,6 +77,9 @@ class HitsCacheOptions:
     True
     >>> HitsCacheOptions(no_cache=True).directory() is None
     True
+    >>> HitsCacheOptions(cache_dir="c", no_cache=True)
+    Traceback (most recent call last):
+    eascal.errors.InputError: --cache-dir and --no-cache exclude each other
     """
 
     cache_dir: str | None = field(default=None, metadata=option(
@@ -87,6 +90,12 @@ class HitsCacheOptions:
     no_cache: bool = field(default=False, metadata=option(
         "--no-cache", "with --out-of-core: read and check the input on every pass, "
         "without the columnar cache"))
+
+    def __post_init__(self):
+        if self.no_cache and self.cache_dir is not None:
+            from eascal.errors import InputError
+
+            raise InputError("--cache-dir and --no-cache exclude each other")
 
     def directory(self) -> Path | None:
         """The cache directory to use, or None for no cache."""

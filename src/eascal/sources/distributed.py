@@ -347,6 +347,22 @@ def _guarded(fn):
     return task
 
 
+def _gathered(client, futures):
+    """The results of ``futures``; a task that killed every worker it was
+    given (as often as the scheduler's ``allowed-failures`` allows: out of
+    memory, a crash in a library) is an OSError of one line, the machine's
+    fault and not the input's (exit 1, no output written)."""
+    killed = import_distributed().KilledWorker
+    try:
+        return client.gather(futures)
+    except killed as err:
+        task = err.args[0] if err.args else "a task"
+        task = task[0] if isinstance(task, tuple) else task
+        raise OSError(f"the Dask workers died running {task} as many times as the scheduler "
+                      "allows (distributed.scheduler.allowed-failures): out of memory? the "
+                      "workers' logs say why") from None
+
+
 def _raise_failed(results) -> None:
     """Raise the InputError of the first failed partition, in partition order
     (the one a reader going through the dataset would meet first)."""
@@ -626,7 +642,7 @@ class DaskSource:
                                   extra=extra, with_ids=with_ids, **self._options())
         # Gathered and merged in partition order: the same bits for any
         # number of workers and any scheduling.
-        results = self.client.gather(futures)
+        results = _gathered(self.client, futures)
         _raise_failed(results)
         if with_ids:
             self._check_ids([r[1] for r in results])
