@@ -8,13 +8,15 @@ import math
 import time
 from pathlib import Path
 
+import numpy as np
+
 from eascal.cli.exit_codes import EXIT_OK
 from eascal.errors import InputError
 from eascal.textformat import count
 
-__all__ = ["HELP", "ARRAYS", "SITES", "REALISM_FIELDS", "add_parser", "add_realistic_options",
-           "add_site_option", "corsika_showers", "offset_changes", "run", "simulation_config",
-           "site_efficiency", "simulation_geometry"]
+__all__ = ["HELP", "ARRAYS", "SITES", "REALISM_FIELDS", "SIMULATE_CHUNK_HITS", "add_parser",
+           "add_realistic_options", "add_site_option", "corsika_showers", "offset_changes", "run",
+           "simulation_config", "site_efficiency", "simulation_geometry", "write_hits_as_made"]
 
 #: ``--array`` name → the preset of eascal.arrays.PRESETS it builds.
 ARRAYS = {"argo": "argo-ybj", "km2a": "km2a", "hawc": "hawc", "grapes3": "grapes3"}
@@ -28,6 +30,10 @@ HELP = "simulate showers (the paper's fast geometrical simulation)"
 #: help: measured, the default run (10⁶ showers on the 10 × 10 grid, 10⁸ hits)
 #: writes ~860 MB (issue 14).
 _HITS_FILE_BYTES_PER_HIT = 8.6
+
+#: Hits filled and written at a time by ``eascal simulate``: four row groups
+#: (eascal.io.formats.ROW_GROUP_ROWS), ~80 MB of columns per chunk, twice.
+SIMULATE_CHUNK_HITS = 1 << 22
 
 
 #: The options of ``--realistic`` (fields of ShowerRealism), simulate's and plan's.
@@ -291,10 +297,9 @@ def run(args) -> int:
     from eascal.io.run_id import run_id_metadata, stamp_csv
     from eascal.progress import progress_note
     from eascal.runfolder import RUN_FILES, TRUTH_OFFSET_CHANGES_FILE
-    from eascal.sim.offset_changes import (apply_offset_changes, run_mean_changes,
-                                           write_offset_changes)
+    from eascal.sim.offset_changes import write_offset_changes
     from eascal.sim.run_id import run_id
-    from eascal.sim.simulation import simulate
+    from eascal.sim.simulation import draw_showers
 
     config = simulation_config(args)
     corsika = corsika_showers(args)
@@ -307,12 +312,11 @@ def run(args) -> int:
                   f"{count(geometry.n_detectors)} detectors",
                   progress_mode(args))
     if corsika is None:
-        sim = simulate(geometry, config)
+        draws = draw_showers(geometry, config)
     else:
-        from eascal.sim.corsika_showers import simulate_corsika
+        from eascal.sim.corsika_showers import draw_corsika_showers
 
-        sim = simulate_corsika(geometry, config, corsika)
-    sim = apply_offset_changes(sim, changes)
+        draws = draw_corsika_showers(geometry, config, corsika)
     check_run_folder(out, args.overwrite)  # again: the folder may have changed meanwhile
     run = run_id(geometry, config, corsika, changes)
     created = not out.exists()
@@ -324,16 +328,17 @@ def run(args) -> int:
     paths = [out / n for n in RUN_FILES] + ([changes_path] if changes.active else [])
     try:
         with io.atomic_outputs(paths) as (hits_p, geo_p, off_p, ev_p, *changes_p):
-            io.write_hits(sim.hits, geometry, hits_p, metadata=run_id_metadata(run))
+            hit_counts, run_means = write_hits_as_made(draws, config, changes, hits_p,
+                                                       metadata=run_id_metadata(run))
             io.write_geometry(geometry, geo_p)
             n = geometry.n_detectors
-            io.write_offsets(off_p, geometry.detector_id, sim.true_offsets_ns,
-                             [0.0] * n, sim.hits.detector_hit_counts(n), ["ok"] * n)
+            io.write_offsets(off_p, geometry.detector_id, draws.true_offsets_ns,
+                             [0.0] * n, hit_counts, ["ok"] * n)
             stamp_csv(off_p, run)
-            io.write_events(ev_p, sim.truth_events(), metadata=run_id_metadata(run))
+            io.write_events(ev_p, draws.truth_events(), metadata=run_id_metadata(run))
             if changes_p:
                 write_offset_changes(changes_p[0], changes, geometry.detector_id, config.seed,
-                                     run_mean_ns=run_mean_changes(sim, changes))
+                                     run_mean_ns=run_means)
                 stamp_csv(changes_p[0], run)
     except BaseException:
         if created:
@@ -341,10 +346,59 @@ def run(args) -> int:
         raise
     if not changes.active and changes_path.exists():
         changes_path.unlink()  # an overwritten run's changes are not this run's truth
-    print(f"simulated {count(sim.hits.n_events)} events, {count(sim.hits.n_hits)} hits on "
+    print(f"simulated {count(draws.n_events)} events, {count(draws.n_hits)} hits on "
           f"{count(geometry.n_detectors)} detectors in {time.perf_counter() - t:.1f} s → {out}/ "
           f"(run id {run})")
     return EXIT_OK
+
+
+def write_hits_as_made(draws, config, changes, path, *, metadata=None,
+                       chunk_hits: int = SIMULATE_CHUNK_HITS):
+    """Fill the hits of ``draws`` (:class:`~eascal.sim.draws.ShowerDraws`) a
+    chunk of events at a time, move them by the offset ``changes`` and write
+    them to the hits file ``path`` (:func:`eascal.io.open_hits_writer`: the
+    file of :func:`eascal.io.write_hits` of the whole simulation, byte for
+    byte); (hits per detector, run-mean offset change per detector).
+
+    Two sets of chunk columns, allocated once, take turns: a thread encodes
+    one chunk (pyarrow releases the GIL) while the kernels fill the next, so
+    the memory is that of two chunks and a row group, whatever the run.
+
+    >>> import tempfile
+    >>> from eascal import io
+    >>> from eascal.geometry import ArrayGeometry
+    >>> from eascal.sim.offset_changes import OffsetChanges
+    >>> from eascal.sim.simulation import SimulationConfig, draw_showers, simulate
+    >>> g, config = ArrayGeometry.square_grid(3, side=10.0), SimulationConfig(n_events=40)
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     counts, _ = write_hits_as_made(draw_showers(g, config), config, OffsetChanges(),
+    ...                                    Path(d) / "h.parquet", chunk_hits=50)
+    ...     bool(np.array_equal(io.read_hits(Path(d) / "h.parquet", g).time_ns,
+    ...                         simulate(g, config).hits.time_ns)), counts.tolist()[:3]
+    (True, [40, 40, 40])
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from eascal import io
+    from eascal.sim.offset_changes import RunOffsetChanges
+
+    geometry = draws.geometry
+    n = geometry.n_detectors
+    hit_counts = np.zeros(n, dtype=np.int64)
+    moved = RunOffsetChanges(changes, geometry, config.seed, config.start_time_ns)
+    # The pool exits first: no chunk is being written when the file is closed or removed.
+    with io.open_hits_writer(path, geometry, format="parquet", metadata=metadata) as writer, \
+            ThreadPoolExecutor(1, thread_name_prefix="eascal-hits-writer") as pool:
+        pending = None
+        for hits in draws.chunks(chunk_hits, buffers=2):
+            moved.move(hits)
+            hit_counts += np.bincount(hits.detector_index, minlength=n)
+            if pending is not None:
+                pending.result()  # the chunk before: its columns are filled next
+            pending = pool.submit(writer.write, hits)
+        if pending is not None:
+            pending.result()
+    return hit_counts, moved.run_means()
 
 
 def _add_corsika_options(p) -> None:

@@ -625,10 +625,26 @@ class ParquetHitsSource:
 
 # ============================================================ hits writer
 class ParquetHitsWriter(HitsWriter):
-    """The :class:`~eascal.io.formats.HitsWriter` of Parquet: one row group at a time.
+    """The :class:`~eascal.io.formats.HitsWriter` of Parquet: row groups of
+    ``row_group_size`` rows whatever the chunks.
 
-    >>> ParquetHitsWriter.format
-    'parquet'
+    The rows of a chunk that do not fill a row group wait in a buffer of one
+    row group (allocated once) for the next chunk, so a file written chunk
+    by chunk has the row groups, and the bytes, of one written at once; a
+    full row group inside a chunk is encoded from the chunk's own columns.
+    The writer holds no reference to a chunk once :meth:`write` returns: its
+    columns may be filled again at once.
+
+    >>> import tempfile
+    >>> g = ArrayGeometry([10, 11], [0.0, 5.0], [0.0, 0.0])
+    >>> hits = Hits(np.array([0, 2, 3]), np.array([1, 0, 1], np.int32), np.arange(3.0),
+    ...             np.array([7, 8]))
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     with open_hits_writer(Path(d) / "h.parquet", g, row_group_size=4) as w:
+    ...         w.write(hits)
+    ...         w.write(hits)
+    ...     print(ParquetHitsWriter.format, pq.ParquetFile(Path(d) / "h.parquet").metadata.num_row_groups)
+    parquet 2
     """
 
     format = "parquet"
@@ -637,6 +653,7 @@ class ParquetHitsWriter(HitsWriter):
         super().__init__(temp, geometry)
         self._row_group_size = row_group_size
         self._writer = None
+        self._waiting = 0  # rows in the row-group buffer
 
     @classmethod
     def open(cls, temp, geometry, *, layout, row_group_size: int):
@@ -653,21 +670,60 @@ class ParquetHitsWriter(HitsWriter):
         if self.metadata:
             self._schema = self._schema.with_metadata(self.metadata)
         self._writer = pq.ParquetWriter(self._temp, self._schema, **WRITE_OPTIONS)
+        # np.empty touches no page: a small file costs only what it uses.
+        rows = self._row_group_size
+        self._buffer = [np.empty(rows, np.int64), np.empty(rows, self._ids.dtype),
+                        np.empty(rows)] + ([np.empty(rows)] if self.with_charge else [])
+        self._ids_of_rows = np.empty(rows, self._ids.dtype)
+
+    def _columns(self, hits: Hits, start: int, stop: int, ids: np.ndarray) -> list[np.ndarray]:
+        """The file's columns of the hits ``start:stop``, the detector ids into ``ids``."""
+        columns = [event_of_rows(hits, start, stop),
+                   np.take(self._ids, hits.detector_index[start:stop], out=ids[:stop - start]),
+                   hits.time_ns[start:stop]]
+        if self.with_charge:
+            columns.append(hits.charge[start:stop])
+        return columns
+
+    def _write_row_group(self, columns: list[np.ndarray]) -> None:
+        self._writer.write_table(pa.Table.from_arrays(columns, schema=self._schema),
+                                 row_group_size=self._row_group_size)
 
     def _write(self, hits: Hits) -> None:
-        for start in range(0, hits.n_hits, self._row_group_size):
-            stop = min(start + self._row_group_size, hits.n_hits)
-            columns = [event_of_rows(hits, start, stop),
-                       self._ids[hits.detector_index[start:stop]],
-                       hits.time_ns[start:stop]]
-            if self.with_charge:
-                columns.append(hits.charge[start:stop])
-            self._writer.write_table(pa.Table.from_arrays(columns, schema=self._schema),
-                                     row_group_size=self._row_group_size)
+        rows, n, start = self._row_group_size, hits.n_hits, 0
+        if self._waiting:  # first complete the row group the last chunk began
+            start = min(rows - self._waiting, n)
+            self._keep(hits, 0, start)
+            if self._waiting == rows:
+                self._flush()
+        while n - start >= rows:
+            self._write_row_group(self._columns(hits, start, start + rows, self._ids_of_rows))
+            start += rows
+        if start < n:
+            self._keep(hits, start, n)
+
+    def _keep(self, hits: Hits, start: int, stop: int) -> None:
+        """Copy the hits ``start:stop`` into the row-group buffer."""
+        at = self._waiting
+        stop_at = at + stop - start
+        for buffer, column in zip(self._buffer, self._columns(hits, start, stop,
+                                                              self._ids_of_rows)):
+            buffer[at:stop_at] = column
+        self._waiting = stop_at
+
+    def _flush(self) -> None:
+        if self._waiting:
+            self._write_row_group([b[:self._waiting] for b in self._buffer])
+            self._waiting = 0
 
     def _close(self) -> None:
         if self._writer is not None:
+            self._flush()
             self._writer.close()
+
+    def _abort(self) -> None:
+        self._waiting = 0  # an interrupted file is removed: nothing more to encode
+        super()._abort()
 
 
 def write_hits(hits: Hits, geometry: ArrayGeometry, path, *,

@@ -127,16 +127,20 @@ def count_hits(seed, n_events, hit_probability, counts):
 
 
 @njit(parallel=True, cache=True)
-def fill_hits(seed, event_offsets, law, detectors, all_hit, jitter, detector_index, time_ns,
-              l, m, n, t0):
-    """Times of the hits of every event on a plane front (docs/conventions.md §1):
+def fill_hits(seed, first_event, event_offsets, law, detectors, all_hit, jitter,
+              detector_index, time_ns, l, m, n, t0):
+    """Times of the hits of events ``first_event`` … ``first_event`` +
+    ``event_offsets.size`` − 2 on a plane front (docs/conventions.md §1):
 
         t_j = t0 − (l x_j + m y_j + n z_j)/c + Δ_j + σ_t·N(0, 1)
 
     Directions from ``law`` (a DirectionLaw); ``detectors`` (SimulatedDetectors)
     hit with their ``hit_probability`` (every one when ``all_hit``); σ_t =
-    ``jitter``. The hits of event e go to rows event_offsets[e]:event_offsets[e + 1],
-    ordered by detector index.
+    ``jitter``. The hits of event first_event + e go to rows
+    event_offsets[e]:event_offsets[e + 1], ordered by detector index, its
+    direction to l[e], m[e], n[e], t0[e]. Every event draws from its own
+    streams (seed, event), so a run filled a chunk of events at a time has
+    the bits of one filled whole.
     """
     # The records' fields once, before the parallel loop (see _law_arguments).
     zi, ctm, t0s, ho, ha, hp, hb, et, ed, ep = _law_arguments(law)
@@ -145,12 +149,14 @@ def fill_hits(seed, event_offsets, law, detectors, all_hit, jitter, detector_ind
     n_det = x.size
     inv_c = 1.0 / C_M_PER_NS
     for e in prange(event_offsets.size - 1):
-        le, me, ne, te = _sample_direction(seed, e, zi, ctm, t0s, ho, ha, hp, hb, et, ed, ep)
+        event = first_event + e
+        le, me, ne, te = _sample_direction(seed, event, zi, ctm, t0s, ho, ha, hp, hb, et, ed,
+                                           ep)
         l[e] = le
         m[e] = me
         n[e] = ne
         t0[e] = te
-        s_hit = stream_key(seed, e, 1)
+        s_hit = stream_key(seed, event, 1)
         h0 = event_offsets[e]
         h = h0
         for j in range(n_det):
@@ -162,7 +168,7 @@ def fill_hits(seed, event_offsets, law, detectors, all_hit, jitter, detector_ind
             time_ns[h] = te - (le * x[j] + me * y[j] + ne * z[j]) * inv_c + offsets[j]
             h += 1
         if jitter > 0.0:
-            add_jitter(stream_key(seed, e, 2), jitter, time_ns, h0, h)
+            add_jitter(stream_key(seed, event, 2), jitter, time_ns, h0, h)
 
 
 @njit(cache=True, nogil=True)

@@ -35,6 +35,9 @@ particles as its w copies would (the disc is w footprints large): the mean
 charge is unbiased, but the w copies share one time and the hit probability
 is not that of w independent particles. Unthinned files need no such choice.
 
+:func:`draw_corsika_showers` draws the same showers and fills their hits on
+demand, a chunk of events at a time (``eascal simulate --corsika``).
+
 Everything is seeded as :func:`simulate`: a result depends on the seed alone,
 not on the number of threads (every attempt draws from its own streams;
 eascal.kernels.corsika lists them).
@@ -51,21 +54,23 @@ import numpy as np
 from eascal import textformat
 from eascal.errors import InputError
 from eascal.geometry import ArrayGeometry
-from eascal.hits import Hits
-from eascal.kernels.records import ShowerHits, ShowerTruth, SimulatedDetectors
+from eascal.kernels.records import ShowerTruth, SimulatedDetectors
 from eascal.options import option
 from eascal.sim.corsika import ShowerLibrary, read_corsika
 from eascal.sim.directions import direction_law
+from eascal.sim.draws import ShowerDraws, event_offsets_of
 from eascal.sim.simulation import (
     ShowerRealism,
     Simulation,
     SimulationConfig,
     draw_offsets,
     event_timestamps,
+    simulation_of,
 )
 from eascal.sim.trigger import triggered_attempts
 
-__all__ = ["PARTICLE_CHOICES", "CorsikaShowers", "particle_grid", "simulate_corsika"]
+__all__ = ["PARTICLE_CHOICES", "CorsikaShowers", "draw_corsika_showers", "particle_grid",
+           "simulate_corsika"]
 
 #: Which ground particles make hits.
 PARTICLE_CHOICES = ("charged", "all")
@@ -233,6 +238,29 @@ def simulate_corsika(geometry: ArrayGeometry, config: SimulationConfig, corsika:
     >>> sim.hits.n_events, bool(sim.hits.n_hits >= 150), sim.core_x.shape
     (50, True, (50,))
     """
+    return simulation_of(draw_corsika_showers(geometry, config, corsika, offsets_ns=offsets_ns,
+                                              hit_probability=hit_probability, library=library),
+                         config)
+
+
+def draw_corsika_showers(geometry: ArrayGeometry, config: SimulationConfig,
+                         corsika: CorsikaShowers, *, offsets_ns=None, hit_probability=None,
+                         library: ShowerLibrary | None = None) -> ShowerDraws:
+    """The showers of :func:`simulate_corsika` (same arguments) with their hit
+    counts, the hits filled on demand (:class:`~eascal.sim.draws.ShowerDraws`:
+    a chunk of events at a time has the bits of :func:`simulate_corsika`).
+
+    >>> g = np.linspace(-10.0, 10.0, 20)
+    >>> u, v = (a.ravel() for a in np.meshgrid(g, g))
+    >>> lib = ShowerLibrary(np.array([0, 400]), u, v, np.hypot(u, v) / 10, np.zeros(400, np.int8),
+    ...                     np.ones(400), np.array([1e5]), np.array([14]), np.zeros(1), ("toy#1",))
+    >>> args = (ArrayGeometry.square_grid(3, side=10.0), SimulationConfig(n_events=50, seed=2),
+    ...         CorsikaShowers(detector_area_m2=4.0, core_margin_m=0.0, trigger_hits=3))
+    >>> whole = simulate_corsika(*args, library=lib)
+    >>> chunks = [h.charge.copy() for h in draw_corsika_showers(*args, library=lib).chunks(60)]
+    >>> len(chunks) > 1, bool(np.array_equal(np.concatenate(chunks), whole.hits.charge))
+    (True, True)
+    """
     from eascal.kernels import corsika as kern
 
     if config.realism is not None:
@@ -267,22 +295,19 @@ def simulate_corsika(geometry: ArrayGeometry, config: SimulationConfig, corsika:
                                                        detectors)
 
     ne = int(config.n_events)
-    event_offsets = np.zeros(ne + 1, dtype=np.int64)
-    np.cumsum(counts, out=event_offsets[1:])
-    n_hits = int(event_offsets[-1])
-    out = ShowerHits(np.empty(n_hits, dtype=np.int32), np.empty(n_hits), np.empty(n_hits),
-                     np.empty(n_hits, dtype=np.int64), np.empty(n_hits, dtype=np.bool_))
-    truth = ShowerTruth(*(np.empty(ne) for _ in range(7)))
+    event_offsets = event_offsets_of(counts)
+    sizes = lib.sizes()
     shower = np.empty(ne, dtype=np.int64)
-    kern.fill_corsika_hits(config.seed, attempts, event_offsets, law, sampling, grid, detectors,
-                           out, truth, shower)
-    size = lib.sizes()[shower]
-    hits = Hits(event_offsets, out.detector_index, out.time_ns, np.arange(ne, dtype=np.int64),
-                out.charge, event_timestamps(config, ne))
-    return Simulation(hits, geometry, offsets, truth.l, truth.m, truth.n, truth.t0, config,
-                      core_x=truth.core_x, core_y=truth.core_y, size=size,
-                      hit_particles=out.particles, hit_is_noise=out.is_noise,
-                      n_attempts=n_attempts)
+
+    def fill_events(e0, e1, columns, truth):
+        kern.fill_corsika_hits(config.seed, attempts[e0:e1],
+                               event_offsets[e0:e1 + 1] - event_offsets[e0], law, sampling, grid,
+                               detectors, columns, truth, shower[e0:e1])
+        truth.size[:] = sizes[shower[e0:e1]]  # Σ w of the event's shower
+
+    return ShowerDraws(geometry, offsets, event_offsets, np.arange(ne, dtype=np.int64),
+                       event_timestamps(config, ne), ShowerTruth(*(np.empty(ne) for _ in range(7))),
+                       True, fill_events, n_attempts)
 
 
 def _triggered_attempts(kern, config, corsika, law, sampling, grid, detectors):

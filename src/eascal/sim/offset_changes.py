@@ -21,6 +21,8 @@ offset over its hits, not the offset at the start: :func:`run_mean_changes`
 is that mean of Δ_j(t) − Δ_j(t_s), written as ``run_mean`` rows of
 ``truth_offset_changes.csv`` and added to the start offsets by
 :func:`read_run_mean_changes` where ``calibrate --truth`` compares.
+:class:`RunOffsetChanges` does both a chunk of events at a time, with the same
+bits (``eascal simulate`` writes the hits as they are made).
 """
 
 from __future__ import annotations
@@ -35,8 +37,8 @@ import numpy as np
 from eascal.errors import InputError
 
 __all__ = ["NS_PER_DAY", "CHANGE_COLUMNS", "RUN_MEAN", "OffsetJump", "OffsetChanges",
-           "parse_offset_jump", "offset_change_ns", "apply_offset_changes", "run_mean_changes",
-           "write_offset_changes", "read_run_mean_changes"]
+           "parse_offset_jump", "offset_change_ns", "RunOffsetChanges", "apply_offset_changes",
+           "run_mean_changes", "write_offset_changes", "read_run_mean_changes"]
 
 #: Nanoseconds in a day: the unit of time of the drift slopes.
 NS_PER_DAY = 86_400 * 10**9
@@ -213,6 +215,55 @@ def _hit_changes(sim, changes: OffsetChanges) -> np.ndarray:
     t = np.repeat(hits.timestamp_ns, np.diff(hits.event_offsets))
     return offset_change_ns(changes, masks, slopes, sim.config.start_time_ns,
                             hits.detector_index, t)
+
+
+class RunOffsetChanges:
+    """The offset changes of a run put into its hits a chunk of events at a
+    time (:func:`apply_offset_changes` for a whole simulation), and the
+    run-mean change per detector summed over the chunks, in the order of
+    :func:`run_mean_changes` (hit by hit): the same bits.
+
+    >>> from eascal.geometry import ArrayGeometry
+    >>> from eascal.sim.simulation import SimulationConfig, draw_showers, simulate
+    >>> g, config = ArrayGeometry.square_grid(2, side=10.0), SimulationConfig(n_events=4)
+    >>> sim = simulate(g, config)
+    >>> changes = OffsetChanges((OffsetJump(int(sim.hits.timestamp_ns[1]), (3,), 4.0),))
+    >>> run = RunOffsetChanges(changes, g, config.seed, config.start_time_ns)
+    >>> times = [run.move(h).time_ns.copy() for h in draw_showers(g, config).chunks(5)]
+    >>> bool(np.array_equal(np.concatenate(times),
+    ...                     apply_offset_changes(sim, changes).hits.time_ns))
+    True
+    >>> run.run_means().tolist() == run_mean_changes(sim, changes).tolist()
+    True
+    """
+
+    def __init__(self, changes: OffsetChanges, geometry, seed: int, start_ns: int):
+        self.changes = changes
+        self._masks = changes.jump_masks(geometry.detector_id)
+        self._slopes = changes.slopes(geometry.n_detectors, seed)
+        self._start_ns = start_ns
+        self._total = np.zeros(geometry.n_detectors)
+        self._hits = np.zeros(geometry.n_detectors, dtype=np.int64)
+
+    def move(self, hits):
+        """``hits`` (a :class:`~eascal.hits.Hits`) with their times moved in
+        place by the changes at their events' timestamps, counted into the
+        run means."""
+        if not self.changes.active:
+            return hits
+        t = np.repeat(hits.timestamp_ns, np.diff(hits.event_offsets))
+        j = hits.detector_index
+        change = offset_change_ns(self.changes, self._masks, self._slopes, self._start_ns, j, t)
+        hits.time_ns[:] += change
+        # Hit by hit, as np.bincount sums the whole run's (its bits).
+        np.add.at(self._total, j, change)
+        self._hits += np.bincount(j, minlength=self._hits.size)
+        return hits
+
+    def run_means(self) -> np.ndarray:
+        """:func:`run_mean_changes` of the hits moved so far."""
+        return np.divide(self._total, self._hits, out=np.zeros(self._total.size),
+                         where=self._hits > 0)
 
 
 def apply_offset_changes(sim, changes: OffsetChanges):

@@ -7,6 +7,9 @@
 - :func:`toy_characteristic_plane`: the Sec. 2.1 toy, no array: true
   directions whose cosines are shifted by a given CP.
 - :func:`simulate_directions`: just the arrival directions.
+- :func:`draw_showers`: the showers of :func:`simulate` with their hit
+  counts, the hits filled on demand, whole or a chunk of events at a time
+  (:mod:`eascal.sim.draws`: ``eascal simulate`` writes them as they come).
 
 With ``SimulationConfig(realism=ShowerRealism(...))`` :func:`simulate` draws
 showers closer to real ones instead (:class:`ShowerRealism`): a core spread
@@ -42,7 +45,7 @@ from eascal.errors import InputError
 from eascal.frame import C_M_PER_NS, angles_from_cosines
 from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
-from eascal.kernels.records import ShowerHits, ShowerTruth, SimulatedDetectors
+from eascal.kernels.records import ShowerTruth, SimulatedDetectors
 from eascal.options import option
 from eascal.reco.selection import (
     NKG_AGE,
@@ -51,6 +54,12 @@ from eascal.reco.selection import (
     THICKNESS_RADIUS_M,
 )
 from eascal.sim.directions import direction_law, harmonic_density
+from eascal.sim.draws import (
+    ShowerDraws,
+    event_offsets_of,
+    hit_columns,
+    truth_event_columns,
+)
 from eascal.sim.shower_model import detector_quadtree, shower_model
 from eascal.sim.trigger import triggered_attempts
 
@@ -523,13 +532,10 @@ class Simulation:
 
     def truth_events(self) -> dict[str, np.ndarray]:
         """Columns of ``truth_events.parquet``."""
-        theta, phi = angles_from_cosines(self.l, self.m)
-        columns = {"event_id": self.hits.event_id, "timestamp_ns": self.hits.timestamp_ns,
-                   "theta": theta, "phi": phi, "l": self.l, "m": self.m, "n": self.n,
-                   "t0_ns": self.t0_ns}
-        if self.size is not None:
-            columns.update(core_x=self.core_x, core_y=self.core_y, size=self.size)
-        return columns
+        truth = ShowerTruth(self.l, self.m, self.n, self.t0_ns, self.core_x, self.core_y,
+                            self.size)
+        return truth_event_columns(self.hits.event_id, self.hits.timestamp_ns, truth,
+                                   self.size is not None)
 
 
 def draw_offsets(n_detectors: int, spread_ns: float, distribution: str, seed: int) -> np.ndarray:
@@ -566,6 +572,9 @@ def simulate(geometry: ArrayGeometry, config: SimulationConfig = SimulationConfi
     Returns
     -------
     Simulation
+        The hits of all events in memory (:func:`draw_showers` and
+        :meth:`~eascal.sim.draws.ShowerDraws.chunks` make the same hits a
+        chunk of events at a time).
 
     References
     ----------
@@ -577,6 +586,40 @@ def simulate(geometry: ArrayGeometry, config: SimulationConfig = SimulationConfi
     >>> sim = simulate(ArrayGeometry.square_grid(3, side=10.0), SimulationConfig(n_events=5))
     >>> sim.hits.n_events, sim.hits.n_hits  # every detector hit (hit_probability 1)
     (5, 45)
+    """
+    draws = draw_showers(geometry, config, offsets_ns=offsets_ns,
+                         hit_probability=hit_probability)
+    return simulation_of(draws, config)
+
+
+def simulation_of(draws: ShowerDraws, config: SimulationConfig) -> Simulation:
+    """The :class:`Simulation` of ``draws`` (made with ``config``): every hit in memory.
+
+    >>> g = ArrayGeometry.square_grid(2, side=10.0)
+    >>> simulation_of(draw_showers(g, SimulationConfig(n_events=3)), SimulationConfig()).hits
+    Hits(3 events, 12 hits)
+    """
+    columns = hit_columns(draws.n_hits, draws.shower_hits)
+    hits = draws.fill(0, draws.n_events, columns)
+    t = draws.truth
+    return Simulation(hits, draws.geometry, draws.true_offsets_ns, t.l, t.m, t.n, t.t0, config,
+                      core_x=t.core_x, core_y=t.core_y, size=t.size,
+                      hit_particles=columns.particles, hit_is_noise=columns.is_noise,
+                      n_attempts=draws.n_attempts)
+
+
+def draw_showers(geometry: ArrayGeometry, config: SimulationConfig = SimulationConfig(), *,
+                 offsets_ns=None, hit_probability=None) -> ShowerDraws:
+    """The showers of :func:`simulate` (same arguments) with their hit counts,
+    their hits not yet filled: :meth:`~eascal.sim.draws.ShowerDraws.chunks`
+    fills them a chunk of events at a time, with the bits of :func:`simulate`.
+
+    >>> g = ArrayGeometry.square_grid(3, side=10.0)
+    >>> config = SimulationConfig(n_events=50, hit_probability=0.5, jitter_ns=1.0, seed=4)
+    >>> whole = simulate(g, config).hits
+    >>> chunks = list(h.time_ns.copy() for h in draw_showers(g, config).chunks(40))
+    >>> len(chunks) > 1, bool(np.array_equal(np.concatenate(chunks), whole.time_ns))
+    (True, True)
     """
     from eascal.kernels import simulate as kern
 
@@ -597,7 +640,7 @@ def simulate(geometry: ArrayGeometry, config: SimulationConfig = SimulationConfi
             raise InputError(f"hit_probability must be {textformat.count(n_det)} numbers in "
                              "[0, 1]")
     if config.realism is not None:
-        return _simulate_realistic(geometry, config, offsets, prob)
+        return _draw_realistic(geometry, config, offsets, prob)
     all_hit = bool(np.all(prob >= 1.0))
 
     ne = int(config.n_events)
@@ -606,19 +649,18 @@ def simulate(geometry: ArrayGeometry, config: SimulationConfig = SimulationConfi
         counts[:] = n_det
     else:
         kern.count_hits(config.seed, ne, prob, counts)
-    event_offsets = np.zeros(ne + 1, dtype=np.int64)
-    np.cumsum(counts, out=event_offsets[1:])
-    n_hits = int(event_offsets[-1])
-    detector_index = np.empty(n_hits, dtype=np.int32)
-    time_ns = np.empty(n_hits, dtype=np.float64)
-    l, m, n, t0 = (np.empty(ne) for _ in range(4))
+    event_offsets = event_offsets_of(counts)
     detectors = SimulatedDetectors(geometry.x, geometry.y, geometry.z, offsets, prob)
-    kern.fill_hits(config.seed, event_offsets, direction_law(config), detectors, all_hit,
-                   float(config.jitter_ns), detector_index, time_ns, l, m, n, t0)
+    law, jitter = direction_law(config), float(config.jitter_ns)
 
-    hits = Hits(event_offsets, detector_index, time_ns, np.arange(ne, dtype=np.int64),
-                None, event_timestamps(config, ne))
-    return Simulation(hits, geometry, offsets, l, m, n, t0, config)
+    def fill_events(e0, e1, columns, truth):
+        kern.fill_hits(config.seed, e0, event_offsets[e0:e1 + 1] - event_offsets[e0], law,
+                       detectors, all_hit, jitter, columns.detector_index, columns.time_ns,
+                       truth.l, truth.m, truth.n, truth.t0)
+
+    truth = ShowerTruth(*(np.empty(ne) for _ in range(4)), None, None, None)
+    return ShowerDraws(geometry, offsets, event_offsets, np.arange(ne, dtype=np.int64),
+                       event_timestamps(config, ne), truth, False, fill_events)
 
 
 def event_timestamps(config: SimulationConfig, ne: int) -> np.ndarray:
@@ -640,14 +682,15 @@ def event_timestamps(config: SimulationConfig, ne: int) -> np.ndarray:
 _MAX_ATTEMPTS_WITHOUT_TRIGGER = 10_000_000
 
 
-def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
-                        offsets: np.ndarray, efficiency: np.ndarray) -> Simulation:
-    """:func:`simulate` with ``config.realism`` (see :class:`ShowerRealism`).
+def _draw_realistic(geometry: ArrayGeometry, config: SimulationConfig,
+                    offsets: np.ndarray, efficiency: np.ndarray) -> ShowerDraws:
+    """:func:`draw_showers` with ``config.realism`` (see :class:`ShowerRealism`).
 
-    Two passes make the arrays exact-size: the count pass draws the showers
-    in batches until ``n_events`` have triggered (the kept showers are the
-    first ``n_events`` triggered attempts in attempt order, whatever the
-    batches), the fill pass replays the kept ones and writes their hits.
+    Two passes make the arrays exact-size: the count pass (here) draws the
+    showers in batches until ``n_events`` have triggered (the kept showers
+    are the first ``n_events`` triggered attempts in attempt order, whatever
+    the batches), the fill pass (the draws' ``fill_events``) replays the kept
+    ones and writes their hits.
     """
     from eascal.kernels import simulate as kern
 
@@ -674,26 +717,17 @@ def _simulate_realistic(geometry: ArrayGeometry, config: SimulationConfig,
         count, ne, realism.trigger_hits, _MAX_ATTEMPTS_WITHOUT_TRIGGER,
         "shower realism: no shower triggered in {tries} tries (trigger_hits = "
         f"{realism.trigger_hits}): raise size_min, lower trigger_hits or shrink core_margin_m")
+    event_offsets = event_offsets_of(counts)
+    detectors = SimulatedDetectors(geometry.x, geometry.y, geometry.z, offsets, efficiency)
 
-    event_offsets = np.zeros(ne + 1, dtype=np.int64)
-    np.cumsum(counts, out=event_offsets[1:])
-    n_hits = int(event_offsets[-1])
-    detector_index = np.empty(n_hits, dtype=np.int32)
-    time_ns = np.empty(n_hits, dtype=np.float64)
-    charge = np.empty(n_hits, dtype=np.float64)
-    particles = np.empty(n_hits, dtype=np.int64)
-    is_noise = np.empty(n_hits, dtype=np.bool_)
-    l, m, n, t0, core_x, core_y, size = (np.empty(ne) for _ in range(7))
-    kern.fill_realistic_hits(config.seed, attempts, event_offsets, law, shower, tree,
-                             SimulatedDetectors(geometry.x, geometry.y, geometry.z, offsets,
-                                                efficiency),
-                             ShowerHits(detector_index, time_ns, charge, particles, is_noise),
-                             ShowerTruth(l, m, n, t0, core_x, core_y, size))
-    hits = Hits(event_offsets, detector_index, time_ns, np.arange(ne, dtype=np.int64),
-                charge, event_timestamps(config, ne))
-    return Simulation(hits, geometry, offsets, l, m, n, t0, config, core_x=core_x,
-                      core_y=core_y, size=size, hit_particles=particles,
-                      hit_is_noise=is_noise, n_attempts=n_attempts)
+    def fill_events(e0, e1, columns, truth):
+        kern.fill_realistic_hits(config.seed, attempts[e0:e1],
+                                 event_offsets[e0:e1 + 1] - event_offsets[e0], law, shower,
+                                 tree, detectors, columns, truth)
+
+    return ShowerDraws(geometry, offsets, event_offsets, np.arange(ne, dtype=np.int64),
+                       event_timestamps(config, ne), ShowerTruth(*(np.empty(ne) for _ in range(7))),
+                       True, fill_events, n_attempts)
 
 
 def simulate_directions(n_events: int, *, zenith_index: float = 6.0,
