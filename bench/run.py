@@ -177,7 +177,7 @@ def fill_hits_arguments(geometry, config, sim, outputs) -> tuple:
     probability = np.full(geometry.n_detectors, config.hit_probability)
     detectors = SimulatedDetectors(geometry.x, geometry.y, geometry.z, sim.true_offsets_ns,
                                    probability)
-    return (config.seed, sim.hits.event_offsets, direction_law(config), detectors,
+    return (config.seed, 0, sim.hits.event_offsets, direction_law(config), detectors,
             bool(np.all(probability >= 1.0)), float(config.jitter_ns), *outputs)
 
 
