@@ -237,6 +237,119 @@ def bench_simulator(geometry, config, bw, settle_s):
     return rows, details, sim
 
 
+# =================================================== simulate end to end
+#: Row 4d's baseline in a fresh process: the path of ``eascal simulate`` before
+#: it wrote hits as they were made: the whole simulation in memory
+#: (``simulate()``), then ``write_hits`` and the events' truth.
+SIMULATE_WHOLE_SCRIPT = """
+import sys
+from pathlib import Path
+from eascal import io
+from eascal.sim.scenarios import paper_config, paper_geometry
+from eascal.sim.simulation import simulate
+out = Path(sys.argv[2])
+out.mkdir()
+geometry = paper_geometry()
+sim = simulate(geometry, paper_config(n_events=int(sys.argv[1])))
+io.write_hits(sim.hits, geometry, out / "hits.parquet")
+io.write_events(out / "truth_events.parquet", sim.truth_events())
+"""
+
+
+def fresh_process(argv: list[str]) -> tuple[float, int]:
+    """Wall time (spawn to exit, s) and peak RSS (bytes) of a fresh process."""
+    start = time.perf_counter()
+    child = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    stderr = child.stderr.read()
+    _, status, usage = os.wait4(child.pid, 0)
+    seconds = time.perf_counter() - start
+    child.returncode = os.waitstatus_to_exitcode(status)
+    if child.returncode != 0:
+        raise RuntimeError(f"{' '.join(argv)} failed:\n{stderr.decode(errors='replace')}")
+    return seconds, usage.ru_maxrss * 1024  # ru_maxrss is in kB on Linux
+
+
+def parquet_encoding_seconds(sim, geometry, path: Path) -> float:
+    """Seconds pyarrow's ParquetWriter spends on the hits of ``sim`` as
+    ``write_hits`` lays them out (row groups, page checksums), the columns
+    of each row group made before its clock starts: encoding, compression,
+    checksums and writing, nothing of eascal's."""
+    import pyarrow.parquet as pq
+
+    from eascal.io.formats import ROW_GROUP_ROWS, event_of_rows, file_detector_ids
+    from eascal.io.parquet_integrity import WRITE_OPTIONS
+
+    hits, ids = sim.hits, file_detector_ids(geometry)
+    schema = pyarrow.schema([pyarrow.field(name, kind, nullable=False) for name, kind in
+                             (("event_id", pyarrow.int64()), ("detector_id", pyarrow.int32()),
+                              ("time_ns", pyarrow.float64()))])
+    seconds = 0.0
+    with pq.ParquetWriter(path, schema, **WRITE_OPTIONS) as writer:
+        for start in range(0, hits.n_hits, ROW_GROUP_ROWS):
+            stop = min(start + ROW_GROUP_ROWS, hits.n_hits)
+            table = pyarrow.Table.from_arrays(
+                [event_of_rows(hits, start, stop), ids[hits.detector_index[start:stop]],
+                 hits.time_ns[start:stop]], schema=schema)
+            t = time.perf_counter()
+            writer.write_table(table, row_group_size=ROW_GROUP_ROWS)
+            seconds += time.perf_counter() - t
+    return seconds
+
+
+def bench_simulate_command(sim, geometry, settle_s):
+    """Rows 4d and 4e: ``eascal simulate`` end to end against the whole
+    simulation then written, both fresh processes, best of :data:`REPEATS`
+    interleaved; and pyarrow's encoding of the same hits, its bound."""
+    n_events, n_hits = sim.hits.n_events, sim.hits.n_hits
+    runs = {"command": Timings(), "whole": Timings()}
+    peak = {"command": 0, "whole": 0}
+    with tempfile.TemporaryDirectory(prefix="eascal-bench-simulate-") as tmp:
+        def argv(name: str, k: int) -> tuple[list[str], Path]:
+            out = Path(tmp) / f"{name}{k}"
+            if name == "command":
+                return [sys.executable, "-m", "eascal.cli", "simulate", "--output", str(out),
+                        "--events", str(n_events), "--quiet"], out
+            return [sys.executable, "-c", SIMULATE_WHOLE_SCRIPT, str(n_events), str(out)], out
+
+        progress(f"eascal simulate end to end vs simulate() + write_hits, fresh processes, "
+                 f"best of {REPEATS} interleaved")
+        for k in range(REPEATS):
+            for name, timings in runs.items():
+                command, out = argv(name, k)
+                quiet.wait(settle_s)
+                with CpuMeter() as meter:
+                    _, rss = fresh_process(command)
+                timings.add(meter)
+                peak[name] = max(peak[name], rss)
+                # The next run's file must not share the page cache with this one.
+                subprocess.run(["rm", "-rf", str(out)], check=True)
+        progress("pyarrow's encoding of the same hits")
+        quiet.wait(settle_s)
+        encode = min(parquet_encoding_seconds(sim, geometry, Path(tmp) / f"bound{k}.parquet")
+                     for k in range(REPEATS))
+    best = {name: min(t.seconds) for name, t in runs.items()}
+    rate = mhits(n_hits, best["command"])
+    bound = mhits(n_hits, encode)
+    rows = [
+        Row("4d", "eascal simulate, end to end", "end-to-end", rate, "Mhit/s",
+            TARGET_SIMULATOR_MHITS, mhits(n_hits, best["whole"]),
+            f"`eascal simulate --events {n_events}` (the four files of a run), spawn to exit, "
+            f"best of {REPEATS}: {best['command']:.2f} s, peak RSS "
+            f"{peak['command'] / 1e6:.0f} MB; baseline: the same showers by simulate() then "
+            f"write_hits and the truth, in a fresh process: {best['whole']:.2f} s, peak RSS "
+            f"{peak['whole'] / 1e6:.0f} MB; {100 * rate / bound:.0f} % of 4e",
+            runs["command"].contention, runs["whole"].contention),
+        Row("4e", "  bound: pyarrow encoding the hits", "bound", bound, "Mhit/s",
+            note=f"ParquetWriter.write_table of the same columns in write_hits's layout "
+                 f"(2**20-row groups, snappy, dictionaries, page checksums), the columns made "
+                 f"before the clock: {encode:.2f} s, best of {REPEATS}, one thread (pyarrow "
+                 f"encodes a file's row groups one after the other)"),
+    ]
+    details = {name: t.to_dict() for name, t in runs.items()}
+    details.update(peak_rss=peak, pyarrow_encoding_s=encode)
+    return rows, details
+
+
 # ==================================================================== pass
 def reference_pass(hits, geometry, n_events):
     """The NumPy reference pass on the first ``n_events`` events."""
@@ -555,6 +668,8 @@ def main(argv=None) -> int:
 
     settle_s = settle_time(config.n_events * geometry.n_detectors)
     sim_rows, sim_details, sim = bench_simulator(geometry, config, bw, settle_s)
+    command_rows, sim_details["command"] = bench_simulate_command(sim, geometry, settle_s)
+    sim_rows += command_rows
     pass_rows, pass_details = bench_pass(sim, geometry, bw, settle_s)
     cal_rows, cal_details = bench_calibrate(sim, geometry, settle_s)
     pq_rows, pq_details = bench_parquet(sim, geometry, settle_s)

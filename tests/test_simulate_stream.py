@@ -208,3 +208,22 @@ def test_corsika_chunks_have_the_bits_of_simulate_corsika():
         np.testing.assert_array_equal(a, b)
     for key, value in whole.truth_events().items():
         np.testing.assert_array_equal(draws.truth_events()[key], value, err_msg=key)
+
+
+def test_bench_bound_of_simulate_encodes_the_layout_of_write_hits(tmp_path):
+    # Row 4e times pyarrow on the file write_hits makes: the same bytes.
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    try:
+        spec = importlib.util.spec_from_file_location(
+            "eascal_bench_run_stream", Path(__file__).resolve().parents[1] / "bench" / "run.py")
+        bench = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = bench
+        spec.loader.exec_module(bench)
+    finally:
+        sys.path.pop(0)
+    sim = simulate(GRID, CONFIGS["hit_probability"])
+    assert bench.parquet_encoding_seconds(sim, GRID, tmp_path / "bound.parquet") > 0
+    io.write_hits(sim.hits, GRID, tmp_path / "h.parquet")
+    assert (tmp_path / "bound.parquet").read_bytes() == (tmp_path / "h.parquet").read_bytes()

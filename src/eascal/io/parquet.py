@@ -405,7 +405,8 @@ def write_events(path, columns: dict[str, np.ndarray], *, metadata=None) -> None
     for name, values in arrays.items():
         if values.ndim != 1 or values.shape != n:
             raise ValueError(f"column {name!r} must be 1-D with one entry per event")
-    table = pa.table(arrays, metadata=metadata or None)
+    table = pa.table({name: _arrow_array(values) for name, values in arrays.items()},
+                     metadata=metadata or None)
     with atomic_output(path) as temp:
         pq.write_table(table, temp, **WRITE_OPTIONS)
 
@@ -624,6 +625,23 @@ class ParquetHitsSource:
 
 
 # ============================================================ hits writer
+def _arrow_array(values: np.ndarray) -> pa.Array:
+    """A 1-D numpy array as an Arrow array: a zero-copy view of a contiguous
+    integer or float one, ``pa.array`` of any other.
+
+    The same array as ``pa.array(values)``, which imports pandas on first use
+    (~0.5-1 s of a process that only writes).
+
+    >>> _arrow_array(np.arange(3.0)).equals(pa.array([0.0, 1.0, 2.0]))
+    True
+    """
+    if (values.ndim == 1 and values.flags.c_contiguous
+            and values.dtype.kind in "iuf" and values.dtype.isnative):
+        return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), values.size,
+                                     [None, pa.py_buffer(values)])
+    return pa.array(values)
+
+
 class ParquetHitsWriter(HitsWriter):
     """The :class:`~eascal.io.formats.HitsWriter` of Parquet: row groups of
     ``row_group_size`` rows whatever the chunks.
@@ -686,7 +704,8 @@ class ParquetHitsWriter(HitsWriter):
         return columns
 
     def _write_row_group(self, columns: list[np.ndarray]) -> None:
-        self._writer.write_table(pa.Table.from_arrays(columns, schema=self._schema),
+        self._writer.write_table(pa.Table.from_arrays([_arrow_array(c) for c in columns],
+                                                      schema=self._schema),
                                  row_group_size=self._row_group_size)
 
     def _write(self, hits: Hits) -> None:
