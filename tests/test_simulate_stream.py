@@ -227,3 +227,20 @@ def test_bench_bound_of_simulate_encodes_the_layout_of_write_hits(tmp_path):
     assert bench.parquet_encoding_seconds(sim, GRID, tmp_path / "bound.parquet") > 0
     io.write_hits(sim.hits, GRID, tmp_path / "h.parquet")
     assert (tmp_path / "bound.parquet").read_bytes() == (tmp_path / "h.parquet").read_bytes()
+
+
+@pytest.mark.parametrize("ids", [[0, 1, 2, 3], [7, 3, 11, 5], [0, 1, 2, 2**40]])
+def test_detector_ids_are_written_as_the_geometry_names_them(tmp_path, ids):
+    # Ids 0 ... n - 1 are written from the indices without a lookup; any other
+    # ids (int64 ones too) through the geometry.
+    geometry = ArrayGeometry(ids, [0.0, 10.0, 0.0, 10.0], [0.0, 0.0, 10.0, 10.0])
+    config = SimulationConfig(n_events=40, hit_probability=0.7, seed=2)
+    sim = simulate(geometry, config)
+    with io.open_hits_writer(tmp_path / "h.parquet", geometry, row_group_size=9) as w:
+        for h in draw_showers(geometry, config).chunks(10):
+            w.write(h)
+    table = pq.read_table(tmp_path / "h.parquet")
+    np.testing.assert_array_equal(table.column("detector_id").to_numpy(),
+                                  np.asarray(ids)[sim.hits.detector_index])
+    assert str(table.schema.field("detector_id").type) == ("int64" if max(ids) > 2**31 else
+                                                           "int32")

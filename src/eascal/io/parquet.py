@@ -693,11 +693,16 @@ class ParquetHitsWriter(HitsWriter):
         self._buffer = [np.empty(rows, np.int64), np.empty(rows, self._ids.dtype),
                         np.empty(rows)] + ([np.empty(rows)] if self.with_charge else [])
         self._ids_of_rows = np.empty(rows, self._ids.dtype)
+        # Ids 0 … n − 1 in int32 are the detector indices themselves: no lookup.
+        self._ids_are_indices = (self._ids.dtype == np.int32 and np.array_equal(
+            self._ids, np.arange(self._ids.size)))
 
     def _columns(self, hits: Hits, start: int, stop: int, ids: np.ndarray) -> list[np.ndarray]:
         """The file's columns of the hits ``start:stop``, the detector ids into ``ids``."""
+        index = hits.detector_index[start:stop]
         columns = [event_of_rows(hits, start, stop),
-                   np.take(self._ids, hits.detector_index[start:stop], out=ids[:stop - start]),
+                   index if self._ids_are_indices else np.take(self._ids, index,
+                                                               out=ids[:stop - start]),
                    hits.time_ns[start:stop]]
         if self.with_charge:
             columns.append(hits.charge[start:stop])
