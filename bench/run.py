@@ -256,17 +256,28 @@ io.write_events(out / "truth_events.parquet", sim.truth_events())
 """
 
 
+#: Runs ``sys.argv[1:]`` and prints its wall time (spawn to exit) and peak
+#: RSS. Measured from this small process, not from the benchmark: a child
+#: forked from a process counts that process's resident memory in its peak
+#: (Linux keeps the high-water mark of the memory it had before exec).
+_TIMED_CHILD = """
+import os, subprocess, sys, time
+start = time.perf_counter()
+child = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL)
+_, status, usage = os.wait4(child.pid, 0)
+print(time.perf_counter() - start, usage.ru_maxrss * 1024,  # kB on Linux
+      os.waitstatus_to_exitcode(status))
+"""
+
+
 def fresh_process(argv: list[str]) -> tuple[float, int]:
     """Wall time (spawn to exit, s) and peak RSS (bytes) of a fresh process."""
-    start = time.perf_counter()
-    child = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    stderr = child.stderr.read()
-    _, status, usage = os.wait4(child.pid, 0)
-    seconds = time.perf_counter() - start
-    child.returncode = os.waitstatus_to_exitcode(status)
-    if child.returncode != 0:
-        raise RuntimeError(f"{' '.join(argv)} failed:\n{stderr.decode(errors='replace')}")
-    return seconds, usage.ru_maxrss * 1024  # ru_maxrss is in kB on Linux
+    out = subprocess.run([sys.executable, "-c", _TIMED_CHILD, *argv], capture_output=True,
+                         text=True, check=True)
+    seconds, rss, code = out.stdout.split()
+    if int(code) != 0:
+        raise RuntimeError(f"{' '.join(argv)} failed:\n{out.stderr}")
+    return float(seconds), int(rss)
 
 
 def parquet_encoding_seconds(sim, geometry, path: Path) -> float:

@@ -2,6 +2,9 @@
 
 - :mod:`eascal.sim.simulation`: :func:`simulate`, the paper's fast
   geometrical simulation and its realistic variant.
+- :mod:`eascal.sim.draws`: :class:`~eascal.sim.draws.ShowerDraws`, the
+  showers of a simulation with their hit counts, the hits filled whole or a
+  chunk of events at a time (``eascal simulate`` writes them as they come).
 - :mod:`eascal.sim.directions`: the law of the simulated arrival directions
   (zenith law, Eq. 8 harmonics, efficiency) as the kernels take it.
 - :mod:`eascal.sim.shower_model`: the detectors' quadtree and the shower
