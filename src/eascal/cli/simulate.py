@@ -8,8 +8,6 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
 from eascal.cli.exit_codes import EXIT_OK
 from eascal.errors import InputError
 from eascal.textformat import count
@@ -365,6 +363,7 @@ def write_hits_as_made(draws, config, changes, path, *, metadata=None,
     the memory is that of two chunks and a row group, whatever the run.
 
     >>> import tempfile
+    >>> import numpy as np
     >>> from eascal import io
     >>> from eascal.geometry import ArrayGeometry
     >>> from eascal.sim.offset_changes import OffsetChanges
@@ -378,6 +377,8 @@ def write_hits_as_made(draws, config, changes, path, *, metadata=None,
     (True, [40, 40, 40])
     """
     from concurrent.futures import ThreadPoolExecutor
+
+    import numpy as np
 
     from eascal import io
     from eascal.sim.offset_changes import RunOffsetChanges
