@@ -405,7 +405,8 @@ def write_events(path, columns: dict[str, np.ndarray], *, metadata=None) -> None
     for name, values in arrays.items():
         if values.ndim != 1 or values.shape != n:
             raise ValueError(f"column {name!r} must be 1-D with one entry per event")
-    table = pa.table(arrays, metadata=metadata or None)
+    table = pa.table({name: _arrow_array(values) for name, values in arrays.items()},
+                     metadata=metadata or None)
     with atomic_output(path) as temp:
         pq.write_table(table, temp, **WRITE_OPTIONS)
 
@@ -624,11 +625,44 @@ class ParquetHitsSource:
 
 
 # ============================================================ hits writer
-class ParquetHitsWriter(HitsWriter):
-    """The :class:`~eascal.io.formats.HitsWriter` of Parquet: one row group at a time.
+def _arrow_array(values: np.ndarray) -> pa.Array:
+    """A 1-D numpy array as an Arrow array: a zero-copy view of a contiguous
+    integer or float one, ``pa.array`` of any other.
 
-    >>> ParquetHitsWriter.format
-    'parquet'
+    The same array as ``pa.array(values)``, which imports pandas on first use
+    (~0.5-1 s of a process that only writes).
+
+    >>> _arrow_array(np.arange(3.0)).equals(pa.array([0.0, 1.0, 2.0]))
+    True
+    """
+    if (values.ndim == 1 and values.flags.c_contiguous
+            and values.dtype.kind in "iuf" and values.dtype.isnative):
+        return pa.Array.from_buffers(pa.from_numpy_dtype(values.dtype), values.size,
+                                     [None, pa.py_buffer(values)])
+    return pa.array(values)
+
+
+class ParquetHitsWriter(HitsWriter):
+    """The :class:`~eascal.io.formats.HitsWriter` of Parquet: row groups of
+    ``row_group_size`` rows whatever the chunks.
+
+    The rows of a chunk that do not fill a row group wait in a buffer of one
+    row group (allocated once) for the next chunk, so a file written chunk
+    by chunk has the row groups, and the bytes, of one written at once; a
+    full row group inside a chunk is encoded from the chunk's own columns.
+    The writer holds no reference to a chunk once :meth:`write` returns: its
+    columns may be filled again at once.
+
+    >>> import tempfile
+    >>> g = ArrayGeometry([10, 11], [0.0, 5.0], [0.0, 0.0])
+    >>> hits = Hits(np.array([0, 2, 3]), np.array([1, 0, 1], np.int32), np.arange(3.0),
+    ...             np.array([7, 8]))
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     with open_hits_writer(Path(d) / "h.parquet", g, row_group_size=4) as w:
+    ...         w.write(hits)
+    ...         w.write(hits)
+    ...     print(ParquetHitsWriter.format, pq.ParquetFile(Path(d) / "h.parquet").metadata.num_row_groups)
+    parquet 2
     """
 
     format = "parquet"
@@ -637,6 +671,7 @@ class ParquetHitsWriter(HitsWriter):
         super().__init__(temp, geometry)
         self._row_group_size = row_group_size
         self._writer = None
+        self._waiting = 0  # rows in the row-group buffer
 
     @classmethod
     def open(cls, temp, geometry, *, layout, row_group_size: int):
@@ -653,21 +688,66 @@ class ParquetHitsWriter(HitsWriter):
         if self.metadata:
             self._schema = self._schema.with_metadata(self.metadata)
         self._writer = pq.ParquetWriter(self._temp, self._schema, **WRITE_OPTIONS)
+        # np.empty touches no page: a small file costs only what it uses.
+        rows = self._row_group_size
+        self._buffer = [np.empty(rows, np.int64), np.empty(rows, self._ids.dtype),
+                        np.empty(rows)] + ([np.empty(rows)] if self.with_charge else [])
+        self._ids_of_rows = np.empty(rows, self._ids.dtype)
+        # Ids 0 … n − 1 in int32 are the detector indices themselves: no lookup.
+        self._ids_are_indices = (self._ids.dtype == np.int32 and np.array_equal(
+            self._ids, np.arange(self._ids.size)))
+
+    def _columns(self, hits: Hits, start: int, stop: int, ids: np.ndarray) -> list[np.ndarray]:
+        """The file's columns of the hits ``start:stop``, the detector ids into ``ids``."""
+        index = hits.detector_index[start:stop]
+        columns = [event_of_rows(hits, start, stop),
+                   index if self._ids_are_indices else np.take(self._ids, index,
+                                                               out=ids[:stop - start]),
+                   hits.time_ns[start:stop]]
+        if self.with_charge:
+            columns.append(hits.charge[start:stop])
+        return columns
+
+    def _write_row_group(self, columns: list[np.ndarray]) -> None:
+        self._writer.write_table(pa.Table.from_arrays([_arrow_array(c) for c in columns],
+                                                      schema=self._schema),
+                                 row_group_size=self._row_group_size)
 
     def _write(self, hits: Hits) -> None:
-        for start in range(0, hits.n_hits, self._row_group_size):
-            stop = min(start + self._row_group_size, hits.n_hits)
-            columns = [event_of_rows(hits, start, stop),
-                       self._ids[hits.detector_index[start:stop]],
-                       hits.time_ns[start:stop]]
-            if self.with_charge:
-                columns.append(hits.charge[start:stop])
-            self._writer.write_table(pa.Table.from_arrays(columns, schema=self._schema),
-                                     row_group_size=self._row_group_size)
+        rows, n, start = self._row_group_size, hits.n_hits, 0
+        if self._waiting:  # first complete the row group the last chunk began
+            start = min(rows - self._waiting, n)
+            self._keep(hits, 0, start)
+            if self._waiting == rows:
+                self._flush()
+        while n - start >= rows:
+            self._write_row_group(self._columns(hits, start, start + rows, self._ids_of_rows))
+            start += rows
+        if start < n:
+            self._keep(hits, start, n)
+
+    def _keep(self, hits: Hits, start: int, stop: int) -> None:
+        """Copy the hits ``start:stop`` into the row-group buffer."""
+        at = self._waiting
+        stop_at = at + stop - start
+        for buffer, column in zip(self._buffer, self._columns(hits, start, stop,
+                                                              self._ids_of_rows)):
+            buffer[at:stop_at] = column
+        self._waiting = stop_at
+
+    def _flush(self) -> None:
+        if self._waiting:
+            self._write_row_group([b[:self._waiting] for b in self._buffer])
+            self._waiting = 0
 
     def _close(self) -> None:
         if self._writer is not None:
+            self._flush()
             self._writer.close()
+
+    def _abort(self) -> None:
+        self._waiting = 0  # an interrupted file is removed: nothing more to encode
+        super()._abort()
 
 
 def write_hits(hits: Hits, geometry: ArrayGeometry, path, *,
