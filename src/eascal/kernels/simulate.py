@@ -108,8 +108,9 @@ def sample_directions(seed, n_events, law, l, m, n, t0):
     """Fill l, m, n, t0 for events 0 … n_events − 1 (:func:`sample_direction`)."""
     zi, ctm, t0s, ho, ha, hp, hb, et, ed, ep = _law_arguments(law)
     for e in prange(n_events):
-        l[e], m[e], n[e], t0[e] = _sample_direction(seed, e, zi, ctm, t0s, ho, ha, hp, hb, et,
-                                                    ed, ep)
+        # prange's index is uint64: as int64 every caller shares one signature.
+        l[e], m[e], n[e], t0[e] = _sample_direction(seed, np.int64(e), zi, ctm, t0s, ho, ha, hp,
+                                                    hb, et, ed, ep)
 
 
 @njit(parallel=True, cache=True)
@@ -149,7 +150,7 @@ def fill_hits(seed, first_event, event_offsets, law, detectors, all_hit, jitter,
     n_det = x.size
     inv_c = 1.0 / C_M_PER_NS
     for e in prange(event_offsets.size - 1):
-        event = first_event + e
+        event = first_event + np.int64(e)  # int64 (uint64 + int64 would be a float)
         le, me, ne, te = _sample_direction(seed, event, zi, ctm, t0s, ho, ha, hp, hb, et, ed,
                                            ep)
         l[e] = le
