@@ -167,6 +167,26 @@ def main(argv=None, *, progress_lines: bool = False) -> int:
         return EXIT_FAILURE
 
 
+def _without_numba_extensions() -> None:
+    """Do not load numba's extension entry points in the command's process.
+
+    numba loads every installed ``numba_extensions`` entry point before its
+    first compilation or cache load; awkward (installed for the ROOT reader)
+    registers one, whose import costs ~0.5 s of every command's start.
+    eascal's kernels take numpy arrays only (the ROOT reader converts
+    uproot's arrays before any kernel sees them), so the command, which owns
+    its process, marks numba's extensions as loaded. The library never does
+    this: a user's own process keeps every extension. If numba renames the
+    flag, this does nothing and the extensions load as before.
+    """
+    try:
+        from numba.core import entrypoints
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return
+    if hasattr(entrypoints, "_already_initialized"):
+        entrypoints._already_initialized = True
+
+
 def _compile_note(args):
     """The compilation's note of a command that runs kernels, in its progress
     mode; nothing for the others."""
@@ -174,6 +194,7 @@ def _compile_note(args):
 
     if args.command not in KERNEL_COMMANDS:
         return contextlib.nullcontext()
+    _without_numba_extensions()
     from eascal.cli.arguments import progress_mode
     from eascal.progress import compile_note
 
