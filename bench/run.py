@@ -2,7 +2,7 @@
 
 Usage::
 
-    .venv/bin/python bench/run.py [--events N] [--json PATH] [--scaling …] [--sapphire …]
+    .venv/bin/python bench/run.py [--events N] [--json PATH] [--scaling …] [--sapphire …] [--out-of-core …]
 
 Prints a table on stdout (progress goes to stderr) and, with ``--json``, the
 same figures as JSON. See ``bench/README.md`` for what each figure means.
@@ -691,6 +691,11 @@ def parse_args(argv=None) -> argparse.Namespace:
                         help="then the scaling benchmark and the KM2A solver comparison "
                              "(bench/scaling.py): full sizes (default with the default "
                              "--events), small sizes (default otherwise), or none")
+    parser.add_argument("--out-of-core", choices=("full", "quick", "none"), default=None,
+                        help="then calibrate out of core, every pass reading Parquet against "
+                             "the columnar cache (bench/out_of_core.py --cache): 1e8 hits "
+                             "(full, default with the default --events) or 1e6 (quick, "
+                             "default otherwise)")
     parser.add_argument("--sapphire", choices=("full", "quick", "none"), default=None,
                         help="then eascal against sapphire, HiSPARC's method (bench/sapphire.py; "
                              "needs hisparc-sapphire): 10 seeds of 5e4 showers per case "
@@ -701,6 +706,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         args.scaling = "full" if args.events == 1_000_000 else "quick"
     if args.sapphire is None:
         args.sapphire = "full" if args.events == 1_000_000 else "quick"
+    if args.out_of_core is None:
+        args.out_of_core = "full" if args.events == 1_000_000 else "quick"
     if args.events < 1:
         parser.error("--events must be at least 1")
     return args
@@ -739,7 +746,7 @@ def main(argv=None) -> int:
     print(f"\nbenchmark wall time {elapsed:.0f} s")
     scaling_out = None
     if args.scaling != "none":
-        del sim  # its 1.2 GB of hits: the scaling workers are fresh processes
+        sim = None  # its 1.2 GB of hits: the scaling workers are fresh processes
         progress(f"scaling benchmark ({args.scaling})")
         sys.stdout.flush()
         scaling_out = scaling.run(quick=args.scaling == "quick")
@@ -752,6 +759,20 @@ def main(argv=None) -> int:
         n_events = side_by_side.DAY["n_events"] if args.sapphire == "full" else 5_000
         sapphire_out = [r.to_dict() for r in side_by_side.run(seeds=10, n_events=n_events)]
         print(f"\nmake bench wall time {time.perf_counter() - start:.0f} s")
+    out_of_core_out = None
+    if args.out_of_core != "none":
+        # Its own fresh processes (bench/out_of_core.py --cache): cold passes
+        # against the columnar cache, on eascal's and plain pyarrow's files.
+        sim = None  # its hits: the workers are fresh processes
+        hits = "1e8" if args.out_of_core == "full" else "1e6"
+        progress(f"out of core, cold and cached ({hits} hits)")
+        sys.stdout.flush()
+        with tempfile.TemporaryDirectory() as tmp:
+            out_json = Path(tmp) / "out_of_core.json"
+            subprocess.run([sys.executable, str(BENCH_DIR / "out_of_core.py"), "--cache",
+                            "--hits", hits, "--json", str(out_json)], check=True)
+            out_of_core_out = json.loads(out_json.read_text())
+        print(f"\nmake bench wall time {time.perf_counter() - start:.0f} s")
     if args.json is not None:
         write_json(args.json, {
             "scenario": scenario, "machine": machine, "bandwidth_bytes_per_s": bw,
@@ -759,7 +780,8 @@ def main(argv=None) -> int:
             "details": {"simulator": sim_details, "pass": pass_details,
                         "calibrate": cal_details, "parquet": pq_details,
                         "read": read_details, "compile": compile_details},
-            "wall_time_s": elapsed, "scaling": scaling_out, "sapphire": sapphire_out})
+            "wall_time_s": elapsed, "scaling": scaling_out, "sapphire": sapphire_out,
+            "out_of_core": out_of_core_out})
     return 0
 
 
