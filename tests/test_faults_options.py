@@ -70,8 +70,6 @@ CASES = [
     (CAL + " --figures {out}/f", EXIT_BAD_INPUT, "--figures needs --report"),
     (CAL + " --cache-dir {out}/c", EXIT_BAD_INPUT, "--cache-dir needs --out-of-core"),
     (CAL + " --no-cache", EXIT_BAD_INPUT, "--no-cache needs --out-of-core"),
-    (CAL + " --workers 1 --cache-dir {out}/c", EXIT_BAD_INPUT,
-     "--cache-dir needs --out-of-core"),
     (CAL + " --out-of-core --no-cache --cache-dir {out}/c", EXIT_BAD_INPUT,
      "--cache-dir and --no-cache exclude each other"),
 ]

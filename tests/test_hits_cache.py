@@ -56,10 +56,11 @@ def _entries(cache_dir):
 
 def _read_from_input_fails(monkeypatch):
     """Reading the input from here on is an error: the passes must use the cache."""
-    def refuse(self, stream, key):
+    from eascal.io.chunks import HitsStream
+
+    def refuse(self):
         raise AssertionError("the input was read again")
-        yield  # pragma: no cover
-    monkeypatch.setattr(ParquetSource, "_read_and_cache", refuse)
+    monkeypatch.setattr(HitsStream, "__next__", refuse)
 
 
 @pytest.mark.parametrize("chunk", [CHUNK, 1, 10**9])

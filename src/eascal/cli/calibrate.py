@@ -190,10 +190,7 @@ def run(args) -> int:
 
         check_truth_run(args.hits, args.truth)  # footers only: a wrong truth costs no work
     if kind is not None:
-        cache_dir = _cache_dir(args) if kind == "out_of_core" else None
-        with open_source(args, geometry, kind) as source:
-            if kind == "out_of_core":
-                source.cache_dir = cache_dir
+        with open_source(args, geometry, kind, _cache_dir(args)) as source:
             verdict = _calibrate_from(args, config, geometry, source, None)
         return exit_code(verdict, args.strict)
     tally = io.HitTally.empty(len(geometry))

@@ -98,11 +98,12 @@ OPTION_PARENTS = (
     OptionParent("eascal.calib.windows:WindowConfig", "jump_sigma", "--window",
                  lambda a: a.window is not None, "there are no windows to compare",
                  applies=lambda a: hasattr(a, "window")),
-    # calibrate: the columnar cache serves the passes of --out-of-core only.
-    *(OptionParent("eascal.io.hits_cache:HitsCacheOptions", name, "--out-of-core",
-                   lambda a: ((a.out_of_core or a.chunk_hits is not None)
-                              and a.workers is None and a.scheduler is None),
-                   "no pass streams the hits from disk, so none reads the cache",
+    # calibrate: the columnar cache serves the passes that stream the hits.
+    *(OptionParent("eascal.io.hits_cache:HitsCacheOptions", name,
+                   "--out-of-core, --workers or --scheduler",
+                   lambda a: (a.out_of_core or a.chunk_hits is not None
+                              or a.workers is not None or a.scheduler is not None),
+                   "the hits are read once, into memory, and no cache is used",
                    applies=lambda a: hasattr(a, "out_of_core"))
       for name in ("cache_dir", "no_cache")),
     # simulate: the realism's options (given only when given, argparse SUPPRESS).

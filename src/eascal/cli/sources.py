@@ -87,8 +87,9 @@ def streamed(args) -> str | None:
 
 
 @contextlib.contextmanager
-def open_source(args, geometry, kind):
-    """The pass source of the source options (closes a cluster it starts).
+def open_source(args, geometry, kind, cache_dir=None):
+    """The pass source of the source options (closes a cluster it starts),
+    its columnar cache in ``cache_dir`` (None: none).
 
     Examples
     --------
@@ -115,8 +116,10 @@ def open_source(args, geometry, kind):
     layout = input_layout(args.hits, args)
     if kind == "out_of_core":
         source = ParquetSource(args.hits, geometry, chunk_hits=chunk, use_charge=use_charge,
-                               layout=layout, hit_filter=hit_filter_of(args))
-        source.description = {"kind": "out_of_core", "chunk_hits": chunk}
+                               layout=layout, hit_filter=hit_filter_of(args),
+                               cache_dir=cache_dir)
+        source.description = {"kind": "out_of_core", "chunk_hits": chunk,
+                              "cache_dir": None if cache_dir is None else str(cache_dir)}
         check_source_charge(args, source.has_charge)
         yield source
         return
@@ -139,12 +142,13 @@ def open_source(args, geometry, kind):
         source = DaskSource(args.hits, geometry, client=client, chunk_hits=chunk,
                             partition_hits=args.partition_hits, use_charge=use_charge,
                             persist=not args.no_persist, layout=layout,
-                            hit_filter=hit_filter_of(args))
+                            hit_filter=hit_filter_of(args), cache_dir=cache_dir)
         stack.callback(source.release)
         stack.push(_quiet_on_interrupt(client if args.workers is not None else None))
         source.description = {"kind": "dask", "cluster": where, "chunk_hits": chunk,
                               "partitions": len(source.partitions),
-                              "persist": source.persist}
+                              "persist": source.persist,
+                              "cache_dir": None if cache_dir is None else str(cache_dir)}
         check_source_charge(args, source.has_charge)
         try:
             yield source

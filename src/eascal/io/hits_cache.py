@@ -83,13 +83,14 @@ class HitsCacheOptions:
     """
 
     cache_dir: str | None = field(default=None, metadata=option(
-        "--cache-dir", "the columnar cache of calibrate --out-of-core: its first pass "
-        "writes the checked hits there, later passes and runs read them (12 B/hit + "
-        "16 B/event; 'eascal cache clear' removes them)", metavar="DIR",
+        "--cache-dir", "the columnar cache of calibrate --out-of-core (and of the Dask "
+        "workers, at the same path on each): the first read writes the checked hits there, "
+        "later passes and runs read them (12 B/hit + 16 B/event; 'eascal cache clear' "
+        "removes them)", metavar="DIR",
         default_text="$XDG_CACHE_HOME/eascal, else ~/.cache/eascal"))
     no_cache: bool = field(default=False, metadata=option(
-        "--no-cache", "with --out-of-core: read and check the input on every pass, "
-        "without the columnar cache"))
+        "--no-cache", "with --out-of-core, --workers or --scheduler: read and check the "
+        "input on every read, without the columnar cache"))
 
     def __post_init__(self):
         if self.no_cache and self.cache_dir is not None:
@@ -411,6 +412,75 @@ class CacheWriter:
         self._files = {}
         if self._temp is not None:
             shutil.rmtree(self._temp, ignore_errors=True)
+
+
+def read_through(stream, cache_dir, key, chunk_hits: int, n_detectors: int, *,
+                 first: int = 0, still_valid=None):
+    """``(first hit, chunk)`` of one read of ``stream`` (an
+    :class:`eascal.io.HitsStream`) through the cache entry of ``key``.
+
+    With a valid entry its chunks are handed out and the stream is closed
+    unread; else the stream's, writing the entry on the way (``key`` None:
+    no cache), committed only once the whole stream was read and
+    ``still_valid()`` (when given) says the input did not change meanwhile.
+    ``first`` numbers the first hit (a partition's first row);
+    ``n_detectors`` sizes the tally of an entry without one. The
+    generator's return value: (the hit filter's
+    :class:`~eascal.io.hitfilter.HitTally` of the read, whether the cache
+    had no room, so that the caller stops trying).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from eascal.geometry import ArrayGeometry
+    >>> from eascal.io import iter_hits, write_hits
+    >>> g = ArrayGeometry.square_grid(2, side=10.0)
+    >>> hits = Hits(np.array([0, 4, 8]), np.tile(np.arange(4, dtype=np.int32), 2), np.zeros(8),
+    ...             np.array([1, 2]))
+    >>> def read(d):
+    ...     with iter_hits(Path(d) / "h.parquet", g, chunk_hits=4) as stream:
+    ...         key = cache_key([Path(d) / "h.parquet"], path=Path(d) / "h.parquet",
+    ...                         detector_id=g.detector_id, with_charge=stream.has_charge)
+    ...         return [(f, c.n_hits) for f, c in read_through(stream, Path(d) / "c", key, 4, 4)]
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     write_hits(hits, g, Path(d) / "h.parquet")
+    ...     written, cached = read(d), read(d)
+    ...     entries = len(list_cache(Path(d) / "c"))
+    >>> written == cached == [(0, 4), (4, 4)], entries
+    (True, 1)
+    """
+    from eascal.io.hitfilter import HitTally
+
+    cached = None if key is None else open_cached(cache_dir, key)
+    if cached is not None:
+        stream.close()
+        for a, chunk in cached.chunks(chunk_hits):
+            yield first + a, chunk
+        counts = cached.tally
+        if counts is None:
+            return HitTally.empty(n_detectors), False
+        return HitTally(*(np.array(counts[name], dtype=np.int64) for name in HitTally.columns),
+                        int(counts["events_dropped"])), False
+    writer = None
+    if key is not None:
+        writer = CacheWriter(cache_dir, key,
+                             # None (CSV: counting is a read): the disk's room
+                             # is then found on the way.
+                             expected_hits=stream.source.count() or 0,
+                             with_charge=stream.has_charge,
+                             record_chunks=stream.hit_filter.active)
+    try:
+        for chunk in stream:
+            if writer is not None:
+                writer.add(chunk)
+            yield first, chunk
+            first += chunk.n_hits
+        if writer is not None and (still_valid is None or still_valid()):
+            writer.commit(stream.tally)
+    finally:
+        if writer is not None:
+            writer.abort()  # nothing left of an entry not committed
+    return stream.tally, writer is not None and writer.failed
 
 
 # ============================================================== managing

@@ -35,7 +35,7 @@ import numpy as np
 
 from eascal import io
 from eascal.errors import InputError
-from eascal.io import DEFAULT_CHUNK_HITS
+from eascal.io import DEFAULT_CHUNK_HITS, hits_cache
 from eascal.io.parquet import (ParquetHitsSource, check_hits_schema, hits_directory_files,
                                open_parquet)
 from eascal.sources.stream import (HitRows, PassArguments, check_stream_config, chunk_weights,
@@ -381,9 +381,12 @@ class _Loaded:
     tally: object = None  # the HitTally of the hit filter
 
 
-def _chunks_of(data, geometry, chunk_hits, use_charge, layout, hit_filter=None, tally=None):
-    """(first row, chunk) pairs of a loaded partition, or read from its file;
-    what the hit filter dropped is added to ``tally`` (when given) at the end."""
+def _chunks_of(data, geometry, chunk_hits, use_charge, layout, hit_filter=None, tally=None,
+               cache_dir=None):
+    """(first row, chunk) pairs of a loaded partition, or read from its file
+    (through the worker's columnar cache of the partition in ``cache_dir``,
+    when given: :func:`eascal.io.hits_cache.read_through`); what the hit
+    filter dropped is added to ``tally`` (when given) at the end."""
     if isinstance(data, _Loaded):
         yield from data.chunks
         if tally is not None and data.tally is not None:
@@ -392,11 +395,22 @@ def _chunks_of(data, geometry, chunk_hits, use_charge, layout, hit_filter=None, 
     stream, _, first = _partition_stream(data, geometry, chunk_hits, use_charge, layout,
                                          hit_filter)
     with stream:
-        for chunk in stream:
-            yield first, chunk
-            first += chunk.n_hits
+        key = None if cache_dir is None else _partition_key(data, stream, geometry, layout,
+                                                             chunk_hits)
+        read, _ = yield from hits_cache.read_through(
+            stream, cache_dir, key, chunk_hits, len(geometry), first=first,
+            still_valid=lambda: _partition_key(data, stream, geometry, layout,
+                                               chunk_hits) == key)
     if tally is not None:
-        tally.add(stream.tally)
+        tally.add(read)
+
+
+def _partition_key(partition: Partition, stream, geometry, layout, chunk_hits):
+    """The cache key of a partition's hits: its files and row range."""
+    return hits_cache.cache_key(getattr(stream.source, "files", [partition.file]),
+                                path=partition.file, detector_id=geometry.detector_id,
+                                with_charge=stream.has_charge, hit_filter=stream.hit_filter,
+                                layout=layout, rows=partition.rows, chunk_hits=chunk_hits)
 
 
 def _rows_of(data, geometry, chunk_hits, use_charge, layout, hit_filter=None):
@@ -409,10 +423,11 @@ def _rows_of(data, geometry, chunk_hits, use_charge, layout, hit_filter=None):
 
 
 @_guarded
-def _load_task(partition, geometry, chunk_hits, use_charge, layout, hit_filter=None):
+def _load_task(partition, geometry, chunk_hits, use_charge, layout, hit_filter=None,
+               cache_dir=None):
     tally = io.HitTally.empty(len(geometry))
     chunks = list(_chunks_of(partition, geometry, chunk_hits, use_charge, layout, hit_filter,
-                             tally))
+                             tally, cache_dir))
     return _Loaded(partition, chunks,
                    _rows_of(partition, geometry, chunk_hits, use_charge, layout, hit_filter),
                    tally)
@@ -431,7 +446,7 @@ def _event_runs(event_ids: list) -> np.ndarray:
 
 @_guarded
 def _map_task(data, geometry, chunk_hits, use_charge, layout, kind, args, extra, with_ids,
-              hit_filter=None):
+              hit_filter=None, cache_dir=None):
     """One partition's statistics of a pass ('pass'), of the solver's
     operator ('operator') or normal matrix ('normal'); with ``with_ids``,
     also its event id runs (for the check across partitions); and what the
@@ -450,7 +465,7 @@ def _map_task(data, geometry, chunk_hits, use_charge, layout, kind, args, extra,
     results, ids, n_events, n_hits = [], [], 0, 0
     tally = io.HitTally.empty(len(geometry))
     for first, chunk in _chunks_of(data, geometry, chunk_hits, use_charge, layout, hit_filter,
-                                   tally):
+                                   tally, cache_dir):
         results.append(fn(chunk, chunk_weights(chunk, args, rows, first)))
         if with_ids:
             ids.append(chunk.event_id)
@@ -461,12 +476,14 @@ def _map_task(data, geometry, chunk_hits, use_charge, layout, kind, args, extra,
 
 
 @_guarded
-def _directions_task(data, geometry, chunk_hits, use_charge, layout, passes, hit_filter=None):
+def _directions_task(data, geometry, chunk_hits, use_charge, layout, passes, hit_filter=None,
+                     cache_dir=None):
     from eascal.reco.passes import calibration_pass
 
     rows = _rows_of(data, geometry, chunk_hits, use_charge, layout, hit_filter)
     out = []
-    for first, chunk in _chunks_of(data, geometry, chunk_hits, use_charge, layout, hit_filter):
+    for first, chunk in _chunks_of(data, geometry, chunk_hits, use_charge, layout, hit_filter,
+                                   cache_dir=cache_dir):
         fits = []
         for args in passes:
             w = chunk_weights(chunk, args, rows, first)
@@ -505,6 +522,13 @@ class DaskSource:
         (default); False reads them again on every pass.
     layout : eascal.io.RootLayout, optional
         For a ROOT file.
+    cache_dir : str or os.PathLike, optional
+        A directory every worker sees at this path (its own disk or a shared
+        one) for the columnar cache of the partitions it reads
+        (:mod:`eascal.io.hits_cache`, keyed by the file and the row range):
+        with ``persist`` the load of a later run on the same data reads it,
+        without ``persist`` every pass after the first. Default None: no
+        cache.
 
     Attributes
     ----------
@@ -546,7 +570,7 @@ class DaskSource:
     def __init__(self, path_or_partitions, geometry, *, client=None,
                  chunk_hits: int = DEFAULT_CHUNK_HITS, partition_hits: int | None = None,
                  use_charge: bool = True, persist: bool = True, layout=None,
-                 hit_filter=None):
+                 hit_filter=None, cache_dir=None):
         distributed = import_distributed()
         if int(chunk_hits) < 1:
             raise InputError(f"chunk_hits must be at least 1, not {chunk_hits}")
@@ -568,6 +592,7 @@ class DaskSource:
         self.persist = bool(persist)
         self.layout = layout
         self.hit_filter = hit_filter
+        self.cache_dir = None if cache_dir is None else str(cache_dir)
         # The schemas, on the client: every file's columns and whether all
         # have a charge (the files of a directory must agree, as in io).
         charges = {}
@@ -608,7 +633,7 @@ class DaskSource:
     def _options(self) -> dict:
         return {"geometry": self.geometry, "chunk_hits": self.chunk_hits,
                 "use_charge": self.use_charge, "layout": self.layout,
-                "hit_filter": self.hit_filter}
+                "hit_filter": self.hit_filter, "cache_dir": self.cache_dir}
 
     def _items(self):
         """What the tasks take: the futures of the loaded partitions, or the partitions."""

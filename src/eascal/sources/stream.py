@@ -22,7 +22,7 @@ import numpy as np
 
 from eascal.errors import InputError
 from eascal.hits import Hits
-from eascal.io import DEFAULT_CHUNK_HITS, HitTally, hits_cache, iter_hits
+from eascal.io import DEFAULT_CHUNK_HITS, hits_cache, iter_hits
 
 __all__ = [
     "DEFAULT_CHUNK_HITS", "PassArguments", "HitRows", "chunk_weights", "check_stream_config",
@@ -232,18 +232,6 @@ def prefetched(iterator, depth: int):
 
 
 # =========================================================== out of core
-def _tally_of(counts: dict | None, n_detectors: int) -> HitTally:
-    """The HitTally of the counts a cache entry stored (None: nothing dropped).
-
-    >>> _tally_of(None, 2).totals()["events_dropped"]
-    0
-    """
-    if counts is None:
-        return HitTally.empty(n_detectors)
-    return HitTally(*(np.array(counts[name], dtype=np.int64) for name in HitTally.columns),
-                    int(counts["events_dropped"]))
-
-
 class ParquetSource:
     """Passes that stream a hits dataset from disk, one chunk at a time.
 
@@ -367,14 +355,10 @@ class ParquetSource:
         def located():
             with self._stream() as stream:
                 key = self._cache_key(stream)
-                cached = None if key is None else hits_cache.open_cached(self.cache_dir, key)
-                if cached is not None:
-                    stream.close()
-                    yield from cached.chunks(self.chunk_hits)
-                    self.tally = _tally_of(cached.tally, len(self.geometry))
-                    return
-                yield from self._read_and_cache(stream, key)
-            self.tally = stream.tally  # of a whole read: every pass drops the same
+                self.tally, failed = yield from hits_cache.read_through(
+                    stream, self.cache_dir, key, self.chunk_hits, len(self.geometry),
+                    still_valid=lambda: self._cache_key(stream) == key)
+                self._cache_failed |= failed  # no room: said once, not tried again
         return prefetched(located(), self.prefetch)
 
     def _cache_key(self, stream):
@@ -385,31 +369,6 @@ class ParquetSource:
                                     detector_id=self._detector_id, with_charge=self.has_charge,
                                     hit_filter=stream.hit_filter, layout=self.layout,
                                     chunk_hits=self.chunk_hits)
-
-    def _read_and_cache(self, stream, key):
-        """(first hit, chunk) of the input; with ``key``, the entry written
-        from them, committed only once the whole input was read unchanged."""
-        writer = None
-        if key is not None:
-            writer = hits_cache.CacheWriter(self.cache_dir, key,
-                                            # None (CSV: counting is a read): the
-                                            # disk's room is then found on the way.
-                                            expected_hits=stream.source.count() or 0,
-                                            with_charge=self.has_charge,
-                                            record_chunks=stream.hit_filter.active)
-        try:
-            first = 0
-            for chunk in stream:
-                if writer is not None:
-                    writer.add(chunk)
-                yield first, chunk
-                first += chunk.n_hits
-            if writer is not None and self._cache_key(stream) == key:
-                writer.commit(stream.tally)
-        finally:
-            if writer is not None:
-                self._cache_failed = writer.failed
-                writer.abort()  # nothing left of an entry not committed
 
     def check(self, geometry, config) -> None:
         """Fail early, from the schema alone, on what every pass would fail on."""
