@@ -27,8 +27,8 @@ from numba import njit, prange
 
 from .constants import C_M_PER_NS
 from .passes import add_leverages, leverage_sampled
-from .planefit import COLLINEAR_RTOL
-from .status import COLLINEAR, CUT_HITS, CUT_ZENITH, OK, TOO_FEW_HITS, UNPHYSICAL
+from .planefit import plane_of_moments
+from .status import CUT_HITS, CUT_ZENITH, OK, TOO_FEW_HITS
 
 
 @njit(parallel=True, cache=True)
@@ -144,47 +144,8 @@ def _plane_fit(hit_d, hit_tau, k, x, y, z):
         syz += dy * dz
         sxt += dx * dt
         syt += dy * dt
-    return _plane_solve(x_r, y_r, z_r, t_r, sw, sx, sy, sz, st, sxx, sxy, syy, sxz, syz, sxt,
-                        syt)
-
-
-# The flags of eascal.kernels.planefit.fit_event: the same arithmetic, the same bits.
-@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
-def _plane_solve(x_r, y_r, z_r, t_r, sw, sx, sy, sz, st, sxx, sxy, syy, sxz, syz, sxt, syt):
-    """The plane of the moments about the first hit (x_r, y_r, z_r, t_r), as
-    :func:`eascal.kernels.planefit.fit_event` solves it."""
-    mx = sx / sw
-    my = sy / sw
-    mz = sz / sw
-    mt = st / sw
-    sxx -= sx * mx
-    sxy -= sx * my
-    syy -= sy * my
-    sxz -= sx * mz
-    syz -= sy * mz
-    sxt -= sx * mt
-    syt -= sy * mt
-    det = sxx * syy - sxy * sxy
-    trace = sxx + syy
-    if not (det > COLLINEAR_RTOL * trace * trace):
-        return COLLINEAR, np.nan, np.nan, np.nan, np.nan
-    l0 = (sxy * syt - syy * sxt) / det
-    m0 = (sxy * sxt - sxx * syt) / det
-    l1 = (sxy * syz - syy * sxz) / det
-    m1 = (sxy * sxz - sxx * syz) / det
-    qa = 1.0 + l1 * l1 + m1 * m1
-    qb = 2.0 * (l0 * l1 + m0 * m1)
-    qc = l0 * l0 + m0 * m0 - 1.0
-    disc = qb * qb - 4.0 * qa * qc
-    if disc < 0.0:
-        return UNPHYSICAL, np.nan, np.nan, np.nan, np.nan
-    n = (-qb + np.sqrt(disc)) / (2.0 * qa)
-    if n < 0.0:
-        return UNPHYSICAL, np.nan, np.nan, np.nan, np.nan
-    l = l0 + n * l1
-    m = m0 + n * m1
-    t0 = t_r + (mt + n * mz + l * mx + m * my + l * x_r + m * y_r + n * z_r) / C_M_PER_NS
-    return OK, l, m, n, t0
+    return plane_of_moments(x_r, y_r, z_r, t_r, sw, sx, sy, sz, st, sxx, sxy, syy, sxz, syz,
+                            sxt, syt)
 
 
 @njit(cache=True, nogil=True, inline="always")

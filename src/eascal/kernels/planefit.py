@@ -106,6 +106,28 @@ def _fit_event(hits, detectors, start, stop, rejected, rejecting, corr, correcti
         n_used += 1
     if n_used < 3:
         return TOO_FEW_HITS, np.nan, np.nan, np.nan, np.nan, n_used
+    status, l, m, n, t0 = plane_of_moments(x_r, y_r, z_r, t_r, sw, sx, sy, sz, st, sxx, sxy,
+                                           syy, sxz, syz, sxt, syt)
+    return status, l, m, n, t0, n_used
+
+
+# The flags of fit_event: its plane and the fast pass's are the same bits.
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def plane_of_moments(x_r, y_r, z_r, t_r, sw, sx, sy, sz, st, sxx, sxy, syy, sxz, syz, sxt,
+                     syt):
+    """(status, l, m, n, t0) of the plane whose weighted moments about the
+    reference hit (x_r, y_r, z_r, t_r) are Σw, Σw dx, …, Σw dy dt (dt in m:
+    c (t − t_r)), centred here: OK, or COLLINEAR (the positions nearly on a
+    line) or UNPHYSICAL (no unit direction) with NaN. The one home of the
+    solve of :func:`fit_event` and of the fast pass
+    (:mod:`eascal.kernels.fastpass`).
+
+    Three hits at the corners of a right triangle, a vertical plane front:
+
+    >>> plane_of_moments(0.0, 0.0, 0.0, 0.0, 3.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0,
+    ...                  0.0, 0.0)
+    (0, 0.0, 0.0, 1.0, 0.0)
+    """
     mx = sx / sw
     my = sy / sw
     mz = sz / sw
@@ -120,7 +142,7 @@ def _fit_event(hits, detectors, start, stop, rejected, rejecting, corr, correcti
     det = sxx * syy - sxy * sxy
     trace = sxx + syy
     if not (det > COLLINEAR_RTOL * trace * trace):
-        return COLLINEAR, np.nan, np.nan, np.nan, np.nan, n_used
+        return COLLINEAR, np.nan, np.nan, np.nan, np.nan
     l0 = (sxy * syt - syy * sxt) / det
     m0 = (sxy * sxt - sxx * syt) / det
     l1 = (sxy * syz - syy * sxz) / det
@@ -130,14 +152,14 @@ def _fit_event(hits, detectors, start, stop, rejected, rejecting, corr, correcti
     qc = l0 * l0 + m0 * m0 - 1.0
     disc = qb * qb - 4.0 * qa * qc
     if disc < 0.0:
-        return UNPHYSICAL, np.nan, np.nan, np.nan, np.nan, n_used
+        return UNPHYSICAL, np.nan, np.nan, np.nan, np.nan
     n = (-qb + np.sqrt(disc)) / (2.0 * qa)
     if n < 0.0:
-        return UNPHYSICAL, np.nan, np.nan, np.nan, np.nan, n_used
+        return UNPHYSICAL, np.nan, np.nan, np.nan, np.nan
     l = l0 + n * l1
     m = m0 + n * m1
     t0 = t_r + (mt + n * mz + l * mx + m * my + l * x_r + m * y_r + n * z_r) / C_M_PER_NS
-    return OK, l, m, n, t0, n_used
+    return OK, l, m, n, t0
 
 
 @njit(cache=True, nogil=True, inline="always")
