@@ -138,8 +138,11 @@ def test_a_worker_killed_in_the_second_pass_changes_no_bit(client, hooks, data, 
     starts = len(list(counter.iterdir()))
     # The killed task and whatever else that worker held or ran ran again.
     assert starts > kill_at and starts >= 2 * n_partitions + 1, starts
-    if persist:  # the partitions the killed worker held were read again
-        assert len(list(loads.iterdir())) > n_partitions
+    # Every partition was loaded; one the killed worker held is read again
+    # unless a copy of it lived on the other worker too (work stealing moves
+    # a task and copies its partition), so more loads are not asserted.
+    if persist:
+        assert len(list(loads.iterdir())) >= n_partitions
     _assert_same_bits(result, reference)
     assert n_hits_again == n_hits
     # The nanny restarted the killed worker: a new process in its place.

@@ -126,8 +126,11 @@ def test_root_input_out_of_core_and_with_workers_equals_in_memory(sim_dir, tmp_p
         np.testing.assert_allclose(offsets, reference, rtol=0, atol=TOL_NS, err_msg=name)
         assert (s["inputs"]["n_events"], s["inputs"]["n_hits"]) == (hits.n_events, hits.n_hits)
         assert s["passes"] == summary["passes"] and s["event_counts"] == summary["event_counts"]
-    assert found["out_of_core"][1]["inputs"]["source"] == {"kind": "out_of_core",
-                                                           "chunk_hits": CHUNK}
+    from eascal.io.hits_cache import default_cache_dir
+
+    # Out of core the columnar cache is on by default, in the default directory.
+    assert found["out_of_core"][1]["inputs"]["source"] == {
+        "kind": "out_of_core", "chunk_hits": CHUNK, "cache_dir": str(default_cache_dir())}
     if "workers" in found:
         assert found["workers"][1]["inputs"]["source"]["kind"] == "dask"
 

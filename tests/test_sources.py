@@ -335,7 +335,10 @@ def test_cli_out_of_core_equals_in_memory(sim_dir, tmp_path, capsys):
         results[name] = offsets, json.loads((out / "s.json").read_text())
     (a, sa), (b, sb) = results["memory"], results["streamed"]
     np.testing.assert_allclose(a["offset_ns"], b["offset_ns"], rtol=0, atol=TOL_NS)
-    assert sb["inputs"]["source"] == {"kind": "out_of_core", "chunk_hits": 20000}
+    from eascal.io.hits_cache import default_cache_dir
+
+    assert sb["inputs"]["source"] == {"kind": "out_of_core", "chunk_hits": 20000,
+                                      "cache_dir": str(default_cache_dir())}
     assert (sa["inputs"]["n_events"], sa["inputs"]["n_hits"]) == \
         (sb["inputs"]["n_events"], sb["inputs"]["n_hits"])
     ta, tb = sa["truth"], sb["truth"]
@@ -359,7 +362,12 @@ def test_cli_out_of_core_flag_uses_the_default_chunk(sim_dir, tmp_path, capsys):
     assert _calibrate_cli(sim_dir, tmp_path, "--out-of-core", "--summary",
                           str(tmp_path / "s.json")) == 0
     source = json.loads((tmp_path / "s.json").read_text())["inputs"]["source"]
-    assert source == {"kind": "out_of_core", "chunk_hits": DEFAULT_CHUNK_HITS}
+    from eascal.io.hits_cache import default_cache_dir
+
+    # The columnar cache is on by default, in $XDG_CACHE_HOME/eascal (the
+    # session's own directory here: tests/conftest.py).
+    assert source == {"kind": "out_of_core", "chunk_hits": DEFAULT_CHUNK_HITS,
+                      "cache_dir": str(default_cache_dir())}
 
 
 @pytest.mark.parametrize("extra, needles", [
