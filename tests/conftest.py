@@ -51,3 +51,17 @@ def _cache_home(tmp_path_factory):
         os.environ.pop("XDG_CACHE_HOME", None)
     else:
         os.environ["XDG_CACHE_HOME"] = before
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A LocalCluster of two process workers, as ``eascal calibrate
+    --workers 2`` starts it, for one test module (skipped without the [dask]
+    extra); a module with its own ``client`` fixture keeps it."""
+    pytest.importorskip("distributed")
+    from eascal.sources.distributed import local_client
+
+    client = local_client(2)
+    yield client
+    client.close()
+    client.cluster.close()

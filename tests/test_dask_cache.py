@@ -21,17 +21,9 @@ from eascal.sim.simulation import SimulationConfig, simulate
 
 distributed = pytest.importorskip("distributed")
 
-from eascal.sources.distributed import DaskSource, local_client  # noqa: E402
+from eascal.sources.distributed import DaskSource  # noqa: E402
 
 CHUNK, PARTITION = 10_000, 20_000
-
-
-@pytest.fixture(scope="module")
-def client():
-    client = local_client(2)
-    yield client
-    client.close()
-    client.cluster.close()
 
 
 @pytest.fixture

@@ -29,7 +29,7 @@ from eascal.sim.simulation import SimulationConfig, simulate
 
 distributed = pytest.importorskip("distributed")
 
-from eascal.sources.distributed import DaskSource, local_client  # noqa: E402
+from eascal.sources.distributed import DaskSource  # noqa: E402
 
 #: Hits per chunk and per partition: 2 chunks in each of about 6 partitions.
 CHUNK, PARTITION = 10_000, 20_000
@@ -64,14 +64,6 @@ class TaskHook(distributed.WorkerPlugin):
         if self.action == "kill":
             os._exit(1)
         os.replace(self.path, self.path + ".hidden")
-
-
-@pytest.fixture(scope="module")
-def client():
-    client = local_client(2)
-    yield client
-    client.close()
-    client.cluster.close()
 
 
 @pytest.fixture
