@@ -208,6 +208,37 @@ def test_a_killed_first_pass_leaves_only_a_partial_entry(data, geometry, tmp_pat
     assert list((tmp_path / "c").iterdir()) == []
 
 
+_KILLED_MID_PASS = """
+import os, sys
+from eascal.geometry import ArrayGeometry
+from eascal.sources import ParquetSource
+source = ParquetSource(sys.argv[1], ArrayGeometry.square_grid(6, side=30.0), chunk_hits=7000,
+                       cache_dir=sys.argv[2])
+chunks = source.chunks()
+next(chunks)
+os._exit(0)  # as a kill: no clean-up runs
+"""
+
+
+def test_a_killed_pass_leaves_a_partial_entry_the_next_writer_removes(data, geometry,
+                                                                     tmp_path):
+    """What a killed process left does not pile up: the next entry written on
+    this host removes it; a partial entry of another host is left alone (its
+    process cannot be seen from here), as is the running process's own."""
+    cache = tmp_path / "c"
+    subprocess.run([sys.executable, "-c", _KILLED_MID_PASS, str(data), str(cache)], check=True)
+    left = hits_cache.list_cache(cache)
+    assert [(e["partial"], e["orphaned"]) for e in left] == [(True, True)]
+    other_host = cache / left[0]["name"].replace(hits_cache._host(), "elsewhere-host")
+    shutil.copytree(cache / left[0]["name"], other_host)
+    reference, _ = _offsets(data, geometry, None)
+    got, _ = _offsets(data, geometry, cache)
+    assert got.tobytes() == reference.tobytes()
+    after = hits_cache.list_cache(cache)
+    assert sorted((e["name"], e["partial"], e["orphaned"]) for e in after) == sorted(
+        [(other_host.name, True, False), (_entries(cache)[0]["name"], False, False)])
+
+
 def test_too_little_disk_is_one_warning_and_the_pass_goes_on(data, geometry, tmp_path,
                                                             monkeypatch):
     usage = shutil.disk_usage(tmp_path)

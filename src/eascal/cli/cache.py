@@ -53,9 +53,24 @@ def run(args) -> int:
         return EXIT_OK
     entries = hits_cache.list_cache(directory)
     for e in entries:
-        what = "partial (a pass cut short, or running)" if e["partial"] else \
-            f"{count(e['n_hits'])} hits of {e['path']}" if e["n_hits"] is not None else "unreadable"
-        print(f"{e['name']}  {count(e['bytes'])} bytes  {what}")
+        print(f"{e['name']}  {count(e['bytes'])} bytes  {_described(e)}")
     total = sum(e["bytes"] for e in entries)
     print(f"{len(entries)} entries, {count(total)} bytes in {directory}")
     return EXIT_OK
+
+
+def _described(entry: dict) -> str:
+    """What an entry of :func:`eascal.io.hits_cache.list_cache` holds, in words.
+
+    >>> _described({"partial": True, "orphaned": True, "n_hits": None})
+    'partial, left by a pass that was killed (the next entry written removes it)'
+    """
+    from eascal.textformat import count
+
+    if entry["orphaned"]:
+        return "partial, left by a pass that was killed (the next entry written removes it)"
+    if entry["partial"]:
+        return "partial (a pass running, or one on another host)"
+    if entry["n_hits"] is None:
+        return "unreadable"
+    return f"{count(entry['n_hits'])} hits of {entry['path']}"

@@ -22,6 +22,9 @@ When to use what
   hidden temporary name renamed at the end (:meth:`CacheWriter.commit`): an
   interrupted pass leaves nothing that looks valid.
 - :func:`clear_cache`, :func:`list_cache`: what ``eascal cache`` does.
+- :func:`reap_partials`: removes the partial entries of processes of this
+  host that have ended without cleaning up (killed); a :class:`CacheWriter`
+  calls it before it writes, so such leftovers do not pile up.
 - :func:`default_cache_dir`: ``$XDG_CACHE_HOME/eascal``, else ``~/.cache/eascal``.
 
 The chunks of an entry are those :func:`eascal.io.iter_hits` would make for the
@@ -40,6 +43,7 @@ import json
 import os
 import re
 import shutil
+import socket
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,7 +56,7 @@ from eascal.options import option
 __all__ = [
     "FORMAT_VERSION", "HitsCacheOptions", "default_cache_dir", "cache_key", "cache_bytes",
     "CachedHits", "open_cached", "CacheWriter", "greedy_chunk_ends", "clear_cache",
-    "list_cache",
+    "list_cache", "orphaned", "reap_partials",
 ]
 
 #: Version of the entry layout; an entry of another version is stale.
@@ -65,6 +69,9 @@ HIT_BYTES, CHARGE_BYTES, EVENT_BYTES = 12, 8, 16
 _HEADER = "header.json"
 _PARTIAL = ".partial-"
 _ENTRY_NAME = re.compile("[0-9a-f]{32}")
+# A partial entry's name: the entry, then the host and pid of the process
+# writing it (a cache directory may be shared by hosts), then a random tag.
+_PARTIAL_NAME = re.compile(r"\.partial-[0-9a-f]{32}-(?P<host>.+)-(?P<pid>\d+)-[0-9a-f]{8}")
 #: Free disk kept beyond an entry's size before one is written.
 _DISK_MARGIN_BYTES = 64 << 20
 
@@ -330,8 +337,9 @@ class CacheWriter:
             if free < need + _DISK_MARGIN_BYTES:
                 self._warn(f"{free / 1e9:.2f} GB free, {need / 1e9:.2f} GB needed")
                 return
-            self._temp = self.cache_dir / f"{_PARTIAL}{self.target.name}-{os.getpid()}-" \
-                f"{os.urandom(4).hex()}"
+            reap_partials(self.cache_dir)
+            self._temp = self.cache_dir / (f"{_PARTIAL}{self.target.name}-{_host()}-"
+                                           f"{os.getpid()}-{os.urandom(4).hex()}")
             self._temp.mkdir()
             for name in names:
                 self._files[name] = open(self._temp / f"{name}.bin", "wb")
@@ -499,7 +507,8 @@ def _size(directory: Path) -> tuple[int, int]:
 
 def list_cache(cache_dir) -> list[dict]:
     """The entries of ``cache_dir``: name, input path, hits, bytes, whether
-    whole (a partial one is a pass that was cut short, or is running).
+    partial (a pass that was cut short, or is running) and whether
+    :func:`orphaned` (cut short: the next entry written removes it).
 
     >>> import tempfile
     >>> with tempfile.TemporaryDirectory() as d:
@@ -515,8 +524,60 @@ def list_cache(cache_dir) -> list[dict]:
         except (OSError, ValueError, KeyError, TypeError):
             path, n_hits = None, None
         out.append({"name": entry.name, "path": path, "n_hits": n_hits, "files": n_files,
-                    "bytes": n_bytes, "partial": entry.name.startswith(_PARTIAL)})
+                    "bytes": n_bytes, "partial": entry.name.startswith(_PARTIAL),
+                    "orphaned": orphaned(entry.name)})
     return out
+
+
+def _host() -> str:
+    """This host's name as it goes into a partial entry's name."""
+    return re.sub(r"[^A-Za-z0-9.-]", "_", socket.gethostname()) or "localhost"
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this host (another user's counts)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+def orphaned(entry_name: str) -> bool:
+    """Whether ``entry_name`` is a partial entry left by a process of this
+    host that no longer runs: a pass killed before it could clean up. A
+    partial entry of a running process, or of another host (whose processes
+    cannot be seen from here), is not.
+
+    >>> orphaned(f".partial-{'0' * 32}-{_host()}-{os.getpid()}-0123abcd")
+    False
+    >>> orphaned(f".partial-{'0' * 32}-{_host()}-{2**22 + 1}-0123abcd")   # above pid_max
+    True
+    >>> orphaned(f".partial-{'0' * 32}-elsewhere-{2**22 + 1}-0123abcd")
+    False
+    """
+    match = _PARTIAL_NAME.fullmatch(entry_name)
+    return bool(match and match["host"] == _host() and not _alive(int(match["pid"])))
+
+
+def reap_partials(cache_dir) -> int:
+    """Remove the :func:`orphaned` partial entries of ``cache_dir``; how many.
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     for pid in (os.getpid(), 2**22 + 1):
+    ...         os.mkdir(Path(d) / f".partial-{'0' * 32}-{_host()}-{pid}-0123abcd")
+    ...     print(reap_partials(d), len(os.listdir(d)))
+    1 1
+    """
+    n = 0
+    for entry in _entries(Path(cache_dir)):
+        if orphaned(entry.name):
+            shutil.rmtree(entry, ignore_errors=True)
+            n += 1
+    return n
 
 
 def clear_cache(cache_dir) -> tuple[int, int]:
