@@ -284,20 +284,21 @@ def fresh_process(argv: list[str]) -> tuple[float, int]:
 
 def parquet_encoding_seconds(sim, geometry, path: Path) -> float:
     """Seconds pyarrow's ParquetWriter spends on the hits of ``sim`` as
-    ``write_hits`` lays them out (row groups, page checksums), the columns
+    ``write_hits`` lays them out (row groups, the options of every column of
+    ``eascal.io.parquet_integrity.write_options``, page checksums), the columns
     of each row group made before its clock starts: encoding, compression,
     checksums and writing, nothing of eascal's."""
     import pyarrow.parquet as pq
 
     from eascal.io.formats import ROW_GROUP_ROWS, event_of_rows, file_detector_ids
-    from eascal.io.parquet_integrity import WRITE_OPTIONS
+    from eascal.io.parquet_integrity import write_options
 
     hits, ids = sim.hits, file_detector_ids(geometry)
     schema = pyarrow.schema([pyarrow.field(name, kind, nullable=False) for name, kind in
                              (("event_id", pyarrow.int64()), ("detector_id", pyarrow.int32()),
                               ("time_ns", pyarrow.float64()))])
     seconds = 0.0
-    with pq.ParquetWriter(path, schema, **WRITE_OPTIONS) as writer:
+    with pq.ParquetWriter(path, schema, **write_options(schema)) as writer:
         for start in range(0, hits.n_hits, ROW_GROUP_ROWS):
             stop = min(start + ROW_GROUP_ROWS, hits.n_hits)
             table = pyarrow.Table.from_arrays(
@@ -354,9 +355,10 @@ def bench_simulate_command(sim, geometry, settle_s):
             runs["command"].contention, runs["whole"].contention),
         Row("4e", "  bound: pyarrow encoding the hits", "bound", bound, "Mhit/s",
             note=f"ParquetWriter.write_table of the same columns in write_hits's layout "
-                 f"(2**20-row groups, snappy, dictionaries, page checksums), the columns made "
-                 f"before the clock: {encode:.2f} s, best of {REPEATS}, one thread (pyarrow "
-                 f"encodes a file's row groups one after the other)"),
+                 f"(2**20-row groups, plain pages, LZ4 ids, uncompressed times, statistics, "
+                 f"page checksums), the columns made before the clock: {encode:.2f} s, best "
+                 f"of {REPEATS}, one thread (pyarrow encodes a file's row groups one after the "
+                 f"other and the columns of one row group one after the other)"),
     ]
     details = {name: t.to_dict() for name, t in runs.items()}
     details.update(peak_rss=peak, pyarrow_encoding_s=encode)

@@ -26,8 +26,8 @@ HELP = "simulate showers (the paper's fast geometrical simulation)"
 
 #: Bytes of hits.parquet per hit, for the size that ``--events`` gives in the
 #: help: measured, the default run (10⁶ showers on the 10 × 10 grid, 10⁸ hits)
-#: writes ~860 MB (issue 14).
-_HITS_FILE_BYTES_PER_HIT = 8.6
+#: writes ~816 MB in the layout of eascal.io.parquet_integrity.write_options.
+_HITS_FILE_BYTES_PER_HIT = 8.2
 
 #: Hits filled and written at a time by ``eascal simulate``: four row groups
 #: (eascal.io.formats.ROW_GROUP_ROWS), ~80 MB of columns per chunk, twice.

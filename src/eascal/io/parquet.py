@@ -39,8 +39,8 @@ from eascal.io import formats
 from eascal.io.atomic import atomic_output
 from eascal.io.formats import (HIT_FIELDS, ROW_GROUP_ROWS, HitsFormat, HitsWriter,
                                event_of_rows, open_hits_writer, register_format)
-from eascal.io.parquet_integrity import (READ_OPTIONS, WRITE_OPTIONS, DecodedCheck,
-                                         check_footer, read_failure)
+from eascal.io.parquet_integrity import (READ_OPTIONS, DecodedCheck, check_footer,
+                                         read_failure, write_options)
 from eascal.runfolder import HITS_FILE, is_run_folder
 from eascal.io.validate import (INT64_MAX, DetectorLookup, RawBatch, check_cut_type,
                                 check_hit_types, existing_file, first_line, int64_values)
@@ -408,7 +408,7 @@ def write_events(path, columns: dict[str, np.ndarray], *, metadata=None) -> None
     table = pa.table({name: _arrow_array(values) for name, values in arrays.items()},
                      metadata=metadata or None)
     with atomic_output(path) as temp:
-        pq.write_table(table, temp, **WRITE_OPTIONS)
+        pq.write_table(table, temp, **write_options(table.schema))
 
 
 # ============================================================ hits source
@@ -687,7 +687,8 @@ class ParquetHitsWriter(HitsWriter):
         self._schema = pa.schema(fields)
         if self.metadata:
             self._schema = self._schema.with_metadata(self.metadata)
-        self._writer = pq.ParquetWriter(self._temp, self._schema, **WRITE_OPTIONS)
+        self._writer = pq.ParquetWriter(self._temp, self._schema,
+                                        **write_options(self._schema))
         # np.empty touches no page: a small file costs only what it uses.
         rows = self._row_group_size
         self._buffer = [np.empty(rows, np.int64), np.empty(rows, self._ids.dtype),

@@ -1,7 +1,8 @@
 """Integrity of Parquet files: page checksums, the footer, row counts and decoded values.
 
-eascal writes every Parquet file with CRC-32 page checksums
-(:data:`WRITE_OPTIONS`) and opens every one with their verification on
+eascal writes every Parquet file with CRC-32 page checksums and the
+statistics of every column (:data:`WRITE_OPTIONS`, and the layout of each
+column, :func:`write_options`) and opens every one with their verification on
 (:data:`READ_OPTIONS`): a page whose bytes changed is refused. A file written
 by another tool may have no checksums; its footer's column statistics are
 then the check. Everything here costs little: the footer is read anyway, and
@@ -34,10 +35,27 @@ import pyarrow.parquet as pq
 from eascal.errors import InputError
 from eascal.io.validate import first_line
 
-__all__ = ["WRITE_OPTIONS", "READ_OPTIONS", "check_footer", "DecodedCheck", "read_failure"]
+__all__ = ["WRITE_OPTIONS", "write_options", "READ_OPTIONS", "check_footer", "DecodedCheck",
+           "read_failure"]
 
-#: Options of every Parquet file eascal writes (pq.write_table, pq.ParquetWriter).
-WRITE_OPTIONS = {"write_page_checksum": True}
+#: Options of every Parquet file eascal writes (pq.write_table, pq.ParquetWriter),
+#: whatever its columns; :func:`write_options` adds the layout of each column.
+WRITE_OPTIONS = {
+    "write_page_checksum": True,
+    # Values handed to the encoder at a time (pyarrow's default: 1024): fewer
+    # calls per page; a page still ends after the batch that fills ~1 MB.
+    "write_batch_size": 1 << 16,
+}
+#: Columns stored with a dictionary and LZ4: the charges of shower hits are
+#: particle counts (few distinct values); a column with too many falls back
+#: to plain pages by itself.
+_DICTIONARY_COLUMNS = ("charge",)
+#: Compression of the columns :func:`write_options` stores plain: integers
+#: (event ids repeated on every hit, detector ids in a pattern that recurs
+#: from event to event) shrink ~100-fold under LZ4 at ~3 ns a value;
+#: floats (times: nearly unique) are left uncompressed, which no codec
+#: shrinks by more than ~10 % and every codec slows.
+_PLAIN_COMPRESSION = {"integer": "lz4_raw", "float": "none"}
 #: Options of every Parquet file eascal opens (pq.ParquetFile): pages that
 #: carry a checksum are verified; pages without one are read as they are.
 READ_OPTIONS = {"page_checksum_verification": True}
@@ -46,6 +64,42 @@ READ_OPTIONS = {"page_checksum_verification": True}
 _TAIL_BYTES = 8
 #: Physical types whose statistics are exact numbers that pyarrow decodes.
 _NUMERIC_PHYSICAL = ("INT32", "INT64", "FLOAT", "DOUBLE")
+
+
+def write_options(schema: pa.Schema) -> dict:
+    """The options of ``pq.ParquetWriter`` / ``pq.write_table`` for a table of ``schema``:
+    :data:`WRITE_OPTIONS` and the layout of each column.
+
+    Every column is plain-encoded without a dictionary (a dictionary tried on
+    nearly unique floats is filled, found too large and thrown away on every
+    row group: most of the time of writing a hits file before), integers
+    LZ4-compressed, floats uncompressed; the columns of
+    :data:`_DICTIONARY_COLUMNS`, and any column neither integer nor float,
+    keep a dictionary, with LZ4. Statistics and page checksums are written
+    for every column (:func:`check_footer`, :class:`DecodedCheck` and
+    :data:`READ_OPTIONS` rely on them). Any Parquet reader reads the files:
+    PLAIN, RLE_DICTIONARY and LZ4 (the LZ4_RAW codec) are in every one.
+
+    Examples
+    --------
+    >>> options = write_options(pa.schema({"event_id": pa.int64(), "time_ns": pa.float64(),
+    ...                                    "charge": pa.float64()}))
+    >>> options["use_dictionary"], options["compression"]
+    (['charge'], {'event_id': 'lz4_raw', 'time_ns': 'none', 'charge': 'lz4_raw'})
+    >>> options["write_page_checksum"]
+    True
+    """
+    dictionary, compression = [], {}
+    for field in schema:
+        kind = field.type
+        if field.name in _DICTIONARY_COLUMNS or not (pa.types.is_integer(kind)
+                                                     or pa.types.is_floating(kind)):
+            dictionary.append(field.name)
+            compression[field.name] = _PLAIN_COMPRESSION["integer"]
+        else:
+            compression[field.name] = _PLAIN_COMPRESSION[
+                "integer" if pa.types.is_integer(kind) else "float"]
+    return {**WRITE_OPTIONS, "use_dictionary": dictionary, "compression": compression}
 
 
 def _corrupt(group: int, what: str, file, column=None) -> InputError:
