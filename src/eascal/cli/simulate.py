@@ -360,7 +360,13 @@ def write_hits_as_made(draws, config, changes, path, *, metadata=None,
 
     Two sets of chunk columns, allocated once, take turns: a thread encodes
     one chunk (pyarrow releases the GIL) while the kernels fill the next, so
-    the memory is that of two chunks and a row group, whatever the run.
+    the memory is that of two chunks and a row group, whatever the run, and
+    both cores work (the kernels on numba's threads, the encoding on its
+    own: pyarrow encodes a file's row groups, and a row group's columns, one
+    after the other on one thread). The file's layout
+    (:func:`eascal.io.parquet_integrity.write_options`) is what lets that
+    thread keep up: the hits read back are those of
+    :func:`eascal.sim.simulation.simulate`, bit for bit.
 
     >>> import tempfile
     >>> import numpy as np
@@ -393,10 +399,12 @@ def write_hits_as_made(draws, config, changes, path, *, metadata=None,
         pending = None
         for hits in draws.chunks(chunk_hits, buffers=2):
             moved.move(hits)
-            hit_counts += np.bincount(hits.detector_index, minlength=n)
             if pending is not None:
                 pending.result()  # the chunk before: its columns are filled next
             pending = pool.submit(writer.write, hits)
+            # Counted while the writer encodes the chunk (both only read it):
+            # the writer, the slower of the two, never waits for the count.
+            hit_counts += np.bincount(hits.detector_index, minlength=n)
         if pending is not None:
             pending.result()
     return hit_counts, moved.run_means()
