@@ -77,8 +77,9 @@ def write_options(schema: pa.Schema) -> dict:
     :data:`_DICTIONARY_COLUMNS`, and any column neither integer nor float,
     keep a dictionary, with LZ4. Statistics and page checksums are written
     for every column (:func:`check_footer`, :class:`DecodedCheck` and
-    :data:`READ_OPTIONS` rely on them). Any Parquet reader reads the files:
-    PLAIN, RLE_DICTIONARY and LZ4 (the LZ4_RAW codec) are in every one.
+    :data:`READ_OPTIONS` rely on them). Plain ``pyarrow.parquet.read_table``
+    reads the files; LZ4 is written as the format's LZ4_RAW codec (Parquet
+    format 2.9 and later; pyarrow's metadata names it "LZ4").
 
     Examples
     --------
