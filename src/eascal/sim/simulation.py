@@ -38,7 +38,6 @@ import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy import special
 
 from eascal import textformat
 from eascal.errors import InputError
@@ -248,6 +247,7 @@ class ShowerRealism:
     @property
     def nkg_normalisation(self) -> float:
         """C(s) = Γ(4.5 − s) / (2π Γ(s) Γ(4.5 − 2s))."""
+        from scipy import special  # here: ~0.2 s of start-up that plane showers never need
         s = self.age
         return float(special.gamma(4.5 - s)
                      / (2 * np.pi * special.gamma(s) * special.gamma(4.5 - 2 * s)))
