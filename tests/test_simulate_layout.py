@@ -118,7 +118,8 @@ def test_write_options_of_other_columns():
     assert options["compression"] == {"name": "lz4_raw", "n": "lz4_raw", "x": "none"}
 
 
-def test_write_hits_and_the_chunked_writer_share_the_layout(tmp_path):
+def test_write_hits_writes_the_layout(tmp_path):
+    # write_hits of hits in memory, not only the chunked writer of simulate.
     geometry = ArrayGeometry.square_grid(3, side=10.0)
     hits = simulate(geometry, _in_memory(RUNS["plane"])[1].config).hits
     io.write_hits(hits, geometry, tmp_path / "h.parquet")

@@ -50,12 +50,14 @@ WRITE_OPTIONS = {
 #: particle counts (few distinct values); a column with too many falls back
 #: to plain pages by itself.
 _DICTIONARY_COLUMNS = ("charge",)
+#: The codec of every compressed column (pyarrow's "lz4" is the same codec).
+_LZ4 = "lz4_raw"
 #: Compression of the columns :func:`write_options` stores plain: integers
 #: (event ids repeated on every hit, detector ids in a pattern that recurs
 #: from event to event) shrink ~100-fold under LZ4 at ~3 ns a value;
 #: floats (times: nearly unique) are left uncompressed, which no codec
 #: shrinks by more than ~10 % and every codec slows.
-_PLAIN_COMPRESSION = {"integer": "lz4_raw", "float": "none"}
+_PLAIN_COMPRESSION = {"integer": _LZ4, "float": "none"}
 #: Options of every Parquet file eascal opens (pq.ParquetFile): pages that
 #: carry a checksum are verified; pages without one are read as they are.
 READ_OPTIONS = {"page_checksum_verification": True}
@@ -96,7 +98,7 @@ def write_options(schema: pa.Schema) -> dict:
         if field.name in _DICTIONARY_COLUMNS or not (pa.types.is_integer(kind)
                                                      or pa.types.is_floating(kind)):
             dictionary.append(field.name)
-            compression[field.name] = _PLAIN_COMPRESSION["integer"]
+            compression[field.name] = _LZ4
         else:
             compression[field.name] = _PLAIN_COMPRESSION[
                 "integer" if pa.types.is_integer(kind) else "float"]
