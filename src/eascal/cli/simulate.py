@@ -26,8 +26,8 @@ HELP = "simulate showers (the paper's fast geometrical simulation)"
 
 #: Bytes of hits.parquet per hit, for the size that ``--events`` gives in the
 #: help: measured, the default run (10⁶ showers on the 10 × 10 grid, 10⁸ hits)
-#: writes ~860 MB (issue 14).
-_HITS_FILE_BYTES_PER_HIT = 8.6
+#: writes ~816 MB in the layout of eascal.io.parquet_integrity.write_options.
+_HITS_FILE_BYTES_PER_HIT = 8.2
 
 #: Hits filled and written at a time by ``eascal simulate``: four row groups
 #: (eascal.io.formats.ROW_GROUP_ROWS), ~80 MB of columns per chunk, twice.
@@ -360,7 +360,13 @@ def write_hits_as_made(draws, config, changes, path, *, metadata=None,
 
     Two sets of chunk columns, allocated once, take turns: a thread encodes
     one chunk (pyarrow releases the GIL) while the kernels fill the next, so
-    the memory is that of two chunks and a row group, whatever the run.
+    the memory is that of two chunks and a row group, whatever the run, and
+    both cores work (the kernels on numba's threads, the encoding on its
+    own: pyarrow encodes a file's row groups, and a row group's columns, one
+    after the other on one thread). The file's layout
+    (:func:`eascal.io.parquet_integrity.write_options`) is what lets that
+    thread keep up: the hits read back are those of
+    :func:`eascal.sim.simulation.simulate`, bit for bit.
 
     >>> import tempfile
     >>> import numpy as np
@@ -393,10 +399,12 @@ def write_hits_as_made(draws, config, changes, path, *, metadata=None,
         pending = None
         for hits in draws.chunks(chunk_hits, buffers=2):
             moved.move(hits)
-            hit_counts += np.bincount(hits.detector_index, minlength=n)
             if pending is not None:
                 pending.result()  # the chunk before: its columns are filled next
             pending = pool.submit(writer.write, hits)
+            # Counted while the writer encodes the chunk (both only read it):
+            # the writer, the slower of the two, never waits for the count.
+            hit_counts += np.bincount(hits.detector_index, minlength=n)
         if pending is not None:
             pending.result()
     return hit_counts, moved.run_means()
