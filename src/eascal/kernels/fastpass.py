@@ -6,17 +6,21 @@ same results to the bit.
 The general kernel carries every option on its hot path: per event it
 allocates the buffers of the rejection, tests the options' flags hit by hit
 and gathers each hit's detector (x, y, z, Δ̂, used) twice, once for the fit
-and once for the residual sums. Here each event is read once into a small
-per-block buffer of its used hits (τ = t − Δ̂ and the detector), the fit's
-moments taken from it and the residuals summed from it, with the arithmetic
-of the general kernel: the moments as
+and once for the residual sums. Here the events of a block are taken
+:data:`~eascal.kernels.lanes.LANES` at a time: each event's used hits are
+read once into one lane of a small per-block buffer (x, y, z, τ = t − Δ̂
+and the detector), the moments of all four events summed in one vector
+loop and their residuals in another (:mod:`eascal.kernels.lanes`: each lane
+with the arithmetic of one event, to the bit), then the residuals added to
+the detectors' sums event by event, hit by hit, in order. The arithmetic
+is the general kernel's: the moments as
 :func:`eascal.kernels.planefit.fit_event` takes them (unit weights, hit by
-hit in the same order, with its fused multiply-adds; reassociation, which
-would let LLVM vectorise this simpler loop into other sums, is left off),
-the plane solved from them with its flags, the residuals as
-:func:`eascal.kernels.planefit.residual` (strict IEEE) and the leverage
-sample by :func:`eascal.kernels.passes.add_leverages` itself. tests/test_fast_pass.py
-compares every output with the general kernel's, for 1 and 2 threads.
+hit in the same order, with its fused multiply-adds), the plane solved
+from them by its :func:`~eascal.kernels.planefit.plane_of_moments`, the
+residuals as :func:`eascal.kernels.planefit.residual` (strict IEEE) and
+the leverage sample by :func:`eascal.kernels.passes.add_leverages` itself.
+tests/test_fast_pass.py compares every output with the general kernel's,
+for 1 and 2 threads.
 
 Which kernel a pass uses is decided in one place,
 :func:`eascal.reco.passes.fast_pass_applies`.
@@ -25,7 +29,7 @@ Which kernel a pass uses is decided in one place,
 import numpy as np
 from numba import njit, prange
 
-from .constants import C_M_PER_NS
+from .lanes import LANES, MOMENTS, lane_moments, lane_residuals
 from .passes import add_leverages, leverage_sampled
 from .planefit import plane_of_moments
 from .status import CUT_HITS, CUT_ZENITH, OK, TOO_FEW_HITS
@@ -67,95 +71,96 @@ def _plain_block(event_offsets, detector_index, time_ns, x, y, z, offsets, used,
                  cos_min, cos_max, max_hits, b, n_blocks, status, l, m, sum_wr, sum_wr2, count,
                  event_id, lever_w, lever_wh):
     """Block ``b`` of :func:`calibration_pass_plain`: its events' (status, l,
-    m) and their sums into the block's rows ``sum_wr``, ``sum_wr2``, ``count``."""
+    m) and their sums into the block's rows ``sum_wr``, ``sum_wr2``, ``count``,
+    LANES events at a time."""
     n_events = event_offsets.size - 1
-    hit_d = np.empty(max_hits, dtype=np.int64)
-    hit_tau = np.empty(max_hits)
+    hit_d = np.empty((max_hits, LANES), dtype=np.uint32)
+    pos = np.empty((max_hits, 4, LANES))     # x, y, z, τ of hit i of lane j
+    res = np.empty((max_hits, 2, LANES))     # its r and r²
+    ref = np.empty((4, LANES))               # each lane's reference hit
+    acc = np.empty((len(MOMENTS), LANES))
+    fit = np.empty((4, LANES))               # t0, l, m, n
+    k = np.empty(LANES, dtype=np.int64)      # used hits; 0 once an event does not pass
     no_weight = np.empty(0)
     no_rejected = np.empty(0, dtype=np.bool_)
     sampling = lever_w.shape[0] > 0
-    for e in range((b * n_events) // n_blocks, ((b + 1) * n_events) // n_blocks):
-        k = _gather(event_offsets[e], event_offsets[e + 1], detector_index, time_ns, offsets,
-                    used, hit_d, hit_tau)
-        st, le, me, ne, te = _plane_fit(hit_d, hit_tau, k, x, y, z)
-        if st == OK:
-            if k < min_hits:
-                st = CUT_HITS
-            elif ne < cos_min or ne > cos_max:
-                st = CUT_ZENITH
-        status[e] = st
-        l[e] = le
-        m[e] = me
-        if st != OK:
-            continue
-        _sum_residuals(hit_d, hit_tau, k, x, y, z, te, le, me, ne, sum_wr, sum_wr2, count)
-        if sampling and leverage_sampled(event_id[e]):
-            add_leverages(event_offsets[e], event_offsets[e + 1], b, detector_index, no_weight,
-                          False, x, y, z, used, no_rejected, False, le / ne, me / ne, lever_w,
-                          lever_wh)
-
-
-# Only (d, τ): gathering x, y, z as well (rows of 4, contiguous for the fit
-# and the sums) measured 0.84× the speed: the detectors' columns stay in L1.
-@njit(cache=True, nogil=True, inline="always")
-def _gather(a, z_end, detector_index, time_ns, offsets, used, hit_d, hit_tau):
-    """The used hits a … z_end − 1 into (``hit_d``, ``hit_tau``): detector and
-    t − Δ̂, in order; returns how many."""
-    k = 0
-    for h in range(a, z_end):
-        d = detector_index[h]
-        if used[d]:
-            hit_d[k] = d
-            hit_tau[k] = time_ns[h] - offsets[d]
-            k += 1
-    return k
-
-
-# Contraction (fused multiply-adds) as in eascal.kernels.planefit.fit_event,
-# but no reassociation: the moments are summed hit by hit in order, as there.
-@njit(cache=True, nogil=True, fastmath={"contract"})
-def _plane_fit(hit_d, hit_tau, k, x, y, z):
-    """(status, l, m, n, t0) of :func:`eascal.kernels.planefit.fit_event`
-    with unit weights over the ``k`` gathered hits."""
-    if k < 3:
-        return TOO_FEW_HITS, np.nan, np.nan, np.nan, np.nan
-    d = hit_d[0]
-    x_r = x[d]
-    y_r = y[d]
-    z_r = z[d]
-    t_r = hit_tau[0]
-    sw = sx = sy = sz = st = 0.0
-    sxx = sxy = syy = sxz = syz = sxt = syt = 0.0
-    for i in range(k):
-        d = hit_d[i]
-        dx = x[d] - x_r
-        dy = y[d] - y_r
-        dz = z[d] - z_r
-        dt = C_M_PER_NS * (hit_tau[i] - t_r)
-        sw += 1.0
-        sx += dx
-        sy += dy
-        sz += dz
-        st += dt
-        sxx += dx * dx
-        sxy += dx * dy
-        syy += dy * dy
-        sxz += dx * dz
-        syz += dy * dz
-        sxt += dx * dt
-        syt += dy * dt
-    return plane_of_moments(x_r, y_r, z_r, t_r, sw, sx, sy, sz, st, sxx, sxy, syy, sxz, syz,
-                            sxt, syt)
+    e_hi = ((b + 1) * n_events) // n_blocks
+    for e0 in range((b * n_events) // n_blocks, e_hi, LANES):
+        lanes = min(LANES, e_hi - e0)
+        k_max = _gather(event_offsets, detector_index, time_ns, x, y, z, offsets, used, e0,
+                        lanes, hit_d, pos, ref, k)
+        lane_moments(pos, ref, k_max, acc)
+        fit[:] = 0.0
+        for j in range(lanes):
+            e = e0 + j
+            st, le, me, ne, te = TOO_FEW_HITS, np.nan, np.nan, np.nan, np.nan
+            if k[j] >= 3:
+                # Σ 1 over the k used hits is k exactly.
+                st, le, me, ne, te = plane_of_moments(
+                    ref[0, j], ref[1, j], ref[2, j], ref[3, j], float(k[j]), acc[0, j],
+                    acc[1, j], acc[2, j], acc[3, j], acc[4, j], acc[5, j], acc[6, j], acc[7, j],
+                    acc[8, j], acc[9, j], acc[10, j])
+            if st == OK:
+                if k[j] < min_hits:
+                    st = CUT_HITS
+                elif ne < cos_min or ne > cos_max:
+                    st = CUT_ZENITH
+            status[e] = st
+            l[e] = le
+            m[e] = me
+            if st != OK:
+                k[j] = 0
+                continue
+            fit[0, j] = te
+            fit[1, j] = le
+            fit[2, j] = me
+            fit[3, j] = ne
+        lane_residuals(pos, fit, k_max, res)
+        # Event by event, hit by hit: the general kernel's order of the sums.
+        for j in range(lanes):
+            for i in range(k[j]):
+                d = hit_d[i, j]
+                count[d] += 1
+                sum_wr[d] += res[i, 0, j]
+                sum_wr2[d] += res[i, 1, j]
+        if sampling:
+            for j in range(lanes):
+                e = e0 + j
+                if k[j] > 0 and leverage_sampled(event_id[e]):
+                    add_leverages(event_offsets[e], event_offsets[e + 1], b, detector_index,
+                                  no_weight, False, x, y, z, used, no_rejected, False,
+                                  fit[1, j] / fit[3, j], fit[2, j] / fit[3, j], lever_w,
+                                  lever_wh)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _sum_residuals(hit_d, hit_tau, k, x, y, z, t0, l, m, n, sum_wr, sum_wr2, count):
-    """Add the residuals of the ``k`` gathered hits of a passing event to the
-    block's rows, as :func:`eascal.kernels.passes.sum_event` (unit weights)."""
-    for i in range(k):
-        d = hit_d[i]
-        # eascal.kernels.planefit.residual of (t − Δ̂) + Δ̂: the general kernel's bits.
-        r = hit_tau[i] - t0 + (l * x[d] + m * y[d] + n * z[d]) / C_M_PER_NS
-        count[d] += 1
-        sum_wr[d] += r
-        sum_wr2[d] += r * r
+def _gather(event_offsets, detector_index, time_ns, x, y, z, offsets, used, e0, lanes, hit_d,
+            pos, ref, k):
+    """The used hits of events e0 … e0 + ``lanes`` − 1 into the lanes of
+    (``hit_d``, ``pos``), in order, their counts into ``k`` and their first
+    used hits into ``ref``; every lane padded with copies of its reference
+    hit up to the longest (lane_moments adds +0 for them), the lanes
+    without an event empty. Returns the longest lane's count."""
+    k_max = 0
+    for j in range(LANES):
+        kj = 0
+        if j < lanes:
+            for h in range(event_offsets[e0 + j], event_offsets[e0 + j + 1]):
+                # Unsigned: no test for negative indices (the ids are checked on input).
+                d = np.uint32(detector_index[h])
+                if used[d]:
+                    hit_d[kj, j] = d
+                    pos[kj, 0, j] = x[d]
+                    pos[kj, 1, j] = y[d]
+                    pos[kj, 2, j] = z[d]
+                    pos[kj, 3, j] = time_ns[h] - offsets[d]
+                    kj += 1
+        k[j] = kj
+        k_max = max(k_max, kj)
+    for j in range(LANES):
+        for c in range(4):
+            ref[c, j] = pos[0, c, j] if k[j] > 0 else 0.0
+        for i in range(k[j], k_max):
+            for c in range(4):
+                pos[i, c, j] = ref[c, j]
+    return k_max
