@@ -10,6 +10,7 @@ import pytest
 from eascal import ArrayGeometry, Hits
 from eascal.kernels import passes as general
 from eascal.kernels.fastpass import calibration_pass_plain
+from eascal.kernels.lanes import LANES
 from eascal.kernels.status import COLLINEAR, CUT_HITS, CUT_ZENITH, OK, TOO_FEW_HITS
 from eascal.reco.passes import calibration_pass, fast_pass_applies, n_blocks
 from eascal.reco.reconstruction import kernel_arrays, max_hits_per_event
@@ -115,6 +116,39 @@ def test_fast_pass_has_the_general_kernels_bits(cases, selection, unused):
     if selection.min_event_hits > 3:
         assert {CUT_HITS, CUT_ZENITH} <= statuses
     assert want["lever_w"].any()
+    _assert_same_bits(_fast_pass(hits, g, offsets, used, selection), want)
+
+
+def _unequal_group_hits(n_detectors):
+    """Events of very different sizes side by side, so that the fast pass's
+    groups of LANES events (eascal.kernels.lanes) mix long and short lanes,
+    lanes with no used hit and a last group with fewer events than lanes:
+    all detectors, only the unused ones (0 used hits), 3, 2, half, 1, all
+    (in reverse order), 4 (one of them unused), all, 5, 97 hits."""
+    rng = np.random.default_rng(11)
+    unused = [0, 11, 57]
+    rest = [d for d in range(n_detectors) if d not in unused]
+    sizes = [list(range(n_detectors)), unused, rest[:3], rest[3:5],
+             sorted(rng.choice(n_detectors, n_detectors // 2, replace=False).tolist()),
+             rest[5:6], list(range(n_detectors))[::-1], [0] + rest[6:9],
+             list(range(n_detectors)), rest[9:14], rest[:97]]
+    event = np.concatenate([np.full(len(ds), e) for e, ds in enumerate(sizes)])
+    detector = np.concatenate([np.array(ds) for ds in sizes])
+    time = rng.normal(0.0, 5.0, detector.size)
+    return Hits.from_rows(event, detector, time, n_detectors=n_detectors), unused
+
+
+@pytest.mark.parametrize("selection", [EventSelection(), EventSelection(min_event_hits=5)],
+                         ids=["default", "min-hits"])
+def test_fast_pass_lanes_of_unequal_events(tilted_geometry, selection):
+    g = tilted_geometry
+    hits, unused = _unequal_group_hits(g.n_detectors)
+    assert hits.n_events % LANES != 0
+    offsets = np.random.default_rng(12).normal(0.0, 3.0, g.n_detectors)
+    used = np.ones(g.n_detectors, bool)
+    used[unused] = False
+    want = _general_pass(hits, g, offsets, used, selection)
+    assert want["status"][1] == TOO_FEW_HITS and (want["status"] == OK).sum() >= 5
     _assert_same_bits(_fast_pass(hits, g, offsets, used, selection), want)
 
 

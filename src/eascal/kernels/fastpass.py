@@ -118,7 +118,7 @@ def _plain_block(event_offsets, detector_index, time_ns, x, y, z, offsets, used,
         lane_residuals(pos, fit, k_max, res)
         # Event by event, hit by hit: the general kernel's order of the sums.
         for j in range(lanes):
-            for i in range(k[j]):
+            for i in range(np.uint64(k[j])):
                 d = hit_d[i, j]
                 count[d] += 1
                 sum_wr[d] += res[i, 0, j]
@@ -133,7 +133,9 @@ def _plain_block(event_offsets, detector_index, time_ns, x, y, z, offsets, used,
                                   lever_wh)
 
 
-@njit(cache=True, nogil=True, inline="always")
+# Not inlined: on its own the loop keeps its pointers in registers (inlined
+# into the block it reloaded them from the stack, hit by hit).
+@njit(cache=True, nogil=True)
 def _gather(event_offsets, detector_index, time_ns, x, y, z, offsets, used, e0, lanes, hit_d,
             pos, ref, k):
     """The used hits of events e0 … e0 + ``lanes`` − 1 into the lanes of
@@ -141,12 +143,13 @@ def _gather(event_offsets, detector_index, time_ns, x, y, z, offsets, used, e0, 
     used hits into ``ref``; every lane padded with copies of its reference
     hit up to the longest (lane_moments adds +0 for them), the lanes
     without an event empty. Returns the longest lane's count."""
-    k_max = 0
+    # Unsigned indices: no tests for negative ones (hits and ids are checked on input).
+    one = np.uint64(1)
+    k_max = np.uint64(0)
     for j in range(LANES):
-        kj = 0
+        kj = np.uint64(0)
         if j < lanes:
-            for h in range(event_offsets[e0 + j], event_offsets[e0 + j + 1]):
-                # Unsigned: no test for negative indices (the ids are checked on input).
+            for h in range(np.uint64(event_offsets[e0 + j]), np.uint64(event_offsets[e0 + j + 1])):
                 d = np.uint32(detector_index[h])
                 if used[d]:
                     hit_d[kj, j] = d
@@ -154,7 +157,7 @@ def _gather(event_offsets, detector_index, time_ns, x, y, z, offsets, used, e0, 
                     pos[kj, 1, j] = y[d]
                     pos[kj, 2, j] = z[d]
                     pos[kj, 3, j] = time_ns[h] - offsets[d]
-                    kj += 1
+                    kj += one
         k[j] = kj
         k_max = max(k_max, kj)
     for j in range(LANES):
@@ -163,4 +166,4 @@ def _gather(event_offsets, detector_index, time_ns, x, y, z, offsets, used, e0, 
         for i in range(k[j], k_max):
             for c in range(4):
                 pos[i, c, j] = ref[c, j]
-    return k_max
+    return np.int64(k_max)

@@ -20,6 +20,33 @@ j's event. A lane whose event has fewer hits than the group's longest is
 padded with copies of its reference hit (its first used one): those rows
 add terms +0 to its sums (a sum that starts at +0 is never −0, so adding
 +0 leaves its bits), and their residuals are not summed.
+
+Three hits of lane 0 at x = 0, 1, 2 m (the other lanes empty), then the
+residual of a hit 1 ns late on a vertical plane front (t0 = 1 ns):
+
+>>> import numpy as np
+>>> from numba import njit
+>>> @njit
+... def moments(pos, k_max):
+...     acc = np.empty((len(MOMENTS), LANES))
+...     lane_moments(pos, pos[0].copy(), k_max, acc)
+...     return acc
+>>> pos = np.zeros((3, 4, LANES))
+>>> pos[:, 0, 0] = [0.0, 1.0, 2.0]
+>>> acc = moments(pos, 3)
+>>> acc[MOMENTS.index("dx")].tolist(), acc[MOMENTS.index("dx dx")].tolist()
+([3.0, 0.0, 0.0, 0.0], [5.0, 0.0, 0.0, 0.0])
+>>> @njit
+... def residuals(pos, fit, k_max):
+...     res = np.empty((pos.shape[0], 2, LANES))
+...     lane_residuals(pos, fit, k_max, res)
+...     return res
+>>> fit = np.zeros((4, LANES))
+>>> fit[0], fit[3] = 1.0, 1.0                     # t0 = 1 ns, n = 1 (vertical)
+>>> hit = np.zeros((1, 4, LANES))
+>>> hit[0, 3, 0] = 2.0                            # lane 0: τ = 2 ns at the origin
+>>> residuals(hit, fit, 1)[0, :, 0].tolist()      # r, r²
+[1.0, 1.0]
 """
 
 from llvmlite import ir
@@ -80,11 +107,14 @@ def _for_rows(builder, n, body):
     builder.position_at_end(done)
 
 
+# Each moment as the indices of its factors (0 … 3: dx, dy, dz, dt): one, a
+# sum; two, a product fused into the sum.
+_TERMS = tuple(tuple(("dx", "dy", "dz", "dt").index(f) for f in name.split())
+               for name in MOMENTS)
 # The moments of each loop of lane_moments (indices into MOMENTS): those of
-# the positions, then those with the times.
-_MOMENT_LOOPS = ((0, 1, 2, 4, 5, 6, 7, 8), (3, 9, 10))
-# Each moment as (a, b): Σ a b, fused; or (a,): Σ a; 0 … 3 = dx, dy, dz, dt.
-_TERMS = ((0,), (1,), (2,), (3,), (0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (0, 3), (1, 3))
+# the positions alone, then those with the times.
+_MOMENT_LOOPS = (tuple(i for i, t in enumerate(_TERMS) if 3 not in t),
+                 tuple(i for i, t in enumerate(_TERMS) if 3 in t))
 
 
 def _moment_loop(builder, fma, pos_rows, r, c_light, k_max, group):
@@ -139,9 +169,9 @@ def lane_moments(typingctx, pos, ref, k_max, acc):
         r = [_load(builder, ref_rows, ir.Constant(i64, c)) for c in range(4)]
         c_light = ir.Constant(_VEC, [C_M_PER_NS] * LANES)
         # Two loops over the rows, each with its accumulators and operands in
-        # the 16 vector registers (all 11 in one loop spill to the stack,
-        # which puts store-to-load latency on their chains: 3.3 against ~2
-        # cycles a hit measured).
+        # the 16 vector registers: all 11 in one loop spilled to the stack,
+        # store-to-load latency on their chains (3.3 cycles a hit measured,
+        # 1.5 as two loops).
         for group in _MOMENT_LOOPS:
             sums = _moment_loop(builder, fma, pos_rows, r, c_light, args[2], group)
             for c, s in zip(group, sums):
