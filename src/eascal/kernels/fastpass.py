@@ -81,14 +81,20 @@ def _plain_block(event_offsets, detector_index, time_ns, x, y, z, offsets, used,
     acc = np.empty((len(MOMENTS), LANES))
     fit = np.empty((4, LANES))               # t0, l, m, n
     k = np.empty(LANES, dtype=np.int64)      # used hits; 0 once an event does not pass
+    detectors = np.empty(4 * x.size)         # (x, y, z, Δ̂) of each detector, flat
+    for d in range(x.size):
+        detectors[4 * d] = x[d]
+        detectors[4 * d + 1] = y[d]
+        detectors[4 * d + 2] = z[d]
+        detectors[4 * d + 3] = offsets[d]
     no_weight = np.empty(0)
     no_rejected = np.empty(0, dtype=np.bool_)
     sampling = lever_w.shape[0] > 0
     e_hi = ((b + 1) * n_events) // n_blocks
     for e0 in range((b * n_events) // n_blocks, e_hi, LANES):
         lanes = min(LANES, e_hi - e0)
-        k_max = _gather(event_offsets, detector_index, time_ns, x, y, z, offsets, used, e0,
-                        lanes, hit_d, pos, ref, k)
+        k_max = _gather(event_offsets, detector_index, time_ns, detectors, used, e0, lanes,
+                        hit_d.reshape(-1), pos.reshape(-1), ref, k)
         lane_moments(pos, ref, k_max, acc)
         fit[:] = 0.0
         for j in range(lanes):
@@ -133,37 +139,45 @@ def _plain_block(event_offsets, detector_index, time_ns, x, y, z, offsets, used,
                                   lever_wh)
 
 
-# Not inlined: on its own the loop keeps its pointers in registers (inlined
-# into the block it reloaded them from the stack, hit by hit).
+# Not inlined, on flat arrays and one table of the detectors: the loop then
+# keeps its pointers in registers and its indices need no multiplications
+# by strides (inlined into the block, on the 3-d buffers, it reloaded seven
+# pointers from the stack hit by hit: 1.2× slower measured).
 @njit(cache=True, nogil=True)
-def _gather(event_offsets, detector_index, time_ns, x, y, z, offsets, used, e0, lanes, hit_d,
-            pos, ref, k):
+def _gather(event_offsets, detector_index, time_ns, detectors, used, e0, lanes, hit_d, pos,
+            ref, k):
     """The used hits of events e0 … e0 + ``lanes`` − 1 into the lanes of
-    (``hit_d``, ``pos``), in order, their counts into ``k`` and their first
-    used hits into ``ref``; every lane padded with copies of its reference
-    hit up to the longest (lane_moments adds +0 for them), the lanes
-    without an event empty. Returns the longest lane's count."""
+    ``hit_d`` and ``pos`` (flat: [i, j] and [i, c, j] of _plain_block's
+    buffers), in order, their counts into ``k`` and their first used hits
+    into ``ref``; every lane padded with copies of its reference hit up to
+    the longest (lane_moments adds +0 for them), the lanes without an event
+    empty. ``detectors`` holds (x, y, z, Δ̂) of each detector, flat. Returns
+    the longest lane's count."""
     # Unsigned indices: no tests for negative ones (hits and ids are checked on input).
     one = np.uint64(1)
+    lanes_u = np.uint64(LANES)
     k_max = np.uint64(0)
     for j in range(LANES):
+        ju = np.uint64(j)
         kj = np.uint64(0)
         if j < lanes:
             for h in range(np.uint64(event_offsets[e0 + j]), np.uint64(event_offsets[e0 + j + 1])):
-                d = np.uint32(detector_index[h])
+                d = np.uint64(np.uint32(detector_index[h]))
                 if used[d]:
-                    hit_d[kj, j] = d
-                    pos[kj, 0, j] = x[d]
-                    pos[kj, 1, j] = y[d]
-                    pos[kj, 2, j] = z[d]
-                    pos[kj, 3, j] = time_ns[h] - offsets[d]
+                    row = d * np.uint64(4)
+                    at = kj * np.uint64(4 * LANES) + ju
+                    hit_d[kj * lanes_u + ju] = d
+                    pos[at] = detectors[row]
+                    pos[at + lanes_u] = detectors[row + one]
+                    pos[at + np.uint64(2 * LANES)] = detectors[row + np.uint64(2)]
+                    pos[at + np.uint64(3 * LANES)] = time_ns[h] - detectors[row + np.uint64(3)]
                     kj += one
         k[j] = kj
         k_max = max(k_max, kj)
     for j in range(LANES):
         for c in range(4):
-            ref[c, j] = pos[0, c, j] if k[j] > 0 else 0.0
+            ref[c, j] = pos[c * LANES + j] if k[j] > 0 else 0.0
         for i in range(k[j], k_max):
             for c in range(4):
-                pos[i, c, j] = ref[c, j]
+                pos[(i * 4 + c) * LANES + j] = ref[c, j]
     return np.int64(k_max)
