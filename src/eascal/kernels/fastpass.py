@@ -142,7 +142,7 @@ def _plain_block(event_offsets, detector_index, time_ns, x, y, z, offsets, used,
 # Not inlined, on flat arrays and one table of the detectors: the loop then
 # keeps its pointers in registers and its indices need no multiplications
 # by strides (inlined into the block, on the 3-d buffers, it reloaded seven
-# pointers from the stack hit by hit: 1.2× slower measured).
+# pointers from the stack hit by hit: 1.13× slower measured).
 @njit(cache=True, nogil=True)
 def _gather(event_offsets, detector_index, time_ns, detectors, used, e0, lanes, hit_d, pos,
             ref, k):
