@@ -7,7 +7,7 @@ import numba
 import numpy as np
 import pytest
 
-from eascal import ArrayGeometry, Hits
+from eascal import Hits
 from eascal.kernels import passes as general
 from eascal.kernels.fastpass import calibration_pass_plain
 from eascal.kernels.lanes import LANES
@@ -189,10 +189,10 @@ def test_default_pass_dispatches_to_the_fast_kernel(monkeypatch, paper_geometry)
     stats = calibration_pass(hits, g, offsets, used)
     assert calls == [1]
     assert stats.sum_w.tolist() == stats.count.astype(float).tolist()
-    for other in (dict(weights=np.ones(hits.n_hits)),
-                  dict(selection=EventSelection(reject_sigma=3.0)),
-                  dict(selection=EventSelection(max_chi2_ndf=5.0)),
-                  dict(selection=EventSelection(noise_window_ns=200.0))):
+    for other in ({"weights": np.ones(hits.n_hits)},
+                  {"selection": EventSelection(reject_sigma=3.0)},
+                  {"selection": EventSelection(max_chi2_ndf=5.0)},
+                  {"selection": EventSelection(noise_window_ns=200.0)}):
         calibration_pass(hits, g, offsets, used, **other)
     assert calls == [1]
 
