@@ -321,8 +321,41 @@ def concatenate_hits(parts: list[Hits]) -> Hits:
                 np.concatenate([p.event_id for p in parts]), charge)
 
 
+def _checked_chunks(source, geometry: ArrayGeometry, chunker: _Chunker, with_charge: bool):
+    """The checked chunks of a source: through its row-group reader where it
+    has one (``stream_whole``: Parquet), no hit filter acts and no row group
+    is larger than a chunk (it holds a few row groups: memory stays bounded
+    by the chunk); else, or after a fault the row-group reader found,
+    through the batch reader.
+
+    The row-group reader words no error; the batch reader reads the input
+    again from its start to word it, its chunks up to the fault skipped:
+    they are those already handed out, cut the same way.
+    """
+    stream_whole = getattr(source, "stream_whole", None)
+    handed_out = 0
+    if (stream_whole is not None and not chunker.hit_filter.active
+            and source.largest_row_group <= chunker.chunk_hits):
+        chunks = stream_whole(DetectorLookup(geometry), with_charge, chunker.n_detectors,
+                              chunker.chunk_hits)
+        try:
+            for chunk in chunks:
+                if chunk is None:
+                    break
+                handed_out += 1
+                yield chunk
+            else:
+                if handed_out:
+                    return
+        finally:
+            chunks.close()  # its files and threads, also when the reader stops early
+    for k, chunk in enumerate(_stream_hits(source, geometry, chunker, with_charge)):
+        if k >= handed_out:
+            yield chunk
+
+
 def _stream_hits(source, geometry: ArrayGeometry, chunker: _Chunker, with_charge: bool):
-    """The checked chunks of a source, file after file."""
+    """The checked chunks of a source read batch by batch, file after file."""
     lookup = DetectorLookup(geometry)
     batch_rows = max(1, min(chunker.chunk_hits, formats.BATCH_ROWS))
     extra = chunker.hit_filter.extra_column
@@ -396,7 +429,7 @@ class HitsStream(Iterator[Hits]):
         chunker = _Chunker(source, len(geometry), chunk_hits, self.hit_filter,
                            emit_charge=self.has_charge)
         self.tally = chunker.tally
-        self._chunks = _stream_hits(source, geometry, chunker, read_charge)
+        self._chunks = _checked_chunks(source, geometry, chunker, read_charge)
 
     def __iter__(self) -> "HitsStream":
         return self

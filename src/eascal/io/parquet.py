@@ -23,9 +23,6 @@ of ``eascal simulate`` carry a run id in their key-value metadata
 
 from __future__ import annotations
 
-import contextlib
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -39,73 +36,26 @@ from eascal.io import formats
 from eascal.io.atomic import atomic_output
 from eascal.io.formats import (HIT_FIELDS, ROW_GROUP_ROWS, HitsFormat, HitsWriter,
                                event_of_rows, open_hits_writer, register_format)
-from eascal.io.parquet_integrity import (READ_OPTIONS, WRITE_OPTIONS, DecodedCheck,
-                                         check_footer, read_failure)
+from eascal.io.parquet_integrity import WRITE_OPTIONS, DecodedCheck, read_failure
+from eascal.io.parquet_read import (numpy_type, open_parquet, row_group_columns,
+                                    row_groups_ahead)
 from eascal.runfolder import HITS_FILE, is_run_folder
-from eascal.io.validate import (INT64_MAX, DetectorLookup, RawBatch, check_cut_type,
-                                check_hit_types, existing_file, first_line, int64_values)
+from eascal.io.validate import (INT64_MAX, DetectorLookup, EventIdSet, RawBatch,
+                                check_cut_type, check_hit_types, existing_file, first_line,
+                                int64_values)
 
 __all__ = [
     "open_parquet", "check_hits_schema", "hits_directory_files",
     "ParquetHitsSource", "ParquetHitsWriter", "write_hits", "read_events", "write_events",
 ]
 
-#: Read buffer of a streamed Parquet file.
-_PARQUET_BUFFER_BYTES = 1 << 20
-#: Row groups read_hits decodes ahead, each in a thread of its own, while the
-#: kernel checks the current one: with two, pyarrow decodes two row groups'
-#: time columns at once (a row group's columns are decoded in parallel, but
-#: its time column is most of the work).
-_ROW_GROUPS_AHEAD = 2
 
-
-# ================================================================ opening
-def open_parquet(path: Path, *, streaming: bool = False) -> pq.ParquetFile:
-    """Open a Parquet file; a missing, truncated or corrupt one is an InputError.
-
-    Its page checksums, where it has them, are verified as pages are read,
-    and its footer is checked at once (:func:`~eascal.io.parquet_integrity.check_footer`).
-
-    ``streaming`` reads the column chunks through a small buffer instead of
-    pre-buffering whole row groups, so that :meth:`~pyarrow.parquet.ParquetFile.iter_batches`
-    holds about one batch (pre-buffering, the default, holds whole row groups
-    of every column read: ~90 MB for 2**20-row groups of hits).
-
-    >>> import tempfile
-    >>> with tempfile.TemporaryDirectory() as d:
-    ...     _ = (Path(d) / "bad.parquet").write_bytes(b"PAR1 not really")
-    ...     open_parquet(Path(d) / "bad.parquet")
-    Traceback (most recent call last):
-    ...
-    eascal.errors.InputError: ...bad.parquet: not a readable Parquet file: ...
-    """
-    try:
-        if streaming:
-            pf = pq.ParquetFile(path, pre_buffer=False, buffer_size=_PARQUET_BUFFER_BYTES,
-                                **READ_OPTIONS)
-        else:
-            pf = pq.ParquetFile(path, **READ_OPTIONS)
-    except (pa.ArrowException, OSError) as err:
-        raise InputError(f"not a readable Parquet file: {first_line(err)}", file=path) from None
-    try:
-        check_footer(pf, path)
-    except BaseException:
-        pf.close()
-        raise
-    return pf
 
 
 def _type_name(arrow_type: pa.DataType) -> str:
     """Arrow type named the numpy way (Arrow says 'double' for float64)."""
     names = {pa.float16(): "float16", pa.float32(): "float32", pa.float64(): "float64"}
     return names.get(arrow_type, str(arrow_type))
-
-
-def _numpy_type(arrow_type: pa.DataType) -> np.dtype | None:
-    """The numpy type of an Arrow integer or float type (None for any other)."""
-    if pa.types.is_integer(arrow_type) or pa.types.is_floating(arrow_type):
-        return np.dtype(arrow_type.to_pandas_dtype())
-    return None
 
 
 def _schema_fields(pf: pq.ParquetFile, path: Path, required: tuple[str, ...]) -> dict[str, pa.Field]:
@@ -140,7 +90,7 @@ def check_hits_schema(pf: pq.ParquetFile, path: Path) -> bool:
     """
     fields = _schema_fields(pf, path, HIT_FIELDS[:3])
     present = [name for name in HIT_FIELDS if name in fields]
-    check_hit_types({name: _numpy_type(fields[name].type) for name in present},
+    check_hit_types({name: numpy_type(fields[name].type) for name in present},
                     {name: _type_name(fields[name].type) for name in present},
                     {name: name for name in present}, path)
     return "charge" in fields
@@ -189,90 +139,6 @@ def _read_column(pf: pq.ParquetFile, path: Path, name: str, dtype=None, *, safe=
             raise InputError(f"does not fit {dtype}: {first_line(err)}", file=path, column=name,
                              row=int(too_big[0]) if len(too_big) else None) from None
     return column.to_numpy(zero_copy_only=False)
-
-
-def _row_groups_ahead(files: list[Path], names: list[str], work):
-    """``(file, None, check, None)`` at the start of each file, then
-    ``(file, k, check, work(reader, k, first, rows))`` for each of its row
-    groups with rows (``check``: the file's :class:`DecodedCheck`; ``first``:
-    the row group's first row over all the files, from the footers).
-
-    The next :data:`_ROW_GROUPS_AHEAD` row groups are worked on in threads
-    while the caller goes on with this one: pyarrow and the numba kernels
-    release the GIL, so that the decoding, the checks and the first touch of
-    the output columns (slow on a VM) of several row groups overlap.
-    """
-    first = 0
-    with ThreadPoolExecutor(max_workers=_ROW_GROUPS_AHEAD,
-                            thread_name_prefix="eascal-read") as pool:
-        for file in files:
-            # A ParquetFile must not read in two threads at once: one reader
-            # per read in flight, row group j on reader j % _ROW_GROUPS_AHEAD
-            # (whose previous read has ended by the time j is submitted).
-            with contextlib.ExitStack() as stack:
-                readers = [stack.enter_context(open_parquet(file))
-                           for _ in range(_ROW_GROUPS_AHEAD)]
-                meta = readers[0].metadata
-                check = DecodedCheck(readers[0], file, names)
-                yield file, None, check, None
-                groups, starts = [], []
-                for k in range(meta.num_row_groups):
-                    if meta.row_group(k).num_rows:
-                        groups.append(k)
-                        starts.append(first)
-                        first += meta.row_group(k).num_rows
-
-                def submit(j):
-                    k = groups[j]
-                    return pool.submit(work, readers[j % _ROW_GROUPS_AHEAD], k, starts[j],
-                                       meta.row_group(k).num_rows)
-
-                ahead = deque(submit(j) for j in range(min(_ROW_GROUPS_AHEAD, len(groups))))
-                try:
-                    for j, k in enumerate(groups):
-                        done = ahead.popleft().result()
-                        if j + _ROW_GROUPS_AHEAD < len(groups):
-                            ahead.append(submit(j + _ROW_GROUPS_AHEAD))
-                        yield file, k, check, done
-                finally:
-                    for read in ahead:  # stopped early: let the reads end before closing
-                        read.cancel() or read.exception()
-
-
-def _row_group_columns(pf: pq.ParquetFile, k: int, names: list[str]) -> list[np.ndarray] | None:
-    """The columns ``names`` of row group ``k`` as numpy arrays, for the kernel
-    (ids of any integer type, the time and charge as float64); None for a
-    read error, a null or a uint64 id (which may not fit int64): the batch
-    reader then words what is wrong."""
-    try:
-        table = pf.read_row_groups([k], columns=names, use_threads=True)
-    except (pa.ArrowException, OSError):
-        return None
-    arrays = []
-    for name in names:
-        column = table.column(name)
-        if column.null_count:
-            return None
-        if name == "charge" and column.type != pa.float64():
-            # As the batch reader casts it: an integer charge beyond 2^53 may round.
-            column = column.cast(pa.float64(), safe=False)
-        values = _numpy_view(column.chunk(0) if column.num_chunks == 1
-                             else column.combine_chunks())
-        if values.dtype == np.uint64:
-            return None
-        arrays.append(values)
-    return arrays
-
-
-def _numpy_view(array: pa.Array) -> np.ndarray:
-    """A numeric Arrow array without nulls as a (read-only) numpy view of its buffer.
-
-    The same values as ``array.to_numpy()``, which imports pandas on first
-    use (~0.5 s of a process that reads one file).
-    """
-    dtype = _numpy_type(array.type)
-    return np.frombuffer(array.buffers()[1], dtype=dtype, count=len(array),
-                         offset=array.offset * dtype.itemsize)
 
 
 def hits_directory_files(directory: Path) -> list[Path]:
@@ -411,6 +277,28 @@ def write_events(path, columns: dict[str, np.ndarray], *, metadata=None) -> None
         pq.write_table(table, temp, **WRITE_OPTIONS)
 
 
+def _agrees(check: DecodedCheck, k: int, names: list[str], int_extremes: np.ndarray,
+            float_extremes: np.ndarray) -> bool:
+    """Whether row group ``k``'s extremes, as the kernel found them, agree
+    with the footer's statistics (:meth:`~eascal.io.parquet_integrity.DecodedCheck.agrees`).
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     path = Path(d) / "h.parquet"
+    ...     pq.write_table(pa.table({"time_ns": [0.5, 2.5]}), path)
+    ...     with pq.ParquetFile(path) as pf:
+    ...         check = DecodedCheck(pf, path, ["time_ns"])
+    ...         print(_agrees(check, 0, ["time_ns"], np.zeros(4, np.int64),
+    ...                       np.array([0.5, 2.5, 0.0, 0.0])))
+    True
+    """
+    extremes = {"event_id": int_extremes[:2].tolist(),
+                "detector_id": int_extremes[2:].tolist(),
+                "time_ns": float_extremes[:2].tolist(),
+                "charge": float_extremes[2:].tolist()}
+    return all(check.agrees(name, k, *extremes[name]) for name in names)
+
+
 # ============================================================ hits source
 class ParquetHitsSource:
     """A hits Parquet file, or a directory of them read in name order
@@ -437,10 +325,15 @@ class ParquetHitsSource:
         # Check every schema (footers only) before reading any data, so that
         # a bad last file fails in a second rather than after the others.
         self.has_charge, self.n_rows = [], []
+        #: Rows of the largest row group (what :meth:`stream_whole` holds of each).
+        self.largest_row_group = 0
         for file in self.files:
             with open_parquet(file) as pf:
                 self.has_charge.append(check_hits_schema(pf, file))
-                self.n_rows.append(pf.metadata.num_rows)
+                meta = pf.metadata
+                self.n_rows.append(meta.num_rows)
+                self.largest_row_group = max([self.largest_row_group] + [
+                    meta.row_group(k).num_rows for k in range(meta.num_row_groups)])
 
     @property
     def rows_per_file(self) -> list[int]:
@@ -486,7 +379,7 @@ class ParquetHitsSource:
             if extra is not None:  # the column of a hit cut, read in addition
                 fields = _schema_fields(pf, file, [extra])
                 kind = fields[extra].type
-                check_cut_type(np.dtype(bool) if pa.types.is_boolean(kind) else _numpy_type(kind),
+                check_cut_type(np.dtype(bool) if pa.types.is_boolean(kind) else numpy_type(kind),
                                _type_name(kind), extra, file)
                 names.append(extra)
             start = 0
@@ -552,7 +445,7 @@ class ParquetHitsSource:
         def decoded_and_checked(pf, k, first, rows):
             """Row group k decoded and its columns checked into the output
             (in a thread); None where the batch reader must word a fault."""
-            columns = _row_group_columns(pf, k, names)
+            columns = row_group_columns(pf, k, names)
             if columns is None or len(columns[0]) != rows or first + rows > total:
                 return None
             int_extremes = np.zeros(4, dtype=np.int64)
@@ -569,7 +462,7 @@ class ParquetHitsSource:
         last_event = np.full(n_detectors, -1, dtype=np.int64)
         block_starts = block_ids = np.zeros(0, dtype=np.int64)
         starts, ids, filled = [], [], 0
-        for file, k, check, done in _row_groups_ahead(self.files, names, decoded_and_checked):
+        for file, k, check, done in row_groups_ahead(self.files, names, decoded_and_checked):
             if k is None:  # a new file: an event never continues in it
                 state[kernel.HAS_LAST] = 0
                 continue
@@ -587,11 +480,7 @@ class ParquetHitsSource:
                                            state, last_event, int_extremes)
             if fault != kernel.CLEAN:
                 return None
-            extremes = {"event_id": int_extremes[:2].tolist(),
-                        "detector_id": int_extremes[2:].tolist(),
-                        "time_ns": float_extremes[:2].tolist(),
-                        "charge": float_extremes[2:].tolist()}
-            if not all(check.agrees(name, k, *extremes[name]) for name in names):
+            if not _agrees(check, k, names, int_extremes, float_extremes):
                 return None
             new = int(state[kernel.N_EVENTS]) - n_before
             starts.append(block_starts[:new].copy())
@@ -609,6 +498,106 @@ class ParquetHitsSource:
                 return None  # an event repeated, or split across files
         offsets = np.concatenate(starts + [np.array([total], dtype=np.int64)])
         return Hits(offsets, out_index, out_time, event_id, out_charge if with_charge else None)
+
+    def stream_whole(self, lookup: DetectorLookup, with_charge: bool, n_detectors: int,
+                     chunk_hits: int):
+        """The chunks of :func:`~eascal.io.iter_hits` (whole events, at most
+        ``chunk_hits`` hits), read a row group at a time and checked by the
+        kernel of :meth:`read_whole`, then None where the input breaks the
+        contract (nothing after it).
+
+        The same chunks as the batch reader's, the same checks: each row
+        group is decoded (pyarrow's threads, the next ones while this one is
+        cut) and its columns checked into arrays of its own
+        (:func:`eascal.kernels.validate.check_columns`, in its thread), its
+        events found and checked in order (``check_events``, the state
+        carried over row groups: an event goes on across them, never across
+        files), its event ids checked unique against those before
+        (:class:`~eascal.io.validate.EventIdSet`, once they stop increasing),
+        and its rows cut into chunks (:class:`~eascal.io.event_chunks.EventChunks`,
+        which holds the partial last event until the row groups that end it).
+        Memory: the chunk being filled, the row groups it reaches into and
+        :data:`~eascal.io.parquet_read.ROW_GROUPS_AHEAD` being decoded. It
+        words no error: on None, read the input again with :meth:`batches`
+        for the message of the fault (the chunks before it are the same).
+
+        >>> import tempfile
+        >>> geometry = ArrayGeometry([3, 4], [0.0, 5.0], [0.0, 0.0])
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     path = Path(d) / "h.parquet"
+        ...     pq.write_table(pa.table({"event_id": [1, 1, 2, 3], "detector_id": [3, 4, 3, 4],
+        ...                              "time_ns": [0.5, 1.5, 2.5, 3.5]}), path, row_group_size=3)
+        ...     chunks = list(ParquetHitsSource(path).stream_whole(DetectorLookup(geometry),
+        ...                                                        False, 2, chunk_hits=3))
+        ...     pq.write_table(pa.table({"event_id": [1, 2, 1], "detector_id": [3, 3, 4],
+        ...                              "time_ns": [0.5, 1.5, 2.5]}), path, row_group_size=2)
+        ...     split = list(ParquetHitsSource(path).stream_whole(DetectorLookup(geometry),
+        ...                                                       False, 2, chunk_hits=3))
+        >>> [c.event_id.tolist() for c in chunks], split
+        ([[1, 2], [3]], [None])
+        """
+        from eascal import interrupts
+        from eascal.io.event_chunks import EventChunks
+        from eascal.kernels import validate as kernel  # numba: loaded on first use
+
+        names = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
+        tables = lookup.tables()
+        no_charge = np.zeros(0, dtype=np.float64)
+
+        def decoded_and_checked(pf, k, first, rows):
+            """Row group k decoded and its columns checked into arrays of its
+            own (in a thread); None where the batch reader must word a fault."""
+            columns = row_group_columns(pf, k, names)
+            if columns is None or len(columns[0]) != rows:
+                return None
+            index, time_ns = np.empty(rows, dtype=np.int32), np.empty(rows, dtype=np.float64)
+            charge = np.empty(rows, dtype=np.float64) if with_charge else no_charge
+            int_extremes = np.zeros(4, dtype=np.int64)
+            float_extremes = np.zeros(4, dtype=np.float64)
+            fault, _ = kernel.check_columns(columns[1], columns[2],
+                                            columns[3] if with_charge else no_charge, *tables,
+                                            index, time_ns, charge, 0, int_extremes,
+                                            float_extremes)
+            if fault != kernel.CLEAN:
+                return None
+            return (columns[0], (index, time_ns, charge if with_charge else None), int_extremes,
+                    float_extremes)
+
+        state = kernel.new_state()
+        last_event = np.full(n_detectors, -1, dtype=np.int64)
+        block_starts = block_ids = np.zeros(0, dtype=np.int64)
+        seen = EventIdSet()  # ranges while the ids are consecutive: nothing to hold
+        cut = EventChunks(chunk_hits)
+        for _, k, check, done in row_groups_ahead(self.files, names, decoded_and_checked):
+            if k is None:  # a new file: an event never continues in it
+                state[kernel.HAS_LAST] = 0
+                continue
+            if done is None:
+                yield None
+                return
+            event_id, columns, int_extremes, float_extremes = done
+            rows = len(event_id)
+            if block_starts.size < rows:  # room for an event per row, reused
+                block_starts = np.empty(rows, dtype=np.int64)
+                block_ids = np.empty(rows, dtype=np.int64)
+            n_before = int(state[kernel.N_EVENTS])
+            fault, _ = kernel.check_events(event_id, columns[0], 0, block_starts, block_ids,
+                                           state, last_event, int_extremes)
+            if fault != kernel.CLEAN or not _agrees(check, k, names, int_extremes,
+                                                    float_extremes):
+                yield None
+                return
+            new = int(state[kernel.N_EVENTS]) - n_before
+            ids = block_ids[:new].copy()
+            # While the ids increase (across files too) none can repeat.
+            if not state[kernel.INCREASING] and (np.unique(ids).size < ids.size
+                                                 or seen.first_member(ids) >= 0):
+                yield None  # an event repeated, not contiguous or split across files
+                return
+            seen.add(ids)
+            yield from cut.add(columns, block_starts[:new].copy(), ids)
+            interrupts.check()  # a signal a library swallowed (eascal.interrupts)
+        yield from cut.finish()
 
     def locate(self, event_id: int) -> tuple[Path, int]:
         """File and row where ``event_id`` first appears (for an error message)."""

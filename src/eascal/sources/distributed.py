@@ -240,7 +240,10 @@ def _partition_stream(partition: Partition, geometry, chunk_hits: int, use_charg
 
 class _RowRangeParquet(ParquetHitsSource):
     """Rows [a, b) of one Parquet file as an io source: the checks of
-    :func:`eascal.io.iter_hits`, rows numbered in the file."""
+    :func:`eascal.io.iter_hits`, rows numbered in the file, read batch by
+    batch (the row-group reader reads whole files)."""
+
+    stream_whole = None
 
     def __init__(self, file: Path, rows):
         self.path = file
