@@ -18,13 +18,18 @@ loaded by a tiny in-memory calibration first, then VmHWM is reset
 geometry, chunk_hits=N), geometry, CalibrationConfig())`` timed.
 
 ``--cache`` compares, on the same dataset in the same run, the time per pass
-cold (``--no-cache``: every pass reads and checks the Parquet files) with the
+cold (``--no-cache``: every pass reads and checks the Parquet files, whole
+row groups through the validation kernel), cold through the batch reader
+(``--batch-reader``: record batches checked in Python and the chunker, as
+:func:`eascal.io.iter_hits` read Parquet before; its baseline) and with the
 columnar cache (:mod:`eascal.io.hits_cache`): a first run that writes it while
 it reads, and a second run, in a fresh process, that reads only the cache;
 on the files as ``eascal.io.write_hits`` writes them and on a copy rewritten
 by plain ``pyarrow.parquet.write_table`` (its defaults: one 2**20-row group
 per ~10⁶ rows, snappy), as a user's own tools would write them. The offsets of
-all runs must be the same bits.
+all runs must be the same bits. ``--data DIR`` runs on a directory of
+Parquet files of the paper's geometry (``eascal simulate``'s hits file, for
+one) instead of generating one.
 
 ``--small`` calibrates a 10⁶-hit and a 10⁷-hit dataset with the same chunk
 size and checks that the peak RSS above the start grows by less than
@@ -92,21 +97,29 @@ def generate(directory: Path, n_hits: int, file_hits: int = FILE_HITS,
             "generate_s": seconds, "true_offsets_ns": offsets.tolist()}
 
 
-def plain_copy(directory: Path) -> Path:
-    """The files of ``directory`` rewritten by plain ``pyarrow.parquet.write_table``."""
+def plain_copy(directory: Path, base: Path) -> Path:
+    """The files of ``directory`` rewritten by plain ``pyarrow.parquet.write_table``
+    into the folder ``base``."""
     import pyarrow.parquet as pq
 
-    out = directory.parent / f"{directory.name}-plain"
+    out = base / f"{directory.name}-plain"
     out.mkdir()
     for f in sorted(directory.glob("*.parquet")):
         pq.write_table(pq.read_table(f), out / f.name)
     return out
 
 
-def worker(directory: str, chunk_hits: int, prefetch: int, cache_dir: str | None = None) -> dict:
-    """In a fresh process: calibrate ``directory`` out of core, print figures."""
+def worker(directory: str, chunk_hits: int, prefetch: int, cache_dir: str | None = None,
+           batch_reader: bool = False) -> dict:
+    """In a fresh process: calibrate ``directory`` out of core, print figures
+    (``batch_reader``: Parquet read in record batches, the baseline)."""
     sys.path.insert(0, str(BENCH_DIR))
     from measure import memory_status, reset_peak_rss
+
+    if batch_reader:
+        from eascal.io.parquet import ParquetHitsSource
+
+        ParquetHitsSource.stream_whole = None  # iter_hits then reads batches, as before
 
     from eascal.calib import calibrate, CalibrationConfig
     from eascal.sim.scenarios import paper_config, paper_geometry
@@ -149,11 +162,13 @@ def worker(directory: str, chunk_hits: int, prefetch: int, cache_dir: str | None
 
 
 def calibrate_in_subprocess(directory: Path, chunk_hits: int, prefetch: int,
-                            cache_dir: Path | None = None) -> dict:
+                            cache_dir: Path | None = None, batch_reader: bool = False) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(directory),
            "--chunk-hits", str(chunk_hits), "--prefetch", str(prefetch)]
     if cache_dir is not None:
         cmd += ["--cache-dir", str(cache_dir)]
+    if batch_reader:
+        cmd += ["--batch-reader"]
     done = subprocess.run(cmd, check=True, capture_output=True, text=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -193,9 +208,10 @@ def cache_rows(directory: Path, chunk: int, prefetch: int, base: Path) -> list[d
     """Per pass cold, with the cache being written, and from the cache, on
     ``directory`` and on its plain-pyarrow copy; printed side by side."""
     rows, bits = [], set()
-    for label, data in (("eascal", directory), ("plain pyarrow", plain_copy(directory))):
+    for label, data in (("eascal", directory), ("plain pyarrow", plain_copy(directory, base))):
         cache = base / f"cache-{data.name}"
-        runs = {"cold": calibrate_in_subprocess(data, chunk, prefetch, None),
+        runs = {"cold_batch": calibrate_in_subprocess(data, chunk, prefetch, None, True),
+                "cold": calibrate_in_subprocess(data, chunk, prefetch, None),
                 "writing": calibrate_in_subprocess(data, chunk, prefetch, cache),
                 "cached": calibrate_in_subprocess(data, chunk, prefetch, cache)}
         row = {"file": label, "hits": runs["cold"]["n_hits"], "load": load_average()}
@@ -210,12 +226,14 @@ def cache_rows(directory: Path, chunk: int, prefetch: int, base: Path) -> list[d
             row[f"{name}_s"] = run["calibrate_s"]
             row[f"{name}_read_Mhit_s"] = n / run["read_s"] / 1e6
         row["cache_bytes"] = sum(p.stat().st_size for p in cache.rglob("*") if p.is_file())
+        row["cold_over_batch"] = row["cold_later_Mhit_s"] / row["cold_batch_later_Mhit_s"]
+        row["read_cold_over_batch"] = row["cold_read_Mhit_s"] / row["cold_batch_read_Mhit_s"]
         row["cached_over_cold"] = row["cached_later_Mhit_s"] / row["cold_later_Mhit_s"]
         row["read_cached_over_cold"] = row["cached_read_Mhit_s"] / row["cold_read_Mhit_s"]
         print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
                        for k, v in row.items()), flush=True)
         rows.append(row)
-    print(f"offsets of the {3 * len(rows)} runs: "
+    print(f"offsets of the {4 * len(rows)} runs: "
           f"{'the same bits' if len(bits) == 1 else 'DIFFER'}", flush=True)
     if len(bits) != 1:
         raise SystemExit(1)
@@ -241,20 +259,31 @@ def main(argv=None) -> int:
     p.add_argument("--dir", type=Path, default=None, help="where to write the dataset")
     p.add_argument("--keep", action="store_true", help="keep the dataset")
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--data", type=Path, default=None,
+                   help="a directory of Parquet hits of the paper's geometry to run on "
+                   "(default: generate --hits of them)")
+    p.add_argument("--batch-reader", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--worker", metavar="DIR", help=argparse.SUPPRESS)
     p.add_argument("--cache-dir", default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.worker:
-        print(json.dumps(worker(args.worker, args.chunk_hits, args.prefetch, args.cache_dir)))
+        print(json.dumps(worker(args.worker, args.chunk_hits, args.prefetch, args.cache_dir,
+                                args.batch_reader)))
         return 0
 
     from eascal.sources import DEFAULT_CHUNK_HITS
 
+    if args.data is not None and not args.cache:
+        p.error("--data needs --cache (the other runs compare with the true offsets of "
+                "the dataset they generate)")
     chunk = args.chunk_hits or (500_000 if args.small else DEFAULT_CHUNK_HITS)
     base = Path(tempfile.mkdtemp(prefix="eascal-ooc-", dir=args.dir))
     rows = []
     try:
-        sizes = [2e6, 1e7] if args.small else [args.hits]
+        if args.data is not None:
+            progress(f"calibrating {args.data} (chunk_hits={chunk})")
+            rows += cache_rows(args.data, chunk, args.prefetch, base)
+        sizes = [] if args.data is not None else [2e6, 1e7] if args.small else [args.hits]
         for n in sizes:
             directory = base / f"hits-{n:.0e}"
             progress(f"generating {n:.0e} hits into {directory}")

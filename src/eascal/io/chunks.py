@@ -20,12 +20,16 @@ checks the event structure of each piece (contiguous events, one hit per
 detector and event, event ids unique across chunks and files) and packs
 pieces into ``Hits`` chunks of at most ``chunk_hits`` hits.
 
-:func:`read_hits` without a hit filter takes a shorter way where the source
-offers one (``read_whole``: Parquet): whole row groups, every check in one
-numba kernel, written straight into the result
-(:meth:`~eascal.io.parquet.ParquetHitsSource.read_whole`). It words no
-error: on any fault the input is read again the way above, which names the
-file, row group, column and row as it always has.
+Without a hit filter, Parquet takes a shorter way: whole row groups, every
+check in one numba kernel (:mod:`eascal.kernels.validate`), written straight
+into the result for :func:`read_hits`
+(:meth:`~eascal.io.parquet.ParquetHitsSource.read_whole`) or cut into the
+same chunks for :func:`iter_hits` where no row group is larger than a chunk
+(:meth:`~eascal.io.parquet.ParquetHitsSource.stream_whole`,
+:mod:`eascal.io.event_chunks`). It words no error: on any fault the input is
+read again the way above, which names the file, row group, column and row
+as it always has (for :func:`iter_hits`, the chunks already handed out
+skipped).
 """
 
 from __future__ import annotations
@@ -465,7 +469,11 @@ def iter_hits(path, geometry: ArrayGeometry, *, chunk_hits: int = DEFAULT_CHUNK_
     ROOT, with the baskets it overlaps), the rows of the event that
     straddles two batches, one chunk being built and the chunk handed out;
     plus, for the check that an event id is never repeated, at most 8 bytes
-    per event (nothing while the ids are consecutive numbers).
+    per event (nothing while the ids are consecutive numbers). Parquet
+    without a hit filter, its row groups no larger than a chunk, is read a
+    row group at a time instead (:meth:`~eascal.io.parquet.ParquetHitsSource.stream_whole`):
+    the chunk being filled, the row groups it reaches into and two more
+    being decoded.
 
     Parameters
     ----------

@@ -4,15 +4,20 @@
   :class:`ParquetHitsWriter` is the writer :func:`~eascal.io.open_hits_writer`
   makes for Parquet, :class:`ParquetHitsSource` the reader behind
   :func:`~eascal.io.read_hits` and :func:`~eascal.io.iter_hits`.
-  :meth:`ParquetHitsSource.batches` yields batches for the checks of
-  :mod:`eascal.io.chunks`; :meth:`ParquetHitsSource.read_whole` reads whole
-  row groups (pyarrow's threads, the next one decoded while this one is
-  checked) through one kernel (:mod:`eascal.kernels.validate`) into the
-  hit columns, for :func:`~eascal.io.read_hits`.
+  :meth:`ParquetHitsSource.read_whole` (for :func:`~eascal.io.read_hits`)
+  and :meth:`ParquetHitsSource.stream_whole` (for :func:`~eascal.io.iter_hits`:
+  chunks of whole events, :mod:`eascal.io.event_chunks`) read whole row
+  groups (pyarrow's threads, the next ones decoded while this one is
+  checked, :mod:`eascal.io.parquet_read`) through one kernel
+  (:mod:`eascal.kernels.validate`); they word no error.
+  :meth:`ParquetHitsSource.batches` yields the batches of the batch reader
+  (:mod:`eascal.io.chunks`), which reads the input where they do not (a hit
+  filter, row groups larger than a chunk) and words their faults.
 - :func:`read_events` / :func:`write_events`: the optional per-event file.
-- :func:`open_parquet`, :func:`check_hits_schema` and
-  :func:`hits_directory_files` open and check hits files for other readers
-  (the partitions of :mod:`eascal.sources.distributed`).
+- :func:`check_hits_schema` and :func:`hits_directory_files` (with
+  :func:`~eascal.io.parquet_read.open_parquet`, importable from here too)
+  open and check hits files for other readers (the partitions of
+  :mod:`eascal.sources.distributed`).
 
 Every file is written with page checksums and opened with their
 verification, its footer checked and its decoded values checked against
