@@ -284,3 +284,50 @@ def test_out_of_core_fault_in_a_later_chunk_is_one_line_exit_2(tmp_path, geometr
     assert_refused(capsys, "calibrate {hits} --geometry {g} --out-of-core --no-cache "
                    "--chunk-hits 256 --output {out}/o.csv", 2, f"row {row}: time is nan",
                    out, data, hits=path, g=data / "g.csv")
+
+
+# ========================================================= row ranges (Dask)
+def partition_chunks(path, rows, geometry, chunk_hits):
+    from eascal.sources.distributed import Partition, _partition_stream
+
+    stream, _, first = _partition_stream(Partition(str(path), rows), geometry, chunk_hits, True)
+    with stream:
+        return list(stream), first
+
+
+@pytest.mark.parametrize("cut_events", [(0, 30), (17, 41), (41, 60)])
+def test_row_range_partition_same_chunks_as_the_batch_reader(tmp_path, geometry, monkeypatch,
+                                                             cut_events):
+    # Partitions of a single file start and end inside row groups (of 16 rows).
+    hits, columns = clean_rows(geometry)
+    path = _written(tmp_path / "h.parquet", columns)
+    rows = tuple(int(hits.event_offsets[e]) for e in cut_events)
+    batches = []
+    original = pq.ParquetFile.iter_batches
+    monkeypatch.setattr(pq.ParquetFile, "iter_batches",
+                        lambda self, *a, **k: batches.append(k) or original(self, *a, **k))
+    fast, first = partition_chunks(path, rows, geometry, 40)
+    assert batches == [] and first == rows[0]
+    monkeypatch.setattr(ParquetHitsSource, "stream_whole", None)
+    slow, _ = partition_chunks(path, rows, geometry, 40)
+    assert_same_chunks(fast, slow)
+    e0, e1 = cut_events
+    assert concatenate_hits(fast).event_id.tolist() == hits.event_id[e0:e1].tolist()
+
+
+def test_row_range_partition_fault_names_the_file_row(tmp_path, geometry, monkeypatch):
+    hits, columns = clean_rows(geometry)
+    rows = (int(hits.event_offsets[17]), int(hits.event_offsets[41]))
+    bad = rows[1] - 2  # in the last, partial row group of the partition
+    columns["time_ns"][bad] = np.nan
+    path = _written(tmp_path / "h.parquet", columns)
+
+    def error():
+        with pytest.raises(InputError) as info:
+            partition_chunks(path, rows, geometry, 40)
+        return info
+
+    fast = error()
+    assert_input_error(fast, path, column="time_ns", row=bad, text="time is nan")
+    monkeypatch.setattr(ParquetHitsSource, "stream_whole", None)
+    assert str(error().value) == str(fast.value)

@@ -282,6 +282,24 @@ def write_events(path, columns: dict[str, np.ndarray], *, metadata=None) -> None
         pq.write_table(table, temp, **WRITE_OPTIONS)
 
 
+def _extremes(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """``(int_extremes, float_extremes)`` of the columns of :func:`~eascal.io.parquet_read.row_group_columns`
+    (event and detector ids, time, charge if there), as the kernel gives them.
+
+    >>> ints, floats = _extremes([np.array([7, 5]), np.array([3, 4]), np.array([0.5, -1.0])])
+    >>> ints.tolist(), floats.tolist()
+    ([5, 7, 3, 4], [-1.0, 0.5, 0.0, 0.0])
+    """
+    ints, floats = np.zeros(4, dtype=np.int64), np.zeros(4, dtype=np.float64)
+    for j, values in enumerate(columns):
+        lo_hi = (values.min(), values.max())
+        if j < 2:
+            ints[2 * j:2 * j + 2] = lo_hi
+        else:
+            floats[2 * (j - 2):2 * (j - 2) + 2] = lo_hi
+    return ints, floats
+
+
 def _agrees(check: DecodedCheck, k: int, names: list[str], int_extremes: np.ndarray,
             float_extremes: np.ndarray) -> bool:
     """Whether row group ``k``'s extremes, as the kernel found them, agree
@@ -323,6 +341,8 @@ class ParquetHitsSource:
     format = "parquet"
     jagged = False
     names = {name: name for name in HIT_FIELDS}
+    #: ``(a, b)``: only the rows a…b − 1 of the one file are read (None: all).
+    rows = None
 
     def __init__(self, path: Path):
         self.path = path
@@ -550,11 +570,23 @@ class ParquetHitsSource:
         no_charge = np.zeros(0, dtype=np.float64)
 
         def decoded_and_checked(pf, k, first, rows):
-            """Row group k decoded and its columns checked into arrays of its
-            own (in a thread); None where the batch reader must word a fault."""
+            """Row group k decoded and its columns (those in ``self.rows``)
+            checked into arrays of its own (in a thread), with the extremes
+            of the whole row group for its statistics where only a part is
+            read; None where the batch reader must word a fault, () for a
+            row group outside ``self.rows``."""
+            a, b = (0, rows) if self.rows is None else (max(self.rows[0] - first, 0),
+                                                        min(self.rows[1] - first, rows))
+            if b <= a:
+                return ()
             columns = row_group_columns(pf, k, names)
             if columns is None or len(columns[0]) != rows:
                 return None
+            whole = None
+            if b - a != rows:  # the statistics are those of every row of the group
+                whole = _extremes(columns)
+                columns = [c[a:b] for c in columns]
+                rows = b - a
             index, time_ns = np.empty(rows, dtype=np.int32), np.empty(rows, dtype=np.float64)
             charge = np.empty(rows, dtype=np.float64) if with_charge else no_charge
             int_extremes = np.zeros(4, dtype=np.int64)
@@ -566,7 +598,7 @@ class ParquetHitsSource:
             if fault != kernel.CLEAN:
                 return None
             return (columns[0], (index, time_ns, charge if with_charge else None), int_extremes,
-                    float_extremes)
+                    float_extremes, whole)
 
         state = kernel.new_state()
         last_event = np.full(n_detectors, -1, dtype=np.int64)
@@ -580,7 +612,9 @@ class ParquetHitsSource:
             if done is None:
                 yield None
                 return
-            event_id, columns, int_extremes, float_extremes = done
+            if done == ():
+                continue  # outside the rows read
+            event_id, columns, int_extremes, float_extremes, whole = done
             rows = len(event_id)
             if block_starts.size < rows:  # room for an event per row, reused
                 block_starts = np.empty(rows, dtype=np.int64)
@@ -588,8 +622,8 @@ class ParquetHitsSource:
             n_before = int(state[kernel.N_EVENTS])
             fault, _ = kernel.check_events(event_id, columns[0], 0, block_starts, block_ids,
                                            state, last_event, int_extremes)
-            if fault != kernel.CLEAN or not _agrees(check, k, names, int_extremes,
-                                                    float_extremes):
+            if fault != kernel.CLEAN or not _agrees(check, k, names, *(whole or (
+                    int_extremes, float_extremes))):
                 yield None
                 return
             new = int(state[kernel.N_EVENTS]) - n_before

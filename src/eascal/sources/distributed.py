@@ -240,10 +240,8 @@ def _partition_stream(partition: Partition, geometry, chunk_hits: int, use_charg
 
 class _RowRangeParquet(ParquetHitsSource):
     """Rows [a, b) of one Parquet file as an io source: the checks of
-    :func:`eascal.io.iter_hits`, rows numbered in the file, read batch by
-    batch (the row-group reader reads whole files)."""
-
-    stream_whole = None
+    :func:`eascal.io.iter_hits`, rows numbered in the file (the row-group
+    reader reads the row groups that hold them)."""
 
     def __init__(self, file: Path, rows):
         self.path = file
@@ -251,7 +249,10 @@ class _RowRangeParquet(ParquetHitsSource):
         self.rows = rows
         with open_parquet(file) as pf:
             self.has_charge = [check_hits_schema(pf, file)]
-            self.file_rows = pf.metadata.num_rows
+            meta = pf.metadata
+            self.file_rows = meta.num_rows
+            self.largest_row_group = max(meta.row_group(k).num_rows
+                                         for k in range(meta.num_row_groups))
         self.n_rows = [rows[1] - rows[0]]
 
     def record_batches(self, pf, file, columns, batch_rows):
