@@ -50,9 +50,13 @@ One concern each; this package re-exports their public API.
   :mod:`~eascal.io.hisparc_esd` writes files of that schema.
 - :mod:`~eascal.io.parquet_integrity`: page checksums, footers, row counts and
   decoded values of Parquet files checked.
+- :mod:`~eascal.io.parquet_read`: Parquet files opened, their row groups read
+  ahead in threads as numpy columns.
 - :mod:`~eascal.io.run_id`: the run id of a simulation in its files.
 - :mod:`~eascal.io.csvfiles`: the geometry and offsets CSV files.
 - :mod:`~eascal.io.chunks`: hits read in chunks of whole events.
+- :mod:`~eascal.io.event_chunks`: checked blocks of rows cut into chunks of
+  whole events (the row-group reader's).
 - :mod:`~eascal.io.hitfilter`: the hit cuts and repeats resolved at read time.
 - :mod:`~eascal.io.jsonfiles`: the JSON summaries.
 """

@@ -42,12 +42,11 @@ from eascal.io.atomic import atomic_output
 from eascal.io.formats import (HIT_FIELDS, ROW_GROUP_ROWS, HitsFormat, HitsWriter,
                                event_of_rows, open_hits_writer, register_format)
 from eascal.io.parquet_integrity import WRITE_OPTIONS, DecodedCheck, read_failure
-from eascal.io.parquet_read import (numpy_type, open_parquet, row_group_columns,
-                                    row_groups_ahead)
+from eascal.io.parquet_read import (numpy_type, open_parquet, read_whole_hits,
+                                    stream_whole_hits)
 from eascal.runfolder import HITS_FILE, is_run_folder
-from eascal.io.validate import (INT64_MAX, DetectorLookup, EventIdSet, RawBatch,
-                                check_cut_type, check_hit_types, existing_file, first_line,
-                                int64_values)
+from eascal.io.validate import (INT64_MAX, DetectorLookup, RawBatch, check_cut_type,
+                                check_hit_types, existing_file, first_line, int64_values)
 
 __all__ = [
     "open_parquet", "check_hits_schema", "hits_directory_files",
@@ -282,46 +281,6 @@ def write_events(path, columns: dict[str, np.ndarray], *, metadata=None) -> None
         pq.write_table(table, temp, **WRITE_OPTIONS)
 
 
-def _extremes(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """``(int_extremes, float_extremes)`` of the columns of :func:`~eascal.io.parquet_read.row_group_columns`
-    (event and detector ids, time, charge if there), as the kernel gives them.
-
-    >>> ints, floats = _extremes([np.array([7, 5]), np.array([3, 4]), np.array([0.5, -1.0])])
-    >>> ints.tolist(), floats.tolist()
-    ([5, 7, 3, 4], [-1.0, 0.5, 0.0, 0.0])
-    """
-    ints, floats = np.zeros(4, dtype=np.int64), np.zeros(4, dtype=np.float64)
-    for j, values in enumerate(columns):
-        lo_hi = (values.min(), values.max())
-        if j < 2:
-            ints[2 * j:2 * j + 2] = lo_hi
-        else:
-            floats[2 * (j - 2):2 * (j - 2) + 2] = lo_hi
-    return ints, floats
-
-
-def _agrees(check: DecodedCheck, k: int, names: list[str], int_extremes: np.ndarray,
-            float_extremes: np.ndarray) -> bool:
-    """Whether row group ``k``'s extremes, as the kernel found them, agree
-    with the footer's statistics (:meth:`~eascal.io.parquet_integrity.DecodedCheck.agrees`).
-
-    >>> import tempfile
-    >>> with tempfile.TemporaryDirectory() as d:
-    ...     path = Path(d) / "h.parquet"
-    ...     pq.write_table(pa.table({"time_ns": [0.5, 2.5]}), path)
-    ...     with pq.ParquetFile(path) as pf:
-    ...         check = DecodedCheck(pf, path, ["time_ns"])
-    ...         print(_agrees(check, 0, ["time_ns"], np.zeros(4, np.int64),
-    ...                       np.array([0.5, 2.5, 0.0, 0.0])))
-    True
-    """
-    extremes = {"event_id": int_extremes[:2].tolist(),
-                "detector_id": int_extremes[2:].tolist(),
-                "time_ns": float_extremes[:2].tolist(),
-                "charge": float_extremes[2:].tolist()}
-    return all(check.agrees(name, k, *extremes[name]) for name in names)
-
-
 # ============================================================ hits source
 class ParquetHitsSource:
     """A hits Parquet file, or a directory of them read in name order
@@ -430,213 +389,36 @@ class ParquetHitsSource:
 
     def read_whole(self, lookup: DetectorLookup, with_charge: bool, n_detectors: int,
                    progress=None) -> Hits | None:
-        """Every hit of the source as one Hits, read a row group at a time and
-        checked by one kernel (:func:`eascal.kernels.validate.check_hit_rows`),
-        or None when the input breaks the contract anywhere.
-
-        This is what :func:`~eascal.io.read_hits` does without a hit filter:
-        the same checks as :meth:`batches` and the chunker, with pyarrow's
-        threads and pre-buffering over whole row groups and the hits written
-        straight into the output columns. It words no error: on None, read
-        the input again with :meth:`batches` for the message of its first
-        fault (a bad file costs a second read, a good one none).
-
-        ``progress``, when given, is called with the rows of each row group read.
+        """Every hit as one Hits through the row-group reader, or None on a
+        fault (:func:`~eascal.io.parquet_read.read_whole_hits`).
 
         >>> import tempfile
         >>> geometry = ArrayGeometry([3, 4], [0.0, 5.0], [0.0, 0.0])
         >>> with tempfile.TemporaryDirectory() as d:
         ...     path = Path(d) / "h.parquet"
-        ...     pq.write_table(pa.table({"event_id": [1, 1, 2], "detector_id": [3, 4, 3],
-        ...                              "time_ns": [0.5, 1.5, 2.5]}), path)
-        ...     source = ParquetHitsSource(path)
-        ...     hits = source.read_whole(DetectorLookup(geometry), False, 2)
-        ...     pq.write_table(pa.table({"event_id": [1, 1], "detector_id": [3, 3],
+        ...     pq.write_table(pa.table({"event_id": [1, 1], "detector_id": [3, 4],
         ...                              "time_ns": [0.5, 1.5]}), path)
-        ...     twice = ParquetHitsSource(path).read_whole(DetectorLookup(geometry), False, 2)
-        >>> hits.event_offsets, hits.detector_index, twice
-        (array([0, 2, 3]), array([0, 1, 0], dtype=int32), None)
+        ...     print(ParquetHitsSource(path).read_whole(DetectorLookup(geometry), False, 2))
+        Hits(1 events, 2 hits)
         """
-        from eascal import interrupts
-        from eascal.kernels import validate as kernel  # numba: loaded on first use
-
-        names = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
-        total = self.count()
-        out_index = np.empty(total, dtype=np.int32)
-        out_time = np.empty(total, dtype=np.float64)
-        out_charge = np.empty(total if with_charge else 0, dtype=np.float64)
-        tables = lookup.tables()
-
-        def decoded_and_checked(pf, k, first, rows):
-            """Row group k decoded and its columns checked into the output
-            (in a thread); None where the batch reader must word a fault."""
-            columns = row_group_columns(pf, k, names)
-            if columns is None or len(columns[0]) != rows or first + rows > total:
-                return None
-            int_extremes = np.zeros(4, dtype=np.int64)
-            float_extremes = np.zeros(4, dtype=np.float64)
-            charge = columns[3] if with_charge else out_charge
-            fault, _ = kernel.check_columns(columns[1], columns[2], charge, *tables, out_index,
-                                            out_time, out_charge, first, int_extremes,
-                                            float_extremes)
-            if fault != kernel.CLEAN:
-                return None
-            return first, columns[0], int_extremes, float_extremes
-
-        state = kernel.new_state()
-        last_event = np.full(n_detectors, -1, dtype=np.int64)
-        block_starts = block_ids = np.zeros(0, dtype=np.int64)
-        starts, ids, filled = [], [], 0
-        for file, k, check, done in row_groups_ahead(self.files, names, decoded_and_checked):
-            if k is None:  # a new file: an event never continues in it
-                state[kernel.HAS_LAST] = 0
-                continue
-            if done is None:
-                return None
-            first, event_id, int_extremes, float_extremes = done
-            rows = len(event_id)
-            if first != filled:
-                return None
-            if block_starts.size < rows:  # room for an event per row, reused
-                block_starts = np.empty(rows, dtype=np.int64)
-                block_ids = np.empty(rows, dtype=np.int64)
-            n_before = int(state[kernel.N_EVENTS])
-            fault, _ = kernel.check_events(event_id, out_index, first, block_starts, block_ids,
-                                           state, last_event, int_extremes)
-            if fault != kernel.CLEAN:
-                return None
-            if not _agrees(check, k, names, int_extremes, float_extremes):
-                return None
-            new = int(state[kernel.N_EVENTS]) - n_before
-            starts.append(block_starts[:new].copy())
-            ids.append(block_ids[:new].copy())
-            filled += rows
-            if progress is not None:
-                progress(rows)
-            interrupts.check()  # a signal a library swallowed (eascal.interrupts)
-        if filled != total:
-            return None
-        event_id = np.concatenate(ids)
-        if not state[kernel.INCREASING]:
-            ordered = np.sort(event_id)
-            if np.any(ordered[1:] == ordered[:-1]):
-                return None  # an event repeated, or split across files
-        offsets = np.concatenate(starts + [np.array([total], dtype=np.int64)])
-        return Hits(offsets, out_index, out_time, event_id, out_charge if with_charge else None)
+        return read_whole_hits(self, lookup, with_charge, n_detectors, progress)
 
     def stream_whole(self, lookup: DetectorLookup, with_charge: bool, n_detectors: int,
                      chunk_hits: int):
-        """The chunks of :func:`~eascal.io.iter_hits` (whole events, at most
-        ``chunk_hits`` hits), read a row group at a time and checked by the
-        kernel of :meth:`read_whole`, then None where the input breaks the
-        contract (nothing after it).
-
-        The same chunks as the batch reader's, the same checks: each row
-        group is decoded (pyarrow's threads, the next ones while this one is
-        cut) and its columns checked into arrays of its own
-        (:func:`eascal.kernels.validate.check_columns`, in its thread), its
-        events found and checked in order (``check_events``, the state
-        carried over row groups: an event goes on across them, never across
-        files), its event ids checked unique against those before
-        (:class:`~eascal.io.validate.EventIdSet`, once they stop increasing),
-        and its rows cut into chunks (:class:`~eascal.io.event_chunks.EventChunks`,
-        which holds the partial last event until the row groups that end it).
-        Memory: the chunk being filled, the row groups it reaches into and
-        :data:`~eascal.io.parquet_read.ROW_GROUPS_AHEAD` being decoded. It
-        words no error: on None, read the input again with :meth:`batches`
-        for the message of the fault (the chunks before it are the same).
+        """The chunks of :func:`~eascal.io.iter_hits` through the row-group
+        reader, then None on a fault (:func:`~eascal.io.parquet_read.stream_whole_hits`).
 
         >>> import tempfile
         >>> geometry = ArrayGeometry([3, 4], [0.0, 5.0], [0.0, 0.0])
         >>> with tempfile.TemporaryDirectory() as d:
         ...     path = Path(d) / "h.parquet"
-        ...     pq.write_table(pa.table({"event_id": [1, 1, 2, 3], "detector_id": [3, 4, 3, 4],
-        ...                              "time_ns": [0.5, 1.5, 2.5, 3.5]}), path, row_group_size=3)
-        ...     chunks = list(ParquetHitsSource(path).stream_whole(DetectorLookup(geometry),
-        ...                                                        False, 2, chunk_hits=3))
-        ...     pq.write_table(pa.table({"event_id": [1, 2, 1], "detector_id": [3, 3, 4],
-        ...                              "time_ns": [0.5, 1.5, 2.5]}), path, row_group_size=2)
-        ...     split = list(ParquetHitsSource(path).stream_whole(DetectorLookup(geometry),
-        ...                                                       False, 2, chunk_hits=3))
-        >>> [c.event_id.tolist() for c in chunks], split
-        ([[1, 2], [3]], [None])
+        ...     pq.write_table(pa.table({"event_id": [1, 1, 2], "detector_id": [3, 4, 4],
+        ...                              "time_ns": [0.5, 1.5, 2.5]}), path)
+        ...     source = ParquetHitsSource(path)
+        ...     print(list(source.stream_whole(DetectorLookup(geometry), False, 2, 2)))
+        [Hits(1 events, 2 hits), Hits(1 events, 1 hits)]
         """
-        from eascal import interrupts
-        from eascal.io.event_chunks import EventChunks
-        from eascal.kernels import validate as kernel  # numba: loaded on first use
-
-        names = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
-        tables = lookup.tables()
-        no_charge = np.zeros(0, dtype=np.float64)
-
-        def decoded_and_checked(pf, k, first, rows):
-            """Row group k decoded and its columns (those in ``self.rows``)
-            checked into arrays of its own (in a thread), with the extremes
-            of the whole row group for its statistics where only a part is
-            read; None where the batch reader must word a fault, () for a
-            row group outside ``self.rows``."""
-            a, b = (0, rows) if self.rows is None else (max(self.rows[0] - first, 0),
-                                                        min(self.rows[1] - first, rows))
-            if b <= a:
-                return ()
-            columns = row_group_columns(pf, k, names)
-            if columns is None or len(columns[0]) != rows:
-                return None
-            whole = None
-            if b - a != rows:  # the statistics are those of every row of the group
-                whole = _extremes(columns)
-                columns = [c[a:b] for c in columns]
-                rows = b - a
-            index, time_ns = np.empty(rows, dtype=np.int32), np.empty(rows, dtype=np.float64)
-            charge = np.empty(rows, dtype=np.float64) if with_charge else no_charge
-            int_extremes = np.zeros(4, dtype=np.int64)
-            float_extremes = np.zeros(4, dtype=np.float64)
-            fault, _ = kernel.check_columns(columns[1], columns[2],
-                                            columns[3] if with_charge else no_charge, *tables,
-                                            index, time_ns, charge, 0, int_extremes,
-                                            float_extremes)
-            if fault != kernel.CLEAN:
-                return None
-            return (columns[0], (index, time_ns, charge if with_charge else None), int_extremes,
-                    float_extremes, whole)
-
-        state = kernel.new_state()
-        last_event = np.full(n_detectors, -1, dtype=np.int64)
-        block_starts = block_ids = np.zeros(0, dtype=np.int64)
-        seen = EventIdSet()  # ranges while the ids are consecutive: nothing to hold
-        cut = EventChunks(chunk_hits)
-        for _, k, check, done in row_groups_ahead(self.files, names, decoded_and_checked):
-            if k is None:  # a new file: an event never continues in it
-                state[kernel.HAS_LAST] = 0
-                continue
-            if done is None:
-                yield None
-                return
-            if done == ():
-                continue  # outside the rows read
-            event_id, columns, int_extremes, float_extremes, whole = done
-            rows = len(event_id)
-            if block_starts.size < rows:  # room for an event per row, reused
-                block_starts = np.empty(rows, dtype=np.int64)
-                block_ids = np.empty(rows, dtype=np.int64)
-            n_before = int(state[kernel.N_EVENTS])
-            fault, _ = kernel.check_events(event_id, columns[0], 0, block_starts, block_ids,
-                                           state, last_event, int_extremes)
-            if fault != kernel.CLEAN or not _agrees(check, k, names, *(whole or (
-                    int_extremes, float_extremes))):
-                yield None
-                return
-            new = int(state[kernel.N_EVENTS]) - n_before
-            ids = block_ids[:new].copy()
-            # While the ids increase (across files too) none can repeat.
-            if not state[kernel.INCREASING] and (np.unique(ids).size < ids.size
-                                                 or seen.first_member(ids) >= 0):
-                yield None  # an event repeated, not contiguous or split across files
-                return
-            seen.add(ids)
-            yield from cut.add(columns, block_starts[:new].copy(), ids)
-            interrupts.check()  # a signal a library swallowed (eascal.interrupts)
-        yield from cut.finish()
+        return stream_whole_hits(self, lookup, with_charge, n_detectors, chunk_hits)
 
     def locate(self, event_id: int) -> tuple[Path, int]:
         """File and row where ``event_id`` first appears (for an error message)."""
