@@ -65,8 +65,9 @@ __all__ = [
 #: calibration out of core (:class:`eascal.sources.ParquetSource`) then peaks
 #: at ~0.35 GB above the interpreter whatever the dataset size, 10⁹ hits
 #: included (bench/out_of_core.py: ~100 MB fixed + ~60 B per chunk hit, the
-#: reader's int64 ids and the copies made while cutting chunks). Larger chunks
-#: are no faster on 2 cores.
+#: reader's int64 ids and the copies made while cutting chunks; ~30 MB more
+#: with Parquet's row-group reader, the row groups decoded ahead). Larger
+#: chunks are no faster on 2 cores.
 DEFAULT_CHUNK_HITS = 4_000_000
 #: Chunk size :func:`read_hits` streams with: its extra memory over the result.
 _READ_CHUNK_HITS = 1 << 20

@@ -243,7 +243,8 @@ class ParquetSource:
     chunk being fitted, as much for each one read ahead (``prefetch``), and
     the reader's buffers and copies (:func:`eascal.io.iter_hits`): measured,
     ~100 MB + ~60 B × ``chunk_hits``, so ~0.35 GB above the interpreter with
-    the default 4·10⁶, whatever the dataset size (bench/out_of_core.py). The input is checked on
+    the default 4·10⁶, whatever the dataset size (bench/out_of_core.py; ~30 MB
+    more where Parquet is read a row group at a time). The input is checked on
     every pass as :func:`eascal.io.read_hits` checks it: bad rows raise the
     same :class:`~eascal.errors.InputError`, naming the file and the row.
 
