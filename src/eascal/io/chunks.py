@@ -20,12 +20,16 @@ checks the event structure of each piece (contiguous events, one hit per
 detector and event, event ids unique across chunks and files) and packs
 pieces into ``Hits`` chunks of at most ``chunk_hits`` hits.
 
-:func:`read_hits` without a hit filter takes a shorter way where the source
-offers one (``read_whole``: Parquet): whole row groups, every check in one
-numba kernel, written straight into the result
-(:meth:`~eascal.io.parquet.ParquetHitsSource.read_whole`). It words no
-error: on any fault the input is read again the way above, which names the
-file, row group, column and row as it always has.
+Without a hit filter, Parquet takes a shorter way: whole row groups, every
+check in one numba kernel (:mod:`eascal.kernels.validate`), written straight
+into the result for :func:`read_hits`
+(:meth:`~eascal.io.parquet.ParquetHitsSource.read_whole`) or cut into the
+same chunks for :func:`iter_hits` where no row group is larger than a chunk
+(:meth:`~eascal.io.parquet.ParquetHitsSource.stream_whole`,
+:mod:`eascal.io.event_chunks`). It words no error: on any fault the input is
+read again the way above, which names the file, row group, column and row
+as it always has (for :func:`iter_hits`, the chunks already handed out
+skipped).
 """
 
 from __future__ import annotations
@@ -61,8 +65,9 @@ __all__ = [
 #: calibration out of core (:class:`eascal.sources.ParquetSource`) then peaks
 #: at ~0.35 GB above the interpreter whatever the dataset size, 10⁹ hits
 #: included (bench/out_of_core.py: ~100 MB fixed + ~60 B per chunk hit, the
-#: reader's int64 ids and the copies made while cutting chunks). Larger chunks
-#: are no faster on 2 cores.
+#: reader's int64 ids and the copies made while cutting chunks; ~30 MB more
+#: with Parquet's row-group reader, the row groups decoded ahead). Larger
+#: chunks are no faster on 2 cores.
 DEFAULT_CHUNK_HITS = 4_000_000
 #: Chunk size :func:`read_hits` streams with: its extra memory over the result.
 _READ_CHUNK_HITS = 1 << 20
@@ -321,8 +326,41 @@ def concatenate_hits(parts: list[Hits]) -> Hits:
                 np.concatenate([p.event_id for p in parts]), charge)
 
 
+def _checked_chunks(source, geometry: ArrayGeometry, chunker: _Chunker, with_charge: bool):
+    """The checked chunks of a source: through its row-group reader where it
+    has one (``stream_whole``: Parquet), no hit filter acts and no row group
+    is larger than a chunk (it holds a few row groups: memory stays bounded
+    by the chunk); else, or after a fault the row-group reader found,
+    through the batch reader.
+
+    The row-group reader words no error; the batch reader reads the input
+    again from its start to word it, its chunks up to the fault skipped:
+    they are those already handed out, cut the same way.
+    """
+    stream_whole = getattr(source, "stream_whole", None)
+    handed_out = 0
+    if (stream_whole is not None and not chunker.hit_filter.active
+            and source.largest_row_group <= chunker.chunk_hits):
+        chunks = stream_whole(DetectorLookup(geometry), with_charge, chunker.n_detectors,
+                              chunker.chunk_hits)
+        try:
+            for chunk in chunks:
+                if chunk is None:
+                    break
+                handed_out += 1
+                yield chunk
+            else:
+                if handed_out:
+                    return
+        finally:
+            chunks.close()  # its files and threads, also when the reader stops early
+    for k, chunk in enumerate(_stream_hits(source, geometry, chunker, with_charge)):
+        if k >= handed_out:
+            yield chunk
+
+
 def _stream_hits(source, geometry: ArrayGeometry, chunker: _Chunker, with_charge: bool):
-    """The checked chunks of a source, file after file."""
+    """The checked chunks of a source read batch by batch, file after file."""
     lookup = DetectorLookup(geometry)
     batch_rows = max(1, min(chunker.chunk_hits, formats.BATCH_ROWS))
     extra = chunker.hit_filter.extra_column
@@ -396,7 +434,7 @@ class HitsStream(Iterator[Hits]):
         chunker = _Chunker(source, len(geometry), chunk_hits, self.hit_filter,
                            emit_charge=self.has_charge)
         self.tally = chunker.tally
-        self._chunks = _stream_hits(source, geometry, chunker, read_charge)
+        self._chunks = _checked_chunks(source, geometry, chunker, read_charge)
 
     def __iter__(self) -> "HitsStream":
         return self
@@ -432,7 +470,11 @@ def iter_hits(path, geometry: ArrayGeometry, *, chunk_hits: int = DEFAULT_CHUNK_
     ROOT, with the baskets it overlaps), the rows of the event that
     straddles two batches, one chunk being built and the chunk handed out;
     plus, for the check that an event id is never repeated, at most 8 bytes
-    per event (nothing while the ids are consecutive numbers).
+    per event (nothing while the ids are consecutive numbers). Parquet
+    without a hit filter, its row groups no larger than a chunk, is read a
+    row group at a time instead (:meth:`~eascal.io.parquet.ParquetHitsSource.stream_whole`):
+    the chunk being filled, the row groups it reaches into and two more
+    being decoded.
 
     Parameters
     ----------
