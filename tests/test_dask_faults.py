@@ -16,7 +16,6 @@ starts it) for the module; each test's hooks are unregistered after it.
 """
 
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest

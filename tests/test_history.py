@@ -16,7 +16,6 @@ central detector is ~12 σ and −J/N = −0.08 ns is 0.3 σ.
 
 import csv
 import json
-import warnings
 
 import numpy as np
 import pyarrow as pa
