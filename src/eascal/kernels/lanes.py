@@ -11,8 +11,10 @@ quarter of the instructions per hit. numba's vectoriser cannot be asked for
 this (it does not prove the accumulators and the hits apart, and keeps the
 scalar loop), so the two loops are written here in LLVM IR, each operation
 as the scalar code has it: plain IEEE adds, subtractions, products and the
-division by c, and ``llvm.fma`` exactly where the general fit's
-contraction fuses.
+division by c, and ``llvm.fmuladd`` exactly where the general fit allows
+contraction: like the general fit's contracted product and sum, it becomes
+one fused multiply-add where the CPU has them and a product then a sum
+where it has none, so that the two kernels agree on either.
 
 The layout, per group of :data:`LANES` events: ``pos[i, c, j]`` the
 coordinate c (x, y, z, τ = t − Δ̂; m and ns) of the i-th used hit of lane
@@ -164,7 +166,7 @@ def lane_moments(typingctx, pos, ref, k_max, acc):
         ref_rows, _ = _rows(context, builder, signature.args[1], args[1])
         acc_rows, _ = _rows(context, builder, signature.args[3], args[3])
         fma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(_VEC, [_VEC] * 3),
-                                             f"llvm.fma.v{LANES}f64")
+                                             f"llvm.fmuladd.v{LANES}f64")
         i64 = ir.IntType(64)
         r = [_load(builder, ref_rows, ir.Constant(i64, c)) for c in range(4)]
         c_light = ir.Constant(_VEC, [C_M_PER_NS] * LANES)
