@@ -17,7 +17,7 @@ from eascal.geometry import ArrayGeometry
 from eascal.hits import Hits
 from eascal.io import formats
 from eascal.io.csvfiles import CsvReader, parse_floats, parse_ints
-from eascal.io.formats import (HIT_FIELDS, HitsFormat, HitsWriter, event_of_rows,
+from eascal.io.formats import (HIT_FIELDS, HitsFormat, HitsWriter, event_of_rows, hit_fields,
                                open_hits_writer, register_format)
 from eascal.io.validate import RawBatch
 
@@ -66,7 +66,7 @@ class CsvHitsSource:
             return sum(1 for _ in reader.rows())
 
     def batches(self, file: Path, with_charge: bool, batch_rows: int, extra: str | None = None):
-        names = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
+        names = hit_fields(with_charge)
         batch_rows = min(batch_rows, _CSV_BATCH_ROWS)
         with CsvReader(file, HIT_FIELDS[:3], HITS_CSV_HEADER) as reader:
             columns = reader.columns

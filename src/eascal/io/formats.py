@@ -34,13 +34,25 @@ from eascal.io.atomic import atomic_output
 from eascal.io.validate import RawBatch
 
 __all__ = [
-    "HIT_FIELDS", "BATCH_ROWS", "ROW_GROUP_ROWS", "DEFAULT_FORMAT",
+    "HIT_FIELDS", "hit_fields", "BATCH_ROWS", "ROW_GROUP_ROWS", "DEFAULT_FORMAT",
     "HitsSource", "HitsWriter", "HitsFormat", "register_format", "hits_formats",
     "hits_file_format", "hits_source", "open_hits_writer", "file_detector_ids", "event_of_rows",
 ]
 
 #: The fields of a hit and what a file may hold for each.
 HIT_FIELDS = ("event_id", "detector_id", "time_ns", "charge")
+
+
+def hit_fields(with_charge: bool) -> list[str]:
+    """The fields a reader reads of each hit: :data:`HIT_FIELDS`, the charge
+    only ``with_charge``.
+
+    >>> hit_fields(False)
+    ['event_id', 'detector_id', 'time_ns']
+    """
+    return list(HIT_FIELDS if with_charge else HIT_FIELDS[:3])
+
+
 #: Rows read from a file at a time (fewer when the chunk is smaller).
 BATCH_ROWS = 1 << 18
 #: Rows per Parquet row group written by default.

@@ -10,6 +10,8 @@
   :func:`numpy_view` map Arrow's numbers to numpy's without pandas;
   :func:`agrees_with_footer` compares a row group's extremes (the kernel's,
   or :func:`row_group_extremes`) with the footer's statistics.
+- :class:`EventsInOrder`: the event structure of row groups checked in
+  order (the kernel's state carried), shared by the two readers below.
 - The row-group readers of hits, behind
   :class:`~eascal.io.parquet.ParquetHitsSource`: :func:`read_whole_hits`
   (every hit as one Hits, for :func:`~eascal.io.read_hits`) and
@@ -31,13 +33,14 @@ import pyarrow.parquet as pq
 
 from eascal.errors import InputError
 from eascal.hits import Hits
+from eascal.io.formats import hit_fields
 from eascal.io.parquet_integrity import READ_OPTIONS, DecodedCheck, check_footer
 from eascal.io.validate import DetectorLookup, EventIdSet, first_line
 
 __all__ = [
     "PARQUET_BUFFER_BYTES", "ROW_GROUPS_AHEAD", "open_parquet", "numpy_type", "numpy_view",
     "row_groups_ahead", "row_group_columns", "row_group_extremes", "agrees_with_footer",
-    "read_whole_hits", "stream_whole_hits",
+    "EventsInOrder", "read_whole_hits", "stream_whole_hits",
 ]
 
 #: Read buffer of a streamed Parquet file.
@@ -83,12 +86,12 @@ def open_parquet(path: Path, *, streaming: bool = False) -> pq.ParquetFile:
         raise
     return pf
 
+
 def numpy_type(arrow_type: pa.DataType) -> np.dtype | None:
     """The numpy type of an Arrow integer or float type (None for any other)."""
     if pa.types.is_integer(arrow_type) or pa.types.is_floating(arrow_type):
         return np.dtype(arrow_type.to_pandas_dtype())
     return None
-
 
 
 def row_groups_ahead(files: list[Path], names: list[str], work):
@@ -194,7 +197,7 @@ def row_group_extremes(columns: list[np.ndarray]) -> tuple[np.ndarray, np.ndarra
 
 
 def agrees_with_footer(check: DecodedCheck, k: int, names: list[str], int_extremes: np.ndarray,
-            float_extremes: np.ndarray) -> bool:
+                       float_extremes: np.ndarray) -> bool:
     """Whether row group ``k``'s extremes, as the kernel found them, agree
     with the footer's statistics (:meth:`~eascal.io.parquet_integrity.DecodedCheck.agrees`).
 
@@ -205,7 +208,7 @@ def agrees_with_footer(check: DecodedCheck, k: int, names: list[str], int_extrem
     ...     with pq.ParquetFile(path) as pf:
     ...         check = DecodedCheck(pf, path, ["time_ns"])
     ...         print(agrees_with_footer(check, 0, ["time_ns"], np.zeros(4, np.int64),
-    ...                       np.array([0.5, 2.5, 0.0, 0.0])))
+    ...                                  np.array([0.5, 2.5, 0.0, 0.0])))
     True
     """
     extremes = {"event_id": int_extremes[:2].tolist(),
@@ -213,6 +216,56 @@ def agrees_with_footer(check: DecodedCheck, k: int, names: list[str], int_extrem
                 "time_ns": float_extremes[:2].tolist(),
                 "charge": float_extremes[2:].tolist()}
     return all(check.agrees(name, k, *extremes[name]) for name in names)
+
+
+class EventsInOrder:
+    """The event structure of row groups checked one after the other
+    (:func:`eascal.kernels.validate.check_events`, its state carried from
+    one to the next): where events start, no detector twice in one; an
+    event goes on across row groups, never across files (:meth:`new_file`).
+
+    >>> events = EventsInOrder(2)
+    >>> starts, ids = events.add(np.array([7, 7, 8]), np.array([0, 1, 0], np.int32), 0,
+    ...                          np.zeros(4, np.int64))
+    >>> starts.tolist(), ids.tolist(), events.add(np.array([8]), np.array([0], np.int32), 0,
+    ...                                           np.zeros(4, np.int64))
+    ([0, 2], [7, 8], None)
+    """
+
+    def __init__(self, n_detectors: int):
+        from eascal.kernels import validate as kernel  # numba: loaded on first use
+
+        self._kernel = kernel
+        self._state = kernel.new_state()
+        self._last_event = np.full(n_detectors, -1, dtype=np.int64)
+        self._starts = self._ids = np.zeros(0, dtype=np.int64)  # reused, an event per row
+
+    def new_file(self) -> None:
+        """The next row group starts a file: no event continues into it."""
+        self._state[self._kernel.HAS_LAST] = 0
+
+    @property
+    def increasing(self) -> bool:
+        """Whether every event id so far is larger than the one before."""
+        return bool(self._state[self._kernel.INCREASING])
+
+    def add(self, event_id: np.ndarray, index: np.ndarray, first: int,
+            int_extremes: np.ndarray):
+        """The next row group: its event ids and the detector indices at rows
+        ``first…`` of ``index``; ``int_extremes[0:2]`` receive the ids'
+        extremes. ``(starts, ids)`` of the events that start in it (rows of
+        ``index``, copies), or None for a fault."""
+        kernel, rows = self._kernel, len(event_id)
+        if self._starts.size < rows:
+            self._starts = np.empty(rows, dtype=np.int64)
+            self._ids = np.empty(rows, dtype=np.int64)
+        n_before = int(self._state[kernel.N_EVENTS])
+        fault, _ = kernel.check_events(event_id, index, first, self._starts, self._ids,
+                                       self._state, self._last_event, int_extremes)
+        if fault != kernel.CLEAN:
+            return None
+        new = int(self._state[kernel.N_EVENTS]) - n_before
+        return self._starts[:new].copy(), self._ids[:new].copy()
 
 
 def read_whole_hits(source, lookup: DetectorLookup, with_charge: bool, n_detectors: int,
@@ -250,7 +303,7 @@ def read_whole_hits(source, lookup: DetectorLookup, with_charge: bool, n_detecto
     from eascal import interrupts
     from eascal.kernels import validate as kernel  # numba: loaded on first use
 
-    names = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
+    names = hit_fields(with_charge)
     total = source.count()
     out_index = np.empty(total, dtype=np.int32)
     out_time = np.empty(total, dtype=np.float64)
@@ -273,13 +326,11 @@ def read_whole_hits(source, lookup: DetectorLookup, with_charge: bool, n_detecto
             return None
         return first, columns[0], int_extremes, float_extremes
 
-    state = kernel.new_state()
-    last_event = np.full(n_detectors, -1, dtype=np.int64)
-    block_starts = block_ids = np.zeros(0, dtype=np.int64)
+    events = EventsInOrder(n_detectors)
     starts, ids, filled = [], [], 0
     for file, k, check, done in row_groups_ahead(source.files, names, decoded_and_checked):
-        if k is None:  # a new file: an event never continues in it
-            state[kernel.HAS_LAST] = 0
+        if k is None:
+            events.new_file()
             continue
         if done is None:
             return None
@@ -287,19 +338,12 @@ def read_whole_hits(source, lookup: DetectorLookup, with_charge: bool, n_detecto
         rows = len(event_id)
         if first != filled:
             return None
-        if block_starts.size < rows:  # room for an event per row, reused
-            block_starts = np.empty(rows, dtype=np.int64)
-            block_ids = np.empty(rows, dtype=np.int64)
-        n_before = int(state[kernel.N_EVENTS])
-        fault, _ = kernel.check_events(event_id, out_index, first, block_starts, block_ids,
-                                       state, last_event, int_extremes)
-        if fault != kernel.CLEAN:
+        found = events.add(event_id, out_index, first, int_extremes)
+        if found is None or not agrees_with_footer(check, k, names, int_extremes,
+                                                   float_extremes):
             return None
-        if not agrees_with_footer(check, k, names, int_extremes, float_extremes):
-            return None
-        new = int(state[kernel.N_EVENTS]) - n_before
-        starts.append(block_starts[:new].copy())
-        ids.append(block_ids[:new].copy())
+        starts.append(found[0])
+        ids.append(found[1])
         filled += rows
         if progress is not None:
             progress(rows)
@@ -307,7 +351,7 @@ def read_whole_hits(source, lookup: DetectorLookup, with_charge: bool, n_detecto
     if filled != total:
         return None
     event_id = np.concatenate(ids)
-    if not state[kernel.INCREASING]:
+    if not events.increasing:
         ordered = np.sort(event_id)
         if np.any(ordered[1:] == ordered[:-1]):
             return None  # an event repeated, or split across files
@@ -359,7 +403,7 @@ def stream_whole_hits(source, lookup: DetectorLookup, with_charge: bool, n_detec
     from eascal.io.event_chunks import EventChunks
     from eascal.kernels import validate as kernel  # numba: loaded on first use
 
-    names = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
+    names = hit_fields(with_charge)
     tables = lookup.tables()
     no_charge = np.zeros(0, dtype=np.float64)
 
@@ -394,14 +438,12 @@ def stream_whole_hits(source, lookup: DetectorLookup, with_charge: bool, n_detec
         return (columns[0], (index, time_ns, charge if with_charge else None), int_extremes,
                 float_extremes, whole)
 
-    state = kernel.new_state()
-    last_event = np.full(n_detectors, -1, dtype=np.int64)
-    block_starts = block_ids = np.zeros(0, dtype=np.int64)
+    events = EventsInOrder(n_detectors)
     seen = EventIdSet()  # ranges while the ids are consecutive: nothing to hold
     cut = EventChunks(chunk_hits)
     for _, k, check, done in row_groups_ahead(source.files, names, decoded_and_checked):
-        if k is None:  # a new file: an event never continues in it
-            state[kernel.HAS_LAST] = 0
+        if k is None:
+            events.new_file()
             continue
         if done is None:
             yield None
@@ -409,25 +451,18 @@ def stream_whole_hits(source, lookup: DetectorLookup, with_charge: bool, n_detec
         if done == ():
             continue  # outside the rows read
         event_id, columns, int_extremes, float_extremes, whole = done
-        rows = len(event_id)
-        if block_starts.size < rows:  # room for an event per row, reused
-            block_starts = np.empty(rows, dtype=np.int64)
-            block_ids = np.empty(rows, dtype=np.int64)
-        n_before = int(state[kernel.N_EVENTS])
-        fault, _ = kernel.check_events(event_id, columns[0], 0, block_starts, block_ids,
-                                       state, last_event, int_extremes)
-        if fault != kernel.CLEAN or not agrees_with_footer(check, k, names, *(whole or (
+        found = events.add(event_id, columns[0], 0, int_extremes)
+        if found is None or not agrees_with_footer(check, k, names, *(whole or (
                 int_extremes, float_extremes))):
             yield None
             return
-        new = int(state[kernel.N_EVENTS]) - n_before
-        ids = block_ids[:new].copy()
+        starts, ids = found
         # While the ids increase (across files too) none can repeat.
-        if not state[kernel.INCREASING] and (np.unique(ids).size < ids.size
-                                             or seen.first_member(ids) >= 0):
+        if not events.increasing and (np.unique(ids).size < ids.size
+                                      or seen.first_member(ids) >= 0):
             yield None  # an event repeated, not contiguous or split across files
             return
         seen.add(ids)
-        yield from cut.add(columns, block_starts[:new].copy(), ids)
+        yield from cut.add(columns, starts, ids)
         interrupts.check()  # a signal a library swallowed (eascal.interrupts)
     yield from cut.finish()

@@ -333,7 +333,7 @@ class RootHitsSource:
             return total
 
     def batches(self, file: Path, with_charge: bool, batch_rows: int, extra: str | None = None):
-        fields = ["event_id", "detector_id", "time_ns"] + (["charge"] if with_charge else [])
+        fields = formats.hit_fields(with_charge)
         names = {field: self.names[field] for field in fields}
         with _open_root_tree(file, self.layout.tree) as tree:
             if extra is not None:  # the branch of a hit cut, read in addition
