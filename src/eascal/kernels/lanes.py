@@ -66,6 +66,13 @@ MOMENTS = ("dx", "dy", "dz", "dt", "dx dx", "dx dy", "dy dy", "dx dz", "dy dz", 
 
 _F64 = ir.DoubleType()
 _VEC = ir.VectorType(_F64, LANES)
+_I64 = ir.IntType(64)
+#: c in m/ns in every lane.
+_C_LIGHT = ir.Constant(_VEC, [C_M_PER_NS] * LANES)
+
+
+def _int(value: int) -> ir.Constant:
+    return ir.Constant(_I64, value)
 
 
 def _check(*arrays):
@@ -76,10 +83,11 @@ def _check(*arrays):
             raise TypeError(f"expected a C-contiguous float64 array, got {a}")
 
 
-def _rows(context, builder, array_type, array):
-    """(data pointer as <LANES x double>*, the array's struct) of an array."""
-    arr = context.make_array(array_type)(context, builder, array)
-    return builder.bitcast(arr.data, _VEC.as_pointer()), arr
+def _rows(context, builder, signature, args, *positions):
+    """The data pointers, as <LANES x double>*, of the array arguments at
+    ``positions`` of an intrinsic's call."""
+    return [builder.bitcast(context.make_array(signature.args[k])(context, builder, args[k]).data,
+                            _VEC.as_pointer()) for k in positions]
 
 
 def _load(builder, rows, index):
@@ -92,19 +100,18 @@ def _store(builder, value, rows, index):
 
 def _for_rows(builder, n, body):
     """for i in range(n): body(i), n an int64 value."""
-    i64 = ir.IntType(64)
     entry = builder.block
     head = builder.append_basic_block("rows.head")
     loop = builder.append_basic_block("rows.body")
     done = builder.append_basic_block("rows.done")
     builder.branch(head)
     builder.position_at_end(head)
-    i = builder.phi(i64)
-    i.add_incoming(ir.Constant(i64, 0), entry)
+    i = builder.phi(_I64)
+    i.add_incoming(_int(0), entry)
     builder.cbranch(builder.icmp_signed("<", i, n), loop, done)
     builder.position_at_end(loop)
     body(i)
-    i.add_incoming(builder.add(i, ir.Constant(i64, 1)), builder.block)
+    i.add_incoming(builder.add(i, _int(1)), builder.block)
     builder.branch(head)
     builder.position_at_end(done)
 
@@ -119,11 +126,10 @@ _MOMENT_LOOPS = (tuple(i for i, t in enumerate(_TERMS) if 3 not in t),
                  tuple(i for i, t in enumerate(_TERMS) if 3 in t))
 
 
-def _moment_loop(builder, fma, pos_rows, r, c_light, k_max, group):
+def _moment_loop(builder, fma, pos_rows, r, k_max, group):
     """Emit one loop over the rows 0 … ``k_max`` − 1 that sums the moments
     ``group`` (indices into MOMENTS) about the reference vectors ``r``;
     returns their sums (vectors)."""
-    i64 = ir.IntType(64)
     needed = sorted({a for m in group for a in _TERMS[m]})
     # Accumulators in the entry block's allocas: LLVM keeps them in registers
     # (no memory aliases them).
@@ -132,12 +138,11 @@ def _moment_loop(builder, fma, pos_rows, r, c_light, k_max, group):
         builder.store(ir.Constant(_VEC, [0.0] * LANES), cell)
 
     def body(i):
-        base = builder.mul(i, ir.Constant(i64, 4))
+        base = builder.mul(i, _int(4))
         delta = {}
         for a in needed:
-            v = builder.fsub(_load(builder, pos_rows, builder.add(base, ir.Constant(i64, a))),
-                             r[a])
-            delta[a] = builder.fmul(c_light, v) if a == 3 else v
+            v = builder.fsub(_load(builder, pos_rows, builder.add(base, _int(a))), r[a])
+            delta[a] = builder.fmul(_C_LIGHT, v) if a == 3 else v
         for cell, m in zip(cells, group):
             old = builder.load(cell)
             term = _TERMS[m]
@@ -162,22 +167,18 @@ def lane_moments(typingctx, pos, ref, k_max, acc):
     sig = types.void(pos, ref, types.int64, acc)
 
     def codegen(context, builder, signature, args):
-        pos_rows, _ = _rows(context, builder, signature.args[0], args[0])
-        ref_rows, _ = _rows(context, builder, signature.args[1], args[1])
-        acc_rows, _ = _rows(context, builder, signature.args[3], args[3])
+        pos_rows, ref_rows, acc_rows = _rows(context, builder, signature, args, 0, 1, 3)
         fma = cgutils.get_or_insert_function(builder.module, ir.FunctionType(_VEC, [_VEC] * 3),
                                              f"llvm.fmuladd.v{LANES}f64")
-        i64 = ir.IntType(64)
-        r = [_load(builder, ref_rows, ir.Constant(i64, c)) for c in range(4)]
-        c_light = ir.Constant(_VEC, [C_M_PER_NS] * LANES)
+        r = [_load(builder, ref_rows, _int(c)) for c in range(4)]
         # Two loops over the rows, each with its accumulators and operands in
         # the 16 vector registers: all 11 in one loop spilled to the stack,
         # store-to-load latency on their chains (3.3 cycles a hit measured,
         # 1.5 as two loops).
         for group in _MOMENT_LOOPS:
-            sums = _moment_loop(builder, fma, pos_rows, r, c_light, args[2], group)
+            sums = _moment_loop(builder, fma, pos_rows, r, args[2], group)
             for c, s in zip(group, sums):
-                _store(builder, s, acc_rows, ir.Constant(i64, c))
+                _store(builder, s, acc_rows, _int(c))
         return context.get_dummy_value()
 
     return sig, codegen
@@ -192,24 +193,20 @@ def lane_residuals(typingctx, pos, fit, k_max, res):
     sig = types.void(pos, fit, types.int64, res)
 
     def codegen(context, builder, signature, args):
-        pos_rows, _ = _rows(context, builder, signature.args[0], args[0])
-        fit_rows, _ = _rows(context, builder, signature.args[1], args[1])
-        res_rows, _ = _rows(context, builder, signature.args[3], args[3])
-        i64 = ir.IntType(64)
-        t0, l, m, n = (_load(builder, fit_rows, ir.Constant(i64, c)) for c in range(4))
-        c_light = ir.Constant(_VEC, [C_M_PER_NS] * LANES)
+        pos_rows, fit_rows, res_rows = _rows(context, builder, signature, args, 0, 1, 3)
+        t0, l, m, n = (_load(builder, fit_rows, _int(c)) for c in range(4))
 
         def body(i):
-            base = builder.mul(i, ir.Constant(i64, 4))
-            x, y, z, t = (_load(builder, pos_rows, builder.add(base, ir.Constant(i64, c)))
+            base = builder.mul(i, _int(4))
+            x, y, z, t = (_load(builder, pos_rows, builder.add(base, _int(c)))
                           for c in range(4))
             # t − t0 + (l x + m y + n z)/c, left to right as residual() has it.
             along = builder.fadd(builder.fadd(builder.fmul(l, x), builder.fmul(m, y)),
                                  builder.fmul(n, z))
-            r = builder.fadd(builder.fsub(t, t0), builder.fdiv(along, c_light))
-            out = builder.mul(i, ir.Constant(i64, 2))
+            r = builder.fadd(builder.fsub(t, t0), builder.fdiv(along, _C_LIGHT))
+            out = builder.mul(i, _int(2))
             _store(builder, r, res_rows, out)
-            _store(builder, builder.fmul(r, r), res_rows, builder.add(out, ir.Constant(i64, 1)))
+            _store(builder, builder.fmul(r, r), res_rows, builder.add(out, _int(1)))
 
         _for_rows(builder, args[2], body)
         return context.get_dummy_value()
